@@ -1,0 +1,60 @@
+cmake_minimum_required(VERSION 3.20)
+project(adaptmpc LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+# Tuning for the build machine's CPU (AVX2/AVX-512, FMA) roughly halves the
+# planner's time. It is on by default because the package is normally built
+# where it runs; turn it off to build a wheel for other machines.
+option(ADAPTMPC_NATIVE "Compile the core for the build machine's CPU (-march=native)" ON)
+option(ADAPTMPC_BUILD_CPP_TESTS "Build the C++ allocation test (not part of the wheel)" OFF)
+
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+
+add_library(adaptmpc_core STATIC
+  cpp/src/lqr.cpp
+  cpp/src/box_qp.cpp
+  cpp/src/cost.cpp
+  cpp/src/ilqr.cpp
+  cpp/src/niw.cpp
+)
+target_include_directories(adaptmpc_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/cpp/include)
+target_link_libraries(adaptmpc_core PUBLIC Eigen3::Eigen)
+# Eigen's AVX-512 kernels trip GCC's maybe-uninitialized analysis; the
+# warning is in Eigen's headers, not ours.
+target_compile_options(adaptmpc_core PRIVATE -Wall -Wextra -Wno-maybe-uninitialized)
+if(ADAPTMPC_NATIVE)
+  include(CheckCXXCompilerFlag)
+  check_cxx_compiler_flag("-march=native" ADAPTMPC_HAS_MARCH_NATIVE)
+  if(ADAPTMPC_HAS_MARCH_NATIVE)
+    target_compile_options(adaptmpc_core PUBLIC -march=native)
+  endif()
+endif()
+
+if(ADAPTMPC_BUILD_CPP_TESTS)
+  # Eigen's runtime malloc guard needs assertions, so this target keeps them on.
+  add_executable(test_no_alloc cpp/tests/test_no_alloc.cpp)
+  target_link_libraries(test_no_alloc PRIVATE adaptmpc_core)
+  target_compile_options(test_no_alloc PRIVATE -UNDEBUG)
+  enable_testing()
+  add_test(NAME no_alloc COMMAND test_no_alloc)
+endif()
+
+if(SKBUILD)
+  find_package(Python REQUIRED COMPONENTS Interpreter Development.Module)
+  find_package(pybind11 CONFIG REQUIRED)
+  python_add_library(_core MODULE
+    cpp/bindings/module.cpp
+    cpp/bindings/register_lqr.cpp
+    cpp/bindings/register_ilqr.cpp
+    cpp/bindings/register_niw.cpp
+    WITH_SOABI)
+  target_link_libraries(_core PRIVATE adaptmpc_core pybind11::headers)
+  target_compile_definitions(_core PRIVATE ADAPTMPC_VERSION="${SKBUILD_PROJECT_VERSION}")
+  install(TARGETS _core DESTINATION adaptmpc)
+endif()

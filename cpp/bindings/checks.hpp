@@ -1,0 +1,97 @@
+// Argument checking shared by the binding files: every array is checked for
+// shape and finiteness, with the argument's name in the message, before any
+// numerical work starts.
+#pragma once
+
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+
+#include <cmath>
+#include <initializer_list>
+#include <string>
+
+#include "adaptmpc/types.hpp"
+
+namespace adaptmpc::bind {
+
+namespace py = pybind11;
+
+// C-contiguous float64; other real dtypes are converted by pybind11.
+using Array = py::array_t<double, py::array::c_style | py::array::forcecast>;
+
+template <typename It>
+std::string tuple_string(It begin, It end) {
+  std::string s = "(";
+  std::size_t count = 0;
+  for (It it = begin; it != end; ++it, ++count) s += (count ? ", " : "") + std::to_string(*it);
+  return s + (count == 1 ? ",)" : ")");
+}
+
+inline std::string shape_string(const py::array& a) {
+  return tuple_string(a.shape(), a.shape() + a.ndim());
+}
+
+inline std::string dims_string(std::initializer_list<py::ssize_t> dims) {
+  return tuple_string(dims.begin(), dims.end());
+}
+
+// `what` names the symbolic shape, e.g. "(T, dX, dX+dU)".
+inline void expect_shape(const py::array& a, const char* name, const char* what,
+                         std::initializer_list<py::ssize_t> dims) {
+  bool ok = a.ndim() == static_cast<py::ssize_t>(dims.size());
+  py::ssize_t i = 0;
+  for (auto d : dims) {
+    if (!ok) break;
+    ok = a.shape(i++) == d;
+  }
+  if (!ok) {
+    throw py::value_error(std::string(name) + " must have shape " + what + " = " +
+                          dims_string(dims) + ", got " + shape_string(a));
+  }
+}
+
+inline void expect_ndim(const py::array& a, const char* name, const char* what, py::ssize_t ndim) {
+  if (a.ndim() != ndim) {
+    throw py::value_error(std::string(name) + " must have shape " + what + ", got " +
+                          shape_string(a));
+  }
+}
+
+inline void expect_finite(const Array& a, const char* name) {
+  const double* p = a.data();
+  const py::ssize_t n = a.size();
+  bool finite = true;
+  for (py::ssize_t i = 0; i < n; ++i) finite &= std::isfinite(p[i]);
+  if (!finite) throw py::value_error(std::string(name) + " contains NaN or inf");
+}
+
+inline void expect_finite_scalar(double v, const char* name) {
+  if (!std::isfinite(v)) throw py::value_error(std::string(name) + " must be finite, got " + std::to_string(v));
+}
+
+// A square array (rows x rows) whose two triangles agree to round-off.
+inline void expect_symmetric(const Array& a, const char* name) {
+  const py::ssize_t n = a.shape(0);
+  const double* p = a.data();
+  double scale = 0.0;
+  for (py::ssize_t i = 0; i < n * n; ++i) scale = std::max(scale, std::abs(p[i]));
+  const double tol = 1e-8 * scale + 1e-300;
+  for (py::ssize_t i = 0; i < n; ++i)
+    for (py::ssize_t j = i + 1; j < n; ++j)
+      if (std::abs(p[i * n + j] - p[j * n + i]) > tol)
+        throw py::value_error(std::string(name) + " must be symmetric; entries (" +
+                              std::to_string(i) + ", " + std::to_string(j) + ") and (" +
+                              std::to_string(j) + ", " + std::to_string(i) + ") differ");
+}
+
+inline Array new_array(std::initializer_list<py::ssize_t> dims) {
+  return Array(std::vector<py::ssize_t>(dims));
+}
+
+inline CRowMap row_map(const Array& a, py::ssize_t rows, py::ssize_t cols) {
+  return CRowMap(a.data(), rows, cols);
+}
+
+inline CVecMap vec_map(const Array& a) { return CVecMap(a.data(), a.size()); }
+
+}  // namespace adaptmpc::bind

@@ -1,0 +1,268 @@
+// Bindings of the cost and the iLQR solver.
+#include <pybind11/stl.h>
+
+#include <Eigen/Eigenvalues>
+#include <memory>
+#include <mutex>
+#include <optional>
+
+#include "adaptmpc/ilqr.hpp"
+#include "checks.hpp"
+
+namespace adaptmpc::bind {
+
+namespace {
+
+void expect_nonneg(double v, const char* name) {
+  if (!(v >= 0.0 && std::isfinite(v)))
+    throw py::value_error(std::string(name) + " must be finite and >= 0, got " + std::to_string(v));
+}
+
+RowMat checked_targets(Array targets, py::ssize_t P) {
+  expect_shape(targets, "targets", "(P, 3)", {P, 3});
+  expect_finite(targets, "targets");
+  return row_map(targets, P, 3);
+}
+
+std::unique_ptr<EndEffectorCost> make_cost(int dx, int du, std::vector<int> point_index,
+                                           Array targets, Array R, double w, double v,
+                                           double alpha, std::optional<Array> Q,
+                                           std::optional<Array> x_ref, double terminal_weight) {
+  if (dx < 3 || du < 1) throw py::value_error("dx must be >= 3 and du >= 1");
+  if (point_index.empty()) throw py::value_error("point_index must name at least one point");
+  std::vector<char> used(static_cast<std::size_t>(dx), 0);
+  for (int i : point_index) {
+    if (i < 0 || i + 3 > dx)
+      throw py::value_error("point_index entries must lie in [0, dx-3] = [0, " +
+                            std::to_string(dx - 3) + "], got " + std::to_string(i));
+    for (int a = 0; a < 3; ++a) {
+      if (used[static_cast<std::size_t>(i + a)])
+        throw py::value_error("point_index slices x[i:i+3] must not overlap");
+      used[static_cast<std::size_t>(i + a)] = 1;
+    }
+  }
+  const auto P = static_cast<py::ssize_t>(point_index.size());
+  RowMat tgt = checked_targets(targets, P);
+  expect_shape(R, "R", "(dU, dU)", {du, du});
+  expect_finite(R, "R");
+  expect_symmetric(R, "R");
+  Mat Rm = row_map(R, du, du);
+  Eigen::LLT<Mat> llt(Rm);
+  if (llt.info() != Eigen::Success) throw py::value_error("R must be positive definite");
+  expect_nonneg(w, "w");
+  expect_nonneg(v, "v");
+  if (!(alpha > 0.0 && std::isfinite(alpha)))
+    throw py::value_error("alpha must be finite and > 0, got " + std::to_string(alpha));
+  expect_nonneg(terminal_weight, "terminal_weight");
+  Mat Qm = Mat::Zero(dx, dx);
+  if (Q) {
+    expect_shape(*Q, "Q", "(dX, dX)", {dx, dx});
+    expect_finite(*Q, "Q");
+    expect_symmetric(*Q, "Q");
+    Qm = row_map(*Q, dx, dx);
+    Eigen::SelfAdjointEigenSolver<Mat> eig(Qm, Eigen::EigenvaluesOnly);
+    if (eig.eigenvalues().minCoeff() < -1e-10 * std::max(1.0, eig.eigenvalues().maxCoeff()))
+      throw py::value_error("Q must be positive semi-definite");
+  }
+  Vec xr = Vec::Zero(dx);
+  if (x_ref) {
+    expect_shape(*x_ref, "x_ref", "(dX,)", {dx});
+    expect_finite(*x_ref, "x_ref");
+    xr = vec_map(*x_ref);
+  }
+  return std::make_unique<EndEffectorCost>(dx, du, std::move(point_index), tgt, Rm, w, v, alpha,
+                                           Qm, xr, terminal_weight);
+}
+
+Array to_array(const Mat& M) {
+  Array a = new_array({M.rows(), M.cols()});
+  RowMap(a.mutable_data(), M.rows(), M.cols()) = M;
+  return a;
+}
+
+Array to_array(const Vec& v) {
+  Array a = new_array({v.size()});
+  VecMap(a.mutable_data(), v.size()) = v;
+  return a;
+}
+
+Array checked_vec(Array a, const char* name, const char* what, py::ssize_t n) {
+  expect_shape(a, name, what, {n});
+  expect_finite(a, name);
+  return a;
+}
+
+// One solver per Python object; the mutex makes concurrent solve() calls from
+// several threads on the same object safe (they run one after another).
+struct ILQRHolder {
+  std::unique_ptr<ILQR> solver;
+  std::mutex mutex;
+};
+
+}  // namespace
+
+void register_ilqr(py::module_& m) {
+  py::class_<EndEffectorCost>(m, "EndEffectorCost")
+      .def(py::init(&make_cost), py::arg("dx"), py::arg("du"), py::arg("point_index"),
+           py::arg("targets"), py::arg("R"), py::arg("w") = 1.0, py::arg("v") = 0.01,
+           py::arg("alpha") = 1e-5, py::arg("Q") = py::none(), py::arg("x_ref") = py::none(),
+           py::arg("terminal_weight") = 1.0)
+      .def_property_readonly("dx", &EndEffectorCost::dx)
+      .def_property_readonly("du", &EndEffectorCost::du)
+      .def_property_readonly("point_index", &EndEffectorCost::point_index)
+      .def_property_readonly("targets", [](const EndEffectorCost& c) { return to_array(Mat(c.targets())); })
+      .def_property_readonly("R", [](const EndEffectorCost& c) { return to_array(c.R()); })
+      .def_property_readonly("Q", [](const EndEffectorCost& c) { return to_array(c.Q()); })
+      .def_property_readonly("x_ref", [](const EndEffectorCost& c) { return to_array(c.x_ref()); })
+      .def_property_readonly("w", &EndEffectorCost::w)
+      .def_property_readonly("v", &EndEffectorCost::v)
+      .def_property_readonly("alpha", &EndEffectorCost::alpha)
+      .def_property_readonly("terminal_weight", &EndEffectorCost::terminal_weight)
+      .def("set_targets",
+           [](EndEffectorCost& c, Array targets) {
+             c.set_targets(checked_targets(targets, static_cast<py::ssize_t>(c.point_index().size())));
+           },
+           py::arg("targets"))
+      .def("distance",
+           [](const EndEffectorCost& c, Array x) {
+             checked_vec(x, "x", "(dX,)", c.dx());
+             return std::sqrt(c.distance_sq(vec_map(x)));
+           },
+           py::arg("x"))
+      .def("stage",
+           [](const EndEffectorCost& c, Array x, Array u) {
+             checked_vec(x, "x", "(dX,)", c.dx());
+             checked_vec(u, "u", "(dU,)", c.du());
+             return c.stage(vec_map(x), vec_map(u));
+           },
+           py::arg("x"), py::arg("u"))
+      .def("terminal",
+           [](const EndEffectorCost& c, Array x) {
+             checked_vec(x, "x", "(dX,)", c.dx());
+             return c.terminal(vec_map(x));
+           },
+           py::arg("x"))
+      .def("expand",
+           [](const EndEffectorCost& c, Array x, Array u) {
+             checked_vec(x, "x", "(dX,)", c.dx());
+             checked_vec(u, "u", "(dU,)", c.du());
+             const int n = c.dx() + c.du();
+             Vec g(n);
+             Mat H(n, n);
+             c.expand(vec_map(x), vec_map(u), g, H);
+             return py::make_tuple(to_array(g), to_array(H));
+           },
+           py::arg("x"), py::arg("u"))
+      .def("terminal_expand",
+           [](const EndEffectorCost& c, Array x) {
+             checked_vec(x, "x", "(dX,)", c.dx());
+             Vec g(c.dx());
+             Mat H(c.dx(), c.dx());
+             c.terminal_expand(vec_map(x), g, H);
+             return py::make_tuple(to_array(g), to_array(H));
+           },
+           py::arg("x"));
+
+  py::class_<ILQRHolder>(m, "ILQR")
+      .def(py::init([](int T, int dx, int du, std::optional<Array> u_min,
+                       std::optional<Array> u_max, double gamma, int max_iter, double tol,
+                       double reg_init, int line_search_steps, double armijo) {
+             if (T < 1 || dx < 1 || du < 1)
+               throw py::value_error("horizon, dx and du must all be >= 1");
+             if (u_min.has_value() != u_max.has_value())
+               throw py::value_error("u_min and u_max must be given together");
+             Vec lo, hi;
+             if (u_min) {
+               lo = vec_map(checked_vec(*u_min, "u_min", "(dU,)", du));
+               hi = vec_map(checked_vec(*u_max, "u_max", "(dU,)", du));
+               if (!(lo.array() < hi.array()).all())
+                 throw py::value_error("u_min must be < u_max in every coordinate");
+             }
+             if (!(gamma > 0.0 && gamma <= 1.0))
+               throw py::value_error("gamma must be in (0, 1], got " + std::to_string(gamma));
+             if (max_iter < 1) throw py::value_error("max_iter must be >= 1");
+             if (!(tol >= 0.0 && std::isfinite(tol))) throw py::value_error("tol must be finite and >= 0");
+             if (!(reg_init >= 0.0 && std::isfinite(reg_init)))
+               throw py::value_error("reg_init must be finite and >= 0");
+             if (line_search_steps < 1) throw py::value_error("line_search_steps must be >= 1");
+             if (!(armijo >= 0.0 && armijo < 1.0)) throw py::value_error("armijo must be in [0, 1)");
+             ILQROptions o;
+             o.gamma = gamma;
+             o.max_iter = max_iter;
+             o.tol = tol;
+             o.reg_init = reg_init;
+             o.line_search_steps = line_search_steps;
+             o.armijo = armijo;
+             auto h = std::make_unique<ILQRHolder>();
+             h->solver = std::make_unique<ILQR>(T, dx, du, lo, hi, o);
+             return h;
+           }),
+           py::arg("horizon"), py::arg("dx"), py::arg("du"), py::arg("u_min") = py::none(),
+           py::arg("u_max") = py::none(), py::arg("gamma") = 1.0, py::arg("max_iter") = 20,
+           py::arg("tol") = 1e-4, py::arg("reg_init") = 0.0, py::arg("line_search_steps") = 10,
+           py::arg("armijo") = 1e-4)
+      .def_property_readonly("horizon", [](const ILQRHolder& h) { return h.solver->T(); })
+      .def_property_readonly("dx", [](const ILQRHolder& h) { return h.solver->dx(); })
+      .def_property_readonly("du", [](const ILQRHolder& h) { return h.solver->du(); })
+      .def_property_readonly("gamma", [](const ILQRHolder& h) { return h.solver->options().gamma; })
+      .def_property_readonly("max_iter", [](const ILQRHolder& h) { return h.solver->options().max_iter; })
+      .def_property_readonly("tol", [](const ILQRHolder& h) { return h.solver->options().tol; })
+      .def_property_readonly("u_min", [](const ILQRHolder& h) -> py::object {
+        if (!h.solver->bounded()) return py::none();
+        return to_array(h.solver->u_min());
+      })
+      .def_property_readonly("u_max", [](const ILQRHolder& h) -> py::object {
+        if (!h.solver->bounded()) return py::none();
+        return to_array(h.solver->u_max());
+      })
+      .def("solve",
+           [](ILQRHolder& h, Array x0, Array F, Array f, const EndEffectorCost& cost,
+              Array u_init) {
+             ILQR& s = *h.solver;
+             const py::ssize_t T = s.T(), dx = s.dx(), du = s.du(), n = dx + du;
+             if (cost.dx() != dx || cost.du() != du)
+               throw py::value_error("cost has (dx, du) = (" + std::to_string(cost.dx()) + ", " +
+                                     std::to_string(cost.du()) + "), the solver (" +
+                                     std::to_string(dx) + ", " + std::to_string(du) + ")");
+             checked_vec(x0, "x0", "(dX,)", dx);
+             expect_shape(F, "F", "(T, dX, dX+dU)", {T, dx, n});
+             expect_shape(f, "f", "(T, dX)", {T, dx});
+             expect_shape(u_init, "u_init", "(T, dU)", {T, du});
+             expect_finite(F, "F");
+             expect_finite(f, "f");
+             expect_finite(u_init, "u_init");
+             Array X = new_array({T + 1, dx}), U = new_array({T, du}), K = new_array({T, du, dx}),
+                   k = new_array({T, du}), Quu = new_array({T, du, du});
+             double* Xp = X.mutable_data();
+             double* Up = U.mutable_data();
+             double* Kp = K.mutable_data();
+             double* kp = k.mutable_data();
+             double* Qp = Quu.mutable_data();
+             ILQRStatus status;
+             std::vector<double> costs;
+             int iterations = 0;
+             double reg = 0.0;
+             {
+               // Solve and copy out under one lock, without the GIL.
+               py::gil_scoped_release release;
+               std::lock_guard<std::mutex> lock(h.mutex);
+               status = s.solve(vec_map(x0), ILQRDynamics{F.data(), f.data()}, cost, u_init.data());
+               RowMap(Xp, T + 1, dx) = s.X();
+               RowMap(Up, T, du) = s.U();
+               RowMap(kp, T, du) = s.k();
+               for (py::ssize_t t = 0; t < T; ++t) {
+                 RowMap(Kp + t * du * dx, du, dx) = s.K()[static_cast<std::size_t>(t)];
+                 RowMap(Qp + t * du * du, du, du) = s.Quu()[static_cast<std::size_t>(t)];
+               }
+               costs = s.costs();
+               iterations = s.iterations();
+               reg = s.reg();
+             }
+             return py::make_tuple(X, U, K, k, Quu, costs, iterations, static_cast<int>(status),
+                                   reg);
+           },
+           py::arg("x0"), py::arg("F"), py::arg("f"), py::arg("cost"), py::arg("u_init"),
+           "Runs iLQR; returns (X, U, K, k, Quu, costs, iterations, status, reg).");
+}
+
+}  // namespace adaptmpc::bind

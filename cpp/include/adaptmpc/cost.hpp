@@ -1,0 +1,82 @@
+// Stage and terminal costs for the iLQR solver, with analytic gradients and
+// positive semi-definite Hessians.
+#pragma once
+
+#include <vector>
+
+#include "adaptmpc/types.hpp"
+
+namespace adaptmpc {
+
+// A cost l(x, u) summed over the horizon plus a terminal cost l_T(x).
+// expand() writes the gradient c = [l_x; l_u] and a PSD Hessian C (lower
+// triangle at least) of the stage cost; terminal_expand() the same in x.
+class Cost {
+ public:
+  virtual ~Cost() = default;
+  virtual int dx() const = 0;
+  virtual int du() const = 0;
+  virtual double stage(const Eigen::Ref<const Vec>& x, const Eigen::Ref<const Vec>& u) const = 0;
+  virtual double terminal(const Eigen::Ref<const Vec>& x) const = 0;
+  virtual void expand(const Eigen::Ref<const Vec>& x, const Eigen::Ref<const Vec>& u,
+                      Eigen::Ref<Vec> c, Eigen::Ref<Mat> C) const = 0;
+  virtual void terminal_expand(const Eigen::Ref<const Vec>& x, Eigen::Ref<Vec> c,
+                               Eigen::Ref<Mat> C) const = 0;
+};
+
+// The paper's end-effector cost (Sec. VI.A):
+//   s(x)   = w d^2 + v log(d^2 + alpha) + 1/2 (x - x_ref)^T Q (x - x_ref)
+//   l(x,u) = s(x) + 1/2 u^T R u,        l_T(x) = terminal_weight * s(x)
+// where d^2 = sum_j |x[i_j : i_j+3] - target_j|^2 over the point slices, i.e.
+// d is the distance of the stacked points from their stacked targets.
+// The Hessian of r(d) = w d^2 + v log(d^2 + alpha) in the stacked error e is
+// a I + (lambda_e - a) e e^T/|e|^2 with a = 2(w + v/s), s = d^2 + alpha and
+// lambda_e = 2w + 2v(alpha - d^2)/s^2 its curvature along e; lambda_e can be
+// negative away from the target, so it is clipped at zero (the PSD projection
+// of the exact Hessian, equal to it wherever the exact one is PSD).
+class EndEffectorCost final : public Cost {
+ public:
+  EndEffectorCost(int dx, int du, std::vector<int> point_index, const RowMat& targets,
+                  const Mat& R, double w, double v, double alpha, const Mat& Q, const Vec& x_ref,
+                  double terminal_weight);
+
+  int dx() const override { return dx_; }
+  int du() const override { return du_; }
+  double stage(const Eigen::Ref<const Vec>& x, const Eigen::Ref<const Vec>& u) const override;
+  double terminal(const Eigen::Ref<const Vec>& x) const override;
+  void expand(const Eigen::Ref<const Vec>& x, const Eigen::Ref<const Vec>& u, Eigen::Ref<Vec> c,
+              Eigen::Ref<Mat> C) const override;
+  void terminal_expand(const Eigen::Ref<const Vec>& x, Eigen::Ref<Vec> c,
+                       Eigen::Ref<Mat> C) const override;
+
+  // Squared distance d^2 of the stacked points from their targets.
+  double distance_sq(const Eigen::Ref<const Vec>& x) const;
+  void set_targets(const RowMat& targets);
+
+  const std::vector<int>& point_index() const { return point_index_; }
+  const RowMat& targets() const { return targets_; }
+  const Mat& R() const { return R_; }
+  const Mat& Q() const { return Q_; }
+  const Vec& x_ref() const { return x_ref_; }
+  double w() const { return w_; }
+  double v() const { return v_; }
+  double alpha() const { return alpha_; }
+  double terminal_weight() const { return terminal_weight_; }
+
+ private:
+  double state_value(const Eigen::Ref<const Vec>& x) const;
+  // Adds the state part's gradient and Hessian, scaled by `scale`.
+  void state_expand(const Eigen::Ref<const Vec>& x, double scale, Eigen::Ref<Vec> cx,
+                    Eigen::Ref<Mat> Cxx) const;
+
+  int dx_, du_;
+  std::vector<int> point_index_;
+  RowMat targets_;  // (P, 3)
+  Mat R_, Q_;
+  Vec x_ref_;
+  Vec Q_xref_;  // Q x_ref, so the gradient needs no temporary
+  bool has_q_;
+  double w_, v_, alpha_, terminal_weight_;
+};
+
+}  // namespace adaptmpc

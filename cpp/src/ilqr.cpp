@@ -1,0 +1,186 @@
+#include "adaptmpc/ilqr.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+namespace adaptmpc {
+
+ILQR::ILQR(int T, int dx, int du, const Vec& u_min, const Vec& u_max, ILQROptions opts)
+    : T_(T), dx_(dx), du_(du), u_min_(u_min), u_max_(u_max),
+      bounded_(u_min.size() == du && u_max.size() == du), opts_(opts), X_(T + 1, dx),
+      U_(T, du), Xn_(T + 1, dx), Un_(T, du), kff_(T, du), K_(T, Mat(du, dx)),
+      Quu_(T, Mat(du, du)), stage_(dx, du), qp_(du, dx), llt_(du), C_(dx + du, dx + du),
+      Vxx_(dx, dx), Quu_reg_(du, du), QuuF_(du, du), KQuu_(dx, du), Qux_(du, dx),
+      Vtmp_(dx, dx), c_(dx + du), Vx_(dx), z_(dx + du), xt_(dx), xnext_(dx), dxb_(dx), ut_(du),
+      lo_(du), hi_(du), kt_(du), Qk_(du) {
+  if (!bounded_) {
+    u_min_ = Vec::Constant(du, -std::numeric_limits<double>::infinity());
+    u_max_ = Vec::Constant(du, std::numeric_limits<double>::infinity());
+  }
+  costs_.reserve(static_cast<std::size_t>(opts_.max_iter) + 1);
+}
+
+void ILQR::increase_reg() { reg_ = std::max(opts_.reg_min, reg_ * opts_.reg_factor); }
+
+void ILQR::decrease_reg() {
+  reg_ /= opts_.reg_factor;
+  if (reg_ < opts_.reg_min) reg_ = 0.0;
+}
+
+double ILQR::rollout(const Eigen::Ref<const Vec>& x0, const ILQRDynamics& dyn, const Cost& cost,
+                     double alpha) {
+  const int n = dx_ + du_;
+  xt_ = x0;
+  double J = 0.0;
+  double discount = 1.0;
+  for (int t = 0; t < T_; ++t) {
+    dxb_ = xt_ - X_.row(t).transpose();
+    ut_ = U_.row(t).transpose() + alpha * kff_.row(t).transpose();
+    ut_.noalias() += K_[t] * dxb_;
+    if (bounded_) ut_ = ut_.cwiseMax(u_min_).cwiseMin(u_max_);
+    Xn_.row(t) = xt_.transpose();
+    Un_.row(t) = ut_.transpose();
+    J += discount * cost.stage(xt_, ut_);
+    z_.head(dx_) = xt_;
+    z_.tail(du_) = ut_;
+    const CRowMap F(dyn.F + static_cast<std::ptrdiff_t>(t) * dx_ * n, dx_, n);
+    xnext_.noalias() = F * z_;
+    xnext_ += CVecMap(dyn.f + static_cast<std::ptrdiff_t>(t) * dx_, dx_);
+    xt_ = xnext_;
+    discount *= opts_.gamma;
+  }
+  Xn_.row(T_) = xt_.transpose();
+  J += discount * cost.terminal(xt_);
+  return J;
+}
+
+bool ILQR::backward(const ILQRDynamics& dyn, const Cost& cost) {
+  const int n = dx_ + du_;
+  dV1_ = 0.0;
+  dV2_ = 0.0;
+  cost.terminal_expand(X_.row(T_).transpose(), Vx_, Vxx_);
+  for (int t = T_ - 1; t >= 0; --t) {
+    xt_ = X_.row(t).transpose();
+    ut_ = U_.row(t).transpose();
+    cost.expand(xt_, ut_, c_, C_);
+    const CRowMap F(dyn.F + static_cast<std::ptrdiff_t>(t) * dx_ * n, dx_, n);
+    stage_.form(F, nullptr, C_, c_, Vxx_, Vx_, opts_.gamma);
+    const Mat& Q = stage_.Q();
+    const auto qx = stage_.q().head(dx_);
+    const auto qu = stage_.q().tail(du_);
+
+    Qux_ = Q.bottomLeftCorner(du_, dx_);
+    QuuF_ = Q.bottomRightCorner(du_, du_).selfadjointView<Eigen::Lower>();
+    Quu_reg_ = QuuF_;
+    Quu_reg_.diagonal().array() += reg_;
+    Mat& K = K_[t];
+    if (bounded_) {
+      lo_ = u_min_ - ut_;
+      hi_ = u_max_ - ut_;
+      kt_ = kff_.row(t).transpose();
+      if (qp_.solve(Quu_reg_, qu, lo_, hi_, kt_) == BoxQPStatus::kHessianNotPD) return false;
+      K = -Qux_;
+      qp_.solve_free(K);
+    } else {
+      llt_.compute(Quu_reg_);
+      if (llt_.info() != Eigen::Success) return false;
+      kt_ = -qu;
+      llt_.solveInPlace(kt_);
+      K = -Qux_;
+      llt_.solveInPlace(K);
+    }
+    kff_.row(t) = kt_.transpose();
+    Quu_[t] = Quu_reg_;
+
+    // Value of the (possibly clamped) policy under the unregularised model.
+    KQuu_.noalias() = K.transpose() * QuuF_;
+    Vx_ = qx;
+    Vx_.noalias() += KQuu_ * kt_;
+    Vx_.noalias() += K.transpose() * qu;
+    Vx_.noalias() += Qux_.transpose() * kt_;
+    Vtmp_.noalias() = KQuu_ * K;
+    Vtmp_.noalias() += K.transpose() * Qux_;
+    Vtmp_.noalias() += Qux_.transpose() * K;
+    Vxx_.triangularView<Eigen::Lower>() = Q.topLeftCorner(dx_, dx_) + Vtmp_;
+
+    dV1_ = kt_.dot(qu) + opts_.gamma * dV1_;
+    Qk_.noalias() = QuuF_ * kt_;
+    dV2_ = 0.5 * kt_.dot(Qk_) + opts_.gamma * dV2_;
+  }
+  return true;
+}
+
+bool ILQR::backward_regularised(const ILQRDynamics& dyn, const Cost& cost) {
+  while (!backward(dyn, cost)) {
+    increase_reg();
+    if (reg_ > opts_.reg_max) return false;
+  }
+  return true;
+}
+
+ILQRStatus ILQR::solve(const Eigen::Ref<const Vec>& x0, const ILQRDynamics& dyn,
+                       const Cost& cost, const double* u_init) {
+  costs_.clear();
+  iterations_ = 0;
+  reg_ = opts_.reg_init;
+  X_.setZero();
+  U_ = CRowMap(u_init, T_, du_);
+  kff_.setZero();
+  for (auto& K : K_) K.setZero();
+  cost_ = rollout(x0, dyn, cost, 0.0);
+  X_.swap(Xn_);
+  U_.swap(Un_);
+  costs_.push_back(cost_);
+  if (!std::isfinite(cost_)) return ILQRStatus::kNonFinite;
+
+  ILQRStatus status = ILQRStatus::kMaxIterations;
+  bool gains_current = false;  // do K, k belong to the nominal in X_, U_?
+  for (int it = 0; it < opts_.max_iter; ++it) {
+    if (!backward_regularised(dyn, cost)) return ILQRStatus::kNotPositiveDefinite;
+    gains_current = true;
+    const double expected_full = -(dV1_ + dV2_);
+    if (expected_full <= opts_.tol * std::abs(cost_)) {
+      status = ILQRStatus::kConverged;
+      break;
+    }
+    bool accepted = false;
+    double alpha = 1.0;
+    double J = cost_;
+    for (int s = 0; s < opts_.line_search_steps; ++s, alpha *= 0.5) {
+      J = rollout(x0, dyn, cost, alpha);
+      const double expected = -(alpha * dV1_ + alpha * alpha * dV2_);
+      if (std::isfinite(J) && J < cost_ && (cost_ - J) >= opts_.armijo * expected) {
+        accepted = true;
+        break;
+      }
+    }
+    ++iterations_;
+    if (!accepted) {
+      increase_reg();
+      if (reg_ > opts_.reg_max) {
+        status = ILQRStatus::kLineSearchFailed;
+        break;
+      }
+      continue;
+    }
+    const double improvement = cost_ - J;
+    X_.swap(Xn_);
+    U_.swap(Un_);
+    cost_ = J;
+    costs_.push_back(cost_);
+    gains_current = false;
+    decrease_reg();
+    if (improvement < opts_.tol * std::abs(cost_)) {
+      status = ILQRStatus::kConverged;
+      break;
+    }
+  }
+  // The returned gains must be those of the returned nominal trajectory.
+  if (!gains_current && !backward_regularised(dyn, cost)) {
+    return ILQRStatus::kNotPositiveDefinite;
+  }
+  return status;
+}
+
+}  // namespace adaptmpc

@@ -1,0 +1,128 @@
+#include "adaptmpc/niw.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+namespace adaptmpc {
+
+namespace {
+
+// Averages the two triangles in place, so round-off never leaves an
+// asymmetric covariance behind.
+void symmetrise(Eigen::Ref<Mat> A) {
+  const Eigen::Index n = A.rows();
+  for (Eigen::Index j = 0; j < n; ++j)
+    for (Eigen::Index i = j + 1; i < n; ++i) {
+      const double s = 0.5 * (A(i, j) + A(j, i));
+      A(i, j) = s;
+      A(j, i) = s;
+    }
+}
+
+}  // namespace
+
+OnlineNIW::OnlineNIW(int dim) : dim_(dim), mu_(Vec::Zero(dim)), D_(Mat::Zero(dim, dim)) {}
+
+void OnlineNIW::update(const Eigen::Ref<const Vec>& p, double beta) {
+  mu_ = beta * mu_ + (1.0 - beta) * p;
+  D_ *= beta;
+  D_.noalias() += (1.0 - beta) * p * p.transpose();
+}
+
+void OnlineNIW::reset(const Eigen::Ref<const Vec>& mean, const Eigen::Ref<const Mat>& second_moment) {
+  mu_ = mean;
+  D_ = second_moment;
+  symmetrise(D_);
+}
+
+void OnlineNIW::cov(Eigen::Ref<Mat> out) const {
+  out = D_;
+  out.noalias() -= mu_ * mu_.transpose();
+}
+
+void niw_map(const Eigen::Ref<const Vec>& mu_hat, const Eigen::Ref<const Mat>& S_hat, double N,
+             const Eigen::Ref<const Mat>& Phi, const Eigen::Ref<const Vec>& mu0, double m,
+             double n0, Eigen::Ref<Vec> mu, Eigen::Ref<Mat> Sigma) {
+  mu = mu_hat - mu0;  // scratch: the mean difference
+  Sigma = Phi;
+  Sigma += N * S_hat;
+  Sigma.noalias() += (N * m / (N + m)) * mu * mu.transpose();
+  Sigma /= (N + n0);
+  symmetrise(Sigma);
+  mu = (m * mu0 + N * mu_hat) / (m + N);
+}
+
+GaussianConditioner::GaussianConditioner(int dim, int n_in)
+    : dim_(dim), n_in_(n_in), n_out_(dim - n_in), Saa_(n_in, n_in), W_(n_in, dim - n_in),
+      r_(n_in), llt_(n_in) {}
+
+bool GaussianConditioner::factor(const Eigen::Ref<const Mat>& Sigma, double scale, double ridge) {
+  Saa_.triangularView<Eigen::Lower>() = scale * Sigma.topLeftCorner(n_in_, n_in_);
+  Saa_.diagonal().array() += ridge;
+  llt_.compute(Saa_);
+  return llt_.info() == Eigen::Success;
+}
+
+void GaussianConditioner::condition(const Eigen::Ref<const Vec>& mu,
+                                    const Eigen::Ref<const Mat>& Sigma, double ridge,
+                                    Eigen::Ref<Mat> Fxu_T, Eigen::Ref<Vec> fc, Eigen::Ref<Mat> F) {
+  if (!factor(Sigma, 1.0, ridge)) {
+    throw InvalidArgument(
+        "Sigma[:n_in, :n_in] + ridge*I is not positive definite; the joint covariance over "
+        "[x; u] must be positive definite");
+  }
+  // W = L^{-1} Sigma_ab; F = Sigma_bb - W^T W; Fxu^T = L^{-T} W.
+  W_ = Sigma.topRightCorner(n_in_, n_out_);
+  llt_.matrixL().solveInPlace(W_);
+  F = Sigma.bottomRightCorner(n_out_, n_out_);
+  F.selfadjointView<Eigen::Lower>().rankUpdate(W_.transpose(), -1.0);
+  for (int j = 0; j < n_out_; ++j)
+    for (int i = j + 1; i < n_out_; ++i) F(j, i) = F(i, j);
+  for (int i = 0; i < n_out_; ++i) {
+    const double tol = 1e-9 * std::max(1.0, std::abs(Sigma(n_in_ + i, n_in_ + i)));
+    if (!(F(i, i) >= -tol)) {
+      throw InvalidArgument(
+          "Sigma is not positive semi-definite: the conditional covariance of x' given [x; u] "
+          "has a negative diagonal entry");
+    }
+  }
+  llt_.matrixU().solveInPlace(W_);
+  Fxu_T = W_;
+  fc = mu.tail(n_out_);
+  fc.noalias() -= W_.transpose() * mu.head(n_in_);
+}
+
+void GaussianConditioner::predict(const Eigen::Ref<const Vec>& mu,
+                                  const Eigen::Ref<const Mat>& Sigma, double scale, double ridge,
+                                  const Eigen::Ref<const Vec>& a, Eigen::Ref<Vec> b_mean) {
+  if (!factor(Sigma, scale, ridge)) {
+    throw InvalidArgument(
+        "covariance block over [x; u] + ridge*I is not positive definite; cannot predict x'");
+  }
+  r_ = a - mu.head(n_in_);
+  llt_.solveInPlace(r_);
+  b_mean = mu.tail(n_out_);
+  b_mean.noalias() += scale * (Sigma.bottomLeftCorner(n_out_, n_in_) * r_);
+}
+
+ForgettingRule::ForgettingRule(int dim, int n_in, ForgettingOptions opts)
+    : opts_(opts), cond_(dim, n_in), pred_(dim - n_in) {}
+
+ForgettingResult ForgettingRule::update(const Eigen::Ref<const Vec>& mu_hat,
+                                        const Eigen::Ref<const Mat>& S_hat,
+                                        const Eigen::Ref<const Vec>& mu0,
+                                        const Eigen::Ref<const Mat>& Phi, double n0,
+                                        const Eigen::Ref<const Vec>& xu_prev,
+                                        const Eigen::Ref<const Vec>& x) {
+  ForgettingResult r{};
+  cond_.predict(mu_hat, S_hat, 1.0, opts_.ridge, xu_prev, pred_);
+  r.err_emp = (pred_ - x).squaredNorm();
+  cond_.predict(mu0, Phi, 1.0 / n0, opts_.ridge, xu_prev, pred_);
+  r.err_prior = (pred_ - x).squaredNorm();
+  r.rho = (r.err_emp + opts_.eps) / (r.err_prior + opts_.eps);
+  r.beta = std::clamp(1.0 - opts_.eta0 * r.rho, opts_.beta_min, opts_.beta_max);
+  r.N = std::clamp(opts_.nu0 / r.rho, opts_.n_min, opts_.n_max);
+  return r;
+}
+
+}  // namespace adaptmpc
