@@ -58,11 +58,9 @@ inline void expect_ndim(const py::array& a, const char* name, const char* what, 
 }
 
 inline void expect_finite(const Array& a, const char* name) {
-  const double* p = a.data();
-  const py::ssize_t n = a.size();
-  bool finite = true;
-  for (py::ssize_t i = 0; i < n; ++i) finite &= std::isfinite(p[i]);
-  if (!finite) throw py::value_error(std::string(name) + " contains NaN or inf");
+  // 0 * x is NaN exactly when x is NaN or inf, and Eigen vectorises the sum.
+  const Eigen::Map<const Eigen::ArrayXd> v(a.data(), a.size());
+  if (std::isnan((v * 0.0).sum())) throw py::value_error(std::string(name) + " contains NaN or inf");
 }
 
 inline void expect_finite_scalar(double v, const char* name) {
@@ -86,6 +84,18 @@ inline void expect_symmetric(const Array& a, const char* name) {
 
 inline Array new_array(std::initializer_list<py::ssize_t> dims) {
   return Array(std::vector<py::ssize_t>(dims));
+}
+
+inline Array to_array(const Mat& M) {
+  Array a = new_array({M.rows(), M.cols()});
+  RowMap(a.mutable_data(), M.rows(), M.cols()) = M;
+  return a;
+}
+
+inline Array to_array(const Vec& v) {
+  Array a = new_array({v.size()});
+  VecMap(a.mutable_data(), v.size()) = v;
+  return a;
 }
 
 inline CRowMap row_map(const Array& a, py::ssize_t rows, py::ssize_t cols) {

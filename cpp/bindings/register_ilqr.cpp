@@ -74,18 +74,6 @@ std::unique_ptr<EndEffectorCost> make_cost(int dx, int du, std::vector<int> poin
                                            Qm, xr, terminal_weight);
 }
 
-Array to_array(const Mat& M) {
-  Array a = new_array({M.rows(), M.cols()});
-  RowMap(a.mutable_data(), M.rows(), M.cols()) = M;
-  return a;
-}
-
-Array to_array(const Vec& v) {
-  Array a = new_array({v.size()});
-  VecMap(a.mutable_data(), v.size()) = v;
-  return a;
-}
-
 Array checked_vec(Array a, const char* name, const char* what, py::ssize_t n) {
   expect_shape(a, name, what, {n});
   expect_finite(a, name);
@@ -102,6 +90,36 @@ struct ILQRHolder {
 }  // namespace
 
 void register_ilqr(py::module_& m) {
+  m.def(
+      "box_qp",
+      [](Array H, Array g, Array lo, Array hi, Array x0) {
+        expect_ndim(g, "g", "(n,)", 1);
+        const py::ssize_t n = g.shape(0);
+        if (n < 1) throw py::value_error("g must have at least one entry");
+        expect_shape(H, "H", "(n, n)", {n, n});
+        expect_finite(H, "H");
+        expect_symmetric(H, "H");
+        checked_vec(g, "g", "(n,)", n);
+        expect_shape(lo, "lower", "(n,)", {n});
+        expect_shape(hi, "upper", "(n,)", {n});
+        checked_vec(x0, "x0", "(n,)", n);
+        const CVecMap l = vec_map(lo), u = vec_map(hi);
+        if ((l.array().isNaN()).any() || (u.array().isNaN()).any() || !(l.array() <= u.array()).all())
+          throw py::value_error("lower and upper must be ordered, lower <= upper (infinite allowed)");
+        Vec x = vec_map(x0);
+        std::vector<bool> free(static_cast<std::size_t>(n));
+        BoxQPStatus status;
+        {
+          py::gil_scoped_release release;
+          BoxQP qp(static_cast<int>(n), 1);
+          status = qp.solve(Eigen::Map<const Mat>(H.data(), n, n), vec_map(g), l, u, x);
+          for (py::ssize_t i = 0; i < n; ++i) free[static_cast<std::size_t>(i)] = qp.is_free(static_cast<int>(i));
+        }
+        return py::make_tuple(to_array(x), static_cast<int>(status), free);
+      },
+      py::arg("H"), py::arg("g"), py::arg("lower"), py::arg("upper"), py::arg("x0"),
+      "Projected-Newton box-QP; returns (x, status, free).");
+
   py::class_<EndEffectorCost>(m, "EndEffectorCost")
       .def(py::init(&make_cost), py::arg("dx"), py::arg("du"), py::arg("point_index"),
            py::arg("targets"), py::arg("R"), py::arg("w") = 1.0, py::arg("v") = 0.01,

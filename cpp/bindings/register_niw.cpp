@@ -17,12 +17,6 @@ struct OnlineNIWHolder {
   std::mutex mutex;
 };
 
-Array to_array(const Mat& M) {
-  Array a = new_array({M.rows(), M.cols()});
-  RowMap(a.mutable_data(), M.rows(), M.cols()) = M;
-  return a;
-}
-
 void expect_vec(const Array& a, const char* name, const char* what, py::ssize_t n) {
   expect_shape(a, name, what, {n});
   expect_finite(a, name);

@@ -115,7 +115,7 @@ BoxQPStatus BoxQP::solve(const Eigen::Ref<const Mat>& H, const Eigen::Ref<const 
   return status;
 }
 
-void BoxQP::solve_free(Eigen::Ref<Mat> B) {
+void BoxQP::solve_free(Eigen::Ref<RowMat> B) {
   const int m = static_cast<int>(B.cols());
   auto T = tmp_.topLeftCorner(nf_, m);
   for (int a = 0; a < nf_; ++a) T.row(a) = B.row(idx_[a]);

@@ -9,8 +9,8 @@ namespace adaptmpc {
 ILQR::ILQR(int T, int dx, int du, const Vec& u_min, const Vec& u_max, ILQROptions opts)
     : T_(T), dx_(dx), du_(du), u_min_(u_min), u_max_(u_max),
       bounded_(u_min.size() == du && u_max.size() == du), opts_(opts), X_(T + 1, dx),
-      U_(T, du), Xn_(T + 1, dx), Un_(T, du), kff_(T, du), K_(T, Mat(du, dx)),
-      Quu_(T, Mat(du, du)), stage_(dx, du), qp_(du, dx), llt_(du), C_(dx + du, dx + du),
+      U_(T, du), Xn_(T + 1, dx), Un_(T, du), kff_(T, du), K_(T, RowMat(du, dx)),
+      Quu_(T, Mat(du, du)), stage_(dx, du), gains_(dx, du), qp_(du, dx), C_(dx + du, dx + du),
       Vxx_(dx, dx), Quu_reg_(du, du), QuuF_(du, du), KQuu_(dx, du), Qux_(du, dx),
       Vtmp_(dx, dx), c_(dx + du), Vx_(dx), z_(dx + du), xt_(dx), xnext_(dx), dxb_(dx), ut_(du),
       lo_(du), hi_(du), kt_(du), Qk_(du) {
@@ -65,16 +65,19 @@ bool ILQR::backward(const ILQRDynamics& dyn, const Cost& cost) {
     ut_ = U_.row(t).transpose();
     cost.expand(xt_, ut_, c_, C_);
     const CRowMap F(dyn.F + static_cast<std::ptrdiff_t>(t) * dx_ * n, dx_, n);
-    stage_.form(F, nullptr, C_, c_, Vxx_, Vx_, opts_.gamma);
-    const Mat& Q = stage_.Q();
+    stage_.form(F, nullptr, c_, Vxx_, Vx_, opts_.gamma);
+    Mat& Q = stage_.Q();
+    Q.topLeftCorner(dx_, dx_) += C_.topLeftCorner(dx_, dx_);
+    Q.topRightCorner(dx_, du_) += C_.topRightCorner(dx_, du_);
+    Q.bottomRightCorner(du_, du_) += C_.bottomRightCorner(du_, du_);
     const auto qx = stage_.q().head(dx_);
     const auto qu = stage_.q().tail(du_);
 
-    Qux_ = Q.bottomLeftCorner(du_, dx_);
-    QuuF_ = Q.bottomRightCorner(du_, du_).selfadjointView<Eigen::Lower>();
+    Qux_ = Q.topRightCorner(dx_, du_).transpose();
+    QuuF_ = 0.5 * (Q.bottomRightCorner(du_, du_) + Q.bottomRightCorner(du_, du_).transpose());
     Quu_reg_ = QuuF_;
     Quu_reg_.diagonal().array() += reg_;
-    Mat& K = K_[t];
+    RowMat& K = K_[t];
     if (bounded_) {
       lo_ = u_min_ - ut_;
       hi_ = u_max_ - ut_;
@@ -83,12 +86,7 @@ bool ILQR::backward(const ILQRDynamics& dyn, const Cost& cost) {
       K = -Qux_;
       qp_.solve_free(K);
     } else {
-      llt_.compute(Quu_reg_);
-      if (llt_.info() != Eigen::Success) return false;
-      kt_ = -qu;
-      llt_.solveInPlace(kt_);
-      K = -Qux_;
-      llt_.solveInPlace(K);
+      if (!gains_.compute(Q, qu, reg_, K, kt_)) return false;
     }
     kff_.row(t) = kt_.transpose();
     Quu_[t] = Quu_reg_;
@@ -102,7 +100,7 @@ bool ILQR::backward(const ILQRDynamics& dyn, const Cost& cost) {
     Vtmp_.noalias() = KQuu_ * K;
     Vtmp_.noalias() += K.transpose() * Qux_;
     Vtmp_.noalias() += Qux_.transpose() * K;
-    Vxx_.triangularView<Eigen::Lower>() = Q.topLeftCorner(dx_, dx_) + Vtmp_;
+    Vxx_ = Q.topLeftCorner(dx_, dx_) + Vtmp_;
 
     dV1_ = kt_.dot(qu) + opts_.gamma * dV1_;
     Qk_.noalias() = QuuF_ * kt_;

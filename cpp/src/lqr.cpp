@@ -1,72 +1,145 @@
 #include "adaptmpc/lqr.hpp"
 
 #include <algorithm>
+#include <cmath>
 
 namespace adaptmpc {
+
+void symmetrise_in_place(Eigen::Ref<Mat> A) {
+  const Eigen::Index n = A.rows();
+  for (Eigen::Index j = 0; j < n; ++j)
+    for (Eigen::Index i = j + 1; i < n; ++i) {
+      const double s = 0.5 * (A(i, j) + A(j, i));
+      A(i, j) = s;
+      A(j, i) = s;
+    }
+}
 
 QStage::QStage(int dx, int du)
     : dx_(dx), du_(du), VF_(dx, dx + du), v_(dx), Q_(dx + du, dx + du), q_(dx + du) {}
 
-void QStage::form(const CRowMap& F, const double* f, const Eigen::Ref<const Mat>& C,
-                  const Eigen::Ref<const Vec>& c, const Mat& Vxx_next, const Vec& Vx_next,
+void QStage::form(const CRowMap& F, const double* f, const Eigen::Ref<const Vec>& c,
+                  const Eigen::Ref<const Mat>& Vxx_next, const Eigen::Ref<const Vec>& Vx_next,
                   double gamma) {
-  // Symmetric products halve the work of the dominant F^T Vxx F term.
-  VF_.noalias() = gamma * (Vxx_next.selfadjointView<Eigen::Lower>() * F);
-  Q_.triangularView<Eigen::Lower>() = C;
-  Q_.triangularView<Eigen::Lower>() += F.transpose() * VF_;
+  // Plain GEMMs beat Eigen's symmetric and triangular kernels at these sizes.
+  // Only the blocks Qxx, Qxu and Quu are formed: Qux = Qxu^T is never read,
+  // which saves a fifth of the F^T Vxx F product.
+  VF_.noalias() = gamma * (Vxx_next * F);
+  const auto A = F.leftCols(dx_);
+  const auto B = F.rightCols(du_);
+  Q_.topLeftCorner(dx_, dx_).noalias() = A.transpose() * VF_.leftCols(dx_);
+  Q_.topRightCorner(dx_, du_).noalias() = A.transpose() * VF_.rightCols(du_);
+  Q_.bottomRightCorner(du_, du_).noalias() = B.transpose() * VF_.rightCols(du_);
   v_ = Vx_next;
-  if (f != nullptr) {
-    v_.noalias() += Vxx_next.selfadjointView<Eigen::Lower>() * CVecMap(f, dx_);
-  }
+  if (f != nullptr) v_.noalias() += Vxx_next * CVecMap(f, dx_);
   v_ *= gamma;
   q_ = c;
   q_.noalias() += F.transpose() * v_;
 }
 
+UnconstrainedGains::UnconstrainedGains(int dx, int du)
+    : dx_(dx), du_(du), Quu_(du, du), L_(du, du), Linv_(du, du), Qinv_(du, du) {}
+
+// dU is small (7 for the arm), where Eigen's dynamic-size kernels spend more
+// time in set-up than in arithmetic; these loops are plain and vectorise
+// along the contiguous dX-long columns of the column-major Q.
+bool UnconstrainedGains::compute(const Mat& Q, const Eigen::Ref<const Vec>& qu, double reg,
+                                 Eigen::Ref<RowMat> K, Eigen::Ref<Vec> k) {
+  const int dx = dx_, du = du_;
+  for (int j = 0; j < du; ++j)
+    for (int i = 0; i < du; ++i)
+      Quu_(i, j) = 0.5 * (Q(dx + i, dx + j) + Q(dx + j, dx + i)) + (i == j ? reg : 0.0);
+  // Cholesky Quu = L L^T.
+  L_.setZero();
+  for (int j = 0; j < du; ++j) {
+    double d = Quu_(j, j);
+    for (int p = 0; p < j; ++p) d -= L_(j, p) * L_(j, p);
+    if (!(d > 0.0) || !std::isfinite(d)) return false;
+    const double ljj = std::sqrt(d);
+    L_(j, j) = ljj;
+    for (int i = j + 1; i < du; ++i) {
+      double s = Quu_(i, j);
+      for (int p = 0; p < j; ++p) s -= L_(i, p) * L_(j, p);
+      L_(i, j) = s / ljj;
+    }
+  }
+  // Linv = L^{-1} (lower), Qinv = Linv^T Linv = Quu^{-1}.
+  Linv_.setZero();
+  for (int c = 0; c < du; ++c) {
+    for (int i = c; i < du; ++i) {
+      double s = (i == c) ? 1.0 : 0.0;
+      for (int p = c; p < i; ++p) s -= L_(i, p) * Linv_(p, c);
+      Linv_(i, c) = s / L_(i, i);
+    }
+  }
+  for (int j = 0; j < du; ++j)
+    for (int i = 0; i < du; ++i) {
+      double s = 0.0;
+      for (int p = std::max(i, j); p < du; ++p) s += Linv_(p, i) * Linv_(p, j);
+      Qinv_(i, j) = s;
+    }
+  // k = -Quu^{-1} q_u;  K = -Quu^{-1} Qux, row i from the columns Q[:dx, dx+j] = Qux[j, :]^T.
+  const double* Qp = Q.data();
+  const Eigen::Index ld = Q.rows();
+  for (int i = 0; i < du; ++i) {
+    double s = 0.0;
+    for (int j = 0; j < du; ++j) s -= Qinv_(i, j) * qu[j];
+    k[i] = s;
+    double* Ki = K.data() + static_cast<std::ptrdiff_t>(i) * K.outerStride();
+    for (int r = 0; r < dx; ++r) Ki[r] = 0.0;
+    for (int j = 0; j < du; ++j) {
+      const double a = -Qinv_(i, j);
+      const double* col = Qp + (dx + j) * ld;
+      for (int r = 0; r < dx; ++r) Ki[r] += a * col[r];
+    }
+  }
+  return true;
+}
+
 LQRBackward::LQRBackward(int T, int dx, int du)
-    : T_(T), dx_(dx), du_(du), stage_(dx, du), Csym_(dx + du, dx + du), Vxx_(dx, dx), Vx_(dx), Quu_(du, du),
-      W_(du, dx), kt_(du), llt_(du) {}
+    : T_(T), dx_(dx), du_(du), stage_(dx, du), gains_(dx, du), Vxx_(dx, dx), Vx_(dx), Vtmp_(dx, dx), kt_(du) {}
 
 bool LQRBackward::pass(const LQRProblem& p, const LQRSolutionView& out, double gamma,
                        double reg) {
   const int n = dx_ + du_;
+  // V_{t+1} is read from the output written at the previous step (V_T = 0).
   Vxx_.setZero();
   Vx_.setZero();
   for (int t = T_ - 1; t >= 0; --t) {
     const CRowMap F(p.F + static_cast<std::ptrdiff_t>(t) * dx_ * n, dx_, n);
     const CRowMap C(p.C + static_cast<std::ptrdiff_t>(t) * n * n, n, n);
     const CVecMap c(p.c + static_cast<std::ptrdiff_t>(t) * n, n);
-    Csym_.triangularView<Eigen::Lower>() = 0.5 * (C + C.transpose());
-    stage_.form(F, p.f + static_cast<std::ptrdiff_t>(t) * dx_, Csym_, c, Vxx_, Vx_, gamma);
-    const Mat& Q = stage_.Q();
+    const double* f = p.f + static_cast<std::ptrdiff_t>(t) * dx_;
+    if (t + 1 < T_) {
+      const std::ptrdiff_t next = static_cast<std::ptrdiff_t>(t + 1);
+      // Symmetric, so its row-major storage is also its column-major storage.
+      const Eigen::Map<const Mat> Vxx_next(out.Vxx + next * dx_ * dx_, dx_, dx_);
+      stage_.form(F, f, c, Vxx_next, CVecMap(out.Vx + next * dx_, dx_), gamma);
+    } else {
+      stage_.form(F, f, c, Vxx_, Vx_, gamma);
+    }
+    // Add the symmetric part of C block by block; Cxx is folded into Vxx
+    // below, which saves a pass over the largest block.
+    Mat& Q = stage_.Q();
     const Vec& q = stage_.q();
+    Q.topRightCorner(dx_, du_) +=
+        0.5 * (C.topRightCorner(dx_, du_) + C.bottomLeftCorner(du_, dx_).transpose());
+    Q.bottomRightCorner(du_, du_) +=
+        0.5 * (C.bottomRightCorner(du_, du_) + C.bottomRightCorner(du_, du_).transpose());
 
-    Quu_.triangularView<Eigen::Lower>() = Q.bottomRightCorner(du_, du_);
-    Quu_.diagonal().array() += reg;
-    llt_.compute(Quu_);
-    if (llt_.info() != Eigen::Success) return false;
-
-    // W = L^{-1} Qux, so K = -L^{-T} W and Qux^T K = -W^T W (kept symmetric).
-    W_ = Q.bottomLeftCorner(du_, dx_);
-    llt_.matrixL().solveInPlace(W_);
     RowMap K(out.K + static_cast<std::ptrdiff_t>(t) * du_ * dx_, du_, dx_);
-    K = -W_;
-    llt_.matrixU().solveInPlace(K);
-
-    kt_ = -q.tail(du_);
-    llt_.solveInPlace(kt_);
+    if (!gains_.compute(Q, q.tail(du_), reg, K, kt_)) return false;
     VecMap(out.k + static_cast<std::ptrdiff_t>(t) * du_, du_) = kt_;
 
-    Vx_ = q.head(dx_);
-    Vx_.noalias() += Q.bottomLeftCorner(du_, dx_).transpose() * kt_;
-    Vxx_.triangularView<Eigen::Lower>() = Q.topLeftCorner(dx_, dx_);
-    Vxx_.selfadjointView<Eigen::Lower>().rankUpdate(W_.transpose(), -1.0);
-
-    RowMap(out.Quu + static_cast<std::ptrdiff_t>(t) * du_ * du_, du_, du_) =
-        Quu_.selfadjointView<Eigen::Lower>();
+    // Vx = q_x + Qux^T k,  Vxx = Qxx + Qux^T K (written symmetrised).
+    VecMap Vx(out.Vx + static_cast<std::ptrdiff_t>(t) * dx_, dx_);
+    Vx = q.head(dx_);
+    Vx.noalias() += Q.topRightCorner(dx_, du_) * kt_;
+    Vtmp_ = Q.topLeftCorner(dx_, dx_) + C.topLeftCorner(dx_, dx_);
+    Vtmp_.noalias() += Q.topRightCorner(dx_, du_) * K;
     RowMap(out.Vxx + static_cast<std::ptrdiff_t>(t) * dx_ * dx_, dx_, dx_) =
-        Vxx_.selfadjointView<Eigen::Lower>();
-    VecMap(out.Vx + static_cast<std::ptrdiff_t>(t) * dx_, dx_) = Vx_;
+        0.5 * (Vtmp_ + Vtmp_.transpose());
+    RowMap(out.Quu + static_cast<std::ptrdiff_t>(t) * du_ * du_, du_, du_) = gains_.Quu();
   }
   return true;
 }

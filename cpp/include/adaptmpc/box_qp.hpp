@@ -46,7 +46,7 @@ class BoxQP {
   bool is_free(int i) const { return free_[i] != 0; }
   // Overwrites the free rows of B (n x m) with H_ff^{-1} B_f, using the factor
   // kept from solve(); clamped rows are set to zero.
-  void solve_free(Eigen::Ref<Mat> B);
+  void solve_free(Eigen::Ref<RowMat> B);
 
  private:
   double objective(const Eigen::Ref<const Mat>& H, const Eigen::Ref<const Vec>& g,

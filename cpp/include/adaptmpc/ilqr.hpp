@@ -59,7 +59,7 @@ class ILQR {
   const RowMat& X() const { return X_; }    // (T+1, dx)
   const RowMat& U() const { return U_; }    // (T, du)
   const RowMat& k() const { return kff_; }  // (T, du)
-  const std::vector<Mat>& K() const { return K_; }      // T of (du, dx)
+  const std::vector<RowMat>& K() const { return K_; }   // T of (du, dx)
   const std::vector<Mat>& Quu() const { return Quu_; }  // T of (du, du), as factorised
   const std::vector<double>& costs() const { return costs_; }  // initial, then each accepted step
   int iterations() const { return iterations_; }
@@ -82,10 +82,11 @@ class ILQR {
   ILQROptions opts_;
 
   RowMat X_, U_, Xn_, Un_, kff_;
-  std::vector<Mat> K_, Quu_;
+  std::vector<RowMat> K_;
+  std::vector<Mat> Quu_;
   QStage stage_;
+  UnconstrainedGains gains_;
   BoxQP qp_;
-  Eigen::LLT<Mat> llt_;
   Mat C_, Vxx_, Quu_reg_, QuuF_, KQuu_, Qux_, Vtmp_;
   Vec c_, Vx_, z_, xt_, xnext_, dxb_, ut_, lo_, hi_, kt_, Qk_;
   double dV1_ = 0.0, dV2_ = 0.0;  // expected improvement: alpha dV1 + alpha^2 dV2

@@ -15,33 +15,48 @@ constexpr double kRegMin = 1e-6;
 constexpr double kRegFactor = 10.0;
 constexpr double kRegMax = 1e10;
 
-// Workspace for one stage of the backward recursion:
-//   Q = C + gamma F^T Vxx' F,   q = c + gamma F^T (Vx' + Vxx' f).
-// Only the lower triangles of Q and Vxx' are formed and read.
+// Workspace for one stage of the backward recursion, without the cost:
+//   Q = gamma F^T Vxx' F,   q = c + gamma F^T (Vx' + Vxx' f).
+// The caller adds the cost Hessian C where it reads each block, which saves a
+// pass over Q. Only the blocks Qxx, Qxu and Quu are formed; Qux = Qxu^T.
 class QStage {
  public:
   QStage(int dx, int du);
 
-  // Vxx_next holds a symmetric matrix in its lower triangle. f may be null
-  // (deviation coordinates, as in iLQR).
-  void form(const CRowMap& F, const double* f, const Eigen::Ref<const Mat>& C,
-            const Eigen::Ref<const Vec>& c, const Mat& Vxx_next, const Vec& Vx_next,
+  // Vxx_next must be symmetric. f may be null (deviation coordinates, as in
+  // iLQR).
+  void form(const CRowMap& F, const double* f, const Eigen::Ref<const Vec>& c,
+            const Eigen::Ref<const Mat>& Vxx_next, const Eigen::Ref<const Vec>& Vx_next,
             double gamma);
 
-  int dx() const { return dx_; }
-  int du() const { return du_; }
   Mat& Q() { return Q_; }
-  Vec& q() { return q_; }
-  const Mat& Q() const { return Q_; }
   const Vec& q() const { return q_; }
 
  private:
   int dx_, du_;
-  Mat VF_;   // gamma * Vxx' F                    (dx, dx+du)
-  Vec v_;    // gamma * (Vx' + Vxx' f)            (dx)
-  Mat Q_;    // lower triangle valid              (dx+du, dx+du)
-  Vec q_;    //                                    (dx+du)
+  Mat VF_;  // gamma * Vxx' F                    (dx, dx+du)
+  Vec v_;   // gamma * (Vx' + Vxx' f)            (dx)
+  Mat Q_;   // blocks Qxx, Qxu, Quu; Qux unset   (dx+du, dx+du)
+  Vec q_;   //                                    (dx+du)
 };
+
+// K = -(Quu + reg I)^{-1} Qux and k = -(Quu + reg I)^{-1} q_u by Cholesky,
+// reading the blocks of a symmetric Q (dX+dU square).
+class UnconstrainedGains {
+ public:
+  UnconstrainedGains(int dx, int du);
+  // Returns false when Quu + reg I is not positive definite.
+  bool compute(const Mat& Q, const Eigen::Ref<const Vec>& qu, double reg, Eigen::Ref<RowMat> K,
+               Eigen::Ref<Vec> k);
+  const Mat& Quu() const { return Quu_; }  // Quu + reg I, symmetrised
+
+ private:
+  int dx_, du_;
+  Mat Quu_, L_, Linv_, Qinv_;
+};
+
+// Averages the two triangles of a square matrix.
+void symmetrise_in_place(Eigen::Ref<Mat> A);
 
 struct LQRProblem {
   int T, dx, du;
@@ -71,13 +86,11 @@ class LQRBackward {
   bool pass(const LQRProblem& p, const LQRSolutionView& out, double gamma, double reg);
   int T_, dx_, du_;
   QStage stage_;
-  Mat Csym_;  // (C + C^T)/2: only the symmetric part of C enters the cost
-  Mat Vxx_;   // lower triangle valid
+  UnconstrainedGains gains_;
+  Mat Vxx_;  // zero: V_T
   Vec Vx_;
-  Mat Quu_;
-  Mat W_;    // L^{-1} Qux
+  Mat Vtmp_;
   Vec kt_;
-  Eigen::LLT<Mat> llt_;
 };
 
 }  // namespace adaptmpc
