@@ -16,13 +16,14 @@ option(ADAPTMPC_BUILD_CPP_TESTS "Build the C++ allocation test (not part of the 
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 
-add_library(adaptmpc_core STATIC
+set(ADAPTMPC_CORE_SOURCES
   cpp/src/lqr.cpp
   cpp/src/box_qp.cpp
   cpp/src/cost.cpp
   cpp/src/ilqr.cpp
   cpp/src/niw.cpp
 )
+add_library(adaptmpc_core STATIC ${ADAPTMPC_CORE_SOURCES})
 target_include_directories(adaptmpc_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/cpp/include)
 target_link_libraries(adaptmpc_core PUBLIC Eigen3::Eigen)
 # Eigen's AVX-512 kernels trip GCC's maybe-uninitialized analysis; the
@@ -37,10 +38,13 @@ if(ADAPTMPC_NATIVE)
 endif()
 
 if(ADAPTMPC_BUILD_CPP_TESTS)
-  # Eigen's runtime malloc guard needs assertions, so this target keeps them on.
-  add_executable(test_no_alloc cpp/tests/test_no_alloc.cpp)
-  target_link_libraries(test_no_alloc PRIVATE adaptmpc_core)
-  target_compile_options(test_no_alloc PRIVATE -UNDEBUG)
+  # Eigen's runtime malloc guard must be compiled into every translation unit
+  # and needs assertions, so the test builds the sources itself without NDEBUG.
+  add_executable(test_no_alloc cpp/tests/test_no_alloc.cpp ${ADAPTMPC_CORE_SOURCES})
+  target_include_directories(test_no_alloc PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/cpp/include)
+  target_link_libraries(test_no_alloc PRIVATE Eigen3::Eigen)
+  target_compile_definitions(test_no_alloc PRIVATE EIGEN_RUNTIME_NO_MALLOC)
+  target_compile_options(test_no_alloc PRIVATE -UNDEBUG -Wno-maybe-uninitialized)
   enable_testing()
   add_test(NAME no_alloc COMMAND test_no_alloc)
 endif()

@@ -1,22 +1,32 @@
 #include "adaptmpc/box_qp.hpp"
 
-#include <Eigen/Cholesky>
+#include <algorithm>
 #include <cmath>
 
 namespace adaptmpc {
 
+// The problems here are tiny (n = dU, 7 for the arm): plain loops over raw
+// buffers are several times faster than Eigen's dynamic-size kernels, whose
+// set-up costs more than the arithmetic.
+
 BoxQP::BoxQP(int n, int rhs_cols, BoxQPOptions opts)
     : n_(n), opts_(opts), free_(n, 1), factored_free_(n, 0), idx_(n), L_(n, n), grad_(n),
-      dir_(n), xtrial_(n), Hx_(n), rhs_(n), tmp_(n, rhs_cols) {}
+      dir_(n), xtrial_(n), Hx_(n), rhs_(n), tmp_(static_cast<Eigen::Index>(n) * rhs_cols) {}
 
 double BoxQP::objective(const Eigen::Ref<const Mat>& H, const Eigen::Ref<const Vec>& g,
                         const Vec& x) {
-  Hx_.noalias() = H.selfadjointView<Eigen::Lower>() * x;
-  return 0.5 * x.dot(Hx_) + g.dot(x);
+  double value = 0.0;
+  for (int i = 0; i < n_; ++i) {
+    double s = 0.0;
+    for (int j = 0; j < n_; ++j) s += H(i, j) * x[j];
+    Hx_[i] = s;
+    value += x[i] * (0.5 * s + g[i]);
+  }
+  return value;
 }
 
-// Updates free_ from grad_ at x; returns true when the free set changed
-// compared with the one last factored.
+// Updates free_ from grad_ at xtrial_; returns true when the free set differs
+// from the one last factored.
 bool BoxQP::classify(const Eigen::Ref<const Vec>& lo, const Eigen::Ref<const Vec>& hi) {
   bool changed = false;
   nf_ = 0;
@@ -37,18 +47,26 @@ bool BoxQP::factor_free(const Eigen::Ref<const Mat>& H) {
     factored_free_[i] = free_[i];
     if (free_[i]) idx_[m++] = i;
   }
-  for (int a = 0; a < m; ++a)
-    for (int b = 0; b <= a; ++b) L_(a, b) = H(idx_[a], idx_[b]);  // lower, idx ascending
-  if (m == 0) return true;
-  Eigen::Ref<Mat> block = L_.topLeftCorner(m, m);
-  Eigen::LLT<Eigen::Ref<Mat>> llt(block);  // factorises in place
-  return llt.info() == Eigen::Success;
+  // Cholesky of H restricted to the free coordinates, into L_'s lower triangle.
+  for (int j = 0; j < m; ++j) {
+    double d = H(idx_[j], idx_[j]);
+    for (int p = 0; p < j; ++p) d -= L_(j, p) * L_(j, p);
+    if (!(d > 0.0) || !std::isfinite(d)) return false;
+    const double ljj = std::sqrt(d);
+    L_(j, j) = ljj;
+    for (int i = j + 1; i < m; ++i) {
+      double s = H(idx_[i], idx_[j]);
+      for (int p = 0; p < j; ++p) s -= L_(i, p) * L_(j, p);
+      L_(i, j) = s / ljj;
+    }
+  }
+  return true;
 }
 
 BoxQPStatus BoxQP::solve(const Eigen::Ref<const Mat>& H, const Eigen::Ref<const Vec>& g,
                          const Eigen::Ref<const Vec>& lo, const Eigen::Ref<const Vec>& hi,
                          Eigen::Ref<Vec> x) {
-  x = x.cwiseMax(lo).cwiseMin(hi);
+  for (int i = 0; i < n_; ++i) x[i] = std::min(std::max(x[i], lo[i]), hi[i]);
   xtrial_ = x;
   double value = objective(H, g, xtrial_);
   BoxQPStatus status = BoxQPStatus::kMaxIterations;
@@ -56,11 +74,8 @@ BoxQPStatus BoxQP::solve(const Eigen::Ref<const Mat>& H, const Eigen::Ref<const 
   iterations_ = 0;
   for (int it = 0; it < opts_.max_iter; ++it) {
     iterations_ = it + 1;
-    grad_ = g + Hx_;  // Hx_ is H * xtrial_ from objective()
-    if (classify(lo, hi) && !factor_free(H)) {
-      x = xtrial_;
-      return BoxQPStatus::kHessianNotPD;
-    }
+    for (int i = 0; i < n_; ++i) grad_[i] = g[i] + Hx_[i];  // Hx_ = H xtrial_ = H x
+    if (classify(lo, hi) && !factor_free(H)) return BoxQPStatus::kHessianNotPD;
     if (nf_ == 0) {
       status = BoxQPStatus::kAllClamped;
       break;
@@ -71,13 +86,19 @@ BoxQPStatus BoxQP::solve(const Eigen::Ref<const Mat>& H, const Eigen::Ref<const 
       status = BoxQPStatus::kSmallGradient;
       break;
     }
-    // Newton direction on the free coordinates, zero on the clamped ones.
-    for (int a = 0; a < nf_; ++a) rhs_[a] = -grad_[idx_[a]];
-    auto r = rhs_.head(nf_);
-    L_.topLeftCorner(nf_, nf_).triangularView<Eigen::Lower>().solveInPlace(r);
-    L_.topLeftCorner(nf_, nf_).triangularView<Eigen::Lower>().transpose().solveInPlace(r);
+    // Newton direction on the free coordinates (L L^T d = -grad), zero elsewhere.
+    for (int a = 0; a < nf_; ++a) {
+      double s = -grad_[idx_[a]];
+      for (int b = 0; b < a; ++b) s -= L_(a, b) * rhs_[b];
+      rhs_[a] = s / L_(a, a);
+    }
+    for (int a = nf_ - 1; a >= 0; --a) {
+      double s = rhs_[a];
+      for (int b = a + 1; b < nf_; ++b) s -= L_(b, a) * rhs_[b];
+      rhs_[a] = s / L_(a, a);
+    }
     dir_.setZero();
-    for (int a = 0; a < nf_; ++a) dir_[idx_[a]] = r[a];
+    for (int a = 0; a < nf_; ++a) dir_[idx_[a]] = rhs_[a];
     const double sdotg = dir_.dot(grad_);  // negative: a descent direction
 
     // Projected backtracking (Armijo) line search.
@@ -85,7 +106,7 @@ BoxQPStatus BoxQP::solve(const Eigen::Ref<const Mat>& H, const Eigen::Ref<const 
     double trial_value = 0.0;
     bool accepted = false;
     while (step >= opts_.min_step) {
-      xtrial_ = (x + step * dir_).cwiseMax(lo).cwiseMin(hi);
+      for (int i = 0; i < n_; ++i) xtrial_[i] = std::min(std::max(x[i] + step * dir_[i], lo[i]), hi[i]);
       trial_value = objective(H, g, xtrial_);
       if ((trial_value - value) <= opts_.armijo * step * sdotg) {
         accepted = true;
@@ -108,21 +129,44 @@ BoxQPStatus BoxQP::solve(const Eigen::Ref<const Mat>& H, const Eigen::Ref<const 
     }
   }
   // Make the kept factor match the free set at the returned point.
-  xtrial_ = x;
-  objective(H, g, xtrial_);
-  grad_ = g + Hx_;
+  for (int i = 0; i < n_; ++i) grad_[i] = g[i] + Hx_[i];
   if (classify(lo, hi) && !factor_free(H)) return BoxQPStatus::kHessianNotPD;
   return status;
 }
 
 void BoxQP::solve_free(Eigen::Ref<RowMat> B) {
-  const int m = static_cast<int>(B.cols());
-  auto T = tmp_.topLeftCorner(nf_, m);
-  for (int a = 0; a < nf_; ++a) T.row(a) = B.row(idx_[a]);
-  L_.topLeftCorner(nf_, nf_).triangularView<Eigen::Lower>().solveInPlace(T);
-  L_.topLeftCorner(nf_, nf_).triangularView<Eigen::Lower>().transpose().solveInPlace(T);
+  const Eigen::Index m = B.cols();
+  // Substitution row by row: each step is an AXPY along a contiguous row of
+  // m entries, which vectorises; dividing once per row keeps the long-latency
+  // divisions off the inner loop.
+  for (int a = 0; a < nf_; ++a) {
+    double* ra = tmp_.data() + static_cast<std::ptrdiff_t>(a) * m;
+    const double* src = B.data() + static_cast<std::ptrdiff_t>(idx_[a]) * B.outerStride();
+    for (Eigen::Index c = 0; c < m; ++c) ra[c] = src[c];
+    for (int b = 0; b < a; ++b) {
+      const double l = L_(a, b);
+      const double* rb = tmp_.data() + static_cast<std::ptrdiff_t>(b) * m;
+      for (Eigen::Index c = 0; c < m; ++c) ra[c] -= l * rb[c];
+    }
+    const double inv = 1.0 / L_(a, a);
+    for (Eigen::Index c = 0; c < m; ++c) ra[c] *= inv;
+  }
+  for (int a = nf_ - 1; a >= 0; --a) {
+    double* ra = tmp_.data() + static_cast<std::ptrdiff_t>(a) * m;
+    for (int b = a + 1; b < nf_; ++b) {
+      const double l = L_(b, a);
+      const double* rb = tmp_.data() + static_cast<std::ptrdiff_t>(b) * m;
+      for (Eigen::Index c = 0; c < m; ++c) ra[c] -= l * rb[c];
+    }
+    const double inv = 1.0 / L_(a, a);
+    for (Eigen::Index c = 0; c < m; ++c) ra[c] *= inv;
+  }
   B.setZero();
-  for (int a = 0; a < nf_; ++a) B.row(idx_[a]) = T.row(a);
+  for (int a = 0; a < nf_; ++a) {
+    double* dst = B.data() + static_cast<std::ptrdiff_t>(idx_[a]) * B.outerStride();
+    const double* ra = tmp_.data() + static_cast<std::ptrdiff_t>(a) * m;
+    for (Eigen::Index c = 0; c < m; ++c) dst[c] = ra[c];
+  }
 }
 
 }  // namespace adaptmpc

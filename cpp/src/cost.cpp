@@ -13,6 +13,9 @@ EndEffectorCost::EndEffectorCost(int dx, int du, std::vector<int> point_index,
       x_ref_(x_ref), has_q_(Q.size() > 0 && !Q.isZero(0.0)), w_(w), v_(v), alpha_(alpha),
       terminal_weight_(terminal_weight) {
   Q_xref_ = has_q_ ? Vec(Q_ * x_ref_) : Vec::Zero(dx_);
+  // A diagonal Q (the usual velocity penalty) takes an O(dX) path.
+  q_diagonal_ = has_q_ && Mat(Q_.diagonal().asDiagonal()) == Q_;
+  q_diag_ = Q_.diagonal();
 }
 
 void EndEffectorCost::set_targets(const RowMat& targets) { targets_ = targets; }
@@ -31,15 +34,22 @@ double EndEffectorCost::distance_sq(const Eigen::Ref<const Vec>& x) const {
 double EndEffectorCost::state_value(const Eigen::Ref<const Vec>& x) const {
   const double d2 = distance_sq(x);
   double value = w_ * d2 + v_ * std::log(d2 + alpha_);
-  if (has_q_) {
-    // (x - x_ref)^T Q (x - x_ref) without a temporary: Q is small and dense.
+  if (q_diagonal_) {
     double quad = 0.0;
     for (int i = 0; i < dx_; ++i) {
-      const double ei = x[i] - x_ref_[i];
-      if (ei == 0.0) continue;
-      double row = 0.0;
-      for (int j = 0; j < dx_; ++j) row += Q_(i, j) * (x[j] - x_ref_[j]);
-      quad += ei * row;
+      const double e = x[i] - x_ref_[i];
+      quad += q_diag_[i] * e * e;
+    }
+    value += 0.5 * quad;
+  } else if (has_q_) {
+    // (x - x_ref)^T Q (x - x_ref) = x^T Q x - 2 x^T Q x_ref + x_ref^T Q x_ref,
+    // column by column (contiguous in the column-major Q), no temporary.
+    double quad = 0.0;
+    for (int j = 0; j < dx_; ++j) {
+      const double* col = Q_.data() + static_cast<std::ptrdiff_t>(j) * dx_;
+      double s = 0.0;
+      for (int i = 0; i < dx_; ++i) s += col[i] * (x[i] - x_ref_[i]);
+      quad += (x[j] - x_ref_[j]) * s;
     }
     value += 0.5 * quad;
   }
@@ -68,7 +78,12 @@ void EndEffectorCost::state_expand(const Eigen::Ref<const Vec>& x, double scale,
       }
     }
   }
-  if (has_q_) {
+  if (q_diagonal_) {
+    for (int i = 0; i < dx_; ++i) {
+      cx[i] += scale * q_diag_[i] * (x[i] - x_ref_[i]);
+      Cxx(i, i) += scale * q_diag_[i];
+    }
+  } else if (has_q_) {
     cx.noalias() += scale * (Q_ * x);
     cx -= scale * Q_xref_;
     Cxx += scale * Q_;

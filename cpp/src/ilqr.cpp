@@ -11,8 +11,8 @@ ILQR::ILQR(int T, int dx, int du, const Vec& u_min, const Vec& u_max, ILQROption
       bounded_(u_min.size() == du && u_max.size() == du), opts_(opts), X_(T + 1, dx),
       U_(T, du), Xn_(T + 1, dx), Un_(T, du), kff_(T, du), K_(T, RowMat(du, dx)),
       Quu_(T, Mat(du, du)), stage_(dx, du), gains_(dx, du), qp_(du, dx), C_(dx + du, dx + du),
-      Vxx_(dx, dx), Quu_reg_(du, du), QuuF_(du, du), KQuu_(dx, du), Qux_(du, dx),
-      Vtmp_(dx, dx), c_(dx + du), Vx_(dx), z_(dx + du), xt_(dx), xnext_(dx), dxb_(dx), ut_(du),
+      Vxx_(dx, dx), Quu_reg_(du, du), QuuF_(du, du), Qux_(du, dx),
+      c_(dx + du), Vx_(dx), z_(dx + du), xt_(dx), xnext_(dx), dxb_(dx), ut_(du),
       lo_(du), hi_(du), kt_(du), Qk_(du) {
   if (!bounded_) {
     u_min_ = Vec::Constant(du, -std::numeric_limits<double>::infinity());
@@ -91,17 +91,21 @@ bool ILQR::backward(const ILQRDynamics& dyn, const Cost& cost) {
     kff_.row(t) = kt_.transpose();
     Quu_[t] = Quu_reg_;
 
-    // Value of the (possibly clamped) policy under the unregularised model.
-    KQuu_.noalias() = K.transpose() * QuuF_;
+    // Value of the (possibly clamped) policy under the unregularised model:
+    //   Vx  = qx + K^T (Quu k + qu) + Qux^T k
+    //   Vxx = Qxx + K^T Quu K + K^T Qux + Qux^T K = Qxx + Qux^T K - reg K^T K,
+    // the last form because (Quu + reg I) K = -Qux on the free rows and K = 0
+    // on the clamped ones; it needs one GEMM instead of three.
+    Qk_.noalias() = QuuF_ * kt_;
+    Qk_ += qu;
     Vx_ = qx;
-    Vx_.noalias() += KQuu_ * kt_;
-    Vx_.noalias() += K.transpose() * qu;
-    Vx_.noalias() += Qux_.transpose() * kt_;
-    Vtmp_.noalias() = KQuu_ * K;
-    Vtmp_.noalias() += K.transpose() * Qux_;
-    Vtmp_.noalias() += Qux_.transpose() * K;
-    Vxx_ = Q.topLeftCorner(dx_, dx_) + Vtmp_;
+    Vx_.noalias() += K.transpose() * Qk_;
+    Vx_.noalias() += Q.topRightCorner(dx_, du_) * kt_;
+    Vxx_ = Q.topLeftCorner(dx_, dx_);
+    Vxx_.noalias() += Q.topRightCorner(dx_, du_) * K;
+    if (reg_ > 0.0) Vxx_.noalias() -= reg_ * (K.transpose() * K);
 
+    // Expected improvement of a step alpha: alpha dV1 + alpha^2 dV2.
     dV1_ = kt_.dot(qu) + opts_.gamma * dV1_;
     Qk_.noalias() = QuuF_ * kt_;
     dV2_ = 0.5 * kt_.dot(Qk_) + opts_.gamma * dV2_;
@@ -174,10 +178,12 @@ ILQRStatus ILQR::solve(const Eigen::Ref<const Vec>& x0, const ILQRDynamics& dyn,
       break;
     }
   }
-  // The returned gains must be those of the returned nominal trajectory.
-  if (!gains_current && !backward_regularised(dyn, cost)) {
-    return ILQRStatus::kNotPositiveDefinite;
-  }
+  // After an accepted step the last gains still describe the returned plan:
+  // the policy that produced it is u = U_old + alpha k + K (x - X_old), and
+  // since U = U_old + alpha k + K (X - X_old) along the new nominal, the same
+  // policy reads u = U + K (x - X). So k is zero and no extra backward pass
+  // is needed.
+  if (!gains_current) kff_.setZero();
   return status;
 }
 

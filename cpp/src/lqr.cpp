@@ -65,11 +65,12 @@ bool UnconstrainedGains::compute(const Mat& Q, const Eigen::Ref<const Vec>& qu, 
   }
   // Linv = L^{-1} (lower), Qinv = Linv^T Linv = Quu^{-1}.
   Linv_.setZero();
+  for (int i = 0; i < du; ++i) Linv_(i, i) = 1.0 / L_(i, i);
   for (int c = 0; c < du; ++c) {
-    for (int i = c; i < du; ++i) {
-      double s = (i == c) ? 1.0 : 0.0;
+    for (int i = c + 1; i < du; ++i) {
+      double s = 0.0;
       for (int p = c; p < i; ++p) s -= L_(i, p) * Linv_(p, c);
-      Linv_(i, c) = s / L_(i, i);
+      Linv_(i, c) = s * Linv_(i, i);
     }
   }
   for (int j = 0; j < du; ++j)

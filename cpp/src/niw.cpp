@@ -21,12 +21,17 @@ void symmetrise(Eigen::Ref<Mat> A) {
 
 }  // namespace
 
-OnlineNIW::OnlineNIW(int dim) : dim_(dim), mu_(Vec::Zero(dim)), D_(Mat::Zero(dim, dim)) {}
+OnlineNIW::OnlineNIW(int dim)
+    : dim_(dim), mu_(Vec::Zero(dim)), D_(Mat::Zero(dim, dim)), q_(Vec::Zero(dim)) {}
 
 void OnlineNIW::update(const Eigen::Ref<const Vec>& p, double beta) {
   mu_ = beta * mu_ + (1.0 - beta) * p;
+  // q q^T with q = sqrt(1 - beta) p is exactly symmetric (q_i q_j == q_j q_i),
+  // unlike ((1 - beta) p) p^T; D and S_hat stay symmetric to the last bit even
+  // when a robot at rest feeds the same tuple for a long time.
+  q_ = std::sqrt(1.0 - beta) * p;
   D_ *= beta;
-  D_.noalias() += (1.0 - beta) * p * p.transpose();
+  D_.noalias() += q_ * q_.transpose();
 }
 
 void OnlineNIW::reset(const Eigen::Ref<const Vec>& mean, const Eigen::Ref<const Mat>& second_moment) {

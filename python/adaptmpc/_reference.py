@@ -339,10 +339,7 @@ def ilqr(x0, F, f, cost, u_init, u_min=None, u_max=None, gamma=1.0, max_iter=20,
             status = 1
             break
     if not gains_current:
-        out, reg = backward_regularised(X, U, k, reg)
-        if out is None:
-            return ILQRResult(X, U, K, k, Quu, costs, iterations, 3, reg)
-        K, k, Quu, _, _ = out
+        k = np.zeros_like(k)  # the nominal already contains the last step
     return ILQRResult(X, U, K, k, Quu, costs, iterations, status, reg)
 
 

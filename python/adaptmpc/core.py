@@ -291,14 +291,17 @@ class ILQRResult:
     """Result of :meth:`ILQR.solve`.
 
     The policy around the nominal is u_t = clip(u_hat_t + k_t + K_t (x_t - x_hat_t)).
-    K, k and Quu come from a backward pass at the returned nominal, so k is the
-    step the solver would take next (near zero when converged).
+    K and Quu come from the last backward pass. When the solver stopped after
+    an accepted step, that pass was taken around the previous nominal and the
+    returned nominal is its rollout, so the same feedback law reads
+    u = u_hat + K (x - x_hat) and k is zero; when it stopped because the
+    predicted improvement was negligible, k is that (tiny) remaining step.
 
     Attributes:
         x: nominal states x_hat, (T+1, dX).
         u: nominal controls u_hat, (T, dU), within the limits.
         K: feedback gains, (T, dU, dX), zero on rows clamped at a limit.
-        k: feed-forward steps, (T, dU).
+        k: feed-forward steps still to take, (T, dU) (see above).
         Quu: control Hessians as factorised (with ``reg``), (T, dU, dU).
         costs: total cost of the warm start and after each accepted step.
         iterations: number of backward/forward iterations run.

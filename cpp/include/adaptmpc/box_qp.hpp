@@ -62,7 +62,7 @@ class BoxQP {
   std::vector<int> idx_;  // indices of the factored free coordinates
   Mat L_;                 // top-left nf x nf: Cholesky factor of H_ff
   Vec grad_, dir_, xtrial_, Hx_, rhs_;
-  Mat tmp_;
+  Vec tmp_;  // n x rhs_cols, row-major
 };
 
 }  // namespace adaptmpc

@@ -75,7 +75,9 @@ class EndEffectorCost final : public Cost {
   Mat R_, Q_;
   Vec x_ref_;
   Vec Q_xref_;  // Q x_ref, so the gradient needs no temporary
+  Vec q_diag_;
   bool has_q_;
+  bool q_diagonal_ = false;
   double w_, v_, alpha_, terminal_weight_;
 };
 

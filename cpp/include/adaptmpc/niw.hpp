@@ -28,7 +28,8 @@ class OnlineNIW {
  private:
   int dim_;
   Vec mu_;
-  Mat D_;  // kept symmetric (both triangles)
+  Mat D_;  // kept exactly symmetric (both triangles)
+  Vec q_;
 };
 
 // NIW MAP posterior (paper Eq. 1 with the standard posterior mean):

@@ -1,0 +1,63 @@
+# The two entry points of the project: `make demo` and `make test`. Each sets
+# up everything it needs on a fresh Debian machine (system packages, a virtual
+# environment, the C++ build) and is safe to run again.
+
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV ?= .venv
+PY := $(VENV)/bin/python
+PIP := $(PY) -m pip
+STAMPS := $(VENV)/.stamps
+CPP_SOURCES := $(shell find cpp -name '*.cpp' -o -name '*.hpp') CMakeLists.txt
+APT_PACKAGES := build-essential libeigen3-dev python3-dev python3-venv
+
+.PHONY: demo test setup bench clean
+
+demo: setup
+	$(PY) -m adaptmpc demo
+
+test: setup cpp-tests
+	$(PY) -m pytest
+
+bench: setup
+	$(PY) bench/bench_core.py
+
+setup: $(STAMPS)/build
+
+# System packages: only what is missing is installed (needs root or sudo).
+$(STAMPS)/system:
+	@missing=""; \
+	command -v g++ >/dev/null || missing="$$missing build-essential"; \
+	[ -f /usr/share/eigen3/cmake/Eigen3Config.cmake ] || missing="$$missing libeigen3-dev"; \
+	$(PYTHON) -c 'import venv, ensurepip' 2>/dev/null || missing="$$missing python3-venv"; \
+	[ -f "$$($(PYTHON) -c 'import sysconfig; print(sysconfig.get_paths()["include"])')/Python.h" ] || missing="$$missing python3-dev"; \
+	if [ -n "$$missing" ]; then \
+	  echo "installing system packages:$$missing"; \
+	  SUDO=$$([ "$$(id -u)" = 0 ] || echo sudo); \
+	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq $$missing; \
+	fi
+	@mkdir -p $(STAMPS) && touch $@
+
+# The virtual environment with the build tools and every runtime and test
+# dependency (torch is pinned in pyproject.toml to the CPU wheel 2.13.0).
+$(STAMPS)/deps: $(STAMPS)/system pyproject.toml
+	[ -x $(PY) ] || $(PYTHON) -m venv $(VENV)
+	$(PIP) install -q --upgrade pip
+	$(PIP) install -q scikit-build-core pybind11 cmake ninja
+	$(PIP) install -q --no-build-isolation -e '.[test,sim,learn]'
+	@mkdir -p $(STAMPS) && touch $@
+
+# The extension, rebuilt incrementally (build/) when a C++ source changes.
+$(STAMPS)/build: $(STAMPS)/deps $(CPP_SOURCES)
+	$(PIP) install -q --no-build-isolation --no-deps -e .
+	@touch $@
+
+.PHONY: cpp-tests
+cpp-tests: $(STAMPS)/deps
+	PATH="$(abspath $(VENV))/bin:$$PATH" cmake -S . -B build/cpp-tests -G Ninja \
+	  -DCMAKE_BUILD_TYPE=Release -DADAPTMPC_BUILD_CPP_TESTS=ON > /dev/null
+	PATH="$(abspath $(VENV))/bin:$$PATH" cmake --build build/cpp-tests --target test_no_alloc
+	./build/cpp-tests/test_no_alloc
+
+clean:
+	rm -rf build $(VENV) .pytest_cache .hypothesis

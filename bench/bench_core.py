@@ -1,0 +1,204 @@
+"""Benchmarks of the C++ core at the paper's sizes (T = 15, dX = 32, dU = 7),
+each beside its NumPy reference twin measured in the same run on the same
+inputs. Prints a table of medians and writes JSON to bench/results/.
+
+    python bench/bench_core.py [--runs 300] [--ref-runs 200]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # one core, for both sides
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+from adaptmpc import __version__, _reference as ref  # noqa: E402
+from adaptmpc.core import ILQR, EndEffectorCost, OnlineNIW, condition_gaussian, lqr_backward, niw_map  # noqa: E402
+
+T, DX, DU = 15, 32, 7
+N = DX + DU
+POINTS = [14, 17, 20]
+
+
+def median_us(fn, runs: int, warmup: int = 20) -> float:
+    for _ in range(warmup):
+        fn()
+    times = np.empty(runs)
+    for i in range(runs):
+        start = time.perf_counter()
+        fn()
+        times[i] = time.perf_counter() - start
+    return float(np.median(times) * 1e6)
+
+
+def lqr_case(rng):
+    F = rng.normal(size=(T, DX, N)) * 0.5 / np.sqrt(N)
+    f = rng.normal(size=(T, DX))
+    A = rng.normal(size=(T, N, N))
+    C = A @ np.swapaxes(A, 1, 2) / N + 0.1 * np.eye(N)
+    c = rng.normal(size=(T, N))
+    return F, f, C, c
+
+
+def arm_like_dynamics(rng, dt=0.05):
+    """A local linear model with the arm's state layout: joint angles q (7),
+    velocities (7), three points p = J q (9) and their velocities (9), under
+    torques through a random positive-definite inverse inertia, integrated
+    semi-implicitly as in the simulator."""
+    J = rng.normal(size=(9, 7)) * 0.3
+    M = rng.normal(size=(7, 7))
+    Minv = np.linalg.inv(M @ M.T / 7 + np.eye(7))
+    A = np.zeros((DX, DX))
+    B = np.zeros((DX, DU))
+    A[:7, :7] = np.eye(7)
+    A[:7, 7:14] = dt * np.eye(7)
+    A[7:14, 7:14] = np.eye(7) * (1 - 0.5 * dt)  # joint damping
+    B[7:14] = dt * Minv
+    B[:7] = dt * B[7:14]
+    A[14:23, 14:23] = np.eye(9)
+    A[14:23] += J @ (A[:7] - np.eye(7, DX))  # p' = p + J (q' - q)
+    B[14:23] = J @ B[:7]
+    A[23:32] = J @ A[7:14] / 1.0  # point velocities = J q'
+    B[23:32] = J @ B[7:14]
+    F = np.repeat(np.hstack([A, B])[None], T, axis=0)
+    return F, np.zeros((T, DX)), J
+
+
+def mpc_case(rng):
+    """A warm-started MPC solve on an arm-like local model: the converged plan
+    of the previous control step, shifted by one, from the state it predicted
+    plus a small disturbance, with torque limits."""
+    F, f, J = arm_like_dynamics(rng)
+    q0 = rng.normal(size=7) * 0.3
+    x0 = np.zeros(DX)
+    x0[:7] = q0
+    x0[14:23] = J @ q0
+    targets = (J @ (q0 + rng.normal(size=7) * 0.3)).reshape(3, 3)  # reachable, ~10 cm away
+    R = 1e-3 * np.eye(DU)
+    Q = np.diag(np.r_[np.zeros(7), 1e-3 * np.ones(7), np.zeros(9), 1e-3 * np.ones(9)])
+    kw = dict(w=1.0, v=0.01, alpha=1e-5, Q=Q, terminal_weight=1.0)
+    cost = EndEffectorCost(DX, DU, POINTS, targets, R, **kw)
+    twin = ref.EndEffectorCost(DX, DU, POINTS, targets, R, **kw)
+    limits = dict(u_min=-2.0 * np.ones(DU), u_max=2.0 * np.ones(DU))
+    first = ILQR(T, DX, DU, gamma=0.95, max_iter=200, **limits).solve(x0, F, f, cost)
+    x1 = first.x[1] + 1e-3 * rng.normal(size=DX)
+    warm = np.vstack([first.u[1:], first.u[-1:]])
+    return x1, F, f, cost, twin, warm, limits
+
+
+def estimator_case(rng):
+    d = 2 * DX + DU
+    M = rng.normal(size=(d, d))
+    S = M @ M.T / d + np.eye(d)
+    mean = rng.normal(size=d)
+    Phi = S * 1.5
+    mu0 = mean + 0.1 * rng.normal(size=d)
+    p = rng.normal(size=d)
+    return d, S, mean, Phi, mu0, p
+
+
+def git_commit() -> str:
+    try:
+        return subprocess.check_output(["git", "rev-parse", "--short", "HEAD"], text=True, stderr=subprocess.DEVNULL).strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def cpu_name() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--runs", type=int, default=500, help="timed runs of each C++ routine")
+    parser.add_argument("--ref-runs", type=int, default=200, help="timed runs of each NumPy twin")
+    parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results")
+    args = parser.parse_args()
+    if hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})  # one core
+
+    rng = np.random.default_rng(0)
+    rows = []
+
+    F, f, C, c = lqr_case(rng)
+    rows.append((
+        "lqr_backward",
+        median_us(lambda: lqr_backward(F, f, C, c, gamma=0.95), args.runs),
+        median_us(lambda: ref.lqr_backward(F, f, C, c, 0.95), args.ref_runs),
+        100.0,
+    ))
+
+    x1, Fd, fd, cost, twin, warm, limits = mpc_case(rng)
+    solver = ILQR(T, DX, DU, gamma=0.95, max_iter=5, **limits)
+    res = solver.solve(x1, Fd, fd, cost, warm)
+    twin_res = ref.ilqr(x1, Fd, fd, twin, warm, gamma=0.95, max_iter=5, **limits)
+    assert np.allclose(res.u, twin_res.u, atol=1e-8), "C++ and NumPy iLQR disagree"
+    rows.append((
+        f"ILQR.solve, warm start ({res.iterations} it.)",
+        median_us(lambda: solver.solve(x1, Fd, fd, cost, warm), args.runs),
+        median_us(lambda: ref.ilqr(x1, Fd, fd, twin, warm, gamma=0.95, max_iter=5, **limits), max(20, args.ref_runs // 10)),
+        500.0,
+    ))
+
+    d, S, mean, Phi, mu0, p = estimator_case(rng)
+    est = OnlineNIW.from_gaussian(mean, S)
+    twin_est = ref.OnlineNIW(d)
+    twin_est.reset(mean, S + np.outer(mean, mean))
+
+    def estimator_step():
+        est.update(p, 0.95)
+        mu, Sigma = niw_map(est.mean, est.cov, 20.0, Phi, mu0, 1.0, 1.0)
+        return condition_gaussian(mu, Sigma, N)
+
+    def estimator_step_ref():
+        twin_est.update(p, 0.95)
+        mu, Sigma = ref.niw_map(twin_est.mean, twin_est.cov, 20.0, Phi, mu0, 1.0, 1.0)
+        return ref.condition_gaussian(mu, Sigma, N)
+
+    rows.append((
+        "OnlineNIW.update + niw_map + condition",
+        median_us(estimator_step, args.runs),
+        median_us(estimator_step_ref, args.ref_runs),
+        20.0,
+    ))
+
+    print(f"adaptmpc {__version__} ({git_commit()}), {cpu_name()}, one core, T={T} dX={DX} dU={DU}")
+    print(f"{'routine':42s} {'C++ median':>12s} {'NumPy median':>14s} {'ratio':>8s} {'target':>10s}")
+    for name, cpp, npy, target in rows:
+        flag = "" if cpp <= target else "  (over target)"
+        print(f"{name:42s} {cpp:10.1f} us {npy:12.1f} us {npy / cpp:7.1f}x {target:7.0f} us{flag}")
+
+    args.out.mkdir(parents=True, exist_ok=True)
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    path = args.out / f"core-{stamp}.json"
+    path.write_text(json.dumps({
+        "version": __version__,
+        "commit": git_commit(),
+        "cpu": cpu_name(),
+        "python": sys.version.split()[0],
+        "numpy": np.__version__,
+        "sizes": {"T": T, "dX": DX, "dU": DU},
+        "runs": {"cpp": args.runs, "numpy": args.ref_runs},
+        "rows": [{"routine": n, "cpp_median_us": a, "numpy_median_us": b, "ratio": b / a, "target_us": t} for n, a, b, t in rows],
+    }, indent=2))
+    print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

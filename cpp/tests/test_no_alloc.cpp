@@ -1,0 +1,115 @@
+// Checks that the per-step calls of the core allocate nothing: Eigen's
+// runtime malloc guard catches its own heap use and a counting operator new
+// catches everything else. Built by `make test` (CMake option
+// ADAPTMPC_BUILD_CPP_TESTS) with assertions enabled.
+#include <atomic>
+#include <cstdio>
+#include <cstdlib>
+#include <new>
+#include <random>
+
+#include "adaptmpc/ilqr.hpp"
+#include "adaptmpc/lqr.hpp"
+#include "adaptmpc/niw.hpp"
+
+static std::atomic<long> g_news{0};
+
+void* operator new(std::size_t n) {
+  ++g_news;
+  if (void* p = std::malloc(n ? n : 1)) return p;
+  throw std::bad_alloc();
+}
+void operator delete(void* p) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+
+using namespace adaptmpc;
+
+namespace {
+
+int failures = 0;
+
+template <typename Fn>
+void expect_no_alloc(const char* what, Fn&& fn) {
+  fn();  // warm-up: first calls may size lazily
+  const long before = g_news.load();
+  Eigen::internal::set_is_malloc_allowed(false);
+  fn();
+  Eigen::internal::set_is_malloc_allowed(true);
+  const long news = g_news.load() - before;
+  std::printf("%-40s %s\n", what, news == 0 ? "no allocation" : "ALLOCATES");
+  std::fflush(stdout);
+  if (news != 0) ++failures;
+}
+
+}  // namespace
+
+int main() {
+  const int T = 15, dx = 32, du = 7, n = dx + du;
+  std::mt19937 gen(7);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  auto fill = [&](double* p, std::size_t count, double scale) {
+    for (std::size_t i = 0; i < count; ++i) p[i] = scale * normal(gen);
+  };
+
+  // LQR backward pass on a random convex problem.
+  std::vector<double> F(T * dx * n), f(T * dx), C(T * n * n), c(T * n);
+  fill(F.data(), F.size(), 0.1);
+  fill(f.data(), f.size(), 1.0);
+  fill(c.data(), c.size(), 1.0);
+  for (int t = 0; t < T; ++t) {
+    Mat A = Mat::Random(n, n);
+    RowMap(C.data() + t * n * n, n, n) = A * A.transpose() / n + 0.1 * Mat::Identity(n, n);
+  }
+  std::vector<double> K(T * du * dx), k(T * du), Quu(T * du * du), Vxx(T * dx * dx), Vx(T * dx);
+  LQRBackward lqr(T, dx, du);
+  const LQRProblem prob{T, dx, du, F.data(), f.data(), C.data(), c.data()};
+  const LQRSolutionView out{K.data(), k.data(), Quu.data(), Vxx.data(), Vx.data()};
+  expect_no_alloc("LQRBackward::run", [&] { lqr.run(prob, out, 0.95, 0.0); });
+
+  // iLQR with and without torque limits.
+  std::vector<int> points{14, 17, 20};
+  RowMat targets = RowMat::Random(3, 3) * 0.1;
+  EndEffectorCost cost(dx, du, points, targets, 1e-2 * Mat::Identity(du, du), 1.0, 0.01, 1e-5,
+                       0.01 * Mat::Identity(dx, dx), Vec::Zero(dx), 1.0);
+  std::vector<double> Fd(T * dx * n, 0.0), fd(T * dx, 0.0), u0(T * du, 0.0);
+  for (int t = 0; t < T; ++t) {
+    RowMap Ft(Fd.data() + t * dx * n, dx, n);
+    Ft.leftCols(dx) = Mat::Identity(dx, dx) + 0.01 * Mat::Random(dx, dx);
+    Ft.rightCols(du) = 0.1 * Mat::Random(dx, du);
+  }
+  const ILQRDynamics dyn{Fd.data(), fd.data()};
+  const Vec x0 = 0.1 * Vec::Random(dx);
+  ILQROptions opts;
+  opts.gamma = 0.95;
+  opts.max_iter = 5;
+  ILQR free_solver(T, dx, du, Vec(), Vec(), opts);
+  expect_no_alloc("ILQR::solve (no limits)", [&] { free_solver.solve(x0, dyn, cost, u0.data()); });
+  ILQR boxed(T, dx, du, -0.2 * Vec::Ones(du), 0.2 * Vec::Ones(du), opts);
+  expect_no_alloc("ILQR::solve (torque limits)", [&] { boxed.solve(x0, dyn, cost, u0.data()); });
+
+  // Estimator, posterior, conditioning, forgetting.
+  const int d = 2 * dx + du;
+  OnlineNIW est(d);
+  Mat S = Mat::Random(d, d);
+  S = S * S.transpose() / d + Mat::Identity(d, d);
+  est.reset(Vec::Zero(d), S);
+  const Vec p = Vec::Random(d);
+  Mat S_hat(d, d), Sigma(d, d), Fxu_T(n, dx), Fc(dx, dx);
+  Vec mu(d), fc(dx);
+  GaussianConditioner cond(d, n);
+  ForgettingRule rule(d, n, ForgettingOptions{});
+  expect_no_alloc("OnlineNIW::update + cov", [&] {
+    est.update(p, 0.9);
+    est.cov(S_hat);
+  });
+  const Vec mu0 = Vec::Zero(d);
+  expect_no_alloc("niw_map", [&] { niw_map(est.mean(), S_hat, 5.0, S, mu0, 1.0, 1.0, mu, Sigma); });
+  expect_no_alloc("GaussianConditioner::condition",
+                  [&] { cond.condition(mu, Sigma, 1e-6, Fxu_T, fc, Fc); });
+  expect_no_alloc("ForgettingRule::update", [&] {
+    rule.update(est.mean(), S_hat, mu, Sigma, 1.0, p.head(n), p.tail(dx));
+  });
+
+  std::printf("no-allocation check: %s\n", failures == 0 ? "every call allocation-free" : "FAILED");
+  return failures == 0 ? 0 : 1;
+}

@@ -1,0 +1,5 @@
+import sys
+
+from adaptmpc.cli import main
+
+sys.exit(main())

@@ -1,0 +1,214 @@
+"""The online NIW estimator (SPEC section 1 steps 2, 4-6): agreement with its
+twin and the limits that pin its conventions down."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from adaptmpc import _reference as ref
+from adaptmpc.core import OnlineNIW, adapt_forgetting, condition_gaussian, niw_map
+
+from problems import random_spd
+
+
+@given(dim=st.integers(2, 12), steps=st.integers(1, 30), seed=st.integers(0, 2**32 - 1))
+def test_online_moments_match_reference(dim, steps, seed):
+    rng = np.random.default_rng(seed)
+    est, twin = OnlineNIW(dim), ref.OnlineNIW(dim)
+    mean, S = rng.normal(size=dim), random_spd(rng, dim)
+    est.reset(mean, S + np.outer(mean, mean))
+    twin.reset(mean, S + np.outer(mean, mean))
+    for _ in range(steps):
+        p, beta = rng.normal(size=dim), rng.uniform(0, 1)
+        est.update(p, beta)
+        twin.update(p, beta)
+    np.testing.assert_allclose(est.mean, twin.mean, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(est.cov, twin.cov, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(est.second_moment, twin.second_moment, rtol=1e-12, atol=1e-14)
+
+
+def test_forgetting_one_over_t_gives_the_batch_moments(rng):
+    P = rng.normal(size=(50, 6)) @ rng.normal(size=(6, 6)) + rng.normal(size=6)
+    est = OnlineNIW.from_gaussian(rng.normal(size=6), random_spd(rng, 6))  # forgotten at t = 1
+    for t, p in enumerate(P, start=1):
+        est.update(p, 1.0 - 1.0 / t)
+    np.testing.assert_allclose(est.mean, P.mean(axis=0), rtol=1e-12)
+    np.testing.assert_allclose(est.cov, np.cov(P.T, bias=True), rtol=1e-9, atol=1e-12)
+
+
+def test_from_gaussian_sets_the_moments(rng):
+    mean, S = rng.normal(size=4), random_spd(rng, 4)
+    est = OnlineNIW.from_gaussian(mean, S)
+    np.testing.assert_allclose(est.mean, mean)
+    np.testing.assert_allclose(est.cov, S, atol=1e-14)
+    est.update(rng.normal(size=4), 1.0)  # beta = 1 keeps everything
+    np.testing.assert_allclose(est.mean, mean)
+
+
+@given(dim=st.integers(2, 10), N=st.floats(0.0, 1e3), m=st.floats(0.1, 10), n0=st.floats(0.1, 10), seed=st.integers(0, 2**32 - 1))
+def test_niw_map_matches_reference(dim, N, m, n0, seed):
+    rng = np.random.default_rng(seed)
+    args = (rng.normal(size=dim), random_spd(rng, dim), N, random_spd(rng, dim), rng.normal(size=dim), m, n0)
+    mu, Sigma = niw_map(*args)
+    mu2, Sigma2 = ref.niw_map(*args)
+    np.testing.assert_allclose(mu, mu2, rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(Sigma, Sigma2, rtol=1e-12, atol=1e-14)
+    np.testing.assert_array_equal(Sigma, Sigma.T)
+
+
+def test_niw_map_uses_the_standard_posterior_mean(rng):
+    mu_hat, mu0 = rng.normal(size=3), rng.normal(size=3)
+    S = np.eye(3)
+    mu, _ = niw_map(mu_hat, S, 4.0, S, mu0, 1.0, 2.0)
+    np.testing.assert_allclose(mu, (1.0 * mu0 + 4.0 * mu_hat) / 5.0)  # not (m mu0 + n0 mu_hat)/(m + n0)
+
+
+def linear_data(rng, n, dx, du, noise):
+    A = rng.normal(size=(dx, dx)) * 0.5
+    B = rng.normal(size=(dx, du))
+    c = rng.normal(size=dx)
+    X = rng.normal(size=(n, dx))
+    U = rng.normal(size=(n, du))
+    Xn = X @ A.T + U @ B.T + c + noise * rng.normal(size=(n, dx))
+    return A, B, c, np.hstack([X, U, Xn])
+
+
+def test_many_samples_reproduce_least_squares(rng):
+    dx, du = 3, 2
+    _, _, _, P = linear_data(rng, 200, dx, du, noise=0.1)
+    mu_hat, S_hat = P.mean(axis=0), np.cov(P.T, bias=True)
+    Phi = random_spd(rng, P.shape[1]) * 10  # a wrong prior
+    mu, Sigma = niw_map(mu_hat, S_hat, 1e12, Phi, rng.normal(size=P.shape[1]), 1.0, 1.0)
+    Fxu, fc, _ = condition_gaussian(mu, Sigma, dx + du, ridge=0.0)
+    Z = np.hstack([P[:, : dx + du], np.ones((200, 1))])
+    W, *_ = np.linalg.lstsq(Z, P[:, dx + du :], rcond=None)
+    np.testing.assert_allclose(Fxu, W[:-1].T, rtol=1e-7, atol=1e-9)
+    np.testing.assert_allclose(fc, W[-1], rtol=1e-7, atol=1e-9)
+
+
+def test_no_samples_reproduce_the_prior(rng):
+    d = 7
+    Phi, mu0, n0 = random_spd(rng, d), rng.normal(size=d), 3.0
+    mu, Sigma = niw_map(rng.normal(size=d), random_spd(rng, d), 0.0, Phi, mu0, 2.0, n0)
+    np.testing.assert_allclose(mu, mu0)
+    np.testing.assert_allclose(Sigma, Phi / n0)
+
+
+@given(dim=st.integers(2, 12), seed=st.integers(0, 2**32 - 1), ridge=st.sampled_from([0.0, 1e-6, 0.3]))
+def test_conditioning_matches_reference(dim, seed, ridge):
+    rng = np.random.default_rng(seed)
+    n_in = int(rng.integers(1, dim))
+    mu, Sigma = rng.normal(size=dim), random_spd(rng, dim)
+    got = condition_gaussian(mu, Sigma, n_in, ridge)
+    want = ref.condition_gaussian(mu, Sigma, n_in, ridge)
+    for g, w in zip(got, want):
+        np.testing.assert_allclose(g, w, rtol=1e-9, atol=1e-11)
+    np.testing.assert_array_equal(got.F, got.F.T)
+
+
+def test_conditioning_recovers_a_known_linear_gaussian_model(rng):
+    dx, du = 4, 2
+    A, B = rng.normal(size=(dx, dx)), rng.normal(size=(dx, du))
+    c, noise = rng.normal(size=dx), random_spd(rng, dx)
+    Fxu = np.hstack([A, B])
+    m_in, S_in = rng.normal(size=dx + du), random_spd(rng, dx + du)
+    mu = np.concatenate([m_in, Fxu @ m_in + c])
+    Sigma = np.block([[S_in, S_in @ Fxu.T], [Fxu @ S_in, Fxu @ S_in @ Fxu.T + noise]])
+    got = condition_gaussian(mu, Sigma, dx + du, ridge=0.0)
+    np.testing.assert_allclose(got.Fxu, Fxu, rtol=1e-9, atol=1e-10)
+    np.testing.assert_allclose(got.fc, c, rtol=1e-9, atol=1e-10)
+    np.testing.assert_allclose(got.F, noise, rtol=1e-8, atol=1e-10)
+
+
+def test_ridge_goes_on_the_diagonal_of_the_input_block_only(rng):
+    mu, Sigma = rng.normal(size=5), random_spd(rng, 5)
+    r = 0.7
+    got = condition_gaussian(mu, Sigma, 3, ridge=r)
+    Saa = Sigma[:3, :3] + r * np.eye(3)
+    np.testing.assert_allclose(got.Fxu, Sigma[3:, :3] @ np.linalg.inv(Saa), rtol=1e-10)
+    # a scalar added to the whole block (an old bug elsewhere) gives something else
+    wrong = Sigma[3:, :3] @ np.linalg.inv(Sigma[:3, :3] + r)
+    assert not np.allclose(got.Fxu, wrong, rtol=1e-3)
+
+
+def test_singular_input_covariance_is_rejected():
+    Sigma = np.zeros((3, 3))
+    Sigma[2, 2] = 1.0
+    with pytest.raises(ValueError, match=r"Sigma\[:n_in, :n_in\] \+ ridge\*I is not positive definite"):
+        condition_gaussian(np.zeros(3), Sigma, 2, ridge=0.0)
+    condition_gaussian(np.zeros(3), Sigma, 2, ridge=1e-6)  # the ridge makes it usable
+
+
+def test_indefinite_joint_covariance_is_rejected():
+    Sigma = np.array([[1.0, 2.0], [2.0, 1.0]])  # eigenvalues 3 and -1
+    with pytest.raises(ValueError, match="not positive semi-definite"):
+        condition_gaussian(np.zeros(2), Sigma, 1, ridge=0.0)
+
+
+def forgetting_case(rng, prior_error):
+    """Empirical moments of exact linear data; a prior whose mean is off by prior_error."""
+    dx, du = 3, 2
+    A, B, c, P = linear_data(rng, 400, dx, du, noise=0.01)
+    mu_hat, S_hat = P.mean(axis=0), np.cov(P.T, bias=True)
+    mu0 = mu_hat.copy()
+    mu0[dx + du :] += prior_error
+    xu = P[-1, : dx + du]
+    return mu_hat, S_hat, mu0, S_hat.copy(), xu, P[-1, dx + du :]
+
+
+def test_forgetting_matches_reference(rng):
+    mu_hat, S_hat, mu0, Phi, xu, x = forgetting_case(rng, 0.05)
+    got = adapt_forgetting(mu_hat, S_hat, mu0, Phi, 2.0, xu, x)
+    want = ref.adapt_forgetting(mu_hat, S_hat, mu0, Phi, 2.0, xu, x)
+    np.testing.assert_allclose(got, want, rtol=1e-9)
+
+
+def test_forgetting_moves_the_documented_way_as_the_prior_gets_worse(rng):
+    results = []
+    for error in [0.01, 0.1, 1.0, 10.0]:
+        mu_hat, S_hat, mu0, Phi, xu, x = forgetting_case(np.random.default_rng(1), error)
+        results.append(adapt_forgetting(mu_hat, S_hat, mu0, Phi, 1.0, xu, x))
+    rhos = [r.rho for r in results]
+    assert rhos == sorted(rhos, reverse=True)  # a worse prior makes the data look better
+    assert [r.beta for r in results] == sorted(r.beta for r in results)
+    assert [r.N for r in results] == sorted(r.N for r in results)
+    assert results[-1].beta == 0.99 and results[-1].N == 200.0  # clamped at the top
+
+
+def test_forgetting_clamps_and_guards():
+    d = 3
+    S = np.eye(d)
+    mu0 = np.zeros(d)
+    # Both models exact: 0/0 gives rho = 1, so beta = 1 - 8 clamps to 0.1 and N = 1.
+    r = adapt_forgetting(np.zeros(d), S, mu0, S, 1.0, np.zeros(2), np.zeros(1))
+    assert r.rho == pytest.approx(1.0) and r.beta == 0.1 and r.N == 1.0
+    # Empirical model far worse than the prior: rho huge, N at its floor.
+    mu_hat = np.array([0.0, 0.0, 5.0])
+    r = adapt_forgetting(mu_hat, S, mu0, S, 1.0, np.zeros(2), np.zeros(1), n_bounds=(0.5, 50.0))
+    assert r.beta == 0.1 and r.N == 0.5 and r.err_emp == pytest.approx(25.0)
+
+
+@pytest.mark.parametrize(
+    "call, message",
+    [
+        (lambda: OnlineNIW(5).update(np.zeros(4), 0.5), r"p must have shape \(dim,\) = \(5,\)"),
+        (lambda: OnlineNIW(5).update(np.zeros(5), 1.5), r"beta must be in \[0, 1\]"),
+        (lambda: OnlineNIW(5).update(np.full(5, np.inf), 0.5), "p contains NaN or inf"),
+        (lambda: OnlineNIW(1), "dim must be >= 2"),
+        (lambda: niw_map(np.zeros(3), np.eye(3), -1.0, np.eye(3), np.zeros(3), 1.0, 1.0), "N must be finite and >= 0"),
+        (lambda: niw_map(np.zeros(3), np.eye(3), 1.0, np.eye(3), np.zeros(3), 0.0, 1.0), "m must be finite and > 0"),
+        (lambda: niw_map(np.zeros(3), np.eye(3), 1.0, np.triu(np.ones((3, 3))), np.zeros(3), 1.0, 1.0), "Phi must be symmetric"),
+        (lambda: niw_map(np.zeros(3), np.eye(2), 1.0, np.eye(3), np.zeros(3), 1.0, 1.0), r"S_hat must have shape \(d, d\) = \(3, 3\)"),
+        (lambda: condition_gaussian(np.zeros(3), np.eye(3), 3), "n_in must satisfy 1 <= n_in < d"),
+        (lambda: condition_gaussian(np.zeros(3), np.eye(3), 1, ridge=-1.0), "ridge must be finite and >= 0"),
+        (lambda: adapt_forgetting(np.zeros(3), np.eye(3), np.zeros(3), np.eye(3), 1.0, np.zeros(2), np.zeros(2)), r"x must have shape"),
+        (lambda: adapt_forgetting(np.zeros(3), np.eye(3), np.zeros(3), np.eye(3), 1.0, np.zeros(2), np.zeros(1), beta_bounds=(0.9, 0.1)), "beta_bounds must be"),
+        (lambda: adapt_forgetting(np.zeros(3), np.eye(3), np.zeros(3), np.eye(3), 0.0, np.zeros(2), np.zeros(1)), "n0 must be finite and > 0"),
+    ],
+)
+def test_bad_inputs_are_rejected(call, message):
+    with pytest.raises(ValueError, match=message):
+        call()
