@@ -177,6 +177,17 @@ def main() -> int:
         20.0,
     ))
 
+    def estimator_step_fused():
+        est.update(p, 0.95)
+        return est.dynamics(Phi, mu0, 1.0, 1.0, 20.0, N)
+
+    rows.append((
+        "  same, fused: update + dynamics()",
+        median_us(estimator_step_fused, args.runs),
+        median_us(estimator_step_ref, args.ref_runs),
+        20.0,
+    ))
+
     print(f"adaptmpc {__version__} ({git_commit()}), {cpu_name()}, one core, T={T} dX={DX} dU={DU}")
     print(f"{'routine':42s} {'C++ median':>12s} {'NumPy median':>14s} {'ratio':>8s} {'target':>10s}")
     for name, cpp, npy, target in rows:

@@ -59,6 +59,23 @@ def test_niw_map_matches_reference(dim, N, m, n0, seed):
     np.testing.assert_array_equal(Sigma, Sigma.T)
 
 
+def test_fused_dynamics_equals_the_separate_calls(rng):
+    d, n_in = 9, 6
+    est = OnlineNIW.from_gaussian(rng.normal(size=d), random_spd(rng, d))
+    for _ in range(5):
+        est.update(rng.normal(size=d), 0.8)
+    Phi, mu0 = random_spd(rng, d), rng.normal(size=d)
+    mu, Sigma = niw_map(est.mean, est.cov, 3.0, Phi, mu0, 1.0, 2.0)
+    want = condition_gaussian(mu, Sigma, n_in, 1e-6)
+    got = est.dynamics(Phi, mu0, 1.0, 2.0, 3.0, n_in)
+    for g, w in zip(got, want):
+        np.testing.assert_allclose(g, w, rtol=1e-12, atol=1e-14)
+    with pytest.raises(ValueError, match=r"Phi must have shape \(dim, dim\) = \(9, 9\)"):
+        est.dynamics(np.eye(8), mu0, 1.0, 1.0, 1.0, n_in)
+    with pytest.raises(ValueError, match="n_in must satisfy"):
+        est.dynamics(Phi, mu0, 1.0, 1.0, 1.0, 9)
+
+
 def test_niw_map_uses_the_standard_posterior_mean(rng):
     mu_hat, mu0 = rng.normal(size=3), rng.normal(size=3)
     S = np.eye(3)

@@ -67,13 +67,26 @@ inline void expect_finite_scalar(double v, const char* name) {
   if (!std::isfinite(v)) throw py::value_error(std::string(name) + " must be finite, got " + std::to_string(v));
 }
 
-// A square array (rows x rows) whose two triangles agree to round-off.
+// A square array whose two triangles agree to round-off (relative 1e-8).
 inline void expect_symmetric(const Array& a, const char* name) {
   const py::ssize_t n = a.shape(0);
   const double* p = a.data();
-  double scale = 0.0;
-  for (py::ssize_t i = 0; i < n * n; ++i) scale = std::max(scale, std::abs(p[i]));
-  const double tol = 1e-8 * scale + 1e-300;
+  const double tol = 1e-8 * Eigen::Map<const Eigen::ArrayXd>(p, n * n).abs().maxCoeff();
+  // Four independent running maxima keep the strided comparison from being
+  // one long dependency chain.
+  double w0 = 0.0, w1 = 0.0, w2 = 0.0, w3 = 0.0;
+  for (py::ssize_t j = 0; j < n; ++j) {
+    const double* row = p + j * n;  // a[j, :]
+    py::ssize_t i = j + 1;
+    for (; i + 3 < n; i += 4) {
+      w0 = std::max(w0, std::abs(row[i] - p[i * n + j]));
+      w1 = std::max(w1, std::abs(row[i + 1] - p[(i + 1) * n + j]));
+      w2 = std::max(w2, std::abs(row[i + 2] - p[(i + 2) * n + j]));
+      w3 = std::max(w3, std::abs(row[i + 3] - p[(i + 3) * n + j]));
+    }
+    for (; i < n; ++i) w0 = std::max(w0, std::abs(row[i] - p[i * n + j]));
+  }
+  if (std::max(std::max(w0, w1), std::max(w2, w3)) <= tol) return;
   for (py::ssize_t i = 0; i < n; ++i)
     for (py::ssize_t j = i + 1; j < n; ++j)
       if (std::abs(p[i * n + j] - p[j * n + i]) > tol)

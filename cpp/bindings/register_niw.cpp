@@ -12,8 +12,14 @@ namespace adaptmpc::bind {
 namespace {
 
 struct OnlineNIWHolder {
-  explicit OnlineNIWHolder(int dim) : est(dim) {}
+  explicit OnlineNIWHolder(int dim)
+      : est(dim), S_hat(dim, dim), mu(dim), Sigma(dim, dim) {}
   OnlineNIW est;
+  // Workspace of dynamics(): the posterior and its conditioner, sized once.
+  Mat S_hat;
+  Vec mu;
+  Mat Sigma;
+  std::unique_ptr<GaussianConditioner> cond;
   std::mutex mutex;
 };
 
@@ -82,6 +88,44 @@ void register_niw(py::module_& m) {
                                std::lock_guard<std::mutex> lock(h.mutex);
                                return to_array(h.est.second_moment());
                              })
+      .def(
+          "dynamics",
+          [](OnlineNIWHolder& h, Array Phi, Array mu0, double m_, double n0, double N, int n_in,
+             double ridge) {
+            const py::ssize_t d = h.est.dim();
+            expect_cov(Phi, "Phi", "(dim, dim)", d);
+            expect_vec(mu0, "mu0", "(dim,)", d);
+            expect_positive(m_, "m");
+            expect_positive(n0, "n0");
+            if (!(N >= 0.0 && std::isfinite(N)))
+              throw py::value_error("N must be finite and >= 0, got " + std::to_string(N));
+            if (n_in < 1 || n_in >= d)
+              throw py::value_error("n_in must satisfy 1 <= n_in < dim = " + std::to_string(d));
+            if (!(ridge >= 0.0 && std::isfinite(ridge)))
+              throw py::value_error("ridge must be finite and >= 0, got " + std::to_string(ridge));
+            const py::ssize_t n_out = d - n_in;
+            Array Fxu = new_array({n_out, n_in}), fc = new_array({n_out}),
+                  F = new_array({n_out, n_out});
+            double* Fxup = Fxu.mutable_data();
+            double* fcp = fc.mutable_data();
+            double* Fp = F.mutable_data();
+            {
+              py::gil_scoped_release release;
+              std::lock_guard<std::mutex> lock(h.mutex);
+              if (!h.cond || h.cond->n_in() != n_in)
+                h.cond = std::make_unique<GaussianConditioner>(static_cast<int>(d), n_in);
+              h.est.cov(h.S_hat);
+              const Eigen::Map<const Mat> P(Phi.data(), d, d);
+              niw_map(h.est.mean(), h.S_hat, N, P, vec_map(mu0), m_, n0, h.mu, h.Sigma);
+              Eigen::Map<Mat> FxuT_map(Fxup, n_in, n_out);  // row-major Fxu == col-major Fxu^T
+              Eigen::Map<Mat> F_map(Fp, n_out, n_out);
+              h.cond->condition(h.mu, h.Sigma, ridge, FxuT_map, VecMap(fcp, n_out), F_map);
+            }
+            return py::make_tuple(Fxu, fc, F);
+          },
+          py::arg("Phi"), py::arg("mu0"), py::arg("m"), py::arg("n0"), py::arg("N"),
+          py::arg("n_in"), py::arg("ridge") = 1e-6,
+          "Posterior dynamics: niw_map of the current moments, conditioned on [x; u].")
       .def_property_readonly("cov", [](OnlineNIWHolder& h) {
         const py::ssize_t d = h.est.dim();
         Array a = new_array({d, d});

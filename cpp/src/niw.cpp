@@ -7,8 +7,13 @@ namespace adaptmpc {
 
 namespace {
 
-// Averages the two triangles in place, so round-off never leaves an
-// asymmetric covariance behind.
+// Copies the lower triangle onto the upper one.
+void mirror_lower(Eigen::Ref<Mat> A) {
+  const Eigen::Index n = A.rows();
+  for (Eigen::Index j = 0; j < n; ++j)
+    for (Eigen::Index i = j + 1; i < n; ++i) A(j, i) = A(i, j);
+}
+
 void symmetrise(Eigen::Ref<Mat> A) {
   const Eigen::Index n = A.rows();
   for (Eigen::Index j = 0; j < n; ++j)
@@ -17,6 +22,61 @@ void symmetrise(Eigen::Ref<Mat> A) {
       A(i, j) = s;
       A(j, i) = s;
     }
+}
+
+// In-place Cholesky A = L L^T of the lower triangle of a column-major A,
+// column by column with contiguous AXPYs. At d = 39 this is several times
+// faster than Eigen's LLT, whose dynamic-size kernels are tuned for large
+// matrices. Returns false when A is not positive definite.
+bool cholesky_lower(Mat& A) {
+  const Eigen::Index n = A.rows();
+  double* a = A.data();
+  for (Eigen::Index j = 0; j < n; ++j) {
+    double* cj = a + j * n;
+    for (Eigen::Index k = 0; k < j; ++k) {
+      const double ljk = a[k * n + j];
+      const double* ck = a + k * n;
+      for (Eigen::Index i = j; i < n; ++i) cj[i] -= ljk * ck[i];
+    }
+    const double d = cj[j];
+    if (!(d > 0.0) || !std::isfinite(d)) return false;
+    const double inv = 1.0 / std::sqrt(d);
+    for (Eigen::Index i = j; i < n; ++i) cj[i] *= inv;
+  }
+  return true;
+}
+
+// Forward substitution W <- L^{-1} W and back substitution W <- L^{-T} W for
+// a row-major W (n x m), as row AXPYs of m contiguous entries each; with one
+// division per row. L is the lower triangle of a column-major matrix.
+void forward_substitute(const Mat& L, RowMat& W) {
+  const Eigen::Index n = L.rows(), m = W.cols();
+  for (Eigen::Index k = 0; k < n; ++k) {
+    double* wk = W.data() + k * m;
+    const double inv = 1.0 / L(k, k);
+    for (Eigen::Index c = 0; c < m; ++c) wk[c] *= inv;
+    const double* lk = L.data() + k * n;  // column k of L
+    for (Eigen::Index i = k + 1; i < n; ++i) {
+      const double lik = lk[i];
+      double* wi = W.data() + i * m;
+      for (Eigen::Index c = 0; c < m; ++c) wi[c] -= lik * wk[c];
+    }
+  }
+}
+
+void back_substitute(const Mat& L, RowMat& W) {
+  const Eigen::Index n = L.rows(), m = W.cols();
+  for (Eigen::Index k = n - 1; k >= 0; --k) {
+    double* wk = W.data() + k * m;
+    const double* lk = L.data() + k * n;
+    for (Eigen::Index i = k + 1; i < n; ++i) {
+      const double lik = lk[i];
+      const double* wi = W.data() + i * m;
+      for (Eigen::Index c = 0; c < m; ++c) wk[c] -= lik * wi[c];
+    }
+    const double inv = 1.0 / L(k, k);
+    for (Eigen::Index c = 0; c < m; ++c) wk[c] *= inv;
+  }
 }
 
 }  // namespace
@@ -48,24 +108,26 @@ void OnlineNIW::cov(Eigen::Ref<Mat> out) const {
 void niw_map(const Eigen::Ref<const Vec>& mu_hat, const Eigen::Ref<const Mat>& S_hat, double N,
              const Eigen::Ref<const Mat>& Phi, const Eigen::Ref<const Vec>& mu0, double m,
              double n0, Eigen::Ref<Vec> mu, Eigen::Ref<Mat> Sigma) {
-  mu = mu_hat - mu0;  // scratch: the mean difference
-  Sigma = Phi;
-  Sigma += N * S_hat;
-  Sigma.noalias() += (N * m / (N + m)) * mu * mu.transpose();
-  Sigma /= (N + n0);
-  symmetrise(Sigma);
+  // Contiguous, vectorised passes; w w^T with w = sqrt(N m / ((N + m)(N + n0)))
+  // (mu_hat - mu0) is exactly symmetric (w_i w_j == w_j w_i), and the lower
+  // triangle is mirrored at the end so round-off in Phi and S_hat cannot leave
+  // Sigma asymmetric.
+  const double s = 1.0 / (N + n0);
+  mu = std::sqrt(s * N * m / (N + m)) * (mu_hat - mu0);  // scratch: w
+  Sigma = s * Phi + (s * N) * S_hat;
+  Sigma.noalias() += mu * mu.transpose();
+  mirror_lower(Sigma);
   mu = (m * mu0 + N * mu_hat) / (m + N);
 }
 
 GaussianConditioner::GaussianConditioner(int dim, int n_in)
     : dim_(dim), n_in_(n_in), n_out_(dim - n_in), Saa_(n_in, n_in), W_(n_in, dim - n_in),
-      r_(n_in), llt_(n_in) {}
+      r_(n_in, 1) {}
 
 bool GaussianConditioner::factor(const Eigen::Ref<const Mat>& Sigma, double scale, double ridge) {
-  Saa_.triangularView<Eigen::Lower>() = scale * Sigma.topLeftCorner(n_in_, n_in_);
+  Saa_ = scale * Sigma.topLeftCorner(n_in_, n_in_);
   Saa_.diagonal().array() += ridge;
-  llt_.compute(Saa_);
-  return llt_.info() == Eigen::Success;
+  return cholesky_lower(Saa_);
 }
 
 void GaussianConditioner::condition(const Eigen::Ref<const Vec>& mu,
@@ -78,11 +140,10 @@ void GaussianConditioner::condition(const Eigen::Ref<const Vec>& mu,
   }
   // W = L^{-1} Sigma_ab; F = Sigma_bb - W^T W; Fxu^T = L^{-T} W.
   W_ = Sigma.topRightCorner(n_in_, n_out_);
-  llt_.matrixL().solveInPlace(W_);
+  forward_substitute(Saa_, W_);
   F = Sigma.bottomRightCorner(n_out_, n_out_);
-  F.selfadjointView<Eigen::Lower>().rankUpdate(W_.transpose(), -1.0);
-  for (int j = 0; j < n_out_; ++j)
-    for (int i = j + 1; i < n_out_; ++i) F(j, i) = F(i, j);
+  F.noalias() -= W_.transpose() * W_;
+  mirror_lower(F);
   for (int i = 0; i < n_out_; ++i) {
     const double tol = 1e-9 * std::max(1.0, std::abs(Sigma(n_in_ + i, n_in_ + i)));
     if (!(F(i, i) >= -tol)) {
@@ -91,7 +152,7 @@ void GaussianConditioner::condition(const Eigen::Ref<const Vec>& mu,
           "has a negative diagonal entry");
     }
   }
-  llt_.matrixU().solveInPlace(W_);
+  back_substitute(Saa_, W_);
   Fxu_T = W_;
   fc = mu.tail(n_out_);
   fc.noalias() -= W_.transpose() * mu.head(n_in_);
@@ -105,9 +166,10 @@ void GaussianConditioner::predict(const Eigen::Ref<const Vec>& mu,
         "covariance block over [x; u] + ridge*I is not positive definite; cannot predict x'");
   }
   r_ = a - mu.head(n_in_);
-  llt_.solveInPlace(r_);
+  forward_substitute(Saa_, r_);
+  back_substitute(Saa_, r_);
   b_mean = mu.tail(n_out_);
-  b_mean.noalias() += scale * (Sigma.bottomLeftCorner(n_out_, n_in_) * r_);
+  b_mean.noalias() += scale * (Sigma.bottomLeftCorner(n_out_, n_in_) * r_.col(0));
 }
 
 ForgettingRule::ForgettingRule(int dim, int n_in, ForgettingOptions opts)

@@ -502,6 +502,23 @@ class OnlineNIW:
         """S_hat = D - mu_hat mu_hat^T (a copy)."""
         return self._impl.cov
 
+    def dynamics(
+        self, Phi: ArrayLike, mu0: ArrayLike, m: float, n0: float, N: float, n_in: int, ridge: float = 1e-6
+    ) -> LinearGaussianDynamics:
+        """The local linear-Gaussian dynamics of SPEC section 1 steps 5-6 in
+        one call: :func:`niw_map` of the current moments under the prior
+        (Phi, mu0, m, n0) with N effective samples, conditioned on the first
+        ``n_in`` = dX + dU entries by :func:`condition_gaussian`. Equal to
+        calling the two functions, without the intermediate copies and checks;
+        the workspace is kept between calls.
+        """
+        return LinearGaussianDynamics(
+            *self._impl.dynamics(
+                _f64("Phi", Phi), _f64("mu0", mu0), _real("m", m), _real("n0", n0), _real("N", N),
+                _int("n_in", n_in), _real("ridge", ridge),
+            )
+        )
+
 
 class NIWPosterior(NamedTuple):
     mu: FloatArray

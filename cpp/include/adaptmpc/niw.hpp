@@ -62,10 +62,9 @@ class GaussianConditioner {
  private:
   bool factor(const Eigen::Ref<const Mat>& Sigma, double scale, double ridge);
   int dim_, n_in_, n_out_;
-  Mat Saa_;
-  Mat W_;  // L^{-1} Sigma_ab  (n_in x n_out)
-  Vec r_;
-  Eigen::LLT<Mat> llt_;
+  Mat Saa_;    // Cholesky factor L of Sigma_aa + ridge I (lower triangle)
+  RowMat W_;   // L^{-1} Sigma_ab, then Fxu^T   (n_in x n_out)
+  RowMat r_;   // (n_in x 1)
 };
 
 struct ForgettingOptions {
