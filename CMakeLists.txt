@@ -22,6 +22,7 @@ set(ADAPTMPC_CORE_SOURCES
   cpp/src/cost.cpp
   cpp/src/ilqr.cpp
   cpp/src/niw.cpp
+  cpp/src/dense.cpp
 )
 add_library(adaptmpc_core STATIC ${ADAPTMPC_CORE_SOURCES})
 target_include_directories(adaptmpc_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/cpp/include)

@@ -63,8 +63,14 @@ inline void expect_finite(const Array& a, const char* name) {
   if (std::isnan((v * 0.0).sum())) throw py::value_error(std::string(name) + " contains NaN or inf");
 }
 
-inline void expect_finite_scalar(double v, const char* name) {
-  if (!std::isfinite(v)) throw py::value_error(std::string(name) + " must be finite, got " + std::to_string(v));
+inline void expect_nonneg(double v, const char* name) {
+  if (!(v >= 0.0 && std::isfinite(v)))
+    throw py::value_error(std::string(name) + " must be finite and >= 0, got " + std::to_string(v));
+}
+
+inline void expect_positive(double v, const char* name) {
+  if (!(v > 0.0 && std::isfinite(v)))
+    throw py::value_error(std::string(name) + " must be finite and > 0, got " + std::to_string(v));
 }
 
 // A square array whose two triangles agree to round-off (relative 1e-8).

@@ -13,11 +13,6 @@ namespace adaptmpc::bind {
 
 namespace {
 
-void expect_nonneg(double v, const char* name) {
-  if (!(v >= 0.0 && std::isfinite(v)))
-    throw py::value_error(std::string(name) + " must be finite and >= 0, got " + std::to_string(v));
-}
-
 RowMat checked_targets(Array targets, py::ssize_t P) {
   expect_shape(targets, "targets", "(P, 3)", {P, 3});
   expect_finite(targets, "targets");
@@ -51,8 +46,7 @@ std::unique_ptr<EndEffectorCost> make_cost(int dx, int du, std::vector<int> poin
   if (llt.info() != Eigen::Success) throw py::value_error("R must be positive definite");
   expect_nonneg(w, "w");
   expect_nonneg(v, "v");
-  if (!(alpha > 0.0 && std::isfinite(alpha)))
-    throw py::value_error("alpha must be finite and > 0, got " + std::to_string(alpha));
+  expect_positive(alpha, "alpha");
   expect_nonneg(terminal_weight, "terminal_weight");
   Mat Qm = Mat::Zero(dx, dx);
   if (Q) {
@@ -199,9 +193,8 @@ void register_ilqr(py::module_& m) {
              if (!(gamma > 0.0 && gamma <= 1.0))
                throw py::value_error("gamma must be in (0, 1], got " + std::to_string(gamma));
              if (max_iter < 1) throw py::value_error("max_iter must be >= 1");
-             if (!(tol >= 0.0 && std::isfinite(tol))) throw py::value_error("tol must be finite and >= 0");
-             if (!(reg_init >= 0.0 && std::isfinite(reg_init)))
-               throw py::value_error("reg_init must be finite and >= 0");
+             expect_nonneg(tol, "tol");
+             expect_nonneg(reg_init, "reg_init");
              if (line_search_steps < 1) throw py::value_error("line_search_steps must be >= 1");
              if (!(armijo >= 0.0 && armijo < 1.0)) throw py::value_error("armijo must be in [0, 1)");
              ILQROptions o;

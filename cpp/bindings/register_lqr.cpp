@@ -24,9 +24,7 @@ void register_lqr(py::module_& m) {
         if (!(gamma > 0.0 && gamma <= 1.0)) {
           throw py::value_error("gamma must be in (0, 1], got " + std::to_string(gamma));
         }
-        if (!(reg >= 0.0 && std::isfinite(reg))) {
-          throw py::value_error("reg must be finite and >= 0, got " + std::to_string(reg));
-        }
+        expect_nonneg(reg, "reg");
         Array K = new_array({T, du, dx}), k = new_array({T, du}), Quu = new_array({T, du, du}),
               Vxx = new_array({T, dx, dx}), Vx = new_array({T, dx});
         const LQRProblem prob{static_cast<int>(T), static_cast<int>(dx), static_cast<int>(du),

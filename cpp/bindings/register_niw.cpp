@@ -34,11 +34,6 @@ void expect_cov(const Array& a, const char* name, const char* what, py::ssize_t 
   expect_symmetric(a, name);
 }
 
-void expect_positive(double v, const char* name) {
-  if (!(v > 0.0 && std::isfinite(v)))
-    throw py::value_error(std::string(name) + " must be finite and > 0, got " + std::to_string(v));
-}
-
 void expect_bounds(const std::pair<double, double>& b, const char* name, double lo, double hi) {
   if (!(std::isfinite(b.first) && std::isfinite(b.second) && b.first >= lo && b.second <= hi &&
         b.first <= b.second))
@@ -97,12 +92,10 @@ void register_niw(py::module_& m) {
             expect_vec(mu0, "mu0", "(dim,)", d);
             expect_positive(m_, "m");
             expect_positive(n0, "n0");
-            if (!(N >= 0.0 && std::isfinite(N)))
-              throw py::value_error("N must be finite and >= 0, got " + std::to_string(N));
+            expect_nonneg(N, "N");
             if (n_in < 1 || n_in >= d)
               throw py::value_error("n_in must satisfy 1 <= n_in < dim = " + std::to_string(d));
-            if (!(ridge >= 0.0 && std::isfinite(ridge)))
-              throw py::value_error("ridge must be finite and >= 0, got " + std::to_string(ridge));
+            expect_nonneg(ridge, "ridge");
             const py::ssize_t n_out = d - n_in;
             Array Fxu = new_array({n_out, n_in}), fc = new_array({n_out}),
                   F = new_array({n_out, n_out});
@@ -145,8 +138,7 @@ void register_niw(py::module_& m) {
         expect_cov(S_hat, "S_hat", "(d, d)", d);
         expect_cov(Phi, "Phi", "(d, d)", d);
         expect_vec(mu0, "mu0", "(d,)", d);
-        if (!(N >= 0.0 && std::isfinite(N)))
-          throw py::value_error("N must be finite and >= 0, got " + std::to_string(N));
+        expect_nonneg(N, "N");
         expect_positive(m_, "m");
         expect_positive(n0, "n0");
         Array mu = new_array({d}), Sigma = new_array({d, d});
@@ -174,8 +166,7 @@ void register_niw(py::module_& m) {
                                 ", got " + std::to_string(n_in));
         expect_vec(mu, "mu", "(d,)", d);
         expect_cov(Sigma, "Sigma", "(d, d)", d);
-        if (!(ridge >= 0.0 && std::isfinite(ridge)))
-          throw py::value_error("ridge must be finite and >= 0, got " + std::to_string(ridge));
+        expect_nonneg(ridge, "ridge");
         const py::ssize_t n_out = d - n_in;
         Array Fxu = new_array({n_out, n_in}), fc = new_array({n_out}), F = new_array({n_out, n_out});
         double* Fxup = Fxu.mutable_data();
@@ -217,8 +208,7 @@ void register_niw(py::module_& m) {
         expect_positive(nu0, "nu0");
         expect_bounds(beta_bounds, "beta_bounds", 0.0, 1.0);
         expect_bounds(n_bounds, "n_bounds", 0.0, std::numeric_limits<double>::max());
-        if (!(ridge >= 0.0 && std::isfinite(ridge)))
-          throw py::value_error("ridge must be finite and >= 0, got " + std::to_string(ridge));
+        expect_nonneg(ridge, "ridge");
         ForgettingOptions o;
         o.eta0 = eta0;
         o.nu0 = nu0;

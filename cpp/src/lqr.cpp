@@ -5,16 +5,6 @@
 
 namespace adaptmpc {
 
-void symmetrise_in_place(Eigen::Ref<Mat> A) {
-  const Eigen::Index n = A.rows();
-  for (Eigen::Index j = 0; j < n; ++j)
-    for (Eigen::Index i = j + 1; i < n; ++i) {
-      const double s = 0.5 * (A(i, j) + A(j, i));
-      A(i, j) = s;
-      A(j, i) = s;
-    }
-}
-
 QStage::QStage(int dx, int du)
     : dx_(dx), du_(du), VF_(dx, dx + du), v_(dx), Q_(dx + du, dx + du), q_(dx + du) {}
 

@@ -55,9 +55,6 @@ class UnconstrainedGains {
   Mat Quu_, L_, Linv_, Qinv_;
 };
 
-// Averages the two triangles of a square matrix.
-void symmetrise_in_place(Eigen::Ref<Mat> A);
-
 struct LQRProblem {
   int T, dx, du;
   const double* F;  // (T, dx, dx+du) row-major
