@@ -101,13 +101,12 @@ double EndEffectorCost::terminal(const Eigen::Ref<const Vec>& x) const {
   return terminal_weight_ == 0.0 ? 0.0 : terminal_weight_ * state_value(x);
 }
 
-void EndEffectorCost::expand(const Eigen::Ref<const Vec>& x, const Eigen::Ref<const Vec>& u,
-                             Eigen::Ref<Vec> c, Eigen::Ref<Mat> C) const {
+void EndEffectorCost::accumulate(const Eigen::Ref<const Vec>& x, const Eigen::Ref<const Vec>& u,
+                                 Eigen::Ref<Vec> c, Eigen::Ref<Mat> H) const {
   c.setZero();
-  C.setZero();
-  state_expand(x, 1.0, c.head(dx_), C.topLeftCorner(dx_, dx_));
+  state_expand(x, 1.0, c.head(dx_), H.topLeftCorner(dx_, dx_));
   c.tail(du_).noalias() = R_ * u;
-  C.bottomRightCorner(du_, du_) = R_;
+  H.bottomRightCorner(du_, du_) += R_;
 }
 
 void EndEffectorCost::terminal_expand(const Eigen::Ref<const Vec>& x, Eigen::Ref<Vec> c,

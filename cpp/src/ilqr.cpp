@@ -10,7 +10,7 @@ ILQR::ILQR(int T, int dx, int du, const Vec& u_min, const Vec& u_max, ILQROption
     : T_(T), dx_(dx), du_(du), u_min_(u_min), u_max_(u_max),
       bounded_(u_min.size() == du && u_max.size() == du), opts_(opts), X_(T + 1, dx),
       U_(T, du), Xn_(T + 1, dx), Un_(T, du), kff_(T, du), K_(T, RowMat(du, dx)),
-      Quu_(T, Mat(du, du)), stage_(dx, du), gains_(dx, du), qp_(du, dx), C_(dx + du, dx + du),
+      Quu_(T, Mat(du, du)), stage_(dx, du), gains_(dx, du), qp_(du, dx),
       Vxx_(dx, dx), Quu_reg_(du, du), QuuF_(du, du), Qux_(du, dx),
       c_(dx + du), Vx_(dx), z_(dx + du), xt_(dx), xnext_(dx), dxb_(dx), ut_(du),
       lo_(du), hi_(du), kt_(du), Qk_(du) {
@@ -63,13 +63,11 @@ bool ILQR::backward(const ILQRDynamics& dyn, const Cost& cost) {
   for (int t = T_ - 1; t >= 0; --t) {
     xt_ = X_.row(t).transpose();
     ut_ = U_.row(t).transpose();
-    cost.expand(xt_, ut_, c_, C_);
     const CRowMap F(dyn.F + static_cast<std::ptrdiff_t>(t) * dx_ * n, dx_, n);
-    stage_.form(F, nullptr, c_, Vxx_, Vx_, opts_.gamma);
+    stage_.form_hessian(F, Vxx_, opts_.gamma);
     Mat& Q = stage_.Q();
-    Q.topLeftCorner(dx_, dx_) += C_.topLeftCorner(dx_, dx_);
-    Q.topRightCorner(dx_, du_) += C_.topRightCorner(dx_, du_);
-    Q.bottomRightCorner(du_, du_) += C_.bottomRightCorner(du_, du_);
+    cost.accumulate(xt_, ut_, c_, Q);  // gradient into c_, Hessian added to Q
+    stage_.form_gradient(F, nullptr, c_, Vxx_, Vx_, opts_.gamma);
     const auto qx = stage_.q().head(dx_);
     const auto qu = stage_.q().tail(du_);
 

@@ -8,9 +8,8 @@ namespace adaptmpc {
 QStage::QStage(int dx, int du)
     : dx_(dx), du_(du), VF_(dx, dx + du), v_(dx), Q_(dx + du, dx + du), q_(dx + du) {}
 
-void QStage::form(const CRowMap& F, const double* f, const Eigen::Ref<const Vec>& c,
-                  const Eigen::Ref<const Mat>& Vxx_next, const Eigen::Ref<const Vec>& Vx_next,
-                  double gamma) {
+void QStage::form_hessian(const CRowMap& F, const Eigen::Ref<const Mat>& Vxx_next,
+                          double gamma) {
   // Plain GEMMs beat Eigen's symmetric and triangular kernels at these sizes.
   // Only the blocks Qxx, Qxu and Quu are formed: Qux = Qxu^T is never read,
   // which saves a fifth of the F^T Vxx F product.
@@ -20,6 +19,11 @@ void QStage::form(const CRowMap& F, const double* f, const Eigen::Ref<const Vec>
   Q_.topLeftCorner(dx_, dx_).noalias() = A.transpose() * VF_.leftCols(dx_);
   Q_.topRightCorner(dx_, du_).noalias() = A.transpose() * VF_.rightCols(du_);
   Q_.bottomRightCorner(du_, du_).noalias() = B.transpose() * VF_.rightCols(du_);
+}
+
+void QStage::form_gradient(const CRowMap& F, const double* f, const Eigen::Ref<const Vec>& c,
+                           const Eigen::Ref<const Mat>& Vxx_next,
+                           const Eigen::Ref<const Vec>& Vx_next, double gamma) {
   v_ = Vx_next;
   if (f != nullptr) v_.noalias() += Vxx_next * CVecMap(f, dx_);
   v_ *= gamma;
@@ -105,9 +109,12 @@ bool LQRBackward::pass(const LQRProblem& p, const LQRSolutionView& out, double g
       const std::ptrdiff_t next = static_cast<std::ptrdiff_t>(t + 1);
       // Symmetric, so its row-major storage is also its column-major storage.
       const Eigen::Map<const Mat> Vxx_next(out.Vxx + next * dx_ * dx_, dx_, dx_);
-      stage_.form(F, f, c, Vxx_next, CVecMap(out.Vx + next * dx_, dx_), gamma);
+      const CVecMap Vx_next(out.Vx + next * dx_, dx_);
+      stage_.form_hessian(F, Vxx_next, gamma);
+      stage_.form_gradient(F, f, c, Vxx_next, Vx_next, gamma);
     } else {
-      stage_.form(F, f, c, Vxx_, Vx_, gamma);
+      stage_.form_hessian(F, Vxx_, gamma);
+      stage_.form_gradient(F, f, c, Vxx_, Vx_, gamma);
     }
     // Add the symmetric part of C block by block; Cxx is folded into Vxx
     // below, which saves a pass over the largest block.

@@ -9,8 +9,10 @@
 namespace adaptmpc {
 
 // A cost l(x, u) summed over the horizon plus a terminal cost l_T(x).
-// expand() writes the gradient c = [l_x; l_u] and a PSD Hessian C (lower
-// triangle at least) of the stage cost; terminal_expand() the same in x.
+// accumulate() writes the gradient c = [l_x; l_u] and adds a symmetric PSD
+// Hessian of the stage cost into H (its Qxx, Qxu and Quu blocks; H's Qux
+// block may be left untouched), so the solver needs no zeroed scratch matrix;
+// expand() writes both. terminal_expand() writes gradient and Hessian in x.
 class Cost {
  public:
   virtual ~Cost() = default;
@@ -18,8 +20,13 @@ class Cost {
   virtual int du() const = 0;
   virtual double stage(const Eigen::Ref<const Vec>& x, const Eigen::Ref<const Vec>& u) const = 0;
   virtual double terminal(const Eigen::Ref<const Vec>& x) const = 0;
-  virtual void expand(const Eigen::Ref<const Vec>& x, const Eigen::Ref<const Vec>& u,
-                      Eigen::Ref<Vec> c, Eigen::Ref<Mat> C) const = 0;
+  virtual void accumulate(const Eigen::Ref<const Vec>& x, const Eigen::Ref<const Vec>& u,
+                          Eigen::Ref<Vec> c, Eigen::Ref<Mat> H) const = 0;
+  void expand(const Eigen::Ref<const Vec>& x, const Eigen::Ref<const Vec>& u, Eigen::Ref<Vec> c,
+              Eigen::Ref<Mat> C) const {
+    C.setZero();
+    accumulate(x, u, c, C);
+  }
   virtual void terminal_expand(const Eigen::Ref<const Vec>& x, Eigen::Ref<Vec> c,
                                Eigen::Ref<Mat> C) const = 0;
 };
@@ -44,8 +51,8 @@ class EndEffectorCost final : public Cost {
   int du() const override { return du_; }
   double stage(const Eigen::Ref<const Vec>& x, const Eigen::Ref<const Vec>& u) const override;
   double terminal(const Eigen::Ref<const Vec>& x) const override;
-  void expand(const Eigen::Ref<const Vec>& x, const Eigen::Ref<const Vec>& u, Eigen::Ref<Vec> c,
-              Eigen::Ref<Mat> C) const override;
+  void accumulate(const Eigen::Ref<const Vec>& x, const Eigen::Ref<const Vec>& u,
+                  Eigen::Ref<Vec> c, Eigen::Ref<Mat> H) const override;
   void terminal_expand(const Eigen::Ref<const Vec>& x, Eigen::Ref<Vec> c,
                        Eigen::Ref<Mat> C) const override;
 

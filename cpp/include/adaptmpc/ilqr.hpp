@@ -87,7 +87,7 @@ class ILQR {
   QStage stage_;
   UnconstrainedGains gains_;
   BoxQP qp_;
-  Mat C_, Vxx_, Quu_reg_, QuuF_, Qux_;
+  Mat Vxx_, Quu_reg_, QuuF_, Qux_;
   Vec c_, Vx_, z_, xt_, xnext_, dxb_, ut_, lo_, hi_, kt_, Qk_;
   double dV1_ = 0.0, dV2_ = 0.0;  // expected improvement: alpha dV1 + alpha^2 dV2
   double reg_ = 0.0;

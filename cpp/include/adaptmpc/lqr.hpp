@@ -23,11 +23,13 @@ class QStage {
  public:
   QStage(int dx, int du);
 
-  // Vxx_next must be symmetric. f may be null (deviation coordinates, as in
-  // iLQR).
-  void form(const CRowMap& F, const double* f, const Eigen::Ref<const Vec>& c,
-            const Eigen::Ref<const Mat>& Vxx_next, const Eigen::Ref<const Vec>& Vx_next,
-            double gamma);
+  // Q = gamma F^T Vxx' F (blocks Qxx, Qxu, Quu); Vxx_next must be symmetric.
+  void form_hessian(const CRowMap& F, const Eigen::Ref<const Mat>& Vxx_next, double gamma);
+  // q = c + gamma F^T (Vx' + Vxx' f); f may be null (deviation coordinates,
+  // as in iLQR).
+  void form_gradient(const CRowMap& F, const double* f, const Eigen::Ref<const Vec>& c,
+                     const Eigen::Ref<const Mat>& Vxx_next, const Eigen::Ref<const Vec>& Vx_next,
+                     double gamma);
 
   Mat& Q() { return Q_; }
   const Vec& q() const { return q_; }
