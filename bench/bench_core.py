@@ -29,7 +29,7 @@ N = DX + DU
 POINTS = [14, 17, 20]
 
 
-def median_us(fn, runs: int, warmup: int = 20) -> float:
+def timings_us(fn, runs: int, warmup: int = 20) -> np.ndarray:
     for _ in range(warmup):
         fn()
     times = np.empty(runs)
@@ -37,7 +37,7 @@ def median_us(fn, runs: int, warmup: int = 20) -> float:
         start = time.perf_counter()
         fn()
         times[i] = time.perf_counter() - start
-    return float(np.median(times) * 1e6)
+    return times * 1e6
 
 
 def lqr_case(rng):
@@ -138,8 +138,8 @@ def main() -> int:
     F, f, C, c = lqr_case(rng)
     rows.append((
         "lqr_backward",
-        median_us(lambda: lqr_backward(F, f, C, c, gamma=0.95), args.runs),
-        median_us(lambda: ref.lqr_backward(F, f, C, c, 0.95), args.ref_runs),
+        timings_us(lambda: lqr_backward(F, f, C, c, gamma=0.95), args.runs),
+        timings_us(lambda: ref.lqr_backward(F, f, C, c, 0.95), args.ref_runs),
         100.0,
     ))
 
@@ -150,9 +150,16 @@ def main() -> int:
     assert np.allclose(res.u, twin_res.u, atol=1e-8), "C++ and NumPy iLQR disagree"
     rows.append((
         f"ILQR.solve, warm start ({res.iterations} it.)",
-        median_us(lambda: solver.solve(x1, Fd, fd, cost, warm), args.runs),
-        median_us(lambda: ref.ilqr(x1, Fd, fd, twin, warm, gamma=0.95, max_iter=5, **limits), max(20, args.ref_runs // 10)),
+        timings_us(lambda: solver.solve(x1, Fd, fd, cost, warm), args.runs),
+        timings_us(lambda: ref.ilqr(x1, Fd, fd, twin, warm, gamma=0.95, max_iter=5, **limits), max(20, args.ref_runs // 10)),
         500.0,
+    ))
+    one = ILQR(T, DX, DU, gamma=0.95, max_iter=1, **limits)
+    rows.append((
+        "  one iteration of the same",
+        timings_us(lambda: one.solve(x1, Fd, fd, cost, warm), args.runs),
+        timings_us(lambda: ref.ilqr(x1, Fd, fd, twin, warm, gamma=0.95, max_iter=1, **limits), max(20, args.ref_runs // 10)),
+        100.0,
     ))
 
     d, S, mean, Phi, mu0, p = estimator_case(rng)
@@ -172,8 +179,8 @@ def main() -> int:
 
     rows.append((
         "OnlineNIW.update + niw_map + condition",
-        median_us(estimator_step, args.runs),
-        median_us(estimator_step_ref, args.ref_runs),
+        timings_us(estimator_step, args.runs),
+        timings_us(estimator_step_ref, args.ref_runs),
         20.0,
     ))
 
@@ -183,16 +190,23 @@ def main() -> int:
 
     rows.append((
         "  same, fused: update + dynamics()",
-        median_us(estimator_step_fused, args.runs),
-        median_us(estimator_step_ref, args.ref_runs),
+        timings_us(estimator_step_fused, args.runs),
+        timings_us(estimator_step_ref, args.ref_runs),
         20.0,
     ))
 
     print(f"adaptmpc {__version__} ({git_commit()}), {cpu_name()}, one core, T={T} dX={DX} dU={DU}")
-    print(f"{'routine':42s} {'C++ median':>12s} {'NumPy median':>14s} {'ratio':>8s} {'target':>10s}")
+    print("medians (10th percentiles in brackets: the shared machine is noisy)")
+    print(f"{'routine':40s} {'C++':>18s} {'NumPy twin':>20s} {'ratio':>7s} {'target':>9s}")
+    summary = []
     for name, cpp, npy, target in rows:
-        flag = "" if cpp <= target else "  (over target)"
-        print(f"{name:42s} {cpp:10.1f} us {npy:12.1f} us {npy / cpp:7.1f}x {target:7.0f} us{flag}")
+        c_med, c_p10 = float(np.median(cpp)), float(np.percentile(cpp, 10))
+        n_med, n_p10 = float(np.median(npy)), float(np.percentile(npy, 10))
+        flag = "" if c_med <= target else "  over target"
+        print(f"{name:40s} {c_med:8.1f} ({c_p10:6.1f}) us {n_med:9.1f} ({n_p10:7.1f}) us {n_med / c_med:6.1f}x {target:6.0f} us{flag}")
+        summary.append({"routine": name, "cpp_median_us": c_med, "cpp_p10_us": c_p10, "numpy_median_us": n_med,
+                        "numpy_p10_us": n_p10, "ratio": n_med / c_med, "target_us": target,
+                        "runs_cpp": int(cpp.size), "runs_numpy": int(npy.size)})
 
     args.out.mkdir(parents=True, exist_ok=True)
     stamp = time.strftime("%Y%m%d-%H%M%S")
@@ -204,8 +218,7 @@ def main() -> int:
         "python": sys.version.split()[0],
         "numpy": np.__version__,
         "sizes": {"T": T, "dX": DX, "dU": DU},
-        "runs": {"cpp": args.runs, "numpy": args.ref_runs},
-        "rows": [{"routine": n, "cpp_median_us": a, "numpy_median_us": b, "ratio": b / a, "target_us": t} for n, a, b, t in rows],
+        "rows": summary,
     }, indent=2))
     print(f"wrote {path}")
     return 0

@@ -1,4 +1,7 @@
 // Binding of the LQR backward pass.
+#include <array>
+#include <memory>
+
 #include "adaptmpc/lqr.hpp"
 #include "checks.hpp"
 
@@ -34,8 +37,14 @@ void register_lqr(py::module_& m) {
         double used = 0.0;
         {
           py::gil_scoped_release release;
-          LQRBackward solver(prob.T, prob.dx, prob.du);
-          used = solver.run(prob, out, gamma, reg);
+          // One workspace per thread, rebuilt only when the problem size changes.
+          thread_local std::unique_ptr<LQRBackward> solver;
+          thread_local std::array<int, 3> size{0, 0, 0};
+          if (!solver || size != std::array<int, 3>{prob.T, prob.dx, prob.du}) {
+            solver = std::make_unique<LQRBackward>(prob.T, prob.dx, prob.du);
+            size = {prob.T, prob.dx, prob.du};
+          }
+          used = solver->run(prob, out, gamma, reg);
         }
         return py::make_tuple(K, k, Quu, Vxx, Vx, used);
       },
