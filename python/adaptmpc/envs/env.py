@@ -1,0 +1,248 @@
+"""The Gymnasium environment of the task suite.
+
+Observation (32, SPEC section 5, in this order): joint angles q (7), joint
+velocities (7), the three end-effector points on the held object in world
+coordinates (9) and their world-frame linear velocities (9). Action: the 7
+joint torques, clipped to the torque limits. One step is 0.05 s (5 physics
+steps of 0.01 s); an episode is truncated after 200 steps (10 s).
+
+Each ``reset(seed=...)`` draws the initial joint angles uniformly within
+``joint_noise`` of the task's start configuration (the object
+``start_height`` above its seated pose) and moves the fixture uniformly
+within ``target_range`` in x and y. With ``target_error = e`` the target
+handed to the controller (``info["targets_given"]``) is the true one shifted
+by e in a random horizontal direction, while success is judged against the
+true target (the paper's robustness protocol).
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import gymnasium
+import mujoco
+import numpy as np
+
+from adaptmpc.envs import arm
+from adaptmpc.envs.tasks import TASKS_SPECS, TaskSpec, build, seated_points
+
+if TYPE_CHECKING:
+    from adaptmpc.core import EndEffectorCost
+
+OBS_DIM = 32
+ACT_DIM = 7
+POINTS_SLICE = slice(14, 23)
+POINT_VEL_SLICE = slice(23, 32)
+POINT_INDEX = (14, 17, 20)
+
+
+def solve_ik(built: arm.BuiltModel, targets: np.ndarray, q0: np.ndarray, iterations: int = 300) -> tuple[np.ndarray, float]:
+    """Joint angles that put the three points at ``targets`` (3, 3), by damped
+    least squares from ``q0`` within the joint ranges; returns (q, residual)."""
+    model = built.model
+    data = mujoco.MjData(model)
+    q = np.array(q0, dtype=float)
+    jac = np.zeros((3, model.nv))
+    lo = np.array([r[0] if r else -np.inf for r in arm.JOINT_RANGES])
+    hi = np.array([r[1] if r else np.inf for r in arm.JOINT_RANGES])
+    damping = 1e-3
+    for _ in range(iterations):
+        data.qpos[built.joint_qpos] = q
+        mujoco.mj_kinematics(model, data)
+        mujoco.mj_comPos(model, data)
+        err = (targets - data.site_xpos[built.point_sites]).ravel()
+        if np.linalg.norm(err) < 1e-7:
+            break
+        J = np.zeros((9, 7))
+        for k, site in enumerate(built.point_sites):
+            mujoco.mj_jacSite(model, data, jac, None, site)
+            J[3 * k : 3 * k + 3] = jac[:, built.joint_dof]
+        step = np.linalg.solve(J.T @ J + damping * np.eye(7), J.T @ err)
+        q = np.clip(q + step, lo, hi)
+    data.qpos[built.joint_qpos] = q
+    mujoco.mj_kinematics(model, data)
+    return q, float(np.linalg.norm(targets - data.site_xpos[built.point_sites]))
+
+
+# Seeds for the inverse kinematics of the seated pose; the solution kept is
+# the one farthest from the joint limits (at the seated and start poses).
+_IK_SEEDS = (
+    np.array([-0.3, 0.6, -np.pi, -1.2, 0.0, -1.0, 0.0]),
+    np.array([0.0, 0.5, -np.pi, -1.5, 0.0, -1.0, 0.0]),
+    np.array([-0.5, 0.8, -1.5, -1.0, 1.5, -1.0, 0.0]),
+    np.array([0.0, 0.3, -np.pi / 2, -1.8, np.pi / 2, -1.2, 0.0]),
+)
+_LOWER = np.array([r[0] if r else -np.inf for r in arm.JOINT_RANGES])
+_UPPER = np.array([r[1] if r else np.inf for r in arm.JOINT_RANGES])
+
+
+def task_configurations(built: arm.BuiltModel, task: TaskSpec) -> tuple[np.ndarray, np.ndarray]:
+    """Joint angles of the seated pose and of the start pose (the object
+    ``start_height`` above it) at the nominal target, farthest from the limits."""
+    seated = seated_points(task, np.asarray(task.target_xy, dtype=float))
+    best: tuple[float, np.ndarray, np.ndarray] | None = None
+    for seed in _IK_SEEDS:
+        q_seat, r_seat = solve_ik(built, seated, seed, 500)
+        q_start, r_start = solve_ik(built, seated + np.array([0.0, 0.0, task.start_height]), q_seat, 500)
+        if max(r_seat, r_start) > 1e-5:
+            continue
+        both = np.stack([q_seat, q_start])
+        margin = float(np.min(np.minimum(both - _LOWER, _UPPER - both)))
+        if best is None or margin > best[0]:
+            best = (margin, q_seat, q_start)
+    if best is None:
+        raise ValueError(f"task {task.name}: the arm cannot reach the seated and start poses; move target_xy or table_z")
+    return best[1], best[2]
+
+
+class ArmTaskEnv(gymnasium.Env):
+    """One task of the suite (see the module docstring)."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
+
+    def __init__(self, task: TaskSpec, target_error: float = 0.0, max_steps: int = 200,
+                 render_mode: str | None = None) -> None:
+        if not isinstance(task, TaskSpec):
+            raise TypeError(f"task must be a TaskSpec, got {type(task).__name__}")
+        if not (np.isfinite(target_error) and target_error >= 0):
+            raise ValueError(f"target_error must be finite and >= 0 (metres), got {target_error}")
+        if max_steps < 1:
+            raise ValueError(f"max_steps must be >= 1, got {max_steps}")
+        self.task = task
+        self.target_error = float(target_error)
+        self.max_steps = int(max_steps)
+        self.render_mode = render_mode
+        self.built = build(task)
+        self.model = self.built.model
+        self.data = mujoco.MjData(self.model)
+        self.dt = arm.CONTROL_DT
+        self.torque_limits = arm.TORQUE_LIMITS.copy()
+        self.observation_space = gymnasium.spaces.Box(-np.inf, np.inf, (OBS_DIM,), np.float64)
+        self.action_space = gymnasium.spaces.Box(-self.torque_limits, self.torque_limits, (ACT_DIM,), np.float64)
+        nominal = np.asarray(task.target_xy, dtype=float)
+        self._fixture_origin = self.model.body_pos[self.built.fixture_body].copy()
+        self.q_seated, self.q_start = task_configurations(self.built, task)
+        self._jac = np.zeros((3, self.model.nv))
+        self._steps = 0
+        self.targets_true = seated_points(task, nominal)
+        self.targets_given = self.targets_true.copy()
+        self._renderer: mujoco.Renderer | None = None
+
+    # ------------------------------------------------------------------ state
+
+    def state(self) -> np.ndarray:
+        """The 32-dimensional observation of the current simulator state."""
+        d = self.data
+        x = np.empty(OBS_DIM)
+        x[:7] = d.qpos[self.built.joint_qpos]
+        x[7:14] = d.qvel[self.built.joint_dof]
+        x[POINTS_SLICE] = d.site_xpos[self.built.point_sites].ravel()
+        for k, site in enumerate(self.built.point_sites):
+            mujoco.mj_jacSite(self.model, d, self._jac, None, site)
+            x[23 + 3 * k : 26 + 3 * k] = self._jac @ d.qvel
+        return x
+
+    def distances(self, x: np.ndarray | None = None) -> np.ndarray:
+        """Distance of each point to its true target."""
+        x = self.state() if x is None else x
+        return np.linalg.norm(x[POINTS_SLICE].reshape(3, 3) - self.targets_true, axis=1)
+
+    def _info(self, x: np.ndarray) -> dict[str, Any]:
+        dist = self.distances(x)
+        return {
+            "distance": float(dist.mean()),
+            "success": bool(np.all(dist < self.task.success_threshold)),
+            "targets_true": self.targets_true.copy(),
+            "targets_given": self.targets_given.copy(),
+        }
+
+    def set_joint_state(self, q: np.ndarray, qd: np.ndarray | None = None) -> np.ndarray:
+        """Places the arm at joint angles q (and velocities qd); returns the observation."""
+        self.data.qpos[self.built.joint_qpos] = q
+        self.data.qvel[self.built.joint_dof] = 0.0 if qd is None else qd
+        mujoco.mj_forward(self.model, self.data)
+        return self.state()
+
+    # ------------------------------------------------------------------ gym API
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        rng = self.np_random
+        task = self.task
+        offset = rng.uniform(-task.target_range, task.target_range, size=2)
+        self.model.body_pos[self.built.fixture_body] = self._fixture_origin + np.r_[offset, 0.0]
+        xy = np.asarray(task.target_xy) + offset
+        self.targets_true = seated_points(task, xy)
+        angle = rng.uniform(0, 2 * np.pi)
+        shift = self.target_error * np.array([np.cos(angle), np.sin(angle), 0.0])
+        self.targets_given = self.targets_true + shift
+        mujoco.mj_resetData(self.model, self.data)
+        q = self.q_start + rng.uniform(-task.joint_noise, task.joint_noise, size=7)
+        x = self.set_joint_state(np.clip(q, _LOWER, _UPPER))
+        self._steps = 0
+        return x, self._info(x)
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
+        a = np.asarray(action, dtype=float)
+        if a.shape != (ACT_DIM,):
+            raise ValueError(f"action must have shape ({ACT_DIM},), got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError("action contains NaN or inf")
+        self.data.ctrl[:] = np.clip(a, -self.torque_limits, self.torque_limits)
+        mujoco.mj_step(self.model, self.data, nstep=arm.SUBSTEPS)
+        # mj_step leaves positions and Jacobians at the start of its last
+        # step; refresh them so the observation describes the new state.
+        mujoco.mj_forward(self.model, self.data)
+        self._steps += 1
+        x = self.state()
+        info = self._info(x)
+        reward = -info["distance"]
+        return x, reward, False, self._steps >= self.max_steps, info
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode != "rgb_array":
+            return None
+        if self._renderer is None:
+            self._renderer = mujoco.Renderer(self.model, 360, 480)
+        cam = mujoco.MjvCamera()
+        cam.lookat[:] = [*self.targets_true[0][:2], self.task.fixture_top]
+        cam.distance, cam.azimuth, cam.elevation = 1.4, 150, -25
+        self._renderer.update_scene(self.data, cam)
+        return self._renderer.render()
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+def make(name_or_spec: str | TaskSpec, seed: int | None = None, target_error: float = 0.0, **kwargs: Any) -> ArmTaskEnv:
+    """An environment for a task name (see ``TASKS``) or a :class:`TaskSpec`;
+    with ``seed`` it is reset once with that seed."""
+    if isinstance(name_or_spec, str):
+        if name_or_spec not in TASKS_SPECS:
+            raise ValueError(f"unknown task {name_or_spec!r}; known: {', '.join(TASKS_SPECS)}")
+        spec = TASKS_SPECS[name_or_spec]
+    else:
+        spec = name_or_spec
+    env = ArmTaskEnv(spec, target_error=target_error, **kwargs)
+    if seed is not None:
+        env.reset(seed=seed)
+    return env
+
+
+def task_cost(env: ArmTaskEnv, targets: np.ndarray | None = None, *, torque_weight: float = 1e-3,
+              velocity_weight: float = 1e-3) -> EndEffectorCost:
+    """The task's cost (SPEC section 3) for the controller: the paper's
+    r(d) = w d^2 + v log(d^2 + alpha) (w = 1, v = 0.01, alpha = 1e-5) over the
+    three points against ``targets`` (default: the targets given to the
+    controller), 1/2 torque_weight |u|^2, and a small penalty on joint and
+    point velocities that damps the approach."""
+    from adaptmpc.core import EndEffectorCost
+
+    tgt = env.targets_given if targets is None else np.asarray(targets, dtype=float)
+    q_diag = np.zeros(OBS_DIM)
+    q_diag[7:14] = velocity_weight
+    q_diag[POINT_VEL_SLICE] = velocity_weight
+    return EndEffectorCost(OBS_DIM, ACT_DIM, list(POINT_INDEX), tgt, torque_weight * np.eye(ACT_DIM),
+                           w=1.0, v=0.01, alpha=1e-5, Q=np.diag(q_diag))

@@ -1,0 +1,139 @@
+"""The simulated task suite: state layout, determinism, robustness to extreme
+torques, success detection and input checking."""
+
+from __future__ import annotations
+
+import gymnasium
+import mujoco
+import numpy as np
+import pytest
+
+from adaptmpc import envs
+from adaptmpc.envs import TASKS, make, solve_ik, task_cost
+from adaptmpc.envs.env import POINT_INDEX
+
+
+@pytest.fixture(scope="module", params=TASKS)
+def env(request):
+    e = make(request.param)
+    yield e
+    e.close()
+
+
+def test_four_tasks_are_registered():
+    assert TASKS == ("insert-cylinder", "insert-cross", "stack-cylinder", "stack-square")
+    e = gymnasium.make("adaptmpc/insert-cross-v0")
+    x, info = e.reset(seed=0)
+    assert x.shape == (32,) and "distance" in info
+    assert e.unwrapped.dt == pytest.approx(0.05)
+
+
+def test_state_layout_matches_mujoco(env):
+    x, _ = env.reset(seed=3)
+    for _ in range(5):
+        x, *_ = env.step(env.np_random.uniform(-1, 1, 7) * env.torque_limits)
+    m, d = env.model, env.data
+    np.testing.assert_array_equal(x[:7], d.qpos[env.built.joint_qpos])
+    np.testing.assert_array_equal(x[7:14], d.qvel[env.built.joint_dof])
+    for k, name in enumerate(("ee_tip", "ee_axis", "ee_side")):
+        sid = m.site(name).id
+        np.testing.assert_allclose(x[14 + 3 * k : 17 + 3 * k], d.site_xpos[sid], atol=1e-12)
+        vel = np.zeros(6)
+        mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, sid, vel, 0)  # world frame
+        np.testing.assert_allclose(x[23 + 3 * k : 26 + 3 * k], vel[3:], atol=1e-9)
+
+
+def test_points_fix_the_object_pose(env):
+    x, _ = env.reset(seed=0)
+    p = x[14:23].reshape(3, 3)
+    assert np.linalg.norm(p[0] - p[1]) == pytest.approx(0.15)
+    assert np.linalg.norm(p[2] - p[1]) == pytest.approx(0.05)
+    assert abs(np.dot(p[0] - p[1], p[2] - p[1])) < 1e-9  # not collinear
+
+
+def test_a_seed_reproduces_an_episode(env):
+    def run(seed):
+        xs = [env.reset(seed=seed)[0]]
+        rng = np.random.default_rng(seed)
+        for _ in range(20):
+            xs.append(env.step(rng.uniform(-1, 1, 7) * env.torque_limits)[0])
+        return np.array(xs), env.targets_true.copy()
+
+    a, ta = run(11)
+    b, tb = run(11)
+    c, _ = run(12)
+    np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(ta, tb)
+    assert not np.allclose(a[0], c[0])
+
+
+def test_torques_at_the_limits_never_blow_up(env):
+    env.reset(seed=5)
+    rng = np.random.default_rng(5)
+    for t in range(200):
+        x, _, terminated, truncated, info = env.step(rng.choice([-1.0, 1.0], 7) * env.torque_limits * 2)
+        assert np.all(np.isfinite(x))
+        assert np.all(np.abs(x[14:23]) < 3.0)  # the points stay within reach
+    assert truncated and not terminated
+    assert np.all(np.abs(env.data.ctrl) <= env.torque_limits)
+
+
+def test_success_when_seated_and_not_two_centimetres_above(env):
+    env.reset(seed=7)
+    q, residual = solve_ik(env.built, env.targets_true, env.q_seated)
+    assert residual < 1e-6
+    x = env.set_joint_state(q)
+    info = env._info(x)
+    assert info["success"] and info["distance"] < 1e-5
+    assert env.data.ncon == 0  # the clearance leaves room: seated without contact
+    q_up, _ = solve_ik(env.built, env.targets_true + np.array([0, 0, 0.02]), q)
+    info = env._info(env.set_joint_state(q_up))
+    assert not info["success"] and info["distance"] == pytest.approx(0.02, abs=1e-4)
+
+
+def test_target_error_shifts_only_the_given_target():
+    e = make("insert-cylinder", target_error=0.01)
+    _, info = e.reset(seed=4)
+    shift = info["targets_given"] - info["targets_true"]
+    np.testing.assert_allclose(np.linalg.norm(shift, axis=1), 0.01)
+    np.testing.assert_allclose(shift[:, 2], 0.0)
+    np.testing.assert_allclose(shift, np.broadcast_to(shift[0], shift.shape))  # one offset for all points
+
+
+def test_reset_randomises_start_and_target():
+    e = make("stack-square")
+    starts, targets = [], []
+    for seed in range(5):
+        x, info = e.reset(seed=seed)
+        starts.append(x[:7])
+        targets.append(info["targets_true"][0, :2])
+    assert np.ptp(np.array(starts), axis=0).max() > 0.02
+    spread = np.ptp(np.array(targets), axis=0)
+    assert np.all(spread > 0.005) and np.all(spread <= 0.06)
+
+
+def test_bad_actions_and_arguments_are_rejected():
+    e = make("insert-cylinder", seed=0)
+    with pytest.raises(ValueError, match=r"action must have shape \(7,\), got \(6,\)"):
+        e.step(np.zeros(6))
+    with pytest.raises(ValueError, match="action contains NaN or inf"):
+        e.step(np.array([0, 0, np.nan, 0, 0, 0, 0.0]))
+    with pytest.raises(ValueError, match="unknown task 'insert-square'"):
+        make("insert-square")
+    with pytest.raises(ValueError, match="target_error must be finite and >= 0"):
+        make("insert-cylinder", target_error=-0.01)
+    with pytest.raises(ValueError, match=r"clearance must be in \(0, 0.003\]"):
+        envs.TASKS_SPECS["insert-cylinder"].replace(clearance=0.005)
+
+
+def test_task_cost_gradient_matches_finite_differences():
+    e = make("insert-cross", seed=1)
+    cost = task_cost(e)
+    assert cost.point_index == list(POINT_INDEX)
+    x = e.state()
+    u = np.random.default_rng(0).normal(size=7)
+    g, _ = cost.expand(x, u)
+    h = 1e-6
+    fd = np.array([(cost.stage(x + h * ei, u) - cost.stage(x - h * ei, u)) / (2 * h) for ei in np.eye(32)])
+    np.testing.assert_allclose(g[:32], fd, rtol=1e-5, atol=1e-7)
+    assert cost.distance(x) == pytest.approx(np.linalg.norm(x[14:23] - e.targets_given.ravel()))
