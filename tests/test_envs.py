@@ -137,3 +137,26 @@ def test_task_cost_gradient_matches_finite_differences():
     fd = np.array([(cost.stage(x + h * ei, u) - cost.stage(x - h * ei, u)) / (2 * h) for ei in np.eye(32)])
     np.testing.assert_allclose(g[:32], fd, rtol=1e-5, atol=1e-7)
     assert cost.distance(x) == pytest.approx(np.linalg.norm(x[14:23] - e.targets_given.ravel()))
+
+
+def test_compiled_model_has_the_documented_physics():
+    from adaptmpc.envs import arm
+
+    e = make("insert-cylinder")
+    m = e.model
+    assert m.opt.timestep == pytest.approx(0.01) and np.all(m.opt.gravity == 0.0)
+    for i, name in enumerate(arm.JOINTS):
+        j = m.joint(name)
+        rng = arm.JOINT_RANGES[i]
+        if rng is None:
+            assert not m.jnt_limited[j.id]
+        else:
+            assert m.jnt_limited[j.id]
+            np.testing.assert_allclose(m.jnt_range[j.id], rng)  # radians, not degrees
+        assert m.dof_damping[m.jnt_dofadr[j.id]] == pytest.approx(arm.DAMPING[i])
+        assert m.dof_armature[m.jnt_dofadr[j.id]] == pytest.approx(arm.ARMATURE)
+    np.testing.assert_allclose(m.actuator_ctrlrange[:, 1], arm.TORQUE_LIMITS)
+    # the start pose is inside the joint limits and at rest
+    x, _ = e.reset(seed=0)
+    x1, *_ = e.step(np.zeros(7))
+    assert np.abs(x1[7:14]).max() < 1e-9

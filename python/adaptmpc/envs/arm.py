@@ -109,6 +109,7 @@ def add_arm(spec: mujoco.MjSpec) -> mujoco.MjsBody:
 def new_spec() -> mujoco.MjSpec:
     spec = mujoco.MjSpec()
     spec.modelname = "adaptmpc_arm"
+    spec.compiler.degree = False  # every angle here is in radians
     spec.option.timestep = TIMESTEP
     spec.option.gravity = [0.0, 0.0, 0.0]
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST

@@ -1,0 +1,37 @@
+"""The oracle MPC: its finite-difference model predicts the simulator, and
+under it the arm approaches the target."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from adaptmpc.envs import make
+from adaptmpc.oracle import OracleMPC
+
+
+def test_linearisation_predicts_a_small_step():
+    env = make("insert-cylinder")
+    x, _ = env.reset(seed=0)
+    ctl = OracleMPC(env)
+    u = np.full(7, 0.5)
+    F, f = ctl.linearize(x, u)
+    dx = np.zeros(32)
+    dx[:14] = 1e-4 * np.random.default_rng(0).normal(size=14)
+    du = 1e-3 * np.ones(7)
+    pred = F @ np.concatenate([x + dx, u + du]) + f
+    # the point coordinates of the perturbed state must be consistent with its joints
+    x_pert = env.set_joint_state(x[:7] + dx[:7], x[7:14] + dx[7:14])
+    true = ctl._transition(x_pert[:14], u + du)
+    assert np.abs(pred - true).max() < 1e-5
+
+
+def test_oracle_brings_the_peg_towards_the_hole():
+    env = make("insert-cylinder")
+    x, info = env.reset(seed=2)
+    start = info["distance"]
+    ctl = OracleMPC(env)
+    ctl.reset(x)
+    for _ in range(25):
+        x, _, _, _, info = env.step(ctl.act(x))
+    assert np.all(np.isfinite(x))
+    assert info["distance"] < 0.5 * start
