@@ -9,7 +9,6 @@ PY := $(VENV)/bin/python
 PIP := $(PY) -m pip
 STAMPS := $(VENV)/.stamps
 CPP_SOURCES := $(shell find cpp -name '*.cpp' -o -name '*.hpp') CMakeLists.txt
-APT_PACKAGES := build-essential libeigen3-dev python3-dev python3-venv
 
 .PHONY: demo test setup bench clean
 
@@ -24,13 +23,16 @@ bench: setup
 
 setup: $(STAMPS)/build
 
-# System packages: only what is missing is installed (needs root or sudo).
+# System packages: only what is missing is installed (needs root or sudo):
+# the compiler, Eigen, Python's headers and venv, and Mesa's EGL for
+# offscreen rendering (MUJOCO_GL=egl).
 $(STAMPS)/system:
 	@missing=""; \
 	command -v g++ >/dev/null || missing="$$missing build-essential"; \
 	[ -f /usr/share/eigen3/cmake/Eigen3Config.cmake ] || missing="$$missing libeigen3-dev"; \
 	$(PYTHON) -c 'import venv, ensurepip' 2>/dev/null || missing="$$missing python3-venv"; \
 	[ -f "$$($(PYTHON) -c 'import sysconfig; print(sysconfig.get_paths()["include"])')/Python.h" ] || missing="$$missing python3-dev"; \
+	ldconfig -p | grep -q 'libEGL_mesa.so.0' || missing="$$missing libegl1 libegl-mesa0 libgl1-mesa-dri"; \
 	if [ -n "$$missing" ]; then \
 	  echo "installing system packages:$$missing"; \
 	  SUDO=$$([ "$$(id -u)" = 0 ] || echo sudo); \

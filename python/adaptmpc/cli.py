@@ -3,18 +3,75 @@
 from __future__ import annotations
 
 import argparse
+import os
+from pathlib import Path
 from typing import Sequence
 
 
+def _eval(args: argparse.Namespace) -> int:
+    if args.video:
+        os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen; must precede the first mujoco import
+    from adaptmpc.envs import TASKS
+    from adaptmpc.episodes import evaluate, summarise
+
+    tasks = list(TASKS) if args.task == "all" else [args.task]
+    for t in tasks:
+        if t not in TASKS:
+            raise SystemExit(f"unknown task {t!r}; known: {', '.join(TASKS)}, all")
+    seeds = list(range(args.seed, args.seed + args.trials))
+    for _ in evaluate(tasks, [args.method], seeds, args.out, workers=args.workers, progress=not args.quiet):
+        pass
+    table = summarise(args.out / "episodes.jsonl")
+    for t in tasks:
+        k, n = table.get((t, args.method), (0, 0))
+        print(f"{args.method} on {t}: {k}/{n} successes")
+    if args.video:
+        _write_videos(tasks, args.method, seeds[0], args.out)
+    return 0
+
+
+def _write_videos(tasks: list[str], method: str, seed: int, out: Path) -> None:
+    """Replays the first trial of each task with rendering (episodes are
+    deterministic, so it is the recorded one) and writes an animated GIF."""
+    import numpy as np
+    from PIL import Image
+
+    from adaptmpc.envs import make
+    from adaptmpc.episodes import make_controller, run_episode
+
+    (out / "videos").mkdir(parents=True, exist_ok=True)
+    for task in tasks:
+        env = make(task, render_mode="rgb_array")
+        frames: list[np.ndarray] = []
+        run_episode(env, make_controller(method, env), seed, method=method, on_frame=frames.append)
+        path = out / "videos" / f"{task}-{method}-seed{seed}.gif"
+        images = [Image.fromarray(f) for f in frames]
+        images[0].save(path, save_all=True, append_images=images[1:], duration=100, loop=0, optimize=True)
+        env.close()
+        print(f"wrote {path}")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="adaptmpc", description=__doc__)
+    parser = argparse.ArgumentParser(prog="adaptmpc", description="One-shot manipulation with online dynamics adaptation.")
     sub = parser.add_subparsers(dest="command", required=True)
     demo = sub.add_parser("demo", help="run the demonstration")
     demo.add_argument("--seed", type=int, default=0)
     demo.add_argument("--steps", type=int, default=60)
+    ev = sub.add_parser("eval", help="evaluate a method on a task; one JSON line per episode in OUT/episodes.jsonl")
+    ev.add_argument("--method", required=True, choices=["oracle", "zero"])
+    ev.add_argument("--task", required=True, help="a task name or 'all'")
+    ev.add_argument("--trials", type=int, default=25)
+    ev.add_argument("--seed", type=int, default=0, help="first trial seed; trial i uses seed + i")
+    ev.add_argument("--out", type=Path, required=True)
+    ev.add_argument("--workers", type=int, default=1, help="parallel processes")
+    ev.add_argument("--video", action="store_true", help="also write a GIF of the first trial of each task")
+    ev.add_argument("--quiet", action="store_true", help="no progress bar")
     args = parser.parse_args(argv)
     if args.command == "demo":
         from adaptmpc.demo import run_core_demo
 
         run_core_demo(steps=args.steps, seed=args.seed)
-    return 0
+        return 0
+    if args.trials < 1 or args.workers < 1:
+        parser.error("--trials and --workers must be >= 1")
+    return _eval(args)

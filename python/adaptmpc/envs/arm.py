@@ -13,8 +13,10 @@ with 5 steps per 20 Hz control step. Our own choices, documented here:
   the PR2's effort limits; the actuators are motors with ``ctrlrange`` at
   these limits, so MuJoCo itself clips the torques.
 * Only the held object and the fixture collide (the arm links are visual);
-  contacts use MuJoCo's default soft constraints with condim 3, friction 0.5,
-  and ``solref = (0.01, 1)`` so that contacts are stable at the 0.01 s step.
+  contacts use MuJoCo's soft constraints with condim 3, sliding friction 0.2
+  (smooth machined parts; at 0.5 the peg sticks on the rim it lands on and
+  the oracle fails on half of the cross insertions), and
+  ``solref = (0.01, 1)`` so that contacts are stable at the 0.01 s step.
 """
 
 from __future__ import annotations
@@ -61,7 +63,7 @@ POINT_SITES = ("ee_tip", "ee_axis", "ee_side")
 _OBJECT_BITS = dict(contype=1, conaffinity=2)
 _FIXTURE_BITS = dict(contype=2, conaffinity=1)
 _VISUAL_BITS = dict(contype=0, conaffinity=0)
-_CONTACT = dict(condim=3, friction=[0.5, 0.005, 0.0001], solref=[0.01, 1.0])
+_CONTACT = dict(condim=3, friction=[0.2, 0.005, 0.0001], solref=[0.01, 1.0])
 
 
 @dataclass(frozen=True)

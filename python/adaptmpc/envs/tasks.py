@@ -69,7 +69,7 @@ class TaskSpec:
     table_z: float = -0.8
     target_range: float = 0.03
     joint_noise: float = 0.1
-    start_height: float = 0.15
+    start_height: float = 0.25
     success_threshold: float = 0.015
     extra: dict = field(default_factory=dict)
 

@@ -1,0 +1,186 @@
+"""Running episodes: the controller protocol, one-episode runner with its
+record, and the evaluation loop that writes one JSON line per episode as it
+finishes and resumes after an interruption."""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Iterable, Iterator, Protocol
+
+import numpy as np
+
+from adaptmpc.envs import TASKS, make
+from adaptmpc.envs.env import ArmTaskEnv, task_cost
+
+
+class Controller(Protocol):
+    """What :func:`run_episode` drives: ``reset`` at the start of an episode
+    (nothing may be carried over from an earlier one), ``act`` every step."""
+
+    def reset(self, x0: np.ndarray) -> None: ...
+
+    def act(self, x: np.ndarray) -> np.ndarray: ...
+
+
+class ZeroController:
+    """Applies no torque: the baseline that must never succeed."""
+
+    def reset(self, x0: np.ndarray) -> None:
+        pass
+
+    def act(self, x: np.ndarray) -> np.ndarray:
+        return np.zeros(7)
+
+
+@dataclass
+class EpisodeResult:
+    """Everything recorded about one episode."""
+
+    task: str
+    method: str
+    seed: int
+    success: bool
+    final_distance: float
+    first_success_step: int | None
+    distances: list[float] = field(repr=False)
+    costs: list[float] = field(repr=False)
+    actions: list[list[float]] = field(repr=False)
+    wall_time: float = 0.0
+    step_time_mean: float = 0.0
+    step_time_max: float = 0.0
+
+    def to_json(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def run_episode(env: ArmTaskEnv, controller: Controller, seed: int, *, method: str = "",
+                on_frame: Callable[[np.ndarray], None] | None = None, frame_every: int = 2) -> EpisodeResult:
+    """Runs one episode of ``env`` from ``reset(seed=seed)`` to truncation."""
+    start = time.perf_counter()
+    x, info = env.reset(seed=seed)
+    controller.reset(x)
+    cost = task_cost(env)
+    distances, costs, actions, step_times = [], [], [], []
+    first_success = None
+    truncated = terminated = False
+    t = 0
+    while not (truncated or terminated):
+        tic = time.perf_counter()
+        u = np.asarray(controller.act(x), dtype=float)
+        step_times.append(time.perf_counter() - tic)
+        costs.append(cost.stage(x, np.clip(u, -env.torque_limits, env.torque_limits)))
+        x, _, terminated, truncated, info = env.step(u)
+        distances.append(info["distance"])
+        actions.append(np.clip(u, -env.torque_limits, env.torque_limits).tolist())
+        if info["success"] and first_success is None:
+            first_success = t
+        if on_frame is not None and t % frame_every == 0:
+            frame = env.render()
+            if frame is not None:
+                on_frame(frame)
+        t += 1
+    return EpisodeResult(
+        task=env.task.name, method=method, seed=int(seed), success=bool(info["success"]),
+        final_distance=float(info["distance"]), first_success_step=first_success, distances=distances,
+        costs=[float(c) for c in costs], actions=actions, wall_time=time.perf_counter() - start,
+        step_time_mean=float(np.mean(step_times)), step_time_max=float(np.max(step_times)),
+    )
+
+
+# ----------------------------------------------------------------------------- evaluation
+
+
+def make_controller(method: str, env: ArmTaskEnv) -> Controller:
+    """The controller called ``method`` for ``env``."""
+    if method == "oracle":
+        from adaptmpc.oracle import OracleMPC
+
+        return OracleMPC(env)
+    if method == "zero":
+        return ZeroController()
+    raise ValueError(f"unknown method {method!r}; known: oracle, zero")
+
+
+METHODS = ("oracle", "zero")
+
+
+def _run_job(job: tuple[str, str, int]) -> dict[str, Any]:
+    task, method, seed = job
+    env = _ENV_CACHE.get(task)
+    if env is None:
+        env = _ENV_CACHE[task] = make(task)
+    return run_episode(env, make_controller(method, env), seed, method=method).to_json()
+
+
+_ENV_CACHE: dict[str, ArmTaskEnv] = {}
+
+
+def completed(path: Path) -> set[tuple[str, str, int]]:
+    """(task, method, seed) of every episode already recorded in ``path``;
+    a torn last line (an interrupted write) is ignored and rewritten."""
+    done: set[tuple[str, str, int]] = set()
+    if not path.exists():
+        return done
+    good = []
+    for line in path.read_text().splitlines():
+        try:
+            rec = json.loads(line)
+        except json.JSONDecodeError:
+            continue
+        done.add((rec["task"], rec["method"], int(rec["seed"])))
+        good.append(line)
+    path.write_text("".join(g + "\n" for g in good))
+    return done
+
+
+def evaluate(tasks: Iterable[str], methods: Iterable[str], seeds: Iterable[int], out: Path,
+             workers: int = 1, progress: bool = True) -> Iterator[dict[str, Any]]:
+    """Runs every (task, method, seed) not yet in ``out/episodes.jsonl``,
+    appending each record as it finishes; yields the new records."""
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "episodes.jsonl"
+    done = completed(path)
+    jobs = [(t, m, s) for t in tasks for m in methods for s in seeds if (t, m, s) not in done]
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(jobs), unit="episode", dynamic_ncols=True)
+    successes = 0
+    pool = multiprocessing.get_context("fork").Pool(workers) if workers > 1 else None
+    try:
+        results = pool.imap_unordered(_run_job, jobs) if pool else map(_run_job, jobs)
+        with path.open("a") as fh:
+            for rec in results:
+                fh.write(json.dumps(rec) + "\n")
+                fh.flush()
+                successes += rec["success"]
+                if bar is not None:
+                    bar.update(1)
+                    bar.set_postfix(successes=successes)
+                yield rec
+    finally:
+        if pool is not None:
+            pool.terminate()
+        if bar is not None:
+            bar.close()
+
+
+def summarise(path: Path) -> dict[tuple[str, str], tuple[int, int]]:
+    """{(task, method): (successes, trials)} over the records in ``path``."""
+    table: dict[tuple[str, str], list[int]] = {}
+    for line in path.read_text().splitlines():
+        rec = json.loads(line)
+        k = (rec["task"], rec["method"])
+        table.setdefault(k, [0, 0])
+        table[k][0] += int(rec["success"])
+        table[k][1] += 1
+    return {k: (v[0], v[1]) for k, v in table.items()}
+
+
+__all__ = ["Controller", "EpisodeResult", "METHODS", "TASKS", "ZeroController", "evaluate", "make_controller",
+           "run_episode", "summarise"]

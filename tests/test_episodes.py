@@ -1,0 +1,68 @@
+"""Episodes and evaluation: the record of an episode, one JSON line per
+finished episode, resuming after an interruption, and the eval command."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from adaptmpc.envs import make
+from adaptmpc.episodes import ZeroController, completed, evaluate, run_episode, summarise
+
+
+def test_episode_record_of_a_zero_controller():
+    env = make("stack-cylinder")
+    res = run_episode(env, ZeroController(), seed=3, method="zero")
+    assert len(res.distances) == len(res.costs) == len(res.actions) == 200
+    assert not res.success and res.first_success_step is None
+    assert res.final_distance == pytest.approx(res.distances[-1])
+    assert np.allclose(res.distances, res.distances[0])  # no torque, no gravity: nothing moves
+    json.dumps(res.to_json())
+    again = run_episode(env, ZeroController(), seed=3, method="zero")
+    assert again.distances == res.distances
+
+
+def test_evaluation_resumes_without_loss_or_repetition(tmp_path):
+    records = list(evaluate(["insert-cylinder"], ["zero"], [0, 1], tmp_path, progress=False))
+    assert [r["seed"] for r in records] == [0, 1]
+    path = tmp_path / "episodes.jsonl"
+    with path.open("a") as fh:  # a run killed in the middle of a write
+        fh.write('{"task": "insert-cylinder", "meth')
+    assert completed(path) == {("insert-cylinder", "zero", 0), ("insert-cylinder", "zero", 1)}
+    more = list(evaluate(["insert-cylinder"], ["zero"], [0, 1, 2, 3], tmp_path, progress=False))
+    assert sorted(r["seed"] for r in more) == [2, 3]
+    lines = path.read_text().splitlines()
+    seeds = [json.loads(line)["seed"] for line in lines]
+    assert sorted(seeds) == [0, 1, 2, 3]
+    assert summarise(path) == {("insert-cylinder", "zero"): (0, 4)}
+
+
+def test_parallel_workers_give_the_same_records(tmp_path):
+    a = sorted((r["seed"], r["final_distance"]) for r in evaluate(["insert-cross"], ["zero"], [5, 6, 7], tmp_path / "a", progress=False))
+    b = sorted((r["seed"], r["final_distance"]) for r in evaluate(["insert-cross"], ["zero"], [5, 6, 7], tmp_path / "b", workers=2, progress=False))
+    assert a == b
+
+
+def test_eval_command_prints_the_success_count_and_writes_a_video(tmp_path):
+    env = dict(os.environ, MUJOCO_GL="egl")
+    result = subprocess.run(
+        [sys.executable, "-m", "adaptmpc", "eval", "--method", "zero", "--task", "stack-square", "--trials", "2",
+         "--out", str(tmp_path), "--video", "--quiet"],
+        capture_output=True, text=True, check=False, env=env,
+    )
+    assert result.returncode == 0, result.stderr
+    assert "zero on stack-square: 0/2 successes" in result.stdout
+    gif = tmp_path / "videos" / "stack-square-zero-seed0.gif"
+    assert gif.is_file() and gif.stat().st_size > 10_000
+    assert len((tmp_path / "episodes.jsonl").read_text().splitlines()) == 2
+
+
+def test_eval_command_rejects_unknown_tasks(tmp_path):
+    result = subprocess.run([sys.executable, "-m", "adaptmpc", "eval", "--method", "zero", "--task", "nope",
+                             "--out", str(tmp_path)], capture_output=True, text=True, check=False)
+    assert result.returncode != 0 and "unknown task 'nope'" in result.stderr
