@@ -21,8 +21,19 @@ def test_linearisation_predicts_a_small_step():
     pred = F @ np.concatenate([x + dx, u + du]) + f
     # the point coordinates of the perturbed state must be consistent with its joints
     x_pert = env.set_joint_state(x[:7] + dx[:7], x[7:14] + dx[7:14])
-    true = ctl._transition(x_pert[:14], u + du)
+    true = ctl.transitions(x_pert[None, :14], (u + du)[None])[0]
     assert np.abs(pred - true).max() < 1e-5
+
+
+def test_batched_transitions_match_the_environment():
+    env = make("insert-cross")
+    x, _ = env.reset(seed=1)
+    ctl = OracleMPC(env)
+    U = np.random.default_rng(1).uniform(-1, 1, size=(15, 7)) * 5
+    X = ctl.nominal(x, U)
+    for t in range(15):
+        x, *_ = env.step(U[t])
+        np.testing.assert_allclose(X[t + 1], x, rtol=1e-6, atol=1e-6)
 
 
 def test_oracle_brings_the_peg_towards_the_hole():

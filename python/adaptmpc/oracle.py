@@ -2,16 +2,24 @@
 adaptive method, but under the simulator's own linearisation of the 20 Hz
 transition, by finite differences through MuJoCo along the nominal plan. It
 shows that the tasks are solvable and is the upper bound in every table.
+
+All simulations of one control step (the nominal rollout and the 22
+perturbed transitions at each of the 15 steps of the horizon) run as two
+batched calls of ``mujoco.rollout``; the points' positions and velocities
+come from the model's frame sensors.
 """
 
 from __future__ import annotations
 
 import mujoco
 import numpy as np
+from mujoco import rollout
 
 from adaptmpc.core import ILQR
 from adaptmpc.envs import arm
 from adaptmpc.envs.env import ACT_DIM, OBS_DIM, ArmTaskEnv, task_cost
+
+_NS = 14  # the joint state [q; dq]; the point coordinates are functions of it
 
 
 class OracleMPC:
@@ -21,7 +29,7 @@ class OracleMPC:
         env: the environment whose model (including the fixture's position) is used.
         horizon, gamma: as for the adaptive controller (15, 0.95).
         max_iter: iLQR iterations per control step (warm-started).
-        eps: finite-difference step for joint angles, velocities and torques.
+        eps: forward-difference step for joint angles, velocities and torques.
     """
 
     def __init__(self, env: ArmTaskEnv, horizon: int = 15, gamma: float = 0.95, max_iter: int = 3,
@@ -35,58 +43,79 @@ class OracleMPC:
                            gamma=gamma, max_iter=max_iter)
         self.cost = task_cost(env)
         self.U = np.zeros((horizon, ACT_DIM))
-        self._jac = np.zeros((3, self.model.nv))
+        m = self.model
+        if m.nq != 7 or m.nv != 7 or m.na != 0:
+            raise ValueError("OracleMPC expects a model whose only degrees of freedom are the 7 arm joints")
+        self._spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+        mujoco.mj_resetData(m, self.sim)
+        template = np.empty(mujoco.mj_stateSize(m, self._spec))
+        mujoco.mj_getState(m, self.sim, template, self._spec)
+        self._template = template  # [time, qpos (7), qvel (7), ...]
 
     def reset(self, x0: np.ndarray) -> None:
         self.cost = task_cost(self.env)  # the targets given for this episode
         self.U = np.zeros((self.horizon, ACT_DIM))
 
-    def _observe(self) -> np.ndarray:
-        d, b = self.sim, self.env.built
-        x = np.empty(OBS_DIM)
-        x[:7] = d.qpos[b.joint_qpos]
-        x[7:14] = d.qvel[b.joint_dof]
-        x[14:23] = d.site_xpos[b.point_sites].ravel()
-        for k, site in enumerate(b.point_sites):
-            mujoco.mj_jacSite(self.model, d, self._jac, None, site)
-            x[23 + 3 * k : 26 + 3 * k] = self._jac @ d.qvel
-        return x
+    def _initial_states(self, S: np.ndarray) -> np.ndarray:
+        init = np.repeat(self._template[None], S.shape[0], axis=0)
+        init[:, 1:8] = S[:, :7]
+        init[:, 8:15] = S[:, 7:14]
+        return init
 
-    def _transition(self, s: np.ndarray, u: np.ndarray) -> np.ndarray:
-        b = self.env.built
-        mujoco.mj_resetData(self.model, self.sim)
-        self.sim.qpos[b.joint_qpos] = s[:7]
-        self.sim.qvel[b.joint_dof] = s[7:14]
-        self.sim.ctrl[:] = np.clip(u, -self.env.torque_limits, self.env.torque_limits)
-        mujoco.mj_step(self.model, self.sim, nstep=arm.SUBSTEPS)
-        mujoco.mj_forward(self.model, self.sim)
-        return self._observe()
+    def _observations(self, state: np.ndarray, sensordata: np.ndarray) -> np.ndarray:
+        """Observations from rollout outputs taken at the same instant."""
+        return np.concatenate([state[..., 1:8], state[..., 8:15], sensordata[..., :18]], axis=-1)
 
-    def linearize(self, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(F, f) of x' ~ F [x; u] + f at (x, u); the point coordinates of x
-        are functions of the joint state, so their columns are zero."""
-        s = x[:14].copy()
-        x1 = self._transition(s, u)
-        F = np.zeros((OBS_DIM, OBS_DIM + ACT_DIM))
-        for i in range(14):
-            sp = s.copy()
-            sp[i] += self.eps
-            F[:, i] = (self._transition(sp, u) - x1) / self.eps
+    def transitions(self, S: np.ndarray, U: np.ndarray) -> np.ndarray:
+        """Observations one control step (5 physics steps) after joint states
+        S (N, 14) under torques U (N, 7)."""
+        control = np.repeat(np.clip(U, -self.env.torque_limits, self.env.torque_limits)[:, None], arm.SUBSTEPS + 1, axis=1)
+        state, sensordata = rollout.rollout(self.model, self.sim, self._initial_states(S), control)
+        # Sensors are evaluated before each step's integration: those of the
+        # extra sixth step describe the state after five.
+        return self._observations(state[:, arm.SUBSTEPS - 1], sensordata[:, arm.SUBSTEPS])
+
+    def nominal(self, x: np.ndarray, U: np.ndarray) -> np.ndarray:
+        """The observations along the rollout of the plan U from x, (T+1, 32)."""
+        T = U.shape[0]
+        control = np.repeat(np.clip(U, -self.env.torque_limits, self.env.torque_limits), arm.SUBSTEPS, axis=0)
+        control = np.vstack([control, control[-1:]])[None]
+        state, sensordata = rollout.rollout(self.model, self.sim, self._initial_states(x[None, :_NS]), control)
+        idx = np.arange(1, T + 1) * arm.SUBSTEPS
+        X = np.empty((T + 1, OBS_DIM))
+        X[0] = x
+        X[1:] = self._observations(state[0, idx - 1], sensordata[0, idx])
+        return X
+
+    def linearize_along(self, X: np.ndarray, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(F, f) stacks of x' ~ F_t [x; u] + f_t at every (X[t], U[t]); the
+        point coordinates of x are functions of the joint state, so their
+        columns of F are zero."""
+        T = U.shape[0]
+        n = 1 + _NS + ACT_DIM
+        S = np.repeat(X[:T, None, :_NS], n, axis=1)
+        A = np.repeat(U[:, None], n, axis=1)
+        for i in range(_NS):
+            S[:, 1 + i, i] += self.eps
         for j in range(ACT_DIM):
-            up = u.copy()
-            up[j] += self.eps
-            F[:, OBS_DIM + j] = (self._transition(s, up) - x1) / self.eps
-        f = x1 - F @ np.concatenate([x, u])
+            A[:, 1 + _NS + j, j] += self.eps
+        Y = self.transitions(S.reshape(-1, _NS), A.reshape(-1, ACT_DIM)).reshape(T, n, OBS_DIM)
+        F = np.zeros((T, OBS_DIM, OBS_DIM + ACT_DIM))
+        D = (Y[:, 1:] - Y[:, :1]) / self.eps  # (T, 21, 32)
+        F[:, :, :_NS] = np.swapaxes(D[:, :_NS], 1, 2)
+        F[:, :, OBS_DIM:] = np.swapaxes(D[:, _NS:], 1, 2)
+        z = np.concatenate([X[:T], U], axis=1)
+        f = Y[:, 0] - np.einsum("tij,tj->ti", F, z)
         return F, f
 
+    def linearize(self, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(F, f) of one transition at (x, u)."""
+        F, f = self.linearize_along(np.vstack([x, x]), u[None])
+        return F[0], f[0]
+
     def act(self, x: np.ndarray) -> np.ndarray:
-        T = self.horizon
-        F = np.zeros((T, OBS_DIM, OBS_DIM + ACT_DIM))
-        f = np.zeros((T, OBS_DIM))
-        xt = x.copy()
-        for t in range(T):
-            F[t], f[t] = self.linearize(xt, self.U[t])
-            xt = F[t] @ np.concatenate([xt, self.U[t]]) + f[t]
+        X = self.nominal(x, self.U)
+        F, f = self.linearize_along(X, self.U)
         plan = self.solver.solve(x, F, f, self.cost, self.U)
         u = plan.u[0].copy()
         self.U = np.vstack([plan.u[1:], plan.u[-1:]])

@@ -153,6 +153,16 @@ def _add_object(gripper: mujoco.MjsBody, task: TaskSpec) -> None:
     gripper.add_site(name="ee_side", pos=[tip - 0.15, 0.05, 0], size=[0.006, 0, 0], rgba=[0, 0, 1, 1])
 
 
+def _add_point_sensors(spec: mujoco.MjSpec) -> None:
+    """World positions, then world linear velocities, of the three points:
+    sensordata is then exactly the point part of the observation, which lets
+    batched rollouts (``mujoco.rollout``) return observations directly."""
+    for kind in (mujoco.mjtSensor.mjSENS_FRAMEPOS, mujoco.mjtSensor.mjSENS_FRAMELINVEL):
+        for name in arm.POINT_SITES:
+            sensor = spec.add_sensor(type=kind, objtype=mujoco.mjtObj.mjOBJ_SITE, objname=name)
+            sensor.name = f"{name}_{'pos' if kind == mujoco.mjtSensor.mjSENS_FRAMEPOS else 'vel'}"
+
+
 def _add_fixture(spec: mujoco.MjSpec, task: TaskSpec) -> None:
     """The fixture as one static body whose origin is the centre of its base."""
     body = spec.worldbody.add_body(name="fixture", pos=[task.target_xy[0], task.target_xy[1], task.table_z])
@@ -204,6 +214,7 @@ def build(task: TaskSpec) -> arm.BuiltModel:
     gripper = arm.add_arm(spec)
     _add_object(gripper, task)
     _add_fixture(spec, task)
+    _add_point_sensors(spec)
     return arm.compile_model(spec)
 
 
