@@ -160,3 +160,26 @@ def test_compiled_model_has_the_documented_physics():
     x, _ = e.reset(seed=0)
     x1, *_ = e.step(np.zeros(7))
     assert np.abs(x1[7:14]).max() < 1e-9
+
+
+def test_contacts_stay_stable_when_pushing_at_the_torque_limits(env):
+    """Press the object into its fixture (down and sideways, the direction
+    turning) with the torques scaled until one joint is at its limit, for
+    10 s: the soft contacts must hold it, with bounded penetration."""
+    env.reset(seed=0)
+    q, _ = solve_ik(env.built, env.targets_true + np.array([0.0, 0.0, 0.02]), env.q_seated)
+    env.set_joint_state(q)  # 2 cm above seated: deep in the hole / over the post, not touching
+    assert env.data.ncon == 0
+    jac = np.zeros((3, env.model.nv))
+    tip = env.model.site("ee_tip").id
+    worst, touched = 0.0, 0
+    for t in range(200):
+        mujoco.mj_jacSite(env.model, env.data, jac, None, tip)
+        tau = jac.T @ np.array([np.cos(t / 20), np.sin(t / 20), -1.0])
+        x, *_ = env.step(tau / np.max(np.abs(tau) / env.torque_limits))
+        assert np.all(np.isfinite(x)) and np.abs(x[7:14]).max() < 10.0
+        touched += env.data.ncon > 0
+        for i in range(env.data.ncon):
+            worst = min(worst, env.data.contact[i].dist)
+    assert touched > 150  # pressed against the fixture nearly all the time
+    assert worst > -0.005  # soft-contact penetration stays below 5 mm

@@ -16,7 +16,9 @@ with 5 steps per 20 Hz control step. Our own choices, documented here:
   contacts use MuJoCo's soft constraints with condim 3, sliding friction 0.2
   (smooth machined parts; at 0.5 the peg sticks on the rim it lands on and
   the oracle fails on half of the cross insertions), and
-  ``solref = (0.01, 1)`` so that contacts are stable at the 0.01 s step.
+  ``solref = (0.02, 1)`` (the stiffest time constant that is stable at the
+  0.01 s step). Pressing the object into the fixture at the torque limits
+  then penetrates it by at most about 4 mm (tested).
 """
 
 from __future__ import annotations
@@ -63,7 +65,7 @@ POINT_SITES = ("ee_tip", "ee_axis", "ee_side")
 _OBJECT_BITS = dict(contype=1, conaffinity=2)
 _FIXTURE_BITS = dict(contype=2, conaffinity=1)
 _VISUAL_BITS = dict(contype=0, conaffinity=0)
-_CONTACT = dict(condim=3, friction=[0.2, 0.005, 0.0001], solref=[0.01, 1.0])
+_CONTACT = dict(condim=3, friction=[0.2, 0.005, 0.0001], solref=[0.02, 1.0])
 
 
 @dataclass(frozen=True)
