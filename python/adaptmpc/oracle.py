@@ -30,10 +30,18 @@ class OracleMPC:
         horizon, gamma: as for the adaptive controller (15, 0.95).
         max_iter: iLQR iterations per control step (warm-started).
         eps: forward-difference step for joint angles, velocities and torques.
+        explore_scale: s in u ~ N(u_plan, s Quu^{-1}), the paper's exploration
+            noise (SPEC section 1 step 8); 0 gives the deterministic controller.
+        seed: seed of the exploration noise (re-seeded by ``reset``).
     """
 
     def __init__(self, env: ArmTaskEnv, horizon: int = 15, gamma: float = 0.95, max_iter: int = 3,
-                 eps: float = 1e-5) -> None:
+                 eps: float = 1e-5, explore_scale: float = 0.0, seed: int | None = None) -> None:
+        if not (np.isfinite(explore_scale) and explore_scale >= 0):
+            raise ValueError(f"explore_scale must be finite and >= 0, got {explore_scale}")
+        self.explore_scale = float(explore_scale)
+        self.seed = seed
+        self.rng = np.random.default_rng(seed)
         self.env = env
         self.model = env.model
         self.sim = mujoco.MjData(self.model)
@@ -55,6 +63,7 @@ class OracleMPC:
     def reset(self, x0: np.ndarray) -> None:
         self.cost = task_cost(self.env)  # the targets given for this episode
         self.U = np.zeros((self.horizon, ACT_DIM))
+        self.rng = np.random.default_rng(self.seed)
 
     def _initial_states(self, S: np.ndarray) -> np.ndarray:
         init = np.repeat(self._template[None], S.shape[0], axis=0)
@@ -119,4 +128,9 @@ class OracleMPC:
         plan = self.solver.solve(x, F, f, self.cost, self.U)
         u = plan.u[0].copy()
         self.U = np.vstack([plan.u[1:], plan.u[-1:]])
+        if self.explore_scale > 0:
+            # N(0, s Quu^{-1}): solve L^T z' = z with Quu = L L^T.
+            L = np.linalg.cholesky(plan.Quu[0])
+            noise = np.linalg.solve(L.T, self.rng.standard_normal(ACT_DIM))
+            u = np.clip(u + np.sqrt(self.explore_scale) * noise, -self.env.torque_limits, self.env.torque_limits)
         return u

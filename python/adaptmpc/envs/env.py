@@ -232,12 +232,15 @@ def make(name_or_spec: str | TaskSpec, seed: int | None = None, target_error: fl
 
 
 def task_cost(env: ArmTaskEnv, targets: np.ndarray | None = None, *, torque_weight: float = 1e-3,
-              velocity_weight: float = 1e-3) -> EndEffectorCost:
+              velocity_weight: float = 1e-2) -> EndEffectorCost:
     """The task's cost (SPEC section 3) for the controller: the paper's
     r(d) = w d^2 + v log(d^2 + alpha) (w = 1, v = 0.01, alpha = 1e-5) over the
     three points against ``targets`` (default: the targets given to the
-    controller), 1/2 torque_weight |u|^2, and a small penalty on joint and
-    point velocities that damps the approach."""
+    controller), 1/2 torque_weight |u|^2, and 1/2 velocity_weight |v|^2 on
+    the joint and point velocities, which slows the approach enough for the
+    object to line up before it meets the fixture. The two weights were
+    chosen with the oracle on development seeds 100-111, never on the
+    evaluation seeds."""
     from adaptmpc.core import EndEffectorCost
 
     tgt = env.targets_given if targets is None else np.asarray(targets, dtype=float)
