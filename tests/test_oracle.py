@@ -46,3 +46,21 @@ def test_oracle_brings_the_peg_towards_the_hole():
         x, _, _, _, info = env.step(ctl.act(x))
     assert np.all(np.isfinite(x))
     assert info["distance"] < 0.5 * start
+
+
+def test_exploration_noise_is_seeded_and_within_limits():
+    env = make("stack-square")
+    x, _ = env.reset(seed=0)
+
+    def first_actions(seed):
+        ctl = OracleMPC(env, explore_scale=1e-3, seed=seed)
+        ctl.reset(x)
+        return np.array([ctl.act(x) for _ in range(3)])
+
+    a, b, c = first_actions(1), first_actions(1), first_actions(2)
+    np.testing.assert_array_equal(a, b)
+    assert not np.allclose(a, c)
+    assert np.all(np.abs(a) <= env.torque_limits)
+    deterministic = OracleMPC(env)
+    deterministic.reset(x)
+    assert not np.allclose(a[0], deterministic.act(x))
