@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -71,7 +71,6 @@ class TaskSpec:
     joint_noise: float = 0.1
     start_height: float = 0.25
     success_threshold: float = 0.015
-    extra: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if self.kind not in ("insert", "stack"):
