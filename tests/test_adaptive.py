@@ -1,0 +1,160 @@
+"""The adaptive controller on a linear toy system where the truth is known:
+the local model converges to the true (A, B, c) from a wrong prior and stays
+there from an exact one; limits, bad observations and degenerate priors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from adaptmpc.adaptive import AdaptiveMPC
+from adaptmpc.core import EndEffectorCost
+from adaptmpc.data import TransitionDataset
+from adaptmpc.priors import GMMPrior, LinearPrior, NIWParams, PriorContext, gmm_components
+
+DT = 0.05
+
+
+def point_mass(mass: float, bias: np.ndarray):
+    """x = [p (3), v (3)], u = force (3), semi-implicit Euler, constant force bias."""
+    A = np.eye(6)
+    A[:3, 3:] = DT * np.eye(3)
+    B = np.zeros((6, 3))
+    B[3:] = DT / mass * np.eye(3)
+    B[:3] = DT * DT / mass * np.eye(3)
+    c = B @ bias
+    return A, B, c
+
+
+def dataset(A, B, c, n, rng, task="other"):
+    x = rng.normal(size=(n, 6)) * 0.3
+    u = rng.normal(size=(n, 3)) * 2.0
+    return TransitionDataset(x, u, x @ A.T + u @ B.T + c, np.full(n, task), np.arange(n) // 50)
+
+
+def controller(prior, seed=0, explore=0.0):
+    cost = EndEffectorCost(6, 3, [0], np.array([[0.3, -0.2, 0.1]]), 1e-3 * np.eye(3), Q=np.diag([0, 0, 0, 0.01, 0.01, 0.01]))
+    return AdaptiveMPC(prior, cost, explore_scale=explore, seed=seed, u_min=-5 * np.ones(3), u_max=5 * np.ones(3))
+
+
+def run(ctl, A, B, c, steps, rng):
+    x = np.zeros(6)
+    ctl.reset(x)
+    errors = []
+    for _ in range(steps):
+        u = ctl.act(x)
+        errors.append(np.abs(ctl.model.Fxu - np.hstack([A, B])).max() + np.abs(ctl.model.fc - c).max())
+        x = A @ x + B @ u + c
+    return x, np.array(errors)
+
+
+def test_converges_to_the_true_model_from_a_wrong_prior():
+    rng = np.random.default_rng(0)
+    A, B, c = point_mass(1.0, np.array([0.5, -0.3, 0.8]))
+    Aw, Bw, cw = point_mass(4.0, np.zeros(3))
+    prior = LinearPrior.fit(dataset(Aw, Bw, cw, 2000, rng))
+    # Closed-loop data identify the model only as far as they excite it: explore.
+    ctl = controller(prior, explore=1.0)
+    _, errors = run(ctl, A, B, c, 200, rng)
+    assert errors[0] > 0.05  # the prior alone is wrong
+    assert np.median(errors[-20:]) < 0.15 * errors[0]
+    assert np.median(errors[-20:]) < np.median(errors[20:40])  # still improving, not luck
+
+
+def test_stays_at_the_truth_from_an_exact_prior():
+    rng = np.random.default_rng(1)
+    A, B, c = point_mass(1.0, np.array([0.5, -0.3, 0.8]))
+    prior = LinearPrior.fit(dataset(A, B, c, 2000, rng))
+    ctl = controller(prior)
+    x, errors = run(ctl, A, B, c, 60, rng)
+    assert errors.max() < 5e-3 and np.median(errors) < 1e-3
+    assert np.linalg.norm(x[:3] - np.array([0.3, -0.2, 0.1])) < 0.01  # and it reaches the target
+
+
+def test_records_stay_within_their_bounds_and_actions_within_the_limits():
+    rng = np.random.default_rng(2)
+    A, B, c = point_mass(1.0, np.array([2.0, 0.0, 0.0]))
+    prior = LinearPrior.fit(dataset(*point_mass(3.0, np.zeros(3)), 1000, rng))
+    ctl = controller(prior, explore=1e-2, seed=3)
+    x = np.zeros(6)
+    ctl.reset(x)
+    for _ in range(40):
+        u = ctl.act(x)
+        assert np.all(np.abs(u) <= 5.0)
+        x = A @ x + B @ u + c
+    recs = ctl.records[1:]
+    assert all(0.1 <= r.beta <= 0.99 and 0.1 <= r.N <= 200.0 for r in recs)
+    assert all(np.isfinite(r.rho) for r in recs)
+    # the prior is wrong, so the data soon predict better: rho < 1 and N grows above the prior's weight
+    assert np.median([r.rho for r in recs[10:]]) < 1.0
+
+
+def test_reset_forgets_everything():
+    rng = np.random.default_rng(4)
+    A, B, c = point_mass(1.0, np.zeros(3))
+    ctl = controller(LinearPrior.fit(dataset(A, B, c, 500, rng)), explore=1e-3, seed=5)
+    _, first = run(ctl, A, B, c, 10, rng)
+    actions_a = [ctl.act(np.zeros(6)) for _ in range(1)]
+    _, second = run(ctl, A, B, c, 10, rng)
+    np.testing.assert_array_equal(first, second)
+    assert len(ctl.records) == 10 and actions_a
+
+
+def test_bad_observations_are_rejected():
+    rng = np.random.default_rng(5)
+    ctl = controller(LinearPrior.fit(dataset(*point_mass(1.0, np.zeros(3)), 500, rng)))
+    with pytest.raises(ValueError, match="x contains NaN or inf"):
+        ctl.act(np.array([0, 0, np.nan, 0, 0, 0.0]))
+    with pytest.raises(ValueError, match=r"x must have shape \(6,\)"):
+        ctl.act(np.zeros(5))
+
+
+class _FixedPrior:
+    def __init__(self, Phi, mean, cov):
+        self.dim = Phi.shape[0]
+        self.params = NIWParams(Phi=Phi, mu0=np.zeros(self.dim), m=1.0, n0=1.0)
+        self._moments = (mean, cov)
+
+    def evaluate(self, context):
+        return self.params
+
+    def moments(self):
+        return self._moments
+
+
+def test_singular_covariances_are_handled_or_rejected_as_documented():
+    d = 15
+    # singular moments, positive-definite prior: the posterior is usable
+    ctl = controller(_FixedPrior(np.eye(d), np.zeros(d), np.zeros((d, d))))
+    assert np.all(np.isfinite(ctl.act(np.zeros(6))))
+    # singular everything: the conditioning ridge still gives a (zero) model
+    ctl = controller(_FixedPrior(np.zeros((d, d)), np.zeros(d), np.zeros((d, d))))
+    assert np.all(np.isfinite(ctl.act(np.zeros(6))))
+    # an indefinite prior and singular moments at the first step: no model can
+    # be formed and there is no earlier one to keep -> a clear error
+    ctl = controller(_FixedPrior(-np.eye(d), np.zeros(d), np.zeros((d, d))))
+    with pytest.raises(ValueError, match="not positive definite"):
+        ctl.act(np.zeros(6))
+
+
+def test_gmm_prior_gives_a_valid_niw_and_the_documented_component_rule():
+    rng = np.random.default_rng(6)
+    data = TransitionDataset.concatenate([
+        dataset(*point_mass(1.0, np.zeros(3)), 1500, rng, "a"),
+        dataset(*point_mass(5.0, np.array([1.0, 0, 0])), 1500, rng, "b"),
+    ])
+    assert gmm_components(3000, 15) == 2 and gmm_components(10**6, 15) == 20 and gmm_components(10, 15) == 1
+    prior = GMMPrior.fit(data, seed=0)
+    params = prior.evaluate(PriorContext(x=np.zeros(6), u=np.zeros(3), x_prev=np.zeros(6), u_prev=np.ones(3)))
+    np.testing.assert_allclose(params.Phi, params.Phi.T)
+    assert np.linalg.eigvalsh(params.Phi).min() > 0 and params.m == params.n0 == 1.0
+
+
+def test_hold_one_out_split_never_contains_the_held_out_task(tmp_path):
+    rng = np.random.default_rng(7)
+    data = TransitionDataset.concatenate([dataset(*point_mass(1.0, np.zeros(3)), 100, rng, t) for t in ("a", "b", "c")])
+    data.save(tmp_path / "shard-000.npz", meta={"note": "test"})
+    loaded = TransitionDataset.load(tmp_path)
+    assert len(loaded) == 300 and loaded.tasks == ["a", "b", "c"]
+    split = loaded.excluding("b")
+    assert "b" not in set(split.task.tolist()) and len(split) == 200
