@@ -158,3 +158,16 @@ def test_hold_one_out_split_never_contains_the_held_out_task(tmp_path):
     assert len(loaded) == 300 and loaded.tasks == ["a", "b", "c"]
     split = loaded.excluding("b")
     assert "b" not in set(split.task.tolist()) and len(split) == 200
+
+
+def test_collection_is_labelled_resumable_and_loads(tmp_path):
+    from adaptmpc.collect import FREE, collect
+
+    counts = collect(tmp_path, episodes_per_task=1, free_motion=1, max_steps=10, tasks=("insert-cross",), progress=False)
+    assert counts == {"insert-cross": 10, FREE: 10}
+    again = collect(tmp_path, episodes_per_task=1, free_motion=1, max_steps=10, tasks=("insert-cross",), progress=False)
+    assert sum(again.values()) == 0  # nothing collected twice
+    data = TransitionDataset.load(tmp_path)
+    assert data.tasks == [FREE, "insert-cross"] and len(data) == 20
+    np.testing.assert_array_equal(data.x[1:10], data.x_next[0:9])  # consecutive transitions of one episode
+    assert len(data.excluding("insert-cross")) == 10

@@ -25,6 +25,7 @@ from adaptmpc.core import (
     adapt_forgetting,
     condition_gaussian,
 )
+from adaptmpc.exploration import exploration_noise
 from adaptmpc.priors import DynamicsPrior, PriorContext
 
 log = logging.getLogger(__name__)
@@ -156,8 +157,7 @@ class AdaptiveMPC:
         plan = self.solver.solve(x, F, f, self.cost, self.U)
         u = plan.u[0].copy()
         if self.explore_scale > 0:
-            L = np.linalg.cholesky(plan.Quu[0])
-            u = u + np.sqrt(self.explore_scale) * np.linalg.solve(L.T, self.rng.standard_normal(self.du))
+            u = u + exploration_noise(plan.Quu[0], self.explore_scale, self.rng)
             if self.u_min is not None:
                 u = np.clip(u, self.u_min, self.u_max)
         t4 = time.perf_counter()

@@ -19,18 +19,18 @@ def _eval(args: argparse.Namespace) -> int:
         if t not in TASKS:
             raise SystemExit(f"unknown task {t!r}; known: {', '.join(TASKS)}, all")
     seeds = list(range(args.seed, args.seed + args.trials))
-    for _ in evaluate(tasks, [args.method], seeds, args.out, workers=args.workers, progress=not args.quiet):
+    for _ in evaluate(tasks, [args.method], seeds, args.out, workers=args.workers, progress=not args.quiet, data=args.data):
         pass
     table = summarise(args.out / "episodes.jsonl")
     for t in tasks:
         k, n = table.get((t, args.method), (0, 0))
         print(f"{args.method} on {t}: {k}/{n} successes")
     if args.video:
-        _write_videos(tasks, args.method, seeds[0], args.out)
+        _write_videos(tasks, args.method, seeds[0], args.out, args.data)
     return 0
 
 
-def _write_videos(tasks: list[str], method: str, seed: int, out: Path) -> None:
+def _write_videos(tasks: list[str], method: str, seed: int, out: Path, data: Path | None) -> None:
     """Replays the first trial of each task with rendering (episodes are
     deterministic, so it is the recorded one) and writes an animated GIF."""
     import numpy as np
@@ -43,7 +43,7 @@ def _write_videos(tasks: list[str], method: str, seed: int, out: Path) -> None:
     for task in tasks:
         env = make(task, render_mode="rgb_array")
         frames: list[np.ndarray] = []
-        run_episode(env, make_controller(method, env), seed, method=method, on_frame=frames.append)
+        run_episode(env, make_controller(method, env, data), seed, method=method, on_frame=frames.append)
         path = out / "videos" / f"{task}-{method}-seed{seed}.gif"
         images = [Image.fromarray(f) for f in frames]
         images[0].save(path, save_all=True, append_images=images[1:], duration=100, loop=0, optimize=True)
@@ -58,7 +58,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     demo.add_argument("--seed", type=int, default=0)
     demo.add_argument("--steps", type=int, default=60)
     ev = sub.add_parser("eval", help="evaluate a method on a task; one JSON line per episode in OUT/episodes.jsonl")
-    ev.add_argument("--method", required=True, choices=["oracle", "zero"])
+    ev.add_argument("--method", required=True, choices=["oracle", "zero", "adapt-linear", "adapt-gmm"])
+    ev.add_argument("--data", type=Path, default=None, help="prior data (from 'adaptmpc collect') for adapt-* methods")
     ev.add_argument("--task", required=True, help="a task name or 'all'")
     ev.add_argument("--trials", type=int, default=25)
     ev.add_argument("--seed", type=int, default=0, help="first trial seed; trial i uses seed + i")
@@ -66,7 +67,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     ev.add_argument("--workers", type=int, default=1, help="parallel processes")
     ev.add_argument("--video", action="store_true", help="also write a GIF of the first trial of each task")
     ev.add_argument("--quiet", action="store_true", help="no progress bar")
+    co = sub.add_parser("collect", help="collect prior data: the oracle on every task plus free-space motion")
+    co.add_argument("--out", type=Path, required=True)
+    co.add_argument("--episodes-per-task", type=int, default=100)
+    co.add_argument("--free-motion", type=int, default=100, help="free-space episodes")
+    co.add_argument("--workers", type=int, default=1)
+    co.add_argument("--seed", type=int, default=10_000)
     args = parser.parse_args(argv)
+    if args.command == "collect":
+        from adaptmpc.collect import main_collect
+
+        if args.episodes_per_task < 0 or args.free_motion < 0 or args.workers < 1:
+            parser.error("--episodes-per-task and --free-motion must be >= 0, --workers >= 1")
+        return main_collect(args.out, args.episodes_per_task, args.free_motion, args.workers, args.seed)
     if args.command == "demo":
         from adaptmpc.demo import run_core_demo
 

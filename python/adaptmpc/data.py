@@ -74,9 +74,9 @@ class TransitionDataset:
 
     @staticmethod
     def load(path: Path) -> TransitionDataset:
-        """A shard, or every shard of a folder (sorted by name)."""
+        """A shard, or every shard below a folder (sorted by path)."""
         path = Path(path)
-        files = sorted(path.glob("*.npz")) if path.is_dir() else [path]
+        files = sorted(path.rglob("*.npz")) if path.is_dir() else [path]
         files = [f for f in files if not f.name.endswith(".tmp.npz")]
         if not files:
             raise FileNotFoundError(f"no dataset shards in {path}")

@@ -94,26 +94,70 @@ def run_episode(env: ArmTaskEnv, controller: Controller, seed: int, *, method: s
 # ----------------------------------------------------------------------------- evaluation
 
 
-def make_controller(method: str, env: ArmTaskEnv) -> Controller:
-    """The controller called ``method`` for ``env``."""
+class EnvAdaptive:
+    """An :class:`~adaptmpc.adaptive.AdaptiveMPC` bound to an environment:
+    every reset hands it the targets given for the new episode."""
+
+    def __init__(self, env: ArmTaskEnv, prior: Any, explore_scale: float = 0.0, seed: int | None = None) -> None:
+        from adaptmpc.adaptive import AdaptiveMPC
+
+        self.env = env
+        self.mpc = AdaptiveMPC(prior, task_cost(env), explore_scale=explore_scale, seed=seed,
+                               u_min=-env.torque_limits, u_max=env.torque_limits)
+
+    def reset(self, x0: np.ndarray) -> None:
+        self.mpc.cost.set_targets(self.env.targets_given)
+        self.mpc.reset(x0)
+
+    def act(self, x: np.ndarray) -> np.ndarray:
+        return self.mpc.act(x)
+
+
+_PRIOR_CACHE: dict[tuple[str, str, str], Any] = {}
+
+
+def hold_one_out_prior(method: str, task: str, data: Path) -> Any:
+    """The prior of ``method`` fitted to every transition in ``data`` except
+    those of ``task`` (one-shot: the prior never saw the task), cached per
+    process."""
+    from adaptmpc.data import TransitionDataset
+    from adaptmpc.priors import GMMPrior, LinearPrior
+
+    key = (method, task, str(Path(data).resolve()))
+    if key not in _PRIOR_CACHE:
+        split = TransitionDataset.load(data).excluding(task)
+        if task in set(split.task.tolist()):
+            raise AssertionError("hold-one-out split contains the held-out task")
+        _PRIOR_CACHE[key] = LinearPrior.fit(split) if method == "adapt-linear" else GMMPrior.fit(split, seed=0)
+    return _PRIOR_CACHE[key]
+
+
+def make_controller(method: str, env: ArmTaskEnv, data: Path | None = None) -> Controller:
+    """The controller called ``method`` for ``env``; the adaptive methods fit
+    their prior to the prior data in ``data`` without ``env``'s task."""
     if method == "oracle":
         from adaptmpc.oracle import OracleMPC
 
         return OracleMPC(env)
     if method == "zero":
         return ZeroController()
-    raise ValueError(f"unknown method {method!r}; known: oracle, zero")
+    if method in ("adapt-linear", "adapt-gmm"):
+        if data is None:
+            raise ValueError(f"{method} needs prior data (--data)")
+        return EnvAdaptive(env, hold_one_out_prior(method, env.task.name, data))
+    raise ValueError(f"unknown method {method!r}; known: {', '.join(METHODS)}")
 
 
-METHODS = ("oracle", "zero")
+METHODS = ("oracle", "zero", "adapt-linear", "adapt-gmm")
 
 
-def _run_job(job: tuple[str, str, int]) -> dict[str, Any]:
-    task, method, seed = job
+def _run_job(job: tuple[str, str, int, str | None]) -> dict[str, Any]:
+    task, method, seed, data = job
     env = _ENV_CACHE.get(task)
     if env is None:
         env = _ENV_CACHE[task] = make(task)
-    return run_episode(env, make_controller(method, env), seed, method=method).to_json()
+    controller = make_controller(method, env, None if data is None else Path(data))
+    return run_episode(env, controller, seed, method=method).to_json()
 
 
 _ENV_CACHE: dict[str, ArmTaskEnv] = {}
@@ -138,13 +182,14 @@ def completed(path: Path) -> set[tuple[str, str, int]]:
 
 
 def evaluate(tasks: Iterable[str], methods: Iterable[str], seeds: Iterable[int], out: Path,
-             workers: int = 1, progress: bool = True) -> Iterator[dict[str, Any]]:
+             workers: int = 1, progress: bool = True, data: Path | None = None) -> Iterator[dict[str, Any]]:
     """Runs every (task, method, seed) not yet in ``out/episodes.jsonl``,
     appending each record as it finishes; yields the new records."""
     out.mkdir(parents=True, exist_ok=True)
     path = out / "episodes.jsonl"
     done = completed(path)
-    jobs = [(t, m, s) for t in tasks for m in methods for s in seeds if (t, m, s) not in done]
+    data_arg = None if data is None else str(data)
+    jobs = [(t, m, s, data_arg) for t in tasks for m in methods for s in seeds if (t, m, s) not in done]
     bar = None
     if progress:
         from tqdm import tqdm
@@ -182,5 +227,5 @@ def summarise(path: Path) -> dict[tuple[str, str], tuple[int, int]]:
     return {k: (v[0], v[1]) for k, v in table.items()}
 
 
-__all__ = ["Controller", "EpisodeResult", "METHODS", "TASKS", "ZeroController", "evaluate", "make_controller",
-           "run_episode", "summarise"]
+__all__ = ["Controller", "EnvAdaptive", "EpisodeResult", "METHODS", "TASKS", "ZeroController", "evaluate",
+           "hold_one_out_prior", "make_controller", "run_episode", "summarise"]

@@ -18,6 +18,7 @@ from mujoco import rollout
 from adaptmpc.core import ILQR
 from adaptmpc.envs import arm
 from adaptmpc.envs.env import ACT_DIM, OBS_DIM, ArmTaskEnv, task_cost
+from adaptmpc.exploration import exploration_noise
 
 _NS = 14  # the joint state [q; dq]; the point coordinates are functions of it
 
@@ -33,10 +34,17 @@ class OracleMPC:
         explore_scale: s in u ~ N(u_plan, s Quu^{-1}), the paper's exploration
             noise (SPEC section 1 step 8); 0 gives the deterministic controller.
         seed: seed of the exploration noise (re-seeded by ``reset``).
+        linearize: "along" the nominal plan (the oracle proper) or at the
+            "current" state only, reused over the horizon (15 times cheaper;
+            used to collect prior data).
     """
 
     def __init__(self, env: ArmTaskEnv, horizon: int = 15, gamma: float = 0.95, max_iter: int = 3,
-                 eps: float = 1e-5, explore_scale: float = 0.0, seed: int | None = None) -> None:
+                 eps: float = 1e-5, explore_scale: float = 0.0, seed: int | None = None,
+                 linearize: str = "along") -> None:
+        if linearize not in ("along", "current"):
+            raise ValueError(f"linearize must be 'along' or 'current', got {linearize!r}")
+        self.linearize_mode = linearize
         if not (np.isfinite(explore_scale) and explore_scale >= 0):
             raise ValueError(f"explore_scale must be finite and >= 0, got {explore_scale}")
         self.explore_scale = float(explore_scale)
@@ -123,14 +131,17 @@ class OracleMPC:
         return F[0], f[0]
 
     def act(self, x: np.ndarray) -> np.ndarray:
-        X = self.nominal(x, self.U)
-        F, f = self.linearize_along(X, self.U)
+        if self.linearize_mode == "along":
+            X = self.nominal(x, self.U)
+            F, f = self.linearize_along(X, self.U)
+        else:
+            F1, f1 = self.linearize(x, self.U[0])
+            F = np.repeat(F1[None], self.horizon, axis=0)
+            f = np.repeat(f1[None], self.horizon, axis=0)
         plan = self.solver.solve(x, F, f, self.cost, self.U)
         u = plan.u[0].copy()
         self.U = np.vstack([plan.u[1:], plan.u[-1:]])
         if self.explore_scale > 0:
-            # N(0, s Quu^{-1}): solve L^T z' = z with Quu = L L^T.
-            L = np.linalg.cholesky(plan.Quu[0])
-            noise = np.linalg.solve(L.T, self.rng.standard_normal(ACT_DIM))
-            u = np.clip(u + np.sqrt(self.explore_scale) * noise, -self.env.torque_limits, self.env.torque_limits)
+            u = u + exploration_noise(plan.Quu[0], self.explore_scale, self.rng)
+            u = np.clip(u, -self.env.torque_limits, self.env.torque_limits)
         return u

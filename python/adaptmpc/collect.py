@@ -1,0 +1,100 @@
+"""Collecting prior data: transitions of an earlier method on each task plus
+smooth random free-space arm motion, one shard per episode.
+
+* Task episodes: the oracle with exploration noise (``explore_scale`` 1e-3),
+  linearised at the current state (fast), from start poses drawn with three
+  times the task's joint noise.
+* Free-motion episodes (task label "free"): low-pass filtered random torques
+  (u <- 0.9 u + 0.1 w, w uniform within 60 % of the limits) from the same
+  start poses, in the insert-cylinder scene.
+
+Episode k of a kind uses seed ``seed + k`` (default seed 10000, far from the
+evaluation seeds 0.. and development seeds 100..). Shards are
+``OUT/<task>/ep-<seed>.npz``; a shard that exists is not collected again, so
+an interrupted collection resumes where it stopped.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import time
+from pathlib import Path
+
+import numpy as np
+
+from adaptmpc.data import TransitionDataset
+from adaptmpc.envs import TASKS, TASKS_SPECS, make
+
+FREE = "free"
+
+
+def _episode(job: tuple[str, int, str, int]) -> tuple[str, int]:
+    kind, seed, out, max_steps = job
+    path = Path(out) / kind / f"ep-{seed}.npz"
+    if path.exists():
+        return kind, 0
+    scene = "insert-cylinder" if kind == FREE else kind
+    spec = TASKS_SPECS[scene]
+    env = make(spec.replace(joint_noise=3 * spec.joint_noise), max_steps=max_steps)
+    x, _ = env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    if kind == FREE:
+        controller = None
+        u = np.zeros(7)
+    else:
+        from adaptmpc.oracle import OracleMPC
+
+        controller = OracleMPC(env, explore_scale=1e-3, seed=seed, linearize="current")
+        controller.reset(x)
+    xs, us, xn = [], [], []
+    truncated = False
+    while not truncated:
+        if controller is None:
+            u = 0.9 * u + 0.1 * rng.uniform(-0.6, 0.6, 7) * env.torque_limits
+        else:
+            u = controller.act(x)
+        x_next, _, _, truncated, _ = env.step(u)
+        xs.append(x)
+        us.append(np.clip(u, -env.torque_limits, env.torque_limits))
+        xn.append(x_next)
+        x = x_next
+    n = len(xs)
+    data = TransitionDataset(np.array(xs), np.array(us), np.array(xn), np.full(n, kind), np.full(n, seed))
+    data.save(path, meta={"kind": kind, "seed": seed, "max_steps": max_steps})
+    return kind, n
+
+
+def collect(out: Path, episodes_per_task: int, free_motion: int, workers: int = 1, seed: int = 10_000,
+            max_steps: int = 200, tasks: tuple[str, ...] = TASKS, progress: bool = True) -> dict[str, int]:
+    """Collects what is missing under ``out``; returns new transitions per kind."""
+    jobs = [(t, seed + k, str(out), max_steps) for t in tasks for k in range(episodes_per_task)]
+    jobs += [(FREE, seed + k, str(out), max_steps) for k in range(free_motion)]
+    counts = {kind: 0 for kind in (*tasks, FREE)}
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(jobs), unit="episode", dynamic_ncols=True)
+    pool = multiprocessing.get_context("fork").Pool(workers) if workers > 1 else None
+    try:
+        results = pool.imap_unordered(_episode, jobs) if pool else map(_episode, jobs)
+        for kind, n in results:
+            counts[kind] += n
+            if bar is not None:
+                bar.update(1)
+    finally:
+        if pool is not None:
+            pool.terminate()
+        if bar is not None:
+            bar.close()
+    return counts
+
+
+def main_collect(out: Path, episodes_per_task: int, free_motion: int, workers: int, seed: int) -> int:
+    start = time.perf_counter()
+    counts = collect(out, episodes_per_task, free_motion, workers=workers, seed=seed)
+    data = TransitionDataset.load(out)
+    per_kind = {k: int(np.sum(data.task == k)) for k in data.tasks}
+    print(f"collected {sum(counts.values())} new transitions in {time.perf_counter() - start:.0f} s; "
+          f"{len(data)} in {out}: {per_kind}")
+    return 0
