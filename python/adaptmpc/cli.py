@@ -73,7 +73,20 @@ def main(argv: Sequence[str] | None = None) -> int:
     co.add_argument("--free-motion", type=int, default=100, help="free-space episodes")
     co.add_argument("--workers", type=int, default=1)
     co.add_argument("--seed", type=int, default=10_000)
+    pe = sub.add_parser("plot-episode", help="plot distance, beta, N and rho of a recorded episode")
+    pe.add_argument("--run", type=Path, required=True, help="an eval output folder or its episodes.jsonl")
+    pe.add_argument("--task", required=True)
+    pe.add_argument("--method", required=True)
+    pe.add_argument("--seed", type=int, default=0)
+    pe.add_argument("--out", type=Path, default=None, help="PNG path (default: RUN/plots/TASK-METHOD-seedS.png)")
     args = parser.parse_args(argv)
+    if args.command == "plot-episode":
+        from adaptmpc.plots import load_episode, plot_episode
+
+        jsonl = args.run / "episodes.jsonl" if args.run.is_dir() else args.run
+        out = args.out or jsonl.parent / "plots" / f"{args.task}-{args.method}-seed{args.seed}.png"
+        print(f"wrote {plot_episode(load_episode(jsonl, args.task, args.method, args.seed), out)}")
+        return 0
     if args.command == "collect":
         from adaptmpc.collect import main_collect
 

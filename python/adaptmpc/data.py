@@ -77,7 +77,7 @@ class TransitionDataset:
         """A shard, or every shard below a folder (sorted by path)."""
         path = Path(path)
         files = sorted(path.rglob("*.npz")) if path.is_dir() else [path]
-        files = [f for f in files if not f.name.endswith(".tmp.npz")]
+        files = [f for f in files if not f.name.endswith(".tmp.npz") and ".priors" not in f.parts]
         if not files:
             raise FileNotFoundError(f"no dataset shards in {path}")
         parts = []

@@ -52,6 +52,9 @@ class EpisodeResult:
     wall_time: float = 0.0
     step_time_mean: float = 0.0
     step_time_max: float = 0.0
+    # Per-step internals of controllers that keep records (the adaptive ones):
+    # beta, N, rho, err_emp, err_prior, estimator_s, prior_s, planner_s.
+    diagnostics: dict[str, list[float]] = field(default_factory=dict, repr=False)
 
     def to_json(self) -> dict[str, Any]:
         return asdict(self)
@@ -83,7 +86,13 @@ def run_episode(env: ArmTaskEnv, controller: Controller, seed: int, *, method: s
             if frame is not None:
                 on_frame(frame)
         t += 1
+    diagnostics: dict[str, list[float]] = {}
+    records = getattr(controller, "records", None)
+    if records:
+        for name in ("beta", "N", "rho", "err_emp", "err_prior", "estimator_s", "prior_s", "planner_s"):
+            diagnostics[name] = [float(getattr(r, name)) for r in records]
     return EpisodeResult(
+        diagnostics=diagnostics,
         task=env.task.name, method=method, seed=int(seed), success=bool(info["success"]),
         final_distance=float(info["distance"]), first_success_step=first_success, distances=distances,
         costs=[float(c) for c in costs], actions=actions, wall_time=time.perf_counter() - start,
@@ -112,6 +121,10 @@ class EnvAdaptive:
     def act(self, x: np.ndarray) -> np.ndarray:
         return self.mpc.act(x)
 
+    @property
+    def records(self) -> list[Any]:
+        return self.mpc.records
+
 
 _PRIOR_CACHE: dict[tuple[str, str, str], Any] = {}
 
@@ -124,12 +137,29 @@ def hold_one_out_prior(method: str, task: str, data: Path) -> Any:
     from adaptmpc.priors import GMMPrior, LinearPrior
 
     key = (method, task, str(Path(data).resolve()))
-    if key not in _PRIOR_CACHE:
+    if key in _PRIOR_CACHE:
+        return _PRIOR_CACHE[key]
+    # On disk under DATA/.priors/, keyed by the shards' names and sizes, so a
+    # prior is refitted exactly when the data change.
+    import hashlib
+    import pickle
+
+    shards = sorted(p for p in Path(data).rglob("*.npz") if ".priors" not in p.parts)
+    digest = hashlib.sha256("".join(f"{p.relative_to(data)}:{p.stat().st_size};" for p in shards).encode()).hexdigest()[:16]
+    cache = Path(data) / ".priors" / f"{method}-{task}-{digest}.pkl"
+    if cache.exists():
+        prior = pickle.loads(cache.read_bytes())
+    else:
         split = TransitionDataset.load(data).excluding(task)
         if task in set(split.task.tolist()):
             raise AssertionError("hold-one-out split contains the held-out task")
-        _PRIOR_CACHE[key] = LinearPrior.fit(split) if method == "adapt-linear" else GMMPrior.fit(split, seed=0)
-    return _PRIOR_CACHE[key]
+        prior = LinearPrior.fit(split) if method == "adapt-linear" else GMMPrior.fit(split, seed=0)
+        cache.parent.mkdir(parents=True, exist_ok=True)
+        tmp = cache.with_suffix(".tmp")
+        tmp.write_bytes(pickle.dumps(prior))
+        tmp.replace(cache)
+    _PRIOR_CACHE[key] = prior
+    return prior
 
 
 def make_controller(method: str, env: ArmTaskEnv, data: Path | None = None) -> Controller:
