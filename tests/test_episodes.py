@@ -66,3 +66,41 @@ def test_eval_command_rejects_unknown_tasks(tmp_path):
     result = subprocess.run([sys.executable, "-m", "adaptmpc", "eval", "--method", "zero", "--task", "nope",
                              "--out", str(tmp_path)], capture_output=True, text=True, check=False)
     assert result.returncode != 0 and "unknown task 'nope'" in result.stderr
+
+
+@pytest.fixture(scope="module")
+def tiny_data(tmp_path_factory):
+    from adaptmpc.collect import collect
+
+    out = tmp_path_factory.mktemp("data")
+    collect(out, episodes_per_task=1, free_motion=2, max_steps=40, progress=False)
+    return out
+
+
+def test_adaptive_episode_records_diagnostics_and_the_prior_is_cached(tiny_data, tmp_path):
+    from adaptmpc.episodes import _PRIOR_CACHE, hold_one_out_prior, make_controller
+
+    env = make("insert-cylinder")
+    controller = make_controller("adapt-linear", env, tiny_data)
+    res = run_episode(env, controller, seed=0, method="adapt-linear")
+    for name in ("beta", "N", "rho", "estimator_s", "prior_s", "planner_s"):
+        assert len(res.diagnostics[name]) == 200
+    assert all(0.1 <= b <= 0.99 for b in res.diagnostics["beta"])
+    cached = list((tiny_data / ".priors").glob("adapt-linear-insert-cylinder-*.pkl"))
+    assert len(cached) == 1
+    mtime = cached[0].stat().st_mtime_ns
+    _PRIOR_CACHE.clear()
+    prior = hold_one_out_prior("adapt-linear", "insert-cylinder", tiny_data)
+    assert cached[0].stat().st_mtime_ns == mtime  # loaded, not refitted
+    assert prior.dim == 71
+
+
+def test_plot_episode_writes_a_png(tiny_data, tmp_path):
+    records = list(evaluate(["stack-cylinder"], ["adapt-linear"], [1], tmp_path, progress=False, data=tiny_data))
+    assert records and records[0]["diagnostics"]["N"]
+    result = subprocess.run([sys.executable, "-m", "adaptmpc", "plot-episode", "--run", str(tmp_path), "--task",
+                             "stack-cylinder", "--method", "adapt-linear", "--seed", "1"],
+                            capture_output=True, text=True, check=False)
+    assert result.returncode == 0, result.stderr
+    png = tmp_path / "plots" / "stack-cylinder-adapt-linear-seed1.png"
+    assert png.is_file() and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
