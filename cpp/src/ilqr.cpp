@@ -71,7 +71,6 @@ bool ILQR::backward(const ILQRDynamics& dyn, const Cost& cost) {
     const auto qx = stage_.q().head(dx_);
     const auto qu = stage_.q().tail(du_);
 
-    Qux_ = Q.topRightCorner(dx_, du_).transpose();
     QuuF_ = 0.5 * (Q.bottomRightCorner(du_, du_) + Q.bottomRightCorner(du_, du_).transpose());
     Quu_reg_ = QuuF_;
     Quu_reg_.diagonal().array() += reg_;
@@ -80,6 +79,7 @@ bool ILQR::backward(const ILQRDynamics& dyn, const Cost& cost) {
       lo_ = u_min_ - ut_;
       hi_ = u_max_ - ut_;
       kt_ = kff_.row(t).transpose();
+      Qux_ = Q.topRightCorner(dx_, du_).transpose();
       if (qp_.solve(Quu_reg_, qu, lo_, hi_, kt_) == BoxQPStatus::kHessianNotPD) return false;
       K = -Qux_;
       qp_.solve_free(K);

@@ -75,10 +75,11 @@ def run_episode(env: ArmTaskEnv, controller: Controller, seed: int, *, method: s
         tic = time.perf_counter()
         u = np.asarray(controller.act(x), dtype=float)
         step_times.append(time.perf_counter() - tic)
-        costs.append(cost.stage(x, np.clip(u, -env.torque_limits, env.torque_limits)))
+        applied = np.clip(u, -env.torque_limits, env.torque_limits)  # what the simulator applies
+        costs.append(cost.stage(x, applied))
         x, _, terminated, truncated, info = env.step(u)
         distances.append(info["distance"])
-        actions.append(np.clip(u, -env.torque_limits, env.torque_limits).tolist())
+        actions.append(applied.tolist())
         if info["success"] and first_success is None:
             first_success = t
         if on_frame is not None and t % frame_every == 0:

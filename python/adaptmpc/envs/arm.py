@@ -48,6 +48,9 @@ JOINT_RANGES = (
     (-2.094, 0.0),
     None,
 )
+# The ranges as bound vectors (continuous joints: unbounded).
+JOINT_LOWER = np.array([r[0] if r else -np.inf for r in JOINT_RANGES])
+JOINT_UPPER = np.array([r[1] if r else np.inf for r in JOINT_RANGES])
 DAMPING = (10.0, 10.0, 0.1, 1.0, 0.1, 0.1, 0.1)
 ARMATURE = 0.04
 LINK_MASSES = (5.0, 2.0, 3.0, 1.5, 1.5, 0.5, 0.5)

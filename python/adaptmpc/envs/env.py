@@ -43,8 +43,6 @@ def solve_ik(built: arm.BuiltModel, targets: np.ndarray, q0: np.ndarray, iterati
     data = mujoco.MjData(model)
     q = np.array(q0, dtype=float)
     jac = np.zeros((3, model.nv))
-    lo = np.array([r[0] if r else -np.inf for r in arm.JOINT_RANGES])
-    hi = np.array([r[1] if r else np.inf for r in arm.JOINT_RANGES])
     damping = 1e-3
     for _ in range(iterations):
         data.qpos[built.joint_qpos] = q
@@ -58,7 +56,7 @@ def solve_ik(built: arm.BuiltModel, targets: np.ndarray, q0: np.ndarray, iterati
             mujoco.mj_jacSite(model, data, jac, None, site)
             J[3 * k : 3 * k + 3] = jac[:, built.joint_dof]
         step = np.linalg.solve(J.T @ J + damping * np.eye(7), J.T @ err)
-        q = np.clip(q + step, lo, hi)
+        q = np.clip(q + step, arm.JOINT_LOWER, arm.JOINT_UPPER)
     data.qpos[built.joint_qpos] = q
     mujoco.mj_kinematics(model, data)
     return q, float(np.linalg.norm(targets - data.site_xpos[built.point_sites]))
@@ -72,8 +70,6 @@ _IK_SEEDS = (
     np.array([-0.5, 0.8, -1.5, -1.0, 1.5, -1.0, 0.0]),
     np.array([0.0, 0.3, -np.pi / 2, -1.8, np.pi / 2, -1.2, 0.0]),
 )
-_LOWER = np.array([r[0] if r else -np.inf for r in arm.JOINT_RANGES])
-_UPPER = np.array([r[1] if r else np.inf for r in arm.JOINT_RANGES])
 
 
 def task_configurations(built: arm.BuiltModel, task: TaskSpec) -> tuple[np.ndarray, np.ndarray]:
@@ -87,7 +83,7 @@ def task_configurations(built: arm.BuiltModel, task: TaskSpec) -> tuple[np.ndarr
         if max(r_seat, r_start) > 1e-5:
             continue
         both = np.stack([q_seat, q_start])
-        margin = float(np.min(np.minimum(both - _LOWER, _UPPER - both)))
+        margin = float(np.min(np.minimum(both - arm.JOINT_LOWER, arm.JOINT_UPPER - both)))
         if best is None or margin > best[0]:
             best = (margin, q_seat, q_start)
     if best is None:
@@ -178,7 +174,7 @@ class ArmTaskEnv(gymnasium.Env):
         self.targets_given = self.targets_true + shift
         mujoco.mj_resetData(self.model, self.data)
         q = self.q_start + rng.uniform(-task.joint_noise, task.joint_noise, size=7)
-        x = self.set_joint_state(np.clip(q, _LOWER, _UPPER))
+        x = self.set_joint_state(np.clip(q, arm.JOINT_LOWER, arm.JOINT_UPPER))
         self._steps = 0
         return x, self._info(x)
 
