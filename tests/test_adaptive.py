@@ -83,7 +83,9 @@ def test_records_stay_within_their_bounds_and_actions_within_the_limits():
         assert np.all(np.abs(u) <= 5.0)
         x = A @ x + B @ u + c
     recs = ctl.records[1:]
-    assert all(0.1 <= r.beta <= 0.99 and 0.1 <= r.N <= 200.0 for r in recs)
+    (b_lo, b_hi), (n_lo, n_hi) = ctl.beta_bounds, ctl.n_bounds
+    assert (b_lo, b_hi, n_lo, n_hi) == (0.1, 0.99, 0.1, 1e4)  # the documented defaults
+    assert all(b_lo <= r.beta <= b_hi and n_lo <= r.N <= n_hi for r in recs)
     assert all(np.isfinite(r.rho) for r in recs)
     # the prior is wrong, so the data soon predict better: rho < 1 and N grows above the prior's weight
     assert np.median([r.rho for r in recs[10:]]) < 1.0
@@ -143,7 +145,9 @@ def test_gmm_prior_gives_a_valid_niw_and_the_documented_component_rule():
         dataset(*point_mass(1.0, np.zeros(3)), 1500, rng, "a"),
         dataset(*point_mass(5.0, np.array([1.0, 0, 0])), 1500, rng, "b"),
     ])
-    assert gmm_components(3000, 15) == 2 and gmm_components(10**6, 15) == 20 and gmm_components(10, 15) == 1
+    # one component per 3 (d + 1)(d + 2)/2 samples, 1..20: 408 samples per component at d = 15
+    assert gmm_components(816, 15) == 2 and gmm_components(3000, 15) == 7 and gmm_components(80_000, 71) == 10
+    assert gmm_components(10**6, 15) == 20 and gmm_components(10, 15) == 1
     prior = GMMPrior.fit(data, seed=0)
     params = prior.evaluate(PriorContext(x=np.zeros(6), u=np.zeros(3), x_prev=np.zeros(6), u_prev=np.ones(3)))
     np.testing.assert_allclose(params.Phi, params.Phi.T)

@@ -95,6 +95,40 @@ def test_adaptive_episode_records_diagnostics_and_the_prior_is_cached(tiny_data,
     assert prior.dim == 71
 
 
+def test_a_new_prior_fitting_version_refits_instead_of_loading(tiny_data, monkeypatch):
+    from adaptmpc import priors
+    from adaptmpc.episodes import _PRIOR_CACHE, hold_one_out_prior
+
+    hold_one_out_prior("adapt-linear", "stack-square", tiny_data)
+    before = set((tiny_data / ".priors").glob("adapt-linear-stack-square-*.pkl"))
+    _PRIOR_CACHE.clear()
+    monkeypatch.setattr(priors, "FIT_VERSION", priors.FIT_VERSION + 1)
+    hold_one_out_prior("adapt-linear", "stack-square", tiny_data)
+    after = set((tiny_data / ".priors").glob("adapt-linear-stack-square-*.pkl"))
+    assert len(before) == 1 and len(after) == 2  # a second file under the new key
+    _PRIOR_CACHE.clear()
+
+
+def test_adaptive_exploration_is_reproducible_per_episode_and_independent_across(tiny_data):
+    from adaptmpc.adaptive import DEFAULT_EXPLORE_SCALE
+    from adaptmpc.episodes import make_controller
+
+    env = make("stack-cylinder", max_steps=15)
+    controller = make_controller("adapt-linear", env, tiny_data)
+    assert controller.mpc.explore_scale == DEFAULT_EXPLORE_SCALE > 0
+    first = run_episode(env, controller, seed=4).actions
+    again = run_episode(env, controller, seed=4).actions
+    other = run_episode(env, controller, seed=5)
+    assert first == again
+    # the same start state with another seed's noise gives other actions
+    env.reset(seed=5)
+    controller.reset(env.state())
+    noise_a = controller.mpc.seed
+    env.reset(seed=4)
+    controller.reset(env.state())
+    assert controller.mpc.seed != noise_a and other.actions != first
+
+
 def test_plot_episode_writes_a_png(tiny_data, tmp_path):
     records = list(evaluate(["stack-cylinder"], ["adapt-linear"], [1], tmp_path, progress=False, data=tiny_data))
     assert records and records[0]["diagnostics"]["N"]

@@ -192,7 +192,7 @@ def test_forgetting_moves_the_documented_way_as_the_prior_gets_worse(rng):
     assert rhos == sorted(rhos, reverse=True)  # a worse prior makes the data look better
     assert [r.beta for r in results] == sorted(r.beta for r in results)
     assert [r.N for r in results] == sorted(r.N for r in results)
-    assert results[-1].beta == 0.99 and results[-1].N == 200.0  # clamped at the top
+    assert results[-1].beta == 0.99 and results[-1].N == 1e4  # clamped at the top
 
 
 def test_forgetting_clamps_and_guards():

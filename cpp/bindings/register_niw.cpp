@@ -229,7 +229,7 @@ void register_niw(py::module_& m) {
       py::arg("mu_hat"), py::arg("S_hat"), py::arg("mu0"), py::arg("Phi"), py::arg("n0"),
       py::arg("xu_prev"), py::arg("x"), py::arg("eta0") = 8.0, py::arg("nu0") = 1.0,
       py::arg("beta_bounds") = std::make_pair(0.1, 0.99),
-      py::arg("n_bounds") = std::make_pair(0.1, 200.0), py::arg("ridge") = 1e-6,
+      py::arg("n_bounds") = std::make_pair(0.1, 1e4), py::arg("ridge") = 1e-6,
       "Adaptive forgetting (paper Eq. 5); returns (beta, N, rho, err_emp, err_prior).");
 }
 

@@ -33,7 +33,7 @@ def adapt_forgetting(
     eta0: float = 8.0,
     nu0: float = 1.0,
     beta_bounds: tuple[float, float] = (0.1, 0.99),
-    n_bounds: tuple[float, float] = (0.1, 200.0),
+    n_bounds: tuple[float, float] = (0.1, 1e4),
     ridge: float = 1e-06,
 ) -> tuple[float, float, float, float, float]: ...
 

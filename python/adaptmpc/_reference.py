@@ -391,7 +391,7 @@ def predict(mu, Sigma, n_in, a, scale=1.0, ridge=1e-6):
 
 
 def adapt_forgetting(mu_hat, S_hat, mu0, Phi, n0, xu_prev, x, eta0=8.0, nu0=1.0,
-                     beta_bounds=(0.1, 0.99), n_bounds=(0.1, 200.0), ridge=1e-6, eps=1e-12):
+                     beta_bounds=(0.1, 0.99), n_bounds=(0.1, 1e4), ridge=1e-6, eps=1e-12):
     """Twin of :func:`adaptmpc.core.adapt_forgetting`."""
     n_in = xu_prev.shape[0]
     e_emp = float(np.sum((predict(mu_hat, S_hat, n_in, xu_prev, 1.0, ridge) - x) ** 2))

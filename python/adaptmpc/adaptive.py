@@ -30,6 +30,18 @@ from adaptmpc.priors import DynamicsPrior, PriorContext
 
 log = logging.getLogger(__name__)
 
+# s of u ~ N(u_plan, s Quu^{-1}). The paper samples every action from this
+# distribution ("a small amount of Gaussian noise", so that a jammed object is
+# wiggled and the data excite the dynamics); the scale of Quu^{-1} follows
+# the cost. On the arm tasks' development seeds (100..131, never the
+# evaluation seeds), each episode with its own noise, adapt-linear succeeded
+# on 21, 18, 23, 20 of 128 with s = 0, 1e-3, 3e-3, 1e-2: the noise neither
+# helps nor hurts much there, so the default keeps the paper's method with
+# the best of these. (One noise sequence shared by all episodes gave 40 to
+# 69 of 128 depending on the sequence: the first steps, where the model is
+# still the prior, decide much of an episode.)
+DEFAULT_EXPLORE_SCALE = 3e-3
+
 
 @dataclass
 class StepRecord:
@@ -63,7 +75,8 @@ class AdaptiveMPC:
         cost: the task cost (its dx, du fix the sizes).
         horizon, gamma: MPC horizon and discount (15, 0.95).
         eta0, nu0: forgetting hyperparameters (8, 1, the paper's values).
-        explore_scale: s of the exploration noise (0: deterministic).
+        explore_scale: s of the exploration noise (``DEFAULT_EXPLORE_SCALE``,
+            chosen for the arm tasks; 0 gives the deterministic controller).
         seed: seed of the exploration noise, re-applied at every ``reset``.
         u_min, u_max: torque limits.
         max_iter: iLQR iterations per step.
@@ -74,9 +87,9 @@ class AdaptiveMPC:
     """
 
     def __init__(self, prior: DynamicsPrior, cost: EndEffectorCost, *, horizon: int = 15, gamma: float = 0.95,
-                 eta0: float = 8.0, nu0: float = 1.0, explore_scale: float = 0.0, seed: int | None = None,
+                 eta0: float = 8.0, nu0: float = 1.0, explore_scale: float = DEFAULT_EXPLORE_SCALE, seed: int | None = None,
                  u_min: np.ndarray | None = None, u_max: np.ndarray | None = None, max_iter: int = 3,
-                 beta_bounds: tuple[float, float] = (0.1, 0.99), n_bounds: tuple[float, float] = (0.1, 200.0),
+                 beta_bounds: tuple[float, float] = (0.1, 0.99), n_bounds: tuple[float, float] = (0.1, 1e4),
                  beta_init: float = 0.9, n_init: float = 1.0, ridge: float = 1e-6) -> None:
         self.dx, self.du = cost.dx, cost.du
         if prior.dim != 2 * self.dx + self.du:

@@ -607,7 +607,7 @@ def adapt_forgetting(
     eta0: float = 8.0,
     nu0: float = 1.0,
     beta_bounds: tuple[float, float] = (0.1, 0.99),
-    n_bounds: tuple[float, float] = (0.1, 200.0),
+    n_bounds: tuple[float, float] = (0.1, 1e4),
     ridge: float = 1e-6,
 ) -> ForgettingUpdate:
     """The paper's adaptive forgetting rule (Eq. 5).
@@ -621,9 +621,14 @@ def adapt_forgetting(
 
     eps makes 0/0 (both models exact) give rho = 1. The paper gives no bounds;
     beta in [0.1, 0.99] keeps at least a tenth of the old statistics and
-    forgets at least 1 % per step; N in [0.1, 200] spans from trusting the
-    prior ten to one to an effective window of ~200 samples, the most a
-    forgetting factor of 0.99 can hold ((1 + beta)/(1 - beta) = 199).
+    forgets at least 1 % per step. N is the weight of the empirical moments
+    against the prior's Phi (with n0 = 1, one "sample" of the prior data's
+    spread, which is far wider than the recent samples' spread), not a count
+    of samples: where the local data predict well rho is 1e-5..1e-3, and the
+    paper's N = nu0 / rho = 1e3..1e5 is what lets them outweigh Phi. The
+    bounds [0.1, 1e4] only guard rho -> 0 and rho -> inf (on the arm tasks'
+    development seeds, upper bounds of 200, 1e4 and 1e6 gave adapt-linear
+    19, 23 and 27 successes of 128: within the noise).
     """
     lo_b, hi_b = (_real("beta_bounds", b) for b in beta_bounds)
     lo_n, hi_n = (_real("n_bounds", b) for b in n_bounds)

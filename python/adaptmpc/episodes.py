@@ -106,17 +106,20 @@ def run_episode(env: ArmTaskEnv, controller: Controller, seed: int, *, method: s
 
 class EnvAdaptive:
     """An :class:`~adaptmpc.adaptive.AdaptiveMPC` bound to an environment:
-    every reset hands it the targets given for the new episode."""
+    every reset hands it the targets given for the new episode and seeds its
+    exploration noise from the episode's seed (one draw of the environment's
+    generator after its reset), so that an episode is reproducible from its
+    seed alone while different episodes explore independently."""
 
-    def __init__(self, env: ArmTaskEnv, prior: Any, explore_scale: float = 0.0, seed: int | None = None) -> None:
+    def __init__(self, env: ArmTaskEnv, prior: Any, **options: Any) -> None:
         from adaptmpc.adaptive import AdaptiveMPC
 
         self.env = env
-        self.mpc = AdaptiveMPC(prior, task_cost(env), explore_scale=explore_scale, seed=seed,
-                               u_min=-env.torque_limits, u_max=env.torque_limits)
+        self.mpc = AdaptiveMPC(prior, task_cost(env), u_min=-env.torque_limits, u_max=env.torque_limits, **options)
 
     def reset(self, x0: np.ndarray) -> None:
         self.mpc.cost.set_targets(self.env.targets_given)
+        self.mpc.seed = int(self.env.np_random.integers(2**63))
         self.mpc.reset(x0)
 
     def act(self, x: np.ndarray) -> np.ndarray:
@@ -140,13 +143,17 @@ def hold_one_out_prior(method: str, task: str, data: Path) -> Any:
     key = (method, task, str(Path(data).resolve()))
     if key in _PRIOR_CACHE:
         return _PRIOR_CACHE[key]
-    # On disk under DATA/.priors/, keyed by the shards' names and sizes, so a
-    # prior is refitted exactly when the data change.
+    # On disk under DATA/.priors/, keyed by the shards' names and sizes and
+    # by the fitting code's version, so a prior is refitted exactly when the
+    # data or the way priors are fitted change.
     import hashlib
     import pickle
 
+    from adaptmpc.priors import FIT_VERSION
+
     shards = sorted(p for p in Path(data).rglob("*.npz") if ".priors" not in p.parts)
-    digest = hashlib.sha256("".join(f"{p.relative_to(data)}:{p.stat().st_size};" for p in shards).encode()).hexdigest()[:16]
+    key_text = f"fit={FIT_VERSION};" + "".join(f"{p.relative_to(data)}:{p.stat().st_size};" for p in shards)
+    digest = hashlib.sha256(key_text.encode()).hexdigest()[:16]
     cache = Path(data) / ".priors" / f"{method}-{task}-{digest}.pkl"
     if cache.exists():
         prior = pickle.loads(cache.read_bytes())
@@ -172,7 +179,7 @@ def make_controller(method: str, env: ArmTaskEnv, data: Path | None = None) -> C
         return OracleMPC(env)
     if method == "zero":
         return ZeroController()
-    if method in ("adapt-linear", "adapt-gmm"):
+    if method in PRIOR_METHODS:
         if data is None:
             raise ValueError(f"{method} needs prior data (--data)")
         return EnvAdaptive(env, hold_one_out_prior(method, env.task.name, data))
@@ -180,6 +187,7 @@ def make_controller(method: str, env: ArmTaskEnv, data: Path | None = None) -> C
 
 
 METHODS = ("oracle", "zero", "adapt-linear", "adapt-gmm")
+PRIOR_METHODS = ("adapt-linear", "adapt-gmm")
 
 
 def _run_job(job: tuple[str, str, int, str | None]) -> dict[str, Any]:
@@ -221,6 +229,11 @@ def evaluate(tasks: Iterable[str], methods: Iterable[str], seeds: Iterable[int],
     done = completed(path)
     data_arg = None if data is None else str(data)
     jobs = [(t, m, s, data_arg) for t in tasks for m in methods for s in seeds if (t, m, s) not in done]
+    if data is not None:
+        # Fit (or load) every prior once here: forked workers inherit them
+        # instead of each fitting the same prior.
+        for t, m in sorted({(t, m) for t, m, _, _ in jobs if m in PRIOR_METHODS}):
+            hold_one_out_prior(m, t, data)
     bar = None
     if progress:
         from tqdm import tqdm

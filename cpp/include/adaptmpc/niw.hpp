@@ -73,7 +73,7 @@ struct ForgettingOptions {
   double beta_min = 0.1;
   double beta_max = 0.99;
   double n_min = 0.1;
-  double n_max = 200.0;
+  double n_max = 1e4;
   double eps = 1e-12;     // rho = (e_emp + eps) / (e_prior + eps): 0/0 gives 1
   double ridge = 1e-6;
 };
