@@ -84,13 +84,18 @@ class AdaptiveMPC:
         beta_init: forgetting factor of the first update.
         n_init: N at the first step, before any transition is seen.
         ridge: added to the diagonal of Sigma_xu,xu when conditioning.
+        adapt: False gives the non-adaptive twin: MPC directly under the
+            prior's own model at every step (the prior's Gaussian conditioned
+            on [x; u]; for a network prior, its linearisation), with no
+            online estimator (steps 2, 4 and 5 skipped; beta, N and rho are
+            recorded as NaN).
     """
 
     def __init__(self, prior: DynamicsPrior, cost: EndEffectorCost, *, horizon: int = 15, gamma: float = 0.95,
                  eta0: float = 8.0, nu0: float = 1.0, explore_scale: float = DEFAULT_EXPLORE_SCALE, seed: int | None = None,
                  u_min: np.ndarray | None = None, u_max: np.ndarray | None = None, max_iter: int = 3,
                  beta_bounds: tuple[float, float] = (0.1, 0.99), n_bounds: tuple[float, float] = (0.1, 1e4),
-                 beta_init: float = 0.9, n_init: float = 1.0, ridge: float = 1e-6) -> None:
+                 beta_init: float = 0.9, n_init: float = 1.0, ridge: float = 1e-6, adapt: bool = True) -> None:
         self.dx, self.du = cost.dx, cost.du
         if prior.dim != 2 * self.dx + self.du:
             raise ValueError(f"prior.dim must be 2 dX + dU = {2 * self.dx + self.du}, got {prior.dim}")
@@ -105,6 +110,7 @@ class AdaptiveMPC:
         self.explore_scale, self.seed = float(explore_scale), seed
         self.beta_bounds, self.n_bounds = beta_bounds, n_bounds
         self.beta_init, self.n_init, self.ridge = beta_init, n_init, ridge
+        self.adapt = bool(adapt)
         self.u_min = None if u_min is None else np.asarray(u_min, float)
         self.u_max = None if u_max is None else np.asarray(u_max, float)
         self.solver = ILQR(horizon, self.dx, self.du, u_min=self.u_min, u_max=self.u_max, gamma=gamma, max_iter=max_iter)
@@ -128,8 +134,12 @@ class AdaptiveMPC:
             return self.estimator.dynamics(params.Phi, params.mu0, params.m, params.n0, N, n_in, self.ridge), ""
         except ValueError as err:
             log.warning("posterior conditioning failed (%s); using the prior alone", err)
+        return self._prior_model(params, "prior-only")
+
+    def _prior_model(self, params, tag: str = "") -> tuple[LinearGaussianDynamics, str]:
+        n_in = self.dx + self.du
         try:
-            return condition_gaussian(params.mu0, params.Phi / params.n0, n_in, self.ridge), "prior-only"
+            return condition_gaussian(params.mu0, params.Phi / params.n0, n_in, self.ridge), tag
         except ValueError as err:
             if self.model is None:
                 raise
@@ -143,7 +153,7 @@ class AdaptiveMPC:
         if not np.all(np.isfinite(x)):
             raise ValueError("x contains NaN or inf")
         t0 = time.perf_counter()
-        has_transition = self.x_prev is not None and self.u_prev is not None
+        has_transition = self.adapt and self.x_prev is not None and self.u_prev is not None
         if has_transition:
             self.estimator.update(np.concatenate([self.x_prev, self.u_prev, x]), self.beta)
         t1 = time.perf_counter()
@@ -161,7 +171,10 @@ class AdaptiveMPC:
                 # A degenerate empirical covariance: forget fast and lean on the prior.
                 log.warning("forgetting update failed (%s)", err)
                 self.beta, self.N, fallback = self.beta_bounds[0], self.n_bounds[0], "forgetting"
-        model, used = self._local_model(params, self.N)
+        if self.adapt:
+            model, used = self._local_model(params, self.N)
+        else:
+            model, used = self._prior_model(params)
         self.model = model
         fallback = fallback or used
         t3 = time.perf_counter()
@@ -177,7 +190,8 @@ class AdaptiveMPC:
         self.U = np.vstack([plan.u[1:], plan.u[-1:]])
         self.x_prev, self.u_prev = x, u
         self.records.append(StepRecord(
-            beta=float(self.beta), N=float(self.N), rho=float(rho), err_emp=float(err_emp), err_prior=float(err_prior),
+            beta=float(self.beta) if self.adapt else float("nan"), N=float(self.N) if self.adapt else float("nan"),
+            rho=float(rho), err_emp=float(err_emp), err_prior=float(err_prior),
             estimator_s=t1 - t0 + (t3 - t2), prior_s=t2 - t1, planner_s=t4 - t3, cost=self.cost.stage(x, u),
             status=plan.status.name, fallback=fallback,
         ))

@@ -7,6 +7,8 @@ import os
 from pathlib import Path
 from typing import Sequence
 
+from adaptmpc.methods import METHODS
+
 
 def _eval(args: argparse.Namespace) -> int:
     if args.video:
@@ -19,18 +21,19 @@ def _eval(args: argparse.Namespace) -> int:
         if t not in TASKS:
             raise SystemExit(f"unknown task {t!r}; known: {', '.join(TASKS)}, all")
     seeds = list(range(args.seed, args.seed + args.trials))
-    for _ in evaluate(tasks, [args.method], seeds, args.out, workers=args.workers, progress=not args.quiet, data=args.data):
+    for _ in evaluate(tasks, [args.method], seeds, args.out, workers=args.workers, progress=not args.quiet,
+                      data=args.data, priors=args.priors):
         pass
     table = summarise(args.out / "episodes.jsonl")
     for t in tasks:
         k, n = table.get((t, args.method), (0, 0))
         print(f"{args.method} on {t}: {k}/{n} successes")
     if args.video:
-        _write_videos(tasks, args.method, seeds[0], args.out, args.data)
+        _write_videos(tasks, args.method, seeds[0], args.out, args.data, args.priors)
     return 0
 
 
-def _write_videos(tasks: list[str], method: str, seed: int, out: Path, data: Path | None) -> None:
+def _write_videos(tasks: list[str], method: str, seed: int, out: Path, data: Path | None, priors: Path | None) -> None:
     """Replays the first trial of each task with rendering (episodes are
     deterministic, so it is the recorded one) and writes an animated GIF."""
     import numpy as np
@@ -43,12 +46,31 @@ def _write_videos(tasks: list[str], method: str, seed: int, out: Path, data: Pat
     for task in tasks:
         env = make(task, render_mode="rgb_array")
         frames: list[np.ndarray] = []
-        run_episode(env, make_controller(method, env, data), seed, method=method, on_frame=frames.append)
+        run_episode(env, make_controller(method, env, data, priors), seed, method=method, on_frame=frames.append)
         path = out / "videos" / f"{task}-{method}-seed{seed}.gif"
         images = [Image.fromarray(f) for f in frames]
         images[0].save(path, save_all=True, append_images=images[1:], duration=100, loop=0, optimize=True)
         env.close()
         print(f"wrote {path}")
+
+
+def _train_prior(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    from adaptmpc.data import TransitionDataset
+    from adaptmpc.envs import TASKS
+    from adaptmpc.train import train_prior
+
+    tasks = list(TASKS) if args.exclude == "all" else [args.exclude]
+    if any(t not in TASKS for t in tasks):
+        parser.error(f"--exclude must be one of {', '.join(TASKS)}, all; got {args.exclude!r}")
+    data = TransitionDataset.load(args.data)
+    for task in tasks:
+        path = train_prior(data, args.arch, task, args.out, seed=args.seed, progress=not args.quiet)
+        from adaptmpc.serialization import load_manifest
+
+        meta = load_manifest(path)
+        print(f"wrote {path} ({path.stat().st_size / 1024:.0f} kB): {meta['epochs']} epochs in {meta['seconds']} s, "
+              f"validation RMSE {meta['val_rmse_normalised']:.3f} (normalised), trained on {', '.join(meta['trained_on'])}")
+    return 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -58,8 +80,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     demo.add_argument("--seed", type=int, default=0)
     demo.add_argument("--steps", type=int, default=60)
     ev = sub.add_parser("eval", help="evaluate a method on a task; one JSON line per episode in OUT/episodes.jsonl")
-    ev.add_argument("--method", required=True, choices=["oracle", "zero", "adapt-linear", "adapt-gmm"])
-    ev.add_argument("--data", type=Path, default=None, help="prior data (from 'adaptmpc collect') for adapt-* methods")
+    ev.add_argument("--method", required=True, choices=list(METHODS))
+    ev.add_argument("--data", type=Path, default=None,
+                    help="prior data (from 'adaptmpc collect') for adapt-linear and adapt-gmm")
+    ev.add_argument("--priors", type=Path, default=None,
+                    help="folder of network priors for nn2-only, adapt-nn1, adapt-nn2 (default: the shipped ones)")
     ev.add_argument("--task", required=True, help="a task name or 'all'")
     ev.add_argument("--trials", type=int, default=25)
     ev.add_argument("--seed", type=int, default=0, help="first trial seed; trial i uses seed + i")
@@ -73,6 +98,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     co.add_argument("--free-motion", type=int, default=100, help="free-space episodes")
     co.add_argument("--workers", type=int, default=1)
     co.add_argument("--seed", type=int, default=10_000)
+    tp = sub.add_parser("train-prior", help="train a network prior without one task's data (hold-one-out)")
+    tp.add_argument("--arch", required=True, choices=["nn1", "nn2"])
+    tp.add_argument("--exclude", required=True, help="the held-out task, or 'all' for one network per task")
+    tp.add_argument("--data", type=Path, required=True, help="prior data from 'adaptmpc collect'")
+    tp.add_argument("--out", type=Path, required=True, help="folder for ARCH-without-TASK.{pt,json,png}")
+    tp.add_argument("--seed", type=int, default=0)
+    tp.add_argument("--quiet", action="store_true", help="no progress bar")
     pe = sub.add_parser("plot-episode", help="plot distance, beta, N and rho of a recorded episode")
     pe.add_argument("--run", type=Path, required=True, help="an eval output folder or its episodes.jsonl")
     pe.add_argument("--task", required=True)
@@ -87,6 +119,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         out = args.out or jsonl.parent / "plots" / f"{args.task}-{args.method}-seed{args.seed}.png"
         print(f"wrote {plot_episode(load_episode(jsonl, args.task, args.method, args.seed), out)}")
         return 0
+    if args.command == "train-prior":
+        return _train_prior(args, parser)
     if args.command == "collect":
         from adaptmpc.collect import main_collect
 

@@ -4,9 +4,17 @@ smooth random free-space arm motion, one shard per episode.
 * Task episodes: the oracle with exploration noise (``explore_scale`` 1e-3),
   linearised at the current state (fast), from start poses drawn with three
   times the task's joint noise.
-* Free-motion episodes (task label "free"): low-pass filtered random torques
-  (u <- 0.9 u + 0.1 w, w uniform within 60 % of the limits) from the same
-  start poses, in the insert-cylinder scene.
+* Free-motion episodes (task label "free"): smooth random motion through
+  the joint ranges, from the same start poses in the insert-cylinder scene
+  (only the held object collides, and only with the fixture, which random
+  motion seldom meets). A PD
+  law tracks a random joint-space waypoint, drawn anew every 1-2 s at least
+  0.2 rad inside each joint's range (within 1.5 rad of the start for the
+  continuous rolls), plus low-pass filtered random torques (u_noise <-
+  0.8 u_noise + 0.2 w, w uniform within 30 % of the limits) so that the
+  torques vary independently of the state. (Purely random torques, as an
+  earlier version did, left 69 % of the steps pressed against a joint limit
+  and gave the priors little to learn from.)
 
 Episode k of a kind uses seed ``seed + k`` (default seed 10000, far from the
 evaluation seeds 0.. and development seeds 100..). Shards are
@@ -23,9 +31,12 @@ from pathlib import Path
 import numpy as np
 
 from adaptmpc.data import TransitionDataset
-from adaptmpc.envs import TASKS, TASKS_SPECS, make
+from adaptmpc.envs import TASKS, TASKS_SPECS, arm, make
 
 FREE = "free"
+# PD gains of the free-motion waypoint tracking (N m / rad, N m s / rad).
+_FREE_KP = np.array([40.0, 40.0, 10.0, 10.0, 3.0, 3.0, 3.0])
+_FREE_KD = np.array([12.0, 12.0, 2.0, 2.0, 0.4, 0.4, 0.4])
 
 
 def _episode(job: tuple[str, int, str, int]) -> tuple[str, int]:
@@ -40,7 +51,11 @@ def _episode(job: tuple[str, int, str, int]) -> tuple[str, int]:
     rng = np.random.default_rng(seed)
     if kind == FREE:
         controller = None
-        u = np.zeros(7)
+        u_noise = np.zeros(7)
+        q0 = x[:7].copy()
+        lo = np.where(np.isfinite(arm.JOINT_LOWER), arm.JOINT_LOWER + 0.2, q0 - 1.5)
+        hi = np.where(np.isfinite(arm.JOINT_UPPER), arm.JOINT_UPPER - 0.2, q0 + 1.5)
+        target, switch = rng.uniform(lo, hi), 0
     else:
         from adaptmpc.oracle import OracleMPC
 
@@ -50,7 +65,11 @@ def _episode(job: tuple[str, int, str, int]) -> tuple[str, int]:
     truncated = False
     while not truncated:
         if controller is None:
-            u = 0.9 * u + 0.1 * rng.uniform(-0.6, 0.6, 7) * env.torque_limits
+            if switch <= 0:
+                target, switch = rng.uniform(lo, hi), int(rng.integers(20, 41))
+            switch -= 1
+            u_noise = 0.8 * u_noise + 0.2 * rng.uniform(-0.3, 0.3, 7) * env.torque_limits
+            u = _FREE_KP * (target - x[:7]) - _FREE_KD * x[7:14] + u_noise
         else:
             u = controller.act(x)
         x_next, _, _, truncated, _ = env.step(u)

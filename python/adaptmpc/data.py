@@ -48,6 +48,19 @@ class TransitionDataset:
         """The (n, 2 dX + dU) tuples [x; u; x'] the priors are fitted to."""
         return np.hstack([self.x, self.u, self.x_next])
 
+    def previous(self) -> tuple[np.ndarray, np.ndarray]:
+        """(x_{t-1}, u_{t-1}) of every tuple: the row before it when that row
+        is the previous step of the same episode (same task and episode id,
+        and its x' is this x); otherwise, at an episode's first step, (x_t, 0):
+        the arm at rest before it starts, as the controller sees its first step."""
+        x_prev, u_prev = self.x.copy(), np.zeros_like(self.u)
+        if len(self) > 1:
+            same = (self.task[1:] == self.task[:-1]) & (self.episode[1:] == self.episode[:-1])
+            same &= np.all(np.abs(self.x_next[:-1] - self.x[1:]) <= 1e-9 * (1 + np.abs(self.x[1:])), axis=1)
+            idx = np.flatnonzero(same) + 1
+            x_prev[idx], u_prev[idx] = self.x[idx - 1], self.u[idx - 1]
+        return x_prev, u_prev
+
     def excluding(self, task: str) -> TransitionDataset:
         """The hold-one-out split: every transition not labelled ``task``."""
         keep = self.task != task

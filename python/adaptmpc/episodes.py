@@ -15,6 +15,7 @@ import numpy as np
 
 from adaptmpc.envs import TASKS, make
 from adaptmpc.envs.env import ArmTaskEnv, task_cost
+from adaptmpc.methods import METHODS, NETWORK_METHODS, PRIOR_METHODS
 
 
 class Controller(Protocol):
@@ -170,9 +171,31 @@ def hold_one_out_prior(method: str, task: str, data: Path) -> Any:
     return prior
 
 
-def make_controller(method: str, env: ArmTaskEnv, data: Path | None = None) -> Controller:
-    """The controller called ``method`` for ``env``; the adaptive methods fit
-    their prior to the prior data in ``data`` without ``env``'s task."""
+def network_prior(arch: str, task: str, priors: Path | None = None) -> Any:
+    """The network prior ``arch`` trained without ``task`` (from ``priors``,
+    default the priors shipped with the package), loaded once per process."""
+    from adaptmpc.priors import NetworkPrior
+    from adaptmpc.train import shipped_prior
+
+    path = shipped_prior(arch, task, priors)
+    key = (arch, task, str(path.resolve()))
+    if key not in _PRIOR_CACHE:
+        prior = NetworkPrior(path)
+        if prior.excluded_task != task or task in prior.manifest["trained_on"]:
+            raise ValueError(f"{path} was not trained without {task} (manifest: excluded {prior.excluded_task!r}, "
+                             f"trained on {prior.manifest['trained_on']})")
+        _PRIOR_CACHE[key] = prior
+    return _PRIOR_CACHE[key]
+
+
+def make_controller(method: str, env: ArmTaskEnv, data: Path | None = None, priors: Path | None = None) -> Controller:
+    """The controller called ``method`` for ``env``: the adaptive methods
+    with a linear or GMM prior fit it to the prior data in ``data`` without
+    ``env``'s task; the network methods load the network trained without it
+    from ``priors`` (default: the shipped priors)."""
+    if method in NETWORK_METHODS:
+        arch = "nn1" if method == "adapt-nn1" else "nn2"
+        return EnvAdaptive(env, network_prior(arch, env.task.name, priors), adapt=method != "nn2-only")
     if method == "oracle":
         from adaptmpc.oracle import OracleMPC
 
@@ -186,16 +209,15 @@ def make_controller(method: str, env: ArmTaskEnv, data: Path | None = None) -> C
     raise ValueError(f"unknown method {method!r}; known: {', '.join(METHODS)}")
 
 
-METHODS = ("oracle", "zero", "adapt-linear", "adapt-gmm")
-PRIOR_METHODS = ("adapt-linear", "adapt-gmm")
 
 
-def _run_job(job: tuple[str, str, int, str | None]) -> dict[str, Any]:
-    task, method, seed, data = job
+def _run_job(job: tuple[str, str, int, str | None, str | None]) -> dict[str, Any]:
+    task, method, seed, data, priors = job
     env = _ENV_CACHE.get(task)
     if env is None:
         env = _ENV_CACHE[task] = make(task)
-    controller = make_controller(method, env, None if data is None else Path(data))
+    controller = make_controller(method, env, None if data is None else Path(data),
+                                 None if priors is None else Path(priors))
     return run_episode(env, controller, seed, method=method).to_json()
 
 
@@ -221,18 +243,26 @@ def completed(path: Path) -> set[tuple[str, str, int]]:
 
 
 def evaluate(tasks: Iterable[str], methods: Iterable[str], seeds: Iterable[int], out: Path,
-             workers: int = 1, progress: bool = True, data: Path | None = None) -> Iterator[dict[str, Any]]:
+             workers: int = 1, progress: bool = True, data: Path | None = None,
+             priors: Path | None = None) -> Iterator[dict[str, Any]]:
     """Runs every (task, method, seed) not yet in ``out/episodes.jsonl``,
     appending each record as it finishes; yields the new records."""
+    methods = list(methods)
+    for m in methods:
+        if m not in METHODS:
+            raise ValueError(f"unknown method {m!r}; known: {', '.join(METHODS)}")
     out.mkdir(parents=True, exist_ok=True)
     path = out / "episodes.jsonl"
     done = completed(path)
     data_arg = None if data is None else str(data)
-    jobs = [(t, m, s, data_arg) for t in tasks for m in methods for s in seeds if (t, m, s) not in done]
-    if data is not None:
-        # Fit (or load) every prior once here: forked workers inherit them
-        # instead of each fitting the same prior.
-        for t, m in sorted({(t, m) for t, m, _, _ in jobs if m in PRIOR_METHODS}):
+    priors_arg = None if priors is None else str(priors)
+    jobs = [(t, m, s, data_arg, priors_arg) for t in tasks for m in methods for s in seeds if (t, m, s) not in done]
+    # Fit (or load) every prior once here: forked workers inherit them
+    # instead of each fitting the same prior.
+    for t, m in sorted({(j[0], j[1]) for j in jobs}):
+        if m in PRIOR_METHODS:
+            if data is None:
+                raise ValueError(f"{m} needs prior data (--data)")
             hold_one_out_prior(m, t, data)
     bar = None
     if progress:
@@ -271,5 +301,6 @@ def summarise(path: Path) -> dict[tuple[str, str], tuple[int, int]]:
     return {k: (v[0], v[1]) for k, v in table.items()}
 
 
-__all__ = ["Controller", "EnvAdaptive", "EpisodeResult", "METHODS", "TASKS", "ZeroController", "evaluate",
-           "hold_one_out_prior", "make_controller", "run_episode", "summarise"]
+__all__ = ["Controller", "EnvAdaptive", "EpisodeResult", "METHODS", "NETWORK_METHODS", "PRIOR_METHODS", "TASKS",
+           "ZeroController", "evaluate", "hold_one_out_prior", "make_controller", "network_prior", "run_episode",
+           "summarise"]

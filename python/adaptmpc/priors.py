@@ -12,6 +12,9 @@ import numpy as np
 
 from adaptmpc.data import TransitionDataset
 
+# The network prior's strength alpha (see NetworkPrior).
+DEFAULT_NETWORK_ALPHA = 1e-2
+
 # Raised whenever fitting a prior changes (a rule, a default), so that priors
 # cached on disk by an earlier version are refitted.
 FIT_VERSION = 2
@@ -123,6 +126,88 @@ class GMMPrior:
         diff = means - mu
         Sigma = np.einsum("k,kij->ij", w, self.gmm.covariances_) + (w[:, None] * diff).T @ diff
         Sigma = 0.5 * (Sigma + Sigma.T)
+        return NIWParams(Phi=self.n0 * Sigma, mu0=mu, m=self.m, n0=self.n0)
+
+    def moments(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.mean, self.cov
+
+
+class NetworkPrior:
+    """A neural-network dynamics model as the prior (SPEC section 4): at
+    every step the network is linearised at the current (x_t, u_t) (network
+    #2 also reads x_{t-1}, u_{t-1}), x' ~ f + J ([x; u] - [x_t; u_t]), and
+
+        mu_bar    = [x_t; u_t; f],
+        Sigma_bar = [[alpha I, alpha J^T], [alpha J, alpha J J^T + S']],
+
+    Phi = n0 Sigma_bar, mu0 = mu_bar, m = n0 = 1, with S' the covariance of
+    the network's residuals on its training data (from the saved file).
+    ``alpha`` is the prior's spread in [x; u]: how far from the linearisation
+    point the prior vouches for its Jacobian, and so its weight against the
+    recent data in every direction they do not cover.
+
+    Before the first transition (no x_{t-1}) the context is (x_t, 0), the
+    arm at rest, as in training.
+
+    Args:
+        path: a network prior file written by ``adaptmpc train-prior``
+            (TorchScript plus its JSON manifest beside it).
+        alpha: the strength parameter (see above).
+    """
+
+    def __init__(self, path, alpha: float = DEFAULT_NETWORK_ALPHA, n0: float = 1.0, m: float = 1.0) -> None:
+        import torch
+
+        from adaptmpc.serialization import load_network
+
+        if not (np.isfinite(alpha) and alpha > 0):
+            raise ValueError(f"alpha must be finite and > 0, got {alpha}")
+        self.path = path
+        self.module, self.manifest = load_network(path)
+        self._torch = torch
+        self.dx, self.du = int(self.manifest["dx"]), int(self.manifest["du"])
+        self.dim = 2 * self.dx + self.du
+        self.alpha, self.n0, self.m = float(alpha), float(n0), float(m)
+        self.S_res = np.asarray(self.module.residual_cov.numpy(), float)
+        self.mean = np.asarray(self.module.tuple_mean.numpy(), float)
+        self.cov = np.asarray(self.module.tuple_cov.numpy(), float)
+        self.arch = str(self.manifest["arch"])
+        self.excluded_task = str(self.manifest["excluded_task"])
+
+    def __getstate__(self) -> dict:
+        # TorchScript modules do not pickle: a copy reloads from the file.
+        return {"path": self.path, "alpha": self.alpha, "n0": self.n0, "m": self.m}
+
+    def __setstate__(self, state: dict) -> None:
+        self.__init__(state["path"], state["alpha"], state["n0"], state["m"])
+
+    def linearize(self, context: PriorContext) -> tuple[np.ndarray, np.ndarray]:
+        """(f, J) of the network at the context: the predicted x_{t+1} and
+        d x_{t+1} / d [x_t; u_t]."""
+        torch = self._torch
+        x = np.asarray(context.x, float)
+        u = np.asarray(context.u, float)
+        if x.shape != (self.dx,) or u.shape != (self.du,):
+            raise ValueError(f"context x and u must have shapes ({self.dx},), ({self.du},); got {x.shape}, {u.shape}")
+        if context.x_prev is None or context.u_prev is None:
+            xp, up = x, np.zeros(self.du)
+        else:
+            xp, up = np.asarray(context.x_prev, float), np.asarray(context.u_prev, float)
+        with torch.inference_mode():
+            f, J = self.module.linearize(torch.from_numpy(xp), torch.from_numpy(up), torch.from_numpy(x),
+                                         torch.from_numpy(u))
+        return f.numpy(), J.numpy()
+
+    def evaluate(self, context: PriorContext) -> NIWParams:
+        f, J = self.linearize(context)
+        a = self.alpha
+        n_in = self.dx + self.du
+        Sigma = np.empty((self.dim, self.dim))
+        Sigma[:n_in, :n_in] = a * np.eye(n_in)
+        Sigma[n_in:, :n_in] = a * J
+        Sigma[:n_in, n_in:] = a * J.T
+        Sigma[n_in:, n_in:] = a * (J @ J.T) + self.S_res
+        mu = np.concatenate([context.x, context.u, f])
         return NIWParams(Phi=self.n0 * Sigma, mu0=mu, m=self.m, n0=self.n0)
 
     def moments(self) -> tuple[np.ndarray, np.ndarray]:

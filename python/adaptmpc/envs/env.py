@@ -228,7 +228,7 @@ def make(name_or_spec: str | TaskSpec, seed: int | None = None, target_error: fl
 
 
 def task_cost(env: ArmTaskEnv, targets: np.ndarray | None = None, *, torque_weight: float = 1e-3,
-              velocity_weight: float = 1e-2) -> EndEffectorCost:
+              velocity_weight: float = 1e-2, joint_velocity_weight: float | None = None) -> EndEffectorCost:
     """The task's cost (SPEC section 3) for the controller: the paper's
     r(d) = w d^2 + v log(d^2 + alpha) (w = 1, v = 0.01, alpha = 1e-5) over the
     three points against ``targets`` (default: the targets given to the
@@ -241,7 +241,7 @@ def task_cost(env: ArmTaskEnv, targets: np.ndarray | None = None, *, torque_weig
 
     tgt = env.targets_given if targets is None else np.asarray(targets, dtype=float)
     q_diag = np.zeros(OBS_DIM)
-    q_diag[7:14] = velocity_weight
+    q_diag[7:14] = velocity_weight if joint_velocity_weight is None else joint_velocity_weight
     q_diag[POINT_VEL_SLICE] = velocity_weight
     return EndEffectorCost(OBS_DIM, ACT_DIM, list(POINT_INDEX), tgt, torque_weight * np.eye(ACT_DIM),
                            w=1.0, v=0.01, alpha=1e-5, Q=np.diag(q_diag))

@@ -1,0 +1,280 @@
+"""Neural-network dynamics models for the network priors (SPEC section 4).
+
+Two architectures, both two ReLU hidden layers of 60 and 40 units whose
+output is the accelerations of the positions (the 7 joint angles and the 9
+point coordinates), integrated semi-implicitly over one control step of n
+simulator substeps, with the acceleration held over the step::
+
+    v' = v + a dt,   p' = p + v dt + c a dt^2,   c = (n + 1) / (2 n)
+
+With n = 1 this is SPEC section 4's v' = v + a dt, p' = p + v' dt (c = 1).
+The arm's simulator takes n = 5 semi-implicit substeps per control step
+(c = 0.6); the one-substep form would contradict it by 0.4 a dt^2 in every
+position, which no single acceleration can reconcile with the velocity, and
+it doubled the networks' one-step position errors.
+
+* network #1 ("nn1") reads (x_t, u_t);
+* network #2 ("nn2", contextual) reads (x_{t-1}, u_{t-1}, x_t, u_t): the
+  previous torque against the acceleration it produced tells a contact from
+  free motion, which a single state cannot (the scene is not in the state).
+
+Inputs are normalised inside the module (training-set mean and standard
+deviation), and so are the accelerations. ``linearize`` returns the predicted
+next state and its Jacobian with respect to the current (x_t, u_t), computed
+in closed form (the ReLU masks select the active rows of each layer), so one
+call costs three small matrix products and no autograd.
+
+Training (``train_network``) minimises the squared error of the whole next
+state, each coordinate divided by the standard deviation of its one-step
+change (so that positions, which move little per step, weigh as much as
+velocities), with Adam, a validation split by episode, early stopping and a
+fixed seed.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+from adaptmpc.data import TransitionDataset
+
+ARCHS = ("nn1", "nn2")
+HIDDEN = (60, 40)
+
+
+def arm_layout(dx: int = 32) -> tuple[list[int], list[int]]:
+    """Position and velocity indices of the arm tasks' state: joint angles
+    (0..6) and point coordinates (14..22); joint (7..13) and point (23..31)
+    velocities."""
+    if dx != 32:
+        raise ValueError(f"the arm layout is for dX = 32, got {dx}")
+    return list(range(0, 7)) + list(range(14, 23)), list(range(7, 14)) + list(range(23, 32))
+
+
+class DynamicsNet(nn.Module):
+    """x' = integrate(x, a(inputs)); see the module docstring.
+
+    Args:
+        dx, du: state and action sizes.
+        context: False for network #1 (inputs x_t, u_t), True for network #2
+            (inputs x_{t-1}, u_{t-1}, x_t, u_t).
+        pos_index, vel_index: which state coordinates are positions and
+            which their velocities (same order; together every coordinate once).
+        dt: the control step (s).
+        substeps: n, the simulator's semi-implicit substeps per control step.
+    """
+
+    def __init__(self, dx: int, du: int, context: bool, pos_index: list[int], vel_index: list[int],
+                 dt: float = 0.05, substeps: int = 1, hidden: tuple[int, int] = HIDDEN) -> None:
+        super().__init__()
+        if len(pos_index) != len(vel_index) or sorted(pos_index + vel_index) != list(range(dx)):
+            raise ValueError("pos_index and vel_index must have equal lengths and together cover 0..dx-1 once")
+        if not (math.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt must be positive, got {dt}")
+        if substeps < 1:
+            raise ValueError(f"substeps must be >= 1, got {substeps}")
+        self.dx, self.du, self.context, self.dt = dx, du, context, float(dt)
+        self.c = (substeps + 1) / (2.0 * substeps)
+        self.n_acc = len(pos_index)
+        self.n_in = (2 if context else 1) * (dx + du)
+        self.l1 = nn.Linear(self.n_in, hidden[0])
+        self.l2 = nn.Linear(hidden[0], hidden[1])
+        self.l3 = nn.Linear(hidden[1], self.n_acc)
+        self.register_buffer("pos_index", torch.tensor(pos_index, dtype=torch.long))
+        self.register_buffer("vel_index", torch.tensor(vel_index, dtype=torch.long))
+        self.register_buffer("in_mean", torch.zeros(self.n_in))
+        self.register_buffer("in_std", torch.ones(self.n_in))
+        self.register_buffer("acc_mean", torch.zeros(self.n_acc))
+        self.register_buffer("acc_std", torch.ones(self.n_acc))
+        # d x' / d [x; u] of the integration alone (a held fixed), and the
+        # factor by which an acceleration enters each next-state coordinate.
+        base = torch.zeros(dx, dx + du)
+        gain = torch.zeros(dx, self.n_acc)
+        for k, (p, v) in enumerate(zip(pos_index, vel_index)):
+            base[v, v] = 1.0
+            base[p, p] = 1.0
+            base[p, v] = dt
+            gain[v, k] = dt
+            gain[p, k] = self.c * dt * dt
+        self.register_buffer("base", base)
+        self.register_buffer("gain", gain)
+
+    def set_normalisation(self, in_mean: Tensor, in_std: Tensor, acc_mean: Tensor, acc_std: Tensor) -> None:
+        with torch.no_grad():
+            self.in_mean.copy_(in_mean)
+            self.in_std.copy_(in_std)
+            self.acc_mean.copy_(acc_mean)
+            self.acc_std.copy_(acc_std)
+
+    def accelerations(self, inputs: Tensor) -> Tensor:
+        z = (inputs - self.in_mean) / self.in_std
+        h = torch.relu(self.l1(z))
+        h = torch.relu(self.l2(h))
+        return self.l3(h) * self.acc_std + self.acc_mean
+
+    def integrate(self, x: Tensor, a: Tensor) -> Tensor:
+        """v' = v + a dt, p' = p + v dt + c a dt^2 (x: (..., dx))."""
+        v0 = x.index_select(-1, self.vel_index)
+        v = v0 + a * self.dt
+        p = x.index_select(-1, self.pos_index) + v0 * self.dt + a * (self.c * self.dt * self.dt)
+        out = torch.empty_like(x)
+        out = out.index_copy(x.dim() - 1, self.vel_index, v)
+        return out.index_copy(x.dim() - 1, self.pos_index, p)
+
+    def forward(self, inputs: Tensor) -> Tensor:
+        """Next states for a batch of inputs (B, n_in); the current x_t is the
+        last dx + du block's first dx entries."""
+        off = self.n_in - (self.dx + self.du)
+        x = inputs.narrow(inputs.dim() - 1, off, self.dx)
+        return self.integrate(x, self.accelerations(inputs))
+
+    @torch.jit.export
+    def linearize(self, x_prev: Tensor, u_prev: Tensor, x: Tensor, u: Tensor) -> tuple[Tensor, Tensor]:
+        """(x', J): the predicted next state (dx,) and d x' / d [x_t; u_t]
+        (dx, dx + du), in closed form. Network #1 ignores x_prev and u_prev."""
+        if self.context:
+            inputs = torch.cat([x_prev, u_prev, x, u])
+        else:
+            inputs = torch.cat([x, u])
+        z = (inputs - self.in_mean) / self.in_std
+        h1 = torch.relu(self.l1(z))
+        h2 = torch.relu(self.l2(h1))
+        a = self.l3(h2) * self.acc_std + self.acc_mean
+        off = self.n_in - (self.dx + self.du)
+        w1 = self.l1.weight[:, off:] / self.in_std[off:]          # (60, dx + du)
+        g1 = (h1 > 0).to(w1.dtype).unsqueeze(1) * w1              # active rows of layer 1
+        g2 = (h2 > 0).to(w1.dtype).unsqueeze(1) * (self.l2.weight @ g1)
+        da = self.acc_std.unsqueeze(1) * (self.l3.weight @ g2)    # (n_acc, dx + du)
+        return self.integrate(x, a), self.base + self.gain @ da
+
+
+def network_inputs(data: TransitionDataset, context: bool) -> np.ndarray:
+    """The network inputs of every tuple: [x; u] or [x_prev; u_prev; x; u]."""
+    if not context:
+        return np.hstack([data.x, data.u])
+    x_prev, u_prev = data.previous()
+    return np.hstack([x_prev, u_prev, data.x, data.u])
+
+
+@dataclass
+class TrainResult:
+    model: DynamicsNet
+    train_loss: list[float]
+    val_loss: list[float]
+    best_epoch: int
+    val_rmse: float  # root mean squared next-state error on the validation split, normalised units
+    residual_cov: np.ndarray  # S': covariance of x' - prediction on the training split
+    seconds: float
+    n_train: int
+    n_val: int
+    extra: dict[str, float] = field(default_factory=dict)
+
+
+def train_network(data: TransitionDataset, arch: str, *, pos_index: list[int] | None = None,
+                  vel_index: list[int] | None = None, dt: float = 0.05, substeps: int = 5, seed: int = 0, max_epochs: int = 300,
+                  patience: int = 15, batch_size: int = 512, lr: float = 2e-3, val_fraction: float = 0.1,
+                  time_limit: float = 240.0, progress: bool = True,
+                  log: Callable[[str], None] | None = None) -> TrainResult:
+    """Trains network ``arch`` ("nn1" or "nn2") on ``data``.
+
+    Episodes (not single tuples) are split into training and validation, so
+    that neighbouring steps of one episode never sit on both sides. Training
+    stops when the validation loss has not improved for ``patience`` epochs,
+    after ``max_epochs`` or after ``time_limit`` seconds, and keeps the best
+    validation epoch's weights.
+    """
+    if arch not in ARCHS:
+        raise ValueError(f"arch must be one of {ARCHS}, got {arch!r}")
+    if len(data) < 10:
+        raise ValueError(f"need at least 10 transitions to train, got {len(data)}")
+    if not 0 < val_fraction < 1:
+        raise ValueError(f"val_fraction must be in (0, 1), got {val_fraction}")
+    dx, du = data.x.shape[1], data.u.shape[1]
+    if pos_index is None or vel_index is None:
+        pos_index, vel_index = arm_layout(dx)
+    context = arch == "nn2"
+    start = time.perf_counter()
+    torch.manual_seed(seed)
+    rng = np.random.default_rng(seed)
+
+    inputs = network_inputs(data, context)
+    keys = np.array([f"{t}/{e}" for t, e in zip(data.task, data.episode)])
+    episodes = np.unique(keys)
+    val_eps = set(rng.choice(episodes, size=max(1, int(round(val_fraction * len(episodes)))), replace=False).tolist())
+    if len(val_eps) == len(episodes):  # a single episode: split its steps instead
+        val = np.zeros(len(data), bool)
+        val[rng.choice(len(data), size=max(1, int(val_fraction * len(data))), replace=False)] = True
+    else:
+        val = np.array([k in val_eps for k in keys])
+    tr = ~val
+
+    vel = np.asarray(vel_index)
+    acc = (data.x_next[:, vel] - data.x[:, vel]) / dt
+    in_mean, in_std = inputs[tr].mean(0), inputs[tr].std(0) + 1e-6
+    acc_mean, acc_std = acc[tr].mean(0), acc[tr].std(0) + 1e-6
+    delta_std = (data.x_next - data.x)[tr].std(0) + 1e-6
+
+    model = DynamicsNet(dx, du, context, pos_index, vel_index, dt=dt, substeps=substeps)
+    as_t = lambda a: torch.as_tensor(a, dtype=torch.float32)  # noqa: E731
+    model.set_normalisation(as_t(in_mean), as_t(in_std), as_t(acc_mean), as_t(acc_std))
+    X_tr, Y_tr = as_t(inputs[tr]), as_t(data.x_next[tr])
+    X_va, Y_va = as_t(inputs[val]), as_t(data.x_next[val])
+    scale = as_t(1.0 / delta_std)
+
+    def loss_of(X: Tensor, Y: Tensor) -> Tensor:
+        return (((model(X) - Y) * scale) ** 2).mean()
+
+    opt = torch.optim.Adam(model.parameters(), lr=lr)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=max_epochs, unit="epoch", desc=f"train {arch}", dynamic_ncols=True)
+    train_curve: list[float] = []
+    val_curve: list[float] = []
+    best = (math.inf, 0, {k: v.clone() for k, v in model.state_dict().items()})
+    gen = torch.Generator().manual_seed(seed)
+    n = X_tr.shape[0]
+    for epoch in range(max_epochs):
+        model.train()
+        perm = torch.randperm(n, generator=gen)
+        total = 0.0
+        for i in range(0, n, batch_size):
+            idx = perm[i : i + batch_size]
+            opt.zero_grad()
+            loss = loss_of(X_tr[idx], Y_tr[idx])
+            loss.backward()
+            opt.step()
+            total += loss.item() * idx.numel()
+        model.eval()
+        with torch.no_grad():
+            v = float(loss_of(X_va, Y_va))
+        train_curve.append(total / n)
+        val_curve.append(v)
+        if v < best[0]:
+            best = (v, epoch, {k: t.clone() for k, t in model.state_dict().items()})
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix(train=f"{total / n:.4f}", val=f"{v:.4f}")
+        if epoch - best[1] >= patience or time.perf_counter() - start > time_limit:
+            break
+    if bar is not None:
+        bar.close()
+    model.load_state_dict(best[2])
+    model.eval()
+    with torch.no_grad():
+        resid = (Y_tr - model(X_tr)).double().numpy()
+    S = np.cov(resid.T, bias=True)
+    S = 0.5 * (S + S.T)
+    return TrainResult(model=model, train_loss=train_curve, val_loss=val_curve, best_epoch=best[1],
+                       val_rmse=float(math.sqrt(best[0])), residual_cov=S, seconds=time.perf_counter() - start,
+                       n_train=int(tr.sum()), n_val=int(val.sum()))
+
+
+__all__ = ["ARCHS", "DynamicsNet", "TrainResult", "arm_layout", "network_inputs", "train_network"]
