@@ -10,7 +10,7 @@ PIP := $(PY) -m pip
 STAMPS := $(VENV)/.stamps
 CPP_SOURCES := $(shell find cpp -name '*.cpp' -o -name '*.hpp') CMakeLists.txt
 
-.PHONY: demo test setup bench clean
+.PHONY: demo test setup bench priors clean
 
 demo: setup
 	$(PY) -m adaptmpc demo
@@ -20,6 +20,14 @@ test: setup cpp-tests
 
 bench: setup
 	$(PY) bench/bench_core.py
+
+# The shipped network priors (python/adaptmpc/shipped_priors): the standard
+# prior data (about 2 minutes on 2 cores), then both networks for each of the
+# four hold-one-out splits (about 30-60 s each). Deterministic for a seed.
+priors: setup
+	$(PY) -m adaptmpc collect --out data --episodes-per-task 100 --free-motion 100 --workers 2
+	$(PY) -m adaptmpc train-prior --arch nn1 --exclude all --data data --out python/adaptmpc/shipped_priors --quiet
+	$(PY) -m adaptmpc train-prior --arch nn2 --exclude all --data data --out python/adaptmpc/shipped_priors --quiet
 
 setup: $(STAMPS)/build
 

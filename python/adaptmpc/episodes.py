@@ -213,6 +213,10 @@ def make_controller(method: str, env: ArmTaskEnv, data: Path | None = None, prio
 
 def _run_job(job: tuple[str, str, int, str | None, str | None]) -> dict[str, Any]:
     task, method, seed, data, priors = job
+    if method in NETWORK_METHODS:
+        import torch
+
+        torch.set_num_threads(1)  # tiny per-step ops: threads only contend with the other workers
     env = _ENV_CACHE.get(task)
     if env is None:
         env = _ENV_CACHE[task] = make(task)

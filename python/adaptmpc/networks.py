@@ -92,18 +92,27 @@ class DynamicsNet(nn.Module):
         self.register_buffer("in_std", torch.ones(self.n_in))
         self.register_buffer("acc_mean", torch.zeros(self.n_acc))
         self.register_buffer("acc_std", torch.ones(self.n_acc))
-        # d x' / d [x; u] of the integration alone (a held fixed), and the
-        # factor by which an acceleration enters each next-state coordinate.
-        base = torch.zeros(dx, dx + du)
-        gain = torch.zeros(dx, self.n_acc)
-        for k, (p, v) in enumerate(zip(pos_index, vel_index)):
-            base[v, v] = 1.0
-            base[p, p] = 1.0
-            base[p, v] = dt
-            gain[v, k] = dt
-            gain[p, k] = self.c * dt * dt
-        self.register_buffer("base", base)
-        self.register_buffer("gain", gain)
+        self.register_buffer("base", torch.zeros(dx, dx + du))
+        self.register_buffer("gain", torch.zeros(dx, self.n_acc))
+        self.rebuild_integration()
+
+    @torch.jit.unused
+    def rebuild_integration(self) -> None:
+        """Fills ``base`` (d x' / d [x; u] of the integration alone, the
+        accelerations held fixed) and ``gain`` (how an acceleration enters
+        each next-state coordinate) in the buffers' dtype from the exact
+        step; call it again after a dtype change (``.double()``), which
+        would otherwise keep the float32 rounding of dt."""
+        pos, vel = self.pos_index.tolist(), self.vel_index.tolist()
+        with torch.no_grad():
+            self.base.zero_()
+            self.gain.zero_()
+            for k, (p, v) in enumerate(zip(pos, vel)):
+                self.base[v, v] = 1.0
+                self.base[p, p] = 1.0
+                self.base[p, v] = self.dt
+                self.gain[v, k] = self.dt
+                self.gain[p, k] = self.c * self.dt * self.dt
 
     def set_normalisation(self, in_mean: Tensor, in_std: Tensor, acc_mean: Tensor, acc_std: Tensor) -> None:
         with torch.no_grad():

@@ -12,8 +12,10 @@ import numpy as np
 
 from adaptmpc.data import TransitionDataset
 
-# The network prior's strength alpha (see NetworkPrior).
-DEFAULT_NETWORK_ALPHA = 1e-2
+# The network prior's strength alpha (see NetworkPrior), chosen on the arm
+# tasks' development seeds 100..131 (never the evaluation seeds): adapt-nn2
+# succeeded on 22, 25 and 29 of 128 with alpha = 0.1, 1 and 10.
+DEFAULT_NETWORK_ALPHA = 10.0
 
 # Raised whenever fitting a prior changes (a rule, a default), so that priors
 # cached on disk by an earlier version are refitted.

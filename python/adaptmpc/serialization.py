@@ -63,6 +63,7 @@ def save_network(model: Any, path: Path, manifest: dict[str, Any], tuple_mean: n
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     model = copy.deepcopy(model).double().eval()
+    model.rebuild_integration()
     for param in model.parameters():  # no autograd bookkeeping at every call
         param.requires_grad_(False)
     model.register_buffer("tuple_mean", torch.as_tensor(tuple_mean, dtype=torch.float64))
