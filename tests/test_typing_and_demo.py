@@ -3,6 +3,7 @@ demonstration reaches its target."""
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -31,7 +32,7 @@ def test_core_demo_reaches_the_target(capsys):
 
 
 def test_cli_demo_runs():
-    result = subprocess.run([sys.executable, "-m", "adaptmpc", "demo", "--steps", "20"], capture_output=True, text=True, check=False)
+    result = subprocess.run([sys.executable, "-m", "adaptmpc", "demo", "--core", "--steps", "20"], capture_output=True, text=True, check=False)
     assert result.returncode == 0, result.stderr
     assert "first plan, total cost per iteration" in result.stdout
 
@@ -40,3 +41,22 @@ def test_cli_demo_runs():
 def test_cli_rejects_unknown_commands(argv):
     result = subprocess.run([sys.executable, "-m", "adaptmpc", *argv], capture_output=True, text=True, check=False)
     assert result.returncode == 2
+
+
+def test_one_shot_demo_prints_the_outcome_and_writes_a_video_and_a_plot(tmp_path):
+    env = dict(os.environ, MUJOCO_GL="egl")
+    result = subprocess.run([sys.executable, "-m", "adaptmpc", "demo", "--out", str(tmp_path)], capture_output=True,
+                            text=True, check=False, env=env)
+    assert result.returncode == 0, result.stderr
+    assert "adapt-nn2 on insert-cylinder, seed 0, first attempt:" in result.stdout
+    assert "never on insert-cylinder" in result.stdout and "final distance" in result.stdout
+    gif = tmp_path / "insert-cylinder-adapt-nn2-seed0.gif"
+    png = tmp_path / "insert-cylinder-adapt-nn2-seed0.png"
+    assert gif.read_bytes()[:6] == b"GIF89a" and png.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_task_names_without_the_simulator_match_the_suite():
+    from adaptmpc.envs import TASKS
+    from adaptmpc.methods import TASK_NAMES
+
+    assert TASK_NAMES == TASKS

@@ -37,19 +37,16 @@ def _write_videos(tasks: list[str], method: str, seed: int, out: Path, data: Pat
     """Replays the first trial of each task with rendering (episodes are
     deterministic, so it is the recorded one) and writes an animated GIF."""
     import numpy as np
-    from PIL import Image
-
     from adaptmpc.envs import make
     from adaptmpc.episodes import make_controller, run_episode
+    from adaptmpc.showcase import write_gif
 
     (out / "videos").mkdir(parents=True, exist_ok=True)
     for task in tasks:
         env = make(task, render_mode="rgb_array")
         frames: list[np.ndarray] = []
         run_episode(env, make_controller(method, env, data, priors), seed, method=method, on_frame=frames.append)
-        path = out / "videos" / f"{task}-{method}-seed{seed}.gif"
-        images = [Image.fromarray(f) for f in frames]
-        images[0].save(path, save_all=True, append_images=images[1:], duration=100, loop=0, optimize=True)
+        path = write_gif(frames, out / "videos" / f"{task}-{method}-seed{seed}.gif")
         env.close()
         print(f"wrote {path}")
 
@@ -76,9 +73,13 @@ def _train_prior(args: argparse.Namespace, parser: argparse.ArgumentParser) -> i
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="adaptmpc", description="One-shot manipulation with online dynamics adaptation.")
     sub = parser.add_subparsers(dest="command", required=True)
-    demo = sub.add_parser("demo", help="run the demonstration")
+    demo = sub.add_parser("demo", help="one-shot insertion by adapt-nn2 (or --core: the solver demo)")
     demo.add_argument("--seed", type=int, default=0)
-    demo.add_argument("--steps", type=int, default=60)
+    demo.add_argument("--task", default="insert-cylinder")
+    demo.add_argument("--out", type=Path, default=Path("runs/demo"), help="folder for the GIF and the plot")
+    demo.add_argument("--no-video", action="store_true")
+    demo.add_argument("--core", action="store_true", help="the core demo: iLQR MPC of a point mass")
+    demo.add_argument("--steps", type=int, default=60, help="steps of the core demo")
     ev = sub.add_parser("eval", help="evaluate a method on a task; one JSON line per episode in OUT/episodes.jsonl")
     ev.add_argument("--method", required=True, choices=list(METHODS))
     ev.add_argument("--data", type=Path, default=None,
@@ -128,9 +129,17 @@ def main(argv: Sequence[str] | None = None) -> int:
             parser.error("--episodes-per-task and --free-motion must be >= 0, --workers >= 1")
         return main_collect(args.out, args.episodes_per_task, args.free_motion, args.workers, args.seed)
     if args.command == "demo":
-        from adaptmpc.demo import run_core_demo
+        if args.core:
+            from adaptmpc.demo import run_core_demo
 
-        run_core_demo(steps=args.steps, seed=args.seed)
+            run_core_demo(steps=args.steps, seed=args.seed)
+            return 0
+        from adaptmpc.methods import TASK_NAMES
+        from adaptmpc.showcase import run_one_shot_demo
+
+        if args.task not in TASK_NAMES:
+            parser.error(f"--task must be one of {', '.join(TASK_NAMES)}; got {args.task!r}")
+        run_one_shot_demo(args.task, args.seed, args.out, video=not args.no_video)
         return 0
     if args.trials < 1 or args.workers < 1:
         parser.error("--trials and --workers must be >= 1")
