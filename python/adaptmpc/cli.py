@@ -51,6 +51,54 @@ def _write_videos(tasks: list[str], method: str, seed: int, out: Path, data: Pat
         print(f"wrote {path}")
 
 
+def _parse_seeds(text: str) -> list[int]:
+    """'0-24' or '0,3,7' (or a mix: '0-4,10')."""
+    seeds: list[int] = []
+    for part in text.split(","):
+        part = part.strip()
+        if "-" in part:
+            lo, hi = part.split("-", 1)
+            seeds.extend(range(int(lo), int(hi) + 1))
+        elif part:
+            seeds.append(int(part))
+    if not seeds or len(set(seeds)) != len(seeds) or min(seeds) < 0:
+        raise ValueError(f"--seeds must list distinct non-negative seeds, got {text!r}")
+    return seeds
+
+
+def _table(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    from adaptmpc.methods import METHODS, PRIOR_METHODS
+    from adaptmpc.table import TABLE_METHODS
+
+    methods = list(TABLE_METHODS) if args.methods is None else [m.strip() for m in args.methods.split(",")]
+    bad = [m for m in methods if m not in METHODS]
+    if bad:
+        parser.error(f"unknown methods {bad}; known: {', '.join(METHODS)}")
+    try:
+        seeds = _parse_seeds(args.seeds) if args.seeds else list(range(args.seed, args.seed + args.trials))
+    except ValueError as err:
+        parser.error(str(err))
+    workers = args.workers or os.cpu_count() or 1
+    from adaptmpc.envs import TASKS
+    from adaptmpc.episodes import evaluate
+    from adaptmpc.table import write_table
+
+    if any(m in PRIOR_METHODS for m in methods) and not any(Path(args.data).rglob("*.npz")):
+        from adaptmpc.collect import main_collect
+
+        print(f"no prior data in {args.data}: collecting the standard set first")
+        main_collect(Path(args.data), 100, 100, workers, 10_000)
+    for _ in evaluate(TASKS, methods, seeds, args.out, workers=workers, progress=not args.quiet, data=args.data,
+                      priors=args.priors):
+        pass
+    note = (f"{len(seeds)} trials per task (seeds {seeds[0]}..{seeds[-1]}), from {args.out / 'episodes.jsonl'}; "
+            "paper: Fu, Levine & Abbeel 2016, Table I (simulated, of 25 per task).")
+    write_table(args.out, methods, seeds, note)
+    print((args.out / "table.md").read_text())
+    print(f"wrote {args.out / 'table.md'} and {args.out / 'table.png'}")
+    return 0
+
+
 def _train_prior(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     from adaptmpc.data import TransitionDataset
     from adaptmpc.envs import TASKS
@@ -106,6 +154,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     tp.add_argument("--out", type=Path, required=True, help="folder for ARCH-without-TASK.{pt,json,png}")
     tp.add_argument("--seed", type=int, default=0)
     tp.add_argument("--quiet", action="store_true", help="no progress bar")
+    tb = sub.add_parser("table", help="the paper's Table I: every method on every task, beside the paper")
+    tb.add_argument("--trials", type=int, default=25)
+    tb.add_argument("--seed", type=int, default=0, help="first trial seed (trial i uses seed + i)")
+    tb.add_argument("--seeds", default=None, help="explicit trial seeds, e.g. '0-24' or '0,5,9' (overrides --trials)")
+    tb.add_argument("--methods", default=None, help="comma-separated methods (default: all of the table)")
+    tb.add_argument("--out", type=Path, required=True)
+    tb.add_argument("--data", type=Path, default=Path("data"), help="prior data (collected first if empty)")
+    tb.add_argument("--priors", type=Path, default=None, help="network priors (default: the shipped ones)")
+    tb.add_argument("--workers", type=int, default=0, help="processes (default: all cores)")
+    tb.add_argument("--quiet", action="store_true")
     pe = sub.add_parser("plot-episode", help="plot distance, beta, N and rho of a recorded episode")
     pe.add_argument("--run", type=Path, required=True, help="an eval output folder or its episodes.jsonl")
     pe.add_argument("--task", required=True)
@@ -120,6 +178,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         out = args.out or jsonl.parent / "plots" / f"{args.task}-{args.method}-seed{args.seed}.png"
         print(f"wrote {plot_episode(load_episode(jsonl, args.task, args.method, args.seed), out)}")
         return 0
+    if args.command == "table":
+        if args.trials < 1 or args.workers < 0:
+            parser.error("--trials must be >= 1 and --workers >= 0")
+        return _table(args, parser)
     if args.command == "train-prior":
         return _train_prior(args, parser)
     if args.command == "collect":

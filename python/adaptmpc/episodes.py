@@ -57,8 +57,33 @@ class EpisodeResult:
     # beta, N, rho, err_emp, err_prior, estimator_s, prior_s, planner_s.
     diagnostics: dict[str, list[float]] = field(default_factory=dict, repr=False)
 
+    @property
+    def time_to_success(self) -> float | None:
+        """Seconds until all points were first within the threshold (None: never)."""
+        return None if self.first_success_step is None else 0.05 * (self.first_success_step + 1)
+
     def to_json(self) -> dict[str, Any]:
-        return asdict(self)
+        rec = asdict(self)
+        rec["time_to_success"] = self.time_to_success
+        return rec
+
+
+def package_versions() -> dict[str, str]:
+    """Versions of Python and of the packages an episode's result depends on."""
+    import platform
+    import sys
+
+    import mujoco
+
+    from adaptmpc import __version__
+
+    versions = {"python": platform.python_version(), "adaptmpc": __version__, "numpy": np.__version__,
+                "mujoco": mujoco.__version__}
+    for name in ("torch", "sklearn"):
+        module = sys.modules.get(name)
+        if module is not None:
+            versions[name] = str(module.__version__)
+    return versions
 
 
 def run_episode(env: ArmTaskEnv, controller: Controller, seed: int, *, method: str = "",
@@ -222,7 +247,9 @@ def _run_job(job: tuple[str, str, int, str | None, str | None]) -> dict[str, Any
         env = _ENV_CACHE[task] = make(task)
     controller = make_controller(method, env, None if data is None else Path(data),
                                  None if priors is None else Path(priors))
-    return run_episode(env, controller, seed, method=method).to_json()
+    rec = run_episode(env, controller, seed, method=method).to_json()
+    rec["versions"] = package_versions()
+    return rec
 
 
 _ENV_CACHE: dict[str, ArmTaskEnv] = {}

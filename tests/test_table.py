@@ -1,0 +1,67 @@
+"""The paper's table: rendered numbers equal the JSON lines; a killed run
+resumes with nothing lost and nothing repeated; records carry versions."""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from adaptmpc.table import PAPER, render_markdown, tally
+
+
+def test_rendered_table_equals_the_json_lines():
+    rng_records = []
+    outcomes = {("adapt-nn2", "insert-cylinder"): [1, 0, 1], ("adapt-nn2", "stack-square"): [0, 0, 1],
+                ("nn2-only", "insert-cross"): [1, 1, 1]}
+    for (method, task), wins in outcomes.items():
+        for seed, w in enumerate(wins):
+            rng_records.append({"method": method, "task": task, "seed": seed, "success": bool(w)})
+    counts = tally(rng_records)
+    text = render_markdown(counts, ["adapt-nn2", "nn2-only"])
+    rows = {line.split("|")[1].strip(): [c.strip() for c in line.split("|")[2:-1]] for line in text.splitlines()[2:] if line}
+    full = rows["adaptation + network #2 (full method)"]
+    assert full[:5] == ["2/3", "0/0", "0/0", "1/3", "3/6"]
+    assert full[5] == f"{' / '.join(map(str, PAPER['adapt-nn2']))}; 75"
+    assert rows["network #2 without adaptation"][:5] == ["0/0", "3/3", "0/0", "0/0", "3/3"]
+    # only the chosen seeds count
+    assert tally(rng_records, seeds=[0])["adapt-nn2"]["insert-cylinder"] == [1, 1]
+
+
+def test_a_killed_table_run_resumes_with_nothing_lost_or_repeated(tmp_path):
+    cmd = [sys.executable, "-m", "adaptmpc", "table", "--methods", "zero", "--seeds", "0-29", "--out", str(tmp_path),
+           "--workers", "1", "--quiet"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    path = tmp_path / "episodes.jsonl"
+    deadline = time.time() + 120
+    while time.time() < deadline and (not path.exists() or len(path.read_text().splitlines()) < 5):
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    partial = len(path.read_text().splitlines())
+    assert 5 <= partial < 120  # killed mid-run
+    result = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    assert result.returncode == 0, result.stderr
+    records = [json.loads(line) for line in path.read_text().splitlines()]
+    keys = [(r["task"], r["seed"]) for r in records]
+    assert len(keys) == len(set(keys)) == 120  # 4 tasks x 30 seeds, each once
+    table = (tmp_path / "table.md").read_text()
+    assert re.search(r"\| zero \| 0/30 \| 0/30 \| 0/30 \| 0/30 \| 0/120 \|", table)
+    assert {"python", "adaptmpc", "numpy", "mujoco"} <= set(records[0]["versions"])
+    assert records[0]["time_to_success"] is None and "step_time_max" in records[0]
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--methods", "bogus"], "unknown methods"),
+    (["--seeds", "3,3"], "distinct non-negative seeds"),
+])
+def test_table_rejects_bad_arguments(tmp_path, argv, message):
+    result = subprocess.run([sys.executable, "-m", "adaptmpc", "table", "--out", str(tmp_path), *argv],
+                            capture_output=True, text=True, check=False)
+    assert result.returncode == 2 and message in result.stderr
