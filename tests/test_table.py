@@ -65,3 +65,20 @@ def test_table_rejects_bad_arguments(tmp_path, argv, message):
     result = subprocess.run([sys.executable, "-m", "adaptmpc", "table", "--out", str(tmp_path), *argv],
                             capture_output=True, text=True, check=False)
     assert result.returncode == 2 and message in result.stderr
+
+
+def test_robustness_records_carry_the_target_error_and_bad_offsets_are_rejected(tmp_path):
+    from adaptmpc.envs import make
+    from adaptmpc.episodes import evaluate
+
+    rec = list(evaluate(["stack-cylinder"], ["zero"], [0], tmp_path, progress=False, target_error=0.01))[0]
+    assert rec["target_error"] == 0.01
+    env = make("stack-cylinder", target_error=0.01)
+    env.reset(seed=0)
+    shift = env.targets_given - env.targets_true
+    assert abs(float(shift[0, 2])) < 1e-12 and abs(float((shift[0, :2] ** 2).sum()) ** 0.5 - 0.01) < 1e-12
+    with pytest.raises(ValueError, match="target_error must be finite and >= 0"):
+        list(evaluate(["stack-cylinder"], ["zero"], [0], tmp_path, progress=False, target_error=-1.0))
+    result = subprocess.run([sys.executable, "-m", "adaptmpc", "robustness", "--offsets", "abc", "--out", str(tmp_path)],
+                            capture_output=True, text=True, check=False)
+    assert result.returncode == 2 and "--offsets must be" in result.stderr

@@ -99,6 +99,37 @@ def _table(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     return 0
 
 
+def _robustness(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    try:
+        offsets = [float(v) for v in args.offsets.split(",") if v.strip()]
+    except ValueError:
+        parser.error(f"--offsets must be comma-separated metres, got {args.offsets!r}")
+    if not offsets or any(not (0 <= e < 1) for e in offsets):
+        parser.error(f"--offsets must be metres in [0, 1), got {args.offsets!r}")
+    seeds = list(range(args.seed, args.seed + args.trials))
+    workers = args.workers or os.cpu_count() or 1
+    from adaptmpc.envs import TASKS
+    from adaptmpc.episodes import evaluate
+    from adaptmpc.table import load_records, render_robustness, tally
+
+    methods = ["nn2-only", "adapt-nn2"]
+    counts = {}
+    for e in offsets:
+        sub = args.out / f"offset-{1000 * e:.0f}mm"
+        for _ in evaluate(TASKS, methods, seeds, sub, workers=workers, progress=not args.quiet, priors=args.priors,
+                          target_error=e):
+            pass
+        counts[e] = tally(load_records(sub / "episodes.jsonl"), seeds)
+    note = (f"{len(seeds)} trials per task and offset (seeds {seeds[0]}..{seeds[-1]}); the target given to the cost is "
+            "shifted by the offset in a random horizontal direction, success is judged against the true target; in "
+            f"brackets per task ({', '.join(TASKS)}). Episodes in {args.out}/offset-*/episodes.jsonl.")
+    text = render_robustness(counts, methods, note)
+    (args.out / "robustness.md").write_text(text)
+    print(text)
+    print(f"wrote {args.out / 'robustness.md'}")
+    return 0
+
+
 def _train_prior(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     from adaptmpc.data import TransitionDataset
     from adaptmpc.envs import TASKS
@@ -164,6 +195,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     tb.add_argument("--priors", type=Path, default=None, help="network priors (default: the shipped ones)")
     tb.add_argument("--workers", type=int, default=0, help="processes (default: all cores)")
     tb.add_argument("--quiet", action="store_true")
+    rb = sub.add_parser("robustness", help="targets offset by a fixed error: nn2-only versus adapt-nn2")
+    rb.add_argument("--offsets", default="0.005,0.01,0.015", help="target errors in metres, comma-separated")
+    rb.add_argument("--trials", type=int, default=25)
+    rb.add_argument("--seed", type=int, default=0)
+    rb.add_argument("--out", type=Path, required=True)
+    rb.add_argument("--priors", type=Path, default=None)
+    rb.add_argument("--workers", type=int, default=0, help="processes (default: all cores)")
+    rb.add_argument("--quiet", action="store_true")
     pe = sub.add_parser("plot-episode", help="plot distance, beta, N and rho of a recorded episode")
     pe.add_argument("--run", type=Path, required=True, help="an eval output folder or its episodes.jsonl")
     pe.add_argument("--task", required=True)
@@ -182,6 +221,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.trials < 1 or args.workers < 0:
             parser.error("--trials must be >= 1 and --workers >= 0")
         return _table(args, parser)
+    if args.command == "robustness":
+        if args.trials < 1 or args.workers < 0:
+            parser.error("--trials must be >= 1 and --workers >= 0")
+        return _robustness(args, parser)
     if args.command == "train-prior":
         return _train_prior(args, parser)
     if args.command == "collect":

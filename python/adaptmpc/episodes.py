@@ -164,9 +164,10 @@ def hold_one_out_prior(method: str, task: str, data: Path) -> Any:
     those of ``task`` (one-shot: the prior never saw the task), cached per
     process."""
     from adaptmpc.data import TransitionDataset
-    from adaptmpc.priors import GMMPrior, LinearPrior
+    from adaptmpc.priors import GMMPrior, GPPrior, LinearPrior
 
-    key = (method, task, str(Path(data).resolve()))
+    kind = "gp" if method in ("gp-only", "adapt-gp") else method  # both GP methods share one fit
+    key = (kind, task, str(Path(data).resolve()))
     if key in _PRIOR_CACHE:
         return _PRIOR_CACHE[key]
     # On disk under DATA/.priors/, keyed by the shards' names and sizes and
@@ -180,14 +181,19 @@ def hold_one_out_prior(method: str, task: str, data: Path) -> Any:
     shards = sorted(p for p in Path(data).rglob("*.npz") if ".priors" not in p.parts)
     key_text = f"fit={FIT_VERSION};" + "".join(f"{p.relative_to(data)}:{p.stat().st_size};" for p in shards)
     digest = hashlib.sha256(key_text.encode()).hexdigest()[:16]
-    cache = Path(data) / ".priors" / f"{method}-{task}-{digest}.pkl"
+    cache = Path(data) / ".priors" / f"{kind}-{task}-{digest}.pkl"
     if cache.exists():
         prior = pickle.loads(cache.read_bytes())
     else:
         split = TransitionDataset.load(data).excluding(task)
         if task in set(split.task.tolist()):
             raise AssertionError("hold-one-out split contains the held-out task")
-        prior = LinearPrior.fit(split) if method == "adapt-linear" else GMMPrior.fit(split, seed=0)
+        if kind == "gp":
+            prior = GPPrior.fit(split, seed=0)
+        elif kind == "adapt-linear":
+            prior = LinearPrior.fit(split)
+        else:
+            prior = GMMPrior.fit(split, seed=0)
         cache.parent.mkdir(parents=True, exist_ok=True)
         tmp = cache.with_suffix(".tmp")
         tmp.write_bytes(pickle.dumps(prior))
@@ -230,29 +236,30 @@ def make_controller(method: str, env: ArmTaskEnv, data: Path | None = None, prio
     if method in PRIOR_METHODS:
         if data is None:
             raise ValueError(f"{method} needs prior data (--data)")
-        return EnvAdaptive(env, hold_one_out_prior(method, env.task.name, data))
+        return EnvAdaptive(env, hold_one_out_prior(method, env.task.name, data), adapt=method != "gp-only")
     raise ValueError(f"unknown method {method!r}; known: {', '.join(METHODS)}")
 
 
 
 
-def _run_job(job: tuple[str, str, int, str | None, str | None]) -> dict[str, Any]:
-    task, method, seed, data, priors = job
+def _run_job(job: tuple[str, str, int, str | None, str | None, float]) -> dict[str, Any]:
+    task, method, seed, data, priors, target_error = job
     if method in NETWORK_METHODS:
         import torch
 
         torch.set_num_threads(1)  # tiny per-step ops: threads only contend with the other workers
-    env = _ENV_CACHE.get(task)
+    env = _ENV_CACHE.get((task, target_error))
     if env is None:
-        env = _ENV_CACHE[task] = make(task)
+        env = _ENV_CACHE[(task, target_error)] = make(task, target_error=target_error)
     controller = make_controller(method, env, None if data is None else Path(data),
                                  None if priors is None else Path(priors))
     rec = run_episode(env, controller, seed, method=method).to_json()
     rec["versions"] = package_versions()
+    rec["target_error"] = target_error
     return rec
 
 
-_ENV_CACHE: dict[str, ArmTaskEnv] = {}
+_ENV_CACHE: dict[tuple[str, float], ArmTaskEnv] = {}
 
 
 def completed(path: Path) -> set[tuple[str, str, int]]:
@@ -275,9 +282,13 @@ def completed(path: Path) -> set[tuple[str, str, int]]:
 
 def evaluate(tasks: Iterable[str], methods: Iterable[str], seeds: Iterable[int], out: Path,
              workers: int = 1, progress: bool = True, data: Path | None = None,
-             priors: Path | None = None) -> Iterator[dict[str, Any]]:
+             priors: Path | None = None, target_error: float = 0.0) -> Iterator[dict[str, Any]]:
     """Runs every (task, method, seed) not yet in ``out/episodes.jsonl``,
-    appending each record as it finishes; yields the new records."""
+    appending each record as it finishes; yields the new records. With
+    ``target_error`` the controllers are given targets shifted by that much
+    (the robustness protocol); keep one ``out`` per target error."""
+    if not (np.isfinite(target_error) and target_error >= 0):
+        raise ValueError(f"target_error must be finite and >= 0, got {target_error}")
     methods = list(methods)
     for m in methods:
         if m not in METHODS:
@@ -287,7 +298,8 @@ def evaluate(tasks: Iterable[str], methods: Iterable[str], seeds: Iterable[int],
     done = completed(path)
     data_arg = None if data is None else str(data)
     priors_arg = None if priors is None else str(priors)
-    jobs = [(t, m, s, data_arg, priors_arg) for t in tasks for m in methods for s in seeds if (t, m, s) not in done]
+    jobs = [(t, m, s, data_arg, priors_arg, float(target_error)) for t in tasks for m in methods for s in seeds
+            if (t, m, s) not in done]
     # Fit (or load) every prior once here: forked workers inherit them
     # instead of each fitting the same prior.
     for t, m in sorted({(j[0], j[1]) for j in jobs}):

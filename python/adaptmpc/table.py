@@ -31,8 +31,10 @@ LABELS = {
     "nn2-only": "network #2 without adaptation",
     "adapt-nn1": "adaptation + network #1",
     "adapt-nn2": "adaptation + network #2 (full method)",
+    "gp-only": "GP without adaptation (paper: robot only, 0/15)",
+    "adapt-gp": "adaptation + GP prior (paper: robot only, 1/15)",
 }
-TABLE_METHODS = ("adapt-linear", "adapt-gmm", "nn2-only", "adapt-nn1", "adapt-nn2", "oracle")
+TABLE_METHODS = ("adapt-linear", "adapt-gmm", "nn2-only", "adapt-nn1", "adapt-nn2", "gp-only", "adapt-gp", "oracle")
 
 
 def load_records(path: Path) -> list[dict[str, Any]]:
@@ -106,4 +108,21 @@ def write_table(out: Path, methods: list[str], seeds: list[int], note: str = "")
     return counts
 
 
-__all__ = ["PAPER", "TABLE_METHODS", "load_records", "plot_table", "render_markdown", "tally", "write_table"]
+def render_robustness(counts_by_offset: dict[float, dict[str, dict[str, list[int]]]], methods: Iterable[str],
+                      note: str = "") -> str:
+    """Successes per method (rows) and target error (columns), summed over
+    the tasks, with the per-task counts in brackets (task order as TASK_NAMES)."""
+    offsets = sorted(counts_by_offset)
+    lines = ["| method | " + " | ".join(f"{100 * e:.1f} cm" for e in offsets) + " |",
+             "|" + "---|" * (len(offsets) + 1)]
+    for m in methods:
+        cells = []
+        for e in offsets:
+            row = counts_by_offset[e].get(m, {})
+            per = [row.get(t, [0, 0]) for t in TASK_NAMES]
+            cells.append(f"{sum(c[0] for c in per)}/{sum(c[1] for c in per)} ({', '.join(str(c[0]) for c in per)})")
+        lines.append(f"| {LABELS.get(m, m)} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n" + (f"\n{note}\n" if note else "")
+
+
+__all__ = ["PAPER", "render_robustness", "TABLE_METHODS", "load_records", "plot_table", "render_markdown", "tally", "write_table"]
