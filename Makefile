@@ -54,7 +54,7 @@ $(STAMPS)/deps: $(STAMPS)/system pyproject.toml
 	[ -x $(PY) ] || $(PYTHON) -m venv $(VENV)
 	$(PIP) install -q --upgrade pip
 	$(PIP) install -q scikit-build-core pybind11 cmake ninja
-	$(PIP) install -q --no-build-isolation -e '.[test,sim,learn]'
+	$(PIP) install -q --no-build-isolation -e '.[test,sim,learn,ray]'
 	@mkdir -p $(STAMPS) && touch $@
 
 # The extension, rebuilt incrementally (build/) when a C++ source changes.

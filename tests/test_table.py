@@ -82,3 +82,28 @@ def test_robustness_records_carry_the_target_error_and_bad_offsets_are_rejected(
     result = subprocess.run([sys.executable, "-m", "adaptmpc", "robustness", "--offsets", "abc", "--out", str(tmp_path)],
                             capture_output=True, text=True, check=False)
     assert result.returncode == 2 and "--offsets must be" in result.stderr
+
+
+def test_ray_and_local_backends_give_identical_episodes(tmp_path):
+    base = [sys.executable, "-m", "adaptmpc", "eval", "--method", "adapt-nn2", "--task", "stack-cylinder", "--trials",
+            "2", "--seed", "3", "--quiet"]
+    local = subprocess.run([*base, "--out", str(tmp_path / "local")], capture_output=True, text=True, check=False)
+    assert local.returncode == 0, local.stderr
+    env = dict(os.environ, RAY_USAGE_STATS_ENABLED="0")
+    ray = subprocess.run([*base, "--out", str(tmp_path / "ray"), "--backend", "ray", "--workers", "2"],
+                         capture_output=True, text=True, check=False, env=env, timeout=300)
+    assert ray.returncode == 0, ray.stderr
+    timing = {"wall_time", "step_time_mean", "step_time_max"}
+
+    def episodes(folder):
+        recs = [json.loads(line) for line in (tmp_path / folder / "episodes.jsonl").read_text().splitlines()]
+        for r in recs:
+            for k in timing:
+                r.pop(k)
+            for k in ("estimator_s", "prior_s", "planner_s"):
+                r["diagnostics"].pop(k)
+        return sorted(recs, key=lambda r: r["seed"])
+
+    a, b = episodes("local"), episodes("ray")
+    assert len(a) == len(b) == 2
+    assert json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)  # NaN-safe equality

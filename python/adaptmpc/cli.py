@@ -22,7 +22,7 @@ def _eval(args: argparse.Namespace) -> int:
             raise SystemExit(f"unknown task {t!r}; known: {', '.join(TASKS)}, all")
     seeds = list(range(args.seed, args.seed + args.trials))
     for _ in evaluate(tasks, [args.method], seeds, args.out, workers=args.workers, progress=not args.quiet,
-                      data=args.data, priors=args.priors):
+                      data=args.data, priors=args.priors, backend=args.backend, address=args.address):
         pass
     table = summarise(args.out / "episodes.jsonl")
     for t in tasks:
@@ -89,7 +89,7 @@ def _table(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         print(f"no prior data in {args.data}: collecting the standard set first")
         main_collect(Path(args.data), 100, 100, workers, 10_000)
     for _ in evaluate(TASKS, methods, seeds, args.out, workers=workers, progress=not args.quiet, data=args.data,
-                      priors=args.priors):
+                      priors=args.priors, backend=args.backend, address=args.address):
         pass
     note = (f"{len(seeds)} trials per task (seeds {seeds[0]}..{seeds[-1]}), from {args.out / 'episodes.jsonl'}; "
             "paper: Fu, Levine & Abbeel 2016, Table I (simulated, of 25 per task).")
@@ -117,7 +117,7 @@ def _robustness(args: argparse.Namespace, parser: argparse.ArgumentParser) -> in
     for e in offsets:
         sub = args.out / f"offset-{1000 * e:.0f}mm"
         for _ in evaluate(TASKS, methods, seeds, sub, workers=workers, progress=not args.quiet, priors=args.priors,
-                          target_error=e):
+                          target_error=e, backend=args.backend, address=args.address):
             pass
         counts[e] = tally(load_records(sub / "episodes.jsonl"), seeds)
     note = (f"{len(seeds)} trials per task and offset (seeds {seeds[0]}..{seeds[-1]}); the target given to the cost is "
@@ -171,6 +171,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     ev.add_argument("--out", type=Path, required=True)
     ev.add_argument("--workers", type=int, default=1, help="parallel processes")
     ev.add_argument("--video", action="store_true", help="also write a GIF of the first trial of each task")
+    ev.add_argument("--backend", choices=["local", "ray"], default="local",
+                    help="local process pool, or Ray tasks (pip install 'adaptmpc[ray]')")
+    ev.add_argument("--address", default=None, help="Ray cluster address (default: a local Ray instance)")
     ev.add_argument("--quiet", action="store_true", help="no progress bar")
     co = sub.add_parser("collect", help="collect prior data: the oracle on every task plus free-space motion")
     co.add_argument("--out", type=Path, required=True)
@@ -194,6 +197,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     tb.add_argument("--data", type=Path, default=Path("data"), help="prior data (collected first if empty)")
     tb.add_argument("--priors", type=Path, default=None, help="network priors (default: the shipped ones)")
     tb.add_argument("--workers", type=int, default=0, help="processes (default: all cores)")
+    tb.add_argument("--backend", choices=["local", "ray"], default="local",
+                    help="local process pool, or Ray tasks (pip install 'adaptmpc[ray]')")
+    tb.add_argument("--address", default=None, help="Ray cluster address (default: a local Ray instance)")
     tb.add_argument("--quiet", action="store_true")
     rb = sub.add_parser("robustness", help="targets offset by a fixed error: nn2-only versus adapt-nn2")
     rb.add_argument("--offsets", default="0.005,0.01,0.015", help="target errors in metres, comma-separated")
@@ -202,6 +208,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     rb.add_argument("--out", type=Path, required=True)
     rb.add_argument("--priors", type=Path, default=None)
     rb.add_argument("--workers", type=int, default=0, help="processes (default: all cores)")
+    rb.add_argument("--backend", choices=["local", "ray"], default="local",
+                    help="local process pool, or Ray tasks (pip install 'adaptmpc[ray]')")
+    rb.add_argument("--address", default=None, help="Ray cluster address (default: a local Ray instance)")
     rb.add_argument("--quiet", action="store_true")
     pe = sub.add_parser("plot-episode", help="plot distance, beta, N and rho of a recorded episode")
     pe.add_argument("--run", type=Path, required=True, help="an eval output folder or its episodes.jsonl")

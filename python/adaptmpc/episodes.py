@@ -244,10 +244,15 @@ def make_controller(method: str, env: ArmTaskEnv, data: Path | None = None, prio
 
 def _run_job(job: tuple[str, str, int, str | None, str | None, float]) -> dict[str, Any]:
     task, method, seed, data, priors, target_error = job
+    # A control step's linear algebra is small: threads would only contend
+    # with the other workers (two 2-thread BLAS pools on two cores ran ~5x slower).
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(1)
     if method in NETWORK_METHODS:
         import torch
 
-        torch.set_num_threads(1)  # tiny per-step ops: threads only contend with the other workers
+        torch.set_num_threads(1)
     env = _ENV_CACHE.get((task, target_error))
     if env is None:
         env = _ENV_CACHE[(task, target_error)] = make(task, target_error=target_error)
@@ -282,11 +287,20 @@ def completed(path: Path) -> set[tuple[str, str, int]]:
 
 def evaluate(tasks: Iterable[str], methods: Iterable[str], seeds: Iterable[int], out: Path,
              workers: int = 1, progress: bool = True, data: Path | None = None,
-             priors: Path | None = None, target_error: float = 0.0) -> Iterator[dict[str, Any]]:
+             priors: Path | None = None, target_error: float = 0.0, backend: str = "local",
+             address: str | None = None) -> Iterator[dict[str, Any]]:
     """Runs every (task, method, seed) not yet in ``out/episodes.jsonl``,
     appending each record as it finishes; yields the new records. With
     ``target_error`` the controllers are given targets shifted by that much
-    (the robustness protocol); keep one ``out`` per target error."""
+    (the robustness protocol); keep one ``out`` per target error.
+
+    backend "local" runs ``workers`` forked processes; "ray" runs the same
+    episodes as Ray tasks, on a local Ray instance of ``workers`` CPUs or on
+    the cluster at ``address`` (every node needs adaptmpc installed and the
+    prior data at the same path; priors are fitted here first and cached
+    beside the data). The records are identical either way."""
+    if backend not in ("local", "ray"):
+        raise ValueError(f"backend must be 'local' or 'ray', got {backend!r}")
     if not (np.isfinite(target_error) and target_error >= 0):
         raise ValueError(f"target_error must be finite and >= 0, got {target_error}")
     methods = list(methods)
@@ -313,9 +327,20 @@ def evaluate(tasks: Iterable[str], methods: Iterable[str], seeds: Iterable[int],
 
         bar = tqdm(total=len(jobs), unit="episode", dynamic_ncols=True)
     successes = 0
-    pool = multiprocessing.get_context("fork").Pool(workers) if workers > 1 else None
-    try:
+    pool = None
+    started_ray = False
+    if backend == "ray":
+        import ray
+
+        if not ray.is_initialized():
+            ray.init(address=address, num_cpus=None if address else workers, include_dashboard=False,
+                     log_to_driver=False, configure_logging=False)
+            started_ray = True
+        results: Iterable[dict[str, Any]] = _ray_results(jobs)
+    else:
+        pool = multiprocessing.get_context("fork").Pool(workers) if workers > 1 else None
         results = pool.imap_unordered(_run_job, jobs) if pool else map(_run_job, jobs)
+    try:
         with path.open("a") as fh:
             for rec in results:
                 fh.write(json.dumps(rec) + "\n")
@@ -328,8 +353,27 @@ def evaluate(tasks: Iterable[str], methods: Iterable[str], seeds: Iterable[int],
     finally:
         if pool is not None:
             pool.terminate()
+        if started_ray:
+            import ray
+
+            ray.shutdown()
         if bar is not None:
             bar.close()
+
+
+def _ray_results(jobs: list[tuple[str, str, int, str | None, str | None, float]]) -> Iterator[dict[str, Any]]:
+    """The jobs as Ray tasks (one CPU each), yielded as each finishes."""
+    import ray
+
+    remote = ray.remote(num_cpus=1)(_run_job)
+    pending = [remote.remote(job) for job in jobs]
+    try:
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            yield ray.get(done[0])
+    finally:
+        for ref in pending:
+            ray.cancel(ref, force=True)
 
 
 def summarise(path: Path) -> dict[tuple[str, str], tuple[int, int]]:

@@ -230,11 +230,14 @@ class GPPrior:
     Inputs and outputs are standardised; the kernel is a constant times an
     isotropic RBF plus white noise, its hyperparameters fitted by maximum
     likelihood on ``n_hyper`` random tuples, then held fixed for the final
-    fit on ``n_points`` random tuples (the subsample; its size is what keeps
-    a control step within budget: the mean and its Jacobian cost
-    O(n_points (dX + dU) dX) per step). The predicted mean and its Jacobian
+    fit on ``n_points`` random tuples. The size of that subsample: the mean
+    and its Jacobian cost O(n_points (dX + dU) dX) per step, 2.2 ms at the
+    default 10 000 (measured here; the paper also used about 10k), so a
+    50 ms control step would allow ~200k points, but the exact fit does not:
+    its kernel matrix takes 0.8 GB and 35 s per split at 10k, and would take
+    3.2 GB and several minutes at 20k. The predicted mean and its Jacobian
     are computed in closed form. S' is the covariance of the residuals on
-    ``n_points`` other tuples.
+    2000 other tuples.
     """
 
     def __init__(self, Z: np.ndarray, alpha_vec: np.ndarray, z_mean: np.ndarray, z_std: np.ndarray,
@@ -252,7 +255,7 @@ class GPPrior:
         self._sq = np.sum(Z * Z, axis=1)
 
     @classmethod
-    def fit(cls, data: TransitionDataset, n_points: int = 5000, n_hyper: int = 800, seed: int = 0) -> GPPrior:
+    def fit(cls, data: TransitionDataset, n_points: int = 10_000, n_hyper: int = 800, seed: int = 0) -> GPPrior:
         from sklearn.gaussian_process import GaussianProcessRegressor
         from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
 
