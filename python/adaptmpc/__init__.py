@@ -3,8 +3,9 @@ online-adapted local linear dynamics with learned priors (Fu, Levine & Abbeel,
 IROS 2016).
 
 ``adaptmpc.core`` is the numerical core; ``adaptmpc.envs`` the MuJoCo task
-suite; ``run_episode``, ``EpisodeResult`` and ``OracleMPC`` are loaded on
-first use, so importing the package does not import MuJoCo.
+suite; the controller (``AdaptiveMPC``), the priors, ``TransitionDataset``,
+``run_episode``, ``EpisodeResult`` and ``OracleMPC`` are loaded on first use,
+so importing the package imports neither MuJoCo nor torch.
 """
 
 from __future__ import annotations
@@ -13,9 +14,15 @@ from typing import Any
 
 from adaptmpc._core import __version__
 
-__all__ = ["EpisodeResult", "OracleMPC", "__version__", "run_episode"]
+__all__ = ["AdaptiveMPC", "DynamicsPrior", "EpisodeResult", "GMMPrior", "GPPrior", "LinearPrior", "NIWParams",
+           "NetworkPrior", "OracleMPC", "PriorContext", "TransitionDataset", "__version__", "run_episode"]
 
-_LAZY = {"run_episode": "adaptmpc.episodes", "EpisodeResult": "adaptmpc.episodes", "OracleMPC": "adaptmpc.oracle"}
+_LAZY = {
+    "run_episode": "adaptmpc.episodes", "EpisodeResult": "adaptmpc.episodes", "OracleMPC": "adaptmpc.oracle",
+    "AdaptiveMPC": "adaptmpc.adaptive", "TransitionDataset": "adaptmpc.data",
+    **{name: "adaptmpc.priors" for name in ("DynamicsPrior", "GMMPrior", "GPPrior", "LinearPrior", "NIWParams",
+                                            "NetworkPrior", "PriorContext")},
+}
 
 
 def __getattr__(name: str) -> Any:
