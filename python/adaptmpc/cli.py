@@ -106,7 +106,10 @@ def _robustness(args: argparse.Namespace, parser: argparse.ArgumentParser) -> in
         parser.error(f"--offsets must be comma-separated metres, got {args.offsets!r}")
     if not offsets or any(not (0 <= e < 1) for e in offsets):
         parser.error(f"--offsets must be metres in [0, 1), got {args.offsets!r}")
-    seeds = list(range(args.seed, args.seed + args.trials))
+    try:
+        seeds = _parse_seeds(args.seeds) if args.seeds else list(range(args.seed, args.seed + args.trials))
+    except ValueError as err:
+        parser.error(str(err))
     workers = args.workers or os.cpu_count() or 1
     from adaptmpc.envs import TASKS
     from adaptmpc.episodes import evaluate
@@ -205,6 +208,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     rb.add_argument("--offsets", default="0.005,0.01,0.015", help="target errors in metres, comma-separated")
     rb.add_argument("--trials", type=int, default=25)
     rb.add_argument("--seed", type=int, default=0)
+    rb.add_argument("--seeds", default=None, help="explicit trial seeds, e.g. '0-24' (overrides --trials)")
     rb.add_argument("--out", type=Path, required=True)
     rb.add_argument("--priors", type=Path, default=None)
     rb.add_argument("--workers", type=int, default=0, help="processes (default: all cores)")
