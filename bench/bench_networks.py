@@ -23,6 +23,7 @@ import torch
 
 from adaptmpc.envs import TASKS
 from adaptmpc.episodes import evaluate
+from adaptmpc.table import format_successes, tally
 from adaptmpc.networks import DynamicsNet
 from adaptmpc.serialization import load_network
 from adaptmpc.train import shipped_prior
@@ -103,20 +104,11 @@ def main() -> int:
         step = np.median([r["step_time_mean"] for r in recs]) * 1e3
         pri = np.median(np.concatenate([r["diagnostics"]["prior_s"] for r in recs])) * 1e3
         print(f"  {method:10s} control step {step:.3f} ms (prior {pri:.3f} ms) = {50.0 / step:.0f}x real time at 20 Hz")
-    print(f"{'task':16s}" + "".join(f"{m:>12s}" for m in METHODS))
-    table = {}
-    for task in TASKS:
-        row = []
-        for method in METHODS:
-            rs = [r for r in records if r["task"] == task and r["method"] == method]
-            row.append((sum(r["success"] for r in rs), len(rs)))
-        table[task] = row
-        print(f"{task:16s}" + "".join(f"{k:>8d}/{n:<3d}" for k, n in row))
-    totals = [(sum(table[t][i][0] for t in TASKS), sum(table[t][i][1] for t in TASKS)) for i in range(len(METHODS))]
-    print(f"{'total':16s}" + "".join(f"{k:>8d}/{n:<3d}" for k, n in totals))
+    counts = tally(records)
+    print(format_successes(counts, METHODS, width=12))
     (args.out / "summary.json").write_text(json.dumps({
         "seeds": seeds, "timing": timing,
-        "successes": {t: {m: table[t][i] for i, m in enumerate(METHODS)} for t in TASKS},
+        "successes": {t: {m: counts.get(m, {}).get(t, [0, 0]) for m in METHODS} for t in TASKS},
     }, indent=2))
     return 0
 

@@ -66,6 +66,14 @@ def _parse_seeds(text: str) -> list[int]:
     return seeds
 
 
+def _trial_seeds(args: argparse.Namespace, parser: argparse.ArgumentParser) -> list[int]:
+    """--seeds if given, else --trials seeds from --seed."""
+    try:
+        return _parse_seeds(args.seeds) if args.seeds else list(range(args.seed, args.seed + args.trials))
+    except ValueError as err:
+        parser.error(str(err))
+
+
 def _table(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     from adaptmpc.methods import METHODS, PRIOR_METHODS
     from adaptmpc.table import TABLE_METHODS
@@ -74,10 +82,7 @@ def _table(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     bad = [m for m in methods if m not in METHODS]
     if bad:
         parser.error(f"unknown methods {bad}; known: {', '.join(METHODS)}")
-    try:
-        seeds = _parse_seeds(args.seeds) if args.seeds else list(range(args.seed, args.seed + args.trials))
-    except ValueError as err:
-        parser.error(str(err))
+    seeds = _trial_seeds(args, parser)
     workers = args.workers or os.cpu_count() or 1
     from adaptmpc.envs import TASKS
     from adaptmpc.episodes import evaluate
@@ -106,10 +111,7 @@ def _robustness(args: argparse.Namespace, parser: argparse.ArgumentParser) -> in
         parser.error(f"--offsets must be comma-separated metres, got {args.offsets!r}")
     if not offsets or any(not (0 <= e < 1) for e in offsets):
         parser.error(f"--offsets must be metres in [0, 1), got {args.offsets!r}")
-    try:
-        seeds = _parse_seeds(args.seeds) if args.seeds else list(range(args.seed, args.seed + args.trials))
-    except ValueError as err:
-        parser.error(str(err))
+    seeds = _trial_seeds(args, parser)
     workers = args.workers or os.cpu_count() or 1
     from adaptmpc.envs import TASKS
     from adaptmpc.episodes import evaluate
@@ -141,11 +143,11 @@ def _train_prior(args: argparse.Namespace, parser: argparse.ArgumentParser) -> i
     tasks = list(TASKS) if args.exclude == "all" else [args.exclude]
     if any(t not in TASKS for t in tasks):
         parser.error(f"--exclude must be one of {', '.join(TASKS)}, all; got {args.exclude!r}")
+    from adaptmpc.serialization import load_manifest
+
     data = TransitionDataset.load(args.data)
     for task in tasks:
         path = train_prior(data, args.arch, task, args.out, seed=args.seed, progress=not args.quiet)
-        from adaptmpc.serialization import load_manifest
-
         meta = load_manifest(path)
         print(f"wrote {path} ({path.stat().st_size / 1024:.0f} kB): {meta['epochs']} epochs in {meta['seconds']} s, "
               f"validation RMSE {meta['val_rmse_normalised']:.3f} (normalised), trained on {', '.join(meta['trained_on'])}")

@@ -60,7 +60,9 @@ class DynamicsPrior(Protocol):
         ...
 
 
-def _gaussian(tuples: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def tuple_gaussian(tuples: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and covariance of one Gaussian fitted to tuples (n, d), with a
+    1e-6 diagonal floor: the priors' initial moments."""
     mean = tuples.mean(axis=0)
     cov = np.cov(tuples.T, bias=True)
     cov = 0.5 * (cov + cov.T) + 1e-6 * np.eye(tuples.shape[1])  # a floor keeps it positive definite
@@ -78,7 +80,7 @@ class LinearPrior:
 
     @classmethod
     def fit(cls, data: TransitionDataset) -> LinearPrior:
-        return cls(*_gaussian(data.tuples()))
+        return cls(*tuple_gaussian(data.tuples()))
 
     def evaluate(self, context: PriorContext) -> NIWParams:
         return self.params
@@ -118,7 +120,7 @@ class GMMPrior:
         k = n_components or gmm_components(len(data), tuples.shape[1])
         gmm = GaussianMixture(n_components=k, covariance_type="full", reg_covar=1e-6, random_state=seed, max_iter=200)
         gmm.fit(tuples)
-        return cls(gmm, *_gaussian(tuples))
+        return cls(gmm, *tuple_gaussian(tuples))
 
     def evaluate(self, context: PriorContext) -> NIWParams:
         p = context.newest_tuple()[None]
@@ -148,7 +150,39 @@ def niw_from_linearization(x: np.ndarray, u: np.ndarray, f: np.ndarray, J: np.nd
     return NIWParams(Phi=n0 * Sigma, mu0=np.concatenate([x, u, f]), m=m, n0=n0)
 
 
-class NetworkPrior:
+class _LinearisedPrior:
+    """What the network and GP priors share: a model f(x, u) linearised at
+    the context, turned into NIW parameters by ``niw_from_linearization``.
+    Subclasses set dx, du, alpha, S_res, n0, m, mean, cov and define
+    ``linearize``."""
+
+    dx: int
+    du: int
+    alpha: float
+    S_res: np.ndarray
+    n0: float
+    m: float
+    mean: np.ndarray
+    cov: np.ndarray
+
+    def _current(self, context: PriorContext) -> tuple[np.ndarray, np.ndarray]:
+        x, u = np.asarray(context.x, float), np.asarray(context.u, float)
+        if x.shape != (self.dx,) or u.shape != (self.du,):
+            raise ValueError(f"context x and u must have shapes ({self.dx},), ({self.du},); got {x.shape}, {u.shape}")
+        return x, u
+
+    def linearize(self, context: PriorContext) -> tuple[np.ndarray, np.ndarray]:
+        raise NotImplementedError
+
+    def evaluate(self, context: PriorContext) -> NIWParams:
+        f, J = self.linearize(context)
+        return niw_from_linearization(context.x, context.u, f, J, self.alpha, self.S_res, self.n0, self.m)
+
+    def moments(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.mean, self.cov
+
+
+class NetworkPrior(_LinearisedPrior):
     """A neural-network dynamics model as the prior (SPEC section 4): at
     every step the network is linearised at the current (x_t, u_t) (network
     #2 also reads x_{t-1}, u_{t-1}), x' ~ f + J ([x; u] - [x_t; u_t]), and
@@ -201,10 +235,7 @@ class NetworkPrior:
         """(f, J) of the network at the context: the predicted x_{t+1} and
         d x_{t+1} / d [x_t; u_t]."""
         torch = self._torch
-        x = np.asarray(context.x, float)
-        u = np.asarray(context.u, float)
-        if x.shape != (self.dx,) or u.shape != (self.du,):
-            raise ValueError(f"context x and u must have shapes ({self.dx},), ({self.du},); got {x.shape}, {u.shape}")
+        x, u = self._current(context)
         if context.x_prev is None or context.u_prev is None:
             xp, up = x, np.zeros(self.du)
         else:
@@ -214,15 +245,8 @@ class NetworkPrior:
                                          torch.from_numpy(u))
         return f.numpy(), J.numpy()
 
-    def evaluate(self, context: PriorContext) -> NIWParams:
-        f, J = self.linearize(context)
-        return niw_from_linearization(context.x, context.u, f, J, self.alpha, self.S_res, self.n0, self.m)
 
-    def moments(self) -> tuple[np.ndarray, np.ndarray]:
-        return self.mean, self.cov
-
-
-class GPPrior:
+class GPPrior(_LinearisedPrior):
     """Gaussian-process regression of the one-step change x' - x on [x; u]
     (scikit-learn), the paper's GP baseline: used as a prior (linearised at
     the current (x_t, u_t) like a network, SPEC section 4) or directly.
@@ -281,10 +305,8 @@ class GPPrior:
         K[np.diag_indices_from(K)] += noise
         L = np.linalg.cholesky(K)
         A = np.linalg.solve(L.T, np.linalg.solve(L, Yn[pick]))
-        tuples = data.tuples()
-        cov = np.cov(tuples.T, bias=True)
         prior = cls(Z, A, z_mean, z_std, y_mean, y_std, amplitude, length, np.zeros((data.x.shape[1],) * 2),
-                    tuples.mean(0), 0.5 * (cov + cov.T) + 1e-6 * np.eye(tuples.shape[1]), data.x.shape[1])
+                    *tuple_gaussian(data.tuples()), data.x.shape[1])
         resid = np.array([prior.predict(data.x[i], data.u[i]) for i in rest[:2000]]) - data.x_next[rest[:2000]]
         S = np.cov(resid.T, bias=True)
         prior.S_res = 0.5 * (S + S.T)
@@ -309,15 +331,4 @@ class GPPrior:
         return f, J
 
     def linearize(self, context: PriorContext) -> tuple[np.ndarray, np.ndarray]:
-        x, u = np.asarray(context.x, float), np.asarray(context.u, float)
-        if x.shape != (self.dx,) or u.shape != (self.du,):
-            raise ValueError(f"context x and u must have shapes ({self.dx},), ({self.du},); got {x.shape}, {u.shape}")
-        f, J = self._mean_and_jacobian(x, u)
-        return f, J
-
-    def evaluate(self, context: PriorContext) -> NIWParams:
-        f, J = self.linearize(context)
-        return niw_from_linearization(context.x, context.u, f, J, self.alpha, self.S_res, self.n0, self.m)
-
-    def moments(self) -> tuple[np.ndarray, np.ndarray]:
-        return self.mean, self.cov
+        return self._mean_and_jacobian(*self._current(context))

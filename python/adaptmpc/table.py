@@ -54,6 +54,19 @@ def tally(records: Iterable[dict[str, Any]], seeds: Iterable[int] | None = None)
     return out
 
 
+def format_successes(counts: dict[str, dict[str, list[int]]], methods: Iterable[str], width: int = 12) -> str:
+    """A plain-text k/n table (tasks as rows, methods as columns, a total row)
+    for benchmark scripts."""
+    methods = list(methods)
+    lines = [f"{'task':16s}" + "".join(f"{m:>{width}s}" for m in methods)]
+    cell = lambda k, n: f"{k:>{width - 4}d}/{n:<3d}"  # noqa: E731
+    for t in TASK_NAMES:
+        lines.append(f"{t:16s}" + "".join(cell(*counts.get(m, {}).get(t, [0, 0])) for m in methods))
+    totals = [[sum(c[i] for c in counts.get(m, {}).values()) for i in (0, 1)] for m in methods]
+    lines.append(f"{'total':16s}" + "".join(cell(k, n) for k, n in totals))
+    return "\n".join(lines)
+
+
 def render_markdown(counts: dict[str, dict[str, list[int]]], methods: Iterable[str], note: str = "") -> str:
     """The table in the paper's layout: ours as k/n, the paper's beside it."""
     tasks = TASK_NAMES
@@ -125,4 +138,4 @@ def render_robustness(counts_by_offset: dict[float, dict[str, dict[str, list[int
     return "\n".join(lines) + "\n" + (f"\n{note}\n" if note else "")
 
 
-__all__ = ["PAPER", "render_robustness", "TABLE_METHODS", "load_records", "plot_table", "render_markdown", "tally", "write_table"]
+__all__ = ["PAPER", "format_successes", "render_robustness", "TABLE_METHODS", "load_records", "plot_table", "render_markdown", "tally", "write_table"]

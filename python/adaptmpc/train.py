@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from adaptmpc.data import TransitionDataset
+from adaptmpc.priors import tuple_gaussian
 
 SHIPPED = Path(__file__).parent / "shipped_priors"
 
@@ -71,10 +72,7 @@ def train_prior(data: Path | TransitionDataset, arch: str, exclude: str, out: Pa
     if exclude in set(split.task.tolist()):
         raise AssertionError("the hold-one-out split contains the held-out task")
     result = train_network(split, arch, seed=seed, progress=progress, **options)
-    tuples = split.tuples()
-    mean = tuples.mean(0)
-    cov = np.cov(tuples.T, bias=True)
-    cov = 0.5 * (cov + cov.T) + 1e-6 * np.eye(tuples.shape[1])
+    mean, cov = tuple_gaussian(split.tuples())
     out = Path(out)
     name = prior_name(arch, exclude)
     manifest = {
