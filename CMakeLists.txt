@@ -12,7 +12,7 @@ endif()
 # planner's time. It is on by default because the package is normally built
 # where it runs; turn it off to build a wheel for other machines.
 option(ADAPTMPC_NATIVE "Compile the core for the build machine's CPU (-march=native)" ON)
-option(ADAPTMPC_BUILD_CPP_TESTS "Build the C++ allocation test (not part of the wheel)" OFF)
+option(ADAPTMPC_BUILD_CPP_TESTS "Build the C++ tests: allocation and kernels (not part of the wheel)" OFF)
 
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 
@@ -46,8 +46,16 @@ if(ADAPTMPC_BUILD_CPP_TESTS)
   target_link_libraries(test_no_alloc PRIVATE Eigen3::Eigen)
   target_compile_definitions(test_no_alloc PRIVATE EIGEN_RUNTIME_NO_MALLOC)
   target_compile_options(test_no_alloc PRIVATE -UNDEBUG -Wno-maybe-uninitialized)
+  add_executable(test_kernels cpp/tests/test_kernels.cpp ${ADAPTMPC_CORE_SOURCES})
+  target_include_directories(test_kernels PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/cpp/include)
+  target_link_libraries(test_kernels PRIVATE Eigen3::Eigen)
+  target_compile_options(test_kernels PRIVATE -UNDEBUG -Wno-maybe-uninitialized)
+  if(ADAPTMPC_NATIVE AND ADAPTMPC_HAS_MARCH_NATIVE)
+    target_compile_options(test_kernels PRIVATE -march=native)
+  endif()
   enable_testing()
   add_test(NAME no_alloc COMMAND test_no_alloc)
+  add_test(NAME kernels COMMAND test_kernels)
 endif()
 
 if(SKBUILD)

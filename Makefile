@@ -10,24 +10,29 @@ PIP := $(PY) -m pip
 STAMPS := $(VENV)/.stamps
 CPP_SOURCES := $(shell find cpp -name '*.cpp' -o -name '*.hpp') CMakeLists.txt
 
-.PHONY: demo test setup bench priors clean
+.PHONY: demo test setup bench priors clean typecheck
 
 demo: setup
 	$(PY) -m adaptmpc demo
 
-test: setup cpp-tests
+test: setup cpp-tests typecheck
 	$(PY) -m pytest
+
+# mypy --strict over the whole package, against the extension's stubs
+# (configured in pyproject.toml).
+typecheck: setup
+	$(PY) -m mypy
 
 bench: setup
 	$(PY) bench/bench_core.py
 
-# The shipped network priors (python/adaptmpc/shipped_priors): the standard
+# The shipped network priors (python/adaptmpc/priors/shipped): the standard
 # prior data (about 2 minutes on 2 cores), then both networks for each of the
 # four hold-one-out splits (about 30-60 s each). Deterministic for a seed.
 priors: setup
 	$(PY) -m adaptmpc collect --out data --episodes-per-task 100 --free-motion 100 --workers 2
-	$(PY) -m adaptmpc train-prior --arch nn1 --exclude all --data data --out python/adaptmpc/shipped_priors --quiet
-	$(PY) -m adaptmpc train-prior --arch nn2 --exclude all --data data --out python/adaptmpc/shipped_priors --quiet
+	$(PY) -m adaptmpc train-prior --arch nn1 --exclude all --data data --out python/adaptmpc/priors/shipped --quiet
+	$(PY) -m adaptmpc train-prior --arch nn2 --exclude all --data data --out python/adaptmpc/priors/shipped --quiet
 
 setup: $(STAMPS)/build
 
@@ -54,7 +59,7 @@ $(STAMPS)/deps: $(STAMPS)/system pyproject.toml
 	[ -x $(PY) ] || $(PYTHON) -m venv $(VENV)
 	$(PIP) install -q --upgrade pip
 	$(PIP) install -q scikit-build-core pybind11 cmake ninja
-	$(PIP) install -q --no-build-isolation -e '.[test,sim,learn,ray]'
+	$(PIP) install -q --no-build-isolation -e '.[all,test]'
 	@mkdir -p $(STAMPS) && touch $@
 
 # The extension, rebuilt incrementally (build/) when a C++ source changes.
@@ -66,8 +71,9 @@ $(STAMPS)/build: $(STAMPS)/deps $(CPP_SOURCES)
 cpp-tests: $(STAMPS)/deps
 	PATH="$(abspath $(VENV))/bin:$$PATH" cmake -S . -B build/cpp-tests -G Ninja \
 	  -DCMAKE_BUILD_TYPE=Release -DADAPTMPC_BUILD_CPP_TESTS=ON > /dev/null
-	PATH="$(abspath $(VENV))/bin:$$PATH" cmake --build build/cpp-tests --target test_no_alloc
+	PATH="$(abspath $(VENV))/bin:$$PATH" cmake --build build/cpp-tests --target test_no_alloc test_kernels
 	./build/cpp-tests/test_no_alloc
+	./build/cpp-tests/test_kernels
 
 clean:
-	rm -rf build $(VENV) .pytest_cache .hypothesis
+	rm -rf build $(VENV) .pytest_cache .hypothesis .mypy_cache

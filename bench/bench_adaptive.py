@@ -17,10 +17,11 @@ from pathlib import Path
 
 import numpy as np
 
-from adaptmpc.collect import collect
+from adaptmpc.experiments.collect import collect
 from adaptmpc.envs import TASKS
-from adaptmpc.episodes import evaluate
-from adaptmpc.table import format_successes, tally
+from adaptmpc.experiments.evaluate import evaluate
+from adaptmpc.experiments.records import tally
+from adaptmpc.experiments.table import format_successes
 
 METHODS = ("oracle", "adapt-linear", "adapt-gmm")
 

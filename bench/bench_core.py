@@ -22,7 +22,17 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 
 from adaptmpc import __version__, _reference as ref  # noqa: E402
-from adaptmpc.core import ILQR, EndEffectorCost, OnlineNIW, condition_gaussian, lqr_backward, niw_map  # noqa: E402
+from adaptmpc.core import (  # noqa: E402
+    ILQR,
+    AdaptiveEstimator,
+    EndEffectorCost,
+    ForgettingOptions,
+    OnlineNIW,
+    adapt_forgetting,
+    condition_gaussian,
+    lqr_backward,
+    niw_map,
+)
 
 T, DX, DU = 15, 32, 7
 N = DX + DU
@@ -163,34 +173,49 @@ def main() -> int:
     ))
 
     d, S, mean, Phi, mu0, p = estimator_case(rng)
+    options = ForgettingOptions()
     est = OnlineNIW.from_gaussian(mean, S)
     twin_est = ref.OnlineNIW(d)
     twin_est.reset(mean, S + np.outer(mean, mean))
 
-    def estimator_step():
+    def estimator_calls():
+        # The estimator step as the controller made it before AdaptiveEstimator:
+        # separate calls, each copying its arrays across the binding.
         est.update(p, 0.95)
-        mu, Sigma = niw_map(est.mean, est.cov, 20.0, Phi, mu0, 1.0, 1.0)
+        mu_hat, S_hat = est.mean, est.cov
+        fr = adapt_forgetting(mu_hat, S_hat, mu0, Phi, 1.0, p[:N], p[N:], options)
+        mu, Sigma = niw_map(mu_hat, S_hat, fr.N, Phi, mu0, 1.0, 1.0)
         return condition_gaussian(mu, Sigma, N)
 
     def estimator_step_ref():
         twin_est.update(p, 0.95)
-        mu, Sigma = ref.niw_map(twin_est.mean, twin_est.cov, 20.0, Phi, mu0, 1.0, 1.0)
+        mu_hat, S_hat = twin_est.mean, twin_est.cov
+        fr = ref.adapt_forgetting(mu_hat, S_hat, mu0, Phi, 1.0, p[:N], p[N:], options)
+        mu, Sigma = ref.niw_map(mu_hat, S_hat, fr[1], Phi, mu0, 1.0, 1.0)
         return ref.condition_gaussian(mu, Sigma, N)
 
     rows.append((
-        "OnlineNIW.update + niw_map + condition",
-        timings_us(estimator_step, args.runs),
+        "estimator step, separate calls",
+        timings_us(estimator_calls, args.runs),
+        timings_us(estimator_step_ref, args.ref_runs),
+        None,
+    ))
+
+    fused = AdaptiveEstimator(DX, DU, options)
+    fused.reset(mean, S)
+    rows.append((
+        "AdaptiveEstimator.step (one call)",
+        timings_us(lambda: fused.step(p, Phi, mu0, 1.0, 1.0), args.runs),
         timings_us(estimator_step_ref, args.ref_runs),
         20.0,
     ))
-
-    def estimator_step_fused():
-        est.update(p, 0.95)
-        return est.dynamics(Phi, mu0, 1.0, 1.0, 20.0, N)
-
+    # A prior whose [x; u] block changes at every step (a mixture) gets no
+    # reuse of its factor in the forgetting rule.
+    Phis = [Phi * (1.0 + 1e-3 * k) for k in range(8)]
+    count = iter(range(10**9))
     rows.append((
-        "  same, fused: update + dynamics()",
-        timings_us(estimator_step_fused, args.runs),
+        "  same, prior changing every step",
+        timings_us(lambda: fused.step(p, Phis[next(count) % 8], mu0, 1.0, 1.0), args.runs),
         timings_us(estimator_step_ref, args.ref_runs),
         20.0,
     ))
@@ -202,8 +227,9 @@ def main() -> int:
     for name, cpp, npy, target in rows:
         c_med, c_p10 = float(np.median(cpp)), float(np.percentile(cpp, 10))
         n_med, n_p10 = float(np.median(npy)), float(np.percentile(npy, 10))
-        flag = "" if c_med <= target else "  over target"
-        print(f"{name:40s} {c_med:8.1f} ({c_p10:6.1f}) us {n_med:9.1f} ({n_p10:7.1f}) us {n_med / c_med:6.1f}x {target:6.0f} us{flag}")
+        flag = "" if target is None or c_med <= target else "  over target"
+        aim = "" if target is None else f"{target:6.0f} us"
+        print(f"{name:40s} {c_med:8.1f} ({c_p10:6.1f}) us {n_med:9.1f} ({n_p10:7.1f}) us {n_med / c_med:6.1f}x {aim:>9s}{flag}")
         summary.append({"routine": name, "cpp_median_us": c_med, "cpp_p10_us": c_p10, "numpy_median_us": n_med,
                         "numpy_p10_us": n_p10, "ratio": n_med / c_med, "target_us": target,
                         "runs_cpp": int(cpp.size), "runs_numpy": int(npy.size)})

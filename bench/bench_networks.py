@@ -22,11 +22,11 @@ import numpy as np
 import torch
 
 from adaptmpc.envs import TASKS
-from adaptmpc.episodes import evaluate
-from adaptmpc.table import format_successes, tally
-from adaptmpc.networks import DynamicsNet
-from adaptmpc.serialization import load_network
-from adaptmpc.train import shipped_prior
+from adaptmpc.experiments.evaluate import evaluate
+from adaptmpc.experiments.records import tally
+from adaptmpc.experiments.table import format_successes
+from adaptmpc.priors.networks import DynamicsNet
+from adaptmpc.priors.serialization import load_network, shipped_prior
 
 METHODS = ("oracle", "nn2-only", "adapt-nn1", "adapt-nn2")
 

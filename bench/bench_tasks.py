@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from adaptmpc.envs import TASKS, make
-from adaptmpc.episodes import evaluate
+from adaptmpc.experiments.evaluate import evaluate
 
 
 def env_steps_per_second(task: str, steps: int = 2000) -> float:

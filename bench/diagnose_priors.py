@@ -28,8 +28,9 @@ import numpy as np
 
 from adaptmpc.core import condition_gaussian
 from adaptmpc.envs import TASKS, make
-from adaptmpc.episodes import hold_one_out_prior, network_prior, run_episode
-from adaptmpc.oracle import OracleMPC
+from adaptmpc.controllers.oracle import OracleMPC
+from adaptmpc.experiments.episodes import run_episode
+from adaptmpc.experiments.prior_cache import hold_one_out_prior, network_prior
 from adaptmpc.priors import PriorContext
 
 MODES = ("exact", "prior", "prior+points", "prior+A")
@@ -41,12 +42,12 @@ class HybridMPC(OracleMPC):
         self.prior, self.mode = prior, mode
         self.x_prev = self.u_prev = None
 
-    def reset(self, x0: np.ndarray) -> None:
-        super().reset(x0)
+    def reset(self, x0: np.ndarray, *, seed: int | None = None) -> None:
+        super().reset(x0, seed=seed)
         self.x_prev = self.u_prev = None
 
     def act(self, x: np.ndarray) -> np.ndarray:
-        u_plan = self.U[0]
+        u_plan = self.planner.U[0]
         F_true, f_true = self.linearize(x, u_plan)
         z = np.r_[x, u_plan]
         if self.mode == "exact":
@@ -64,10 +65,7 @@ class HybridMPC(OracleMPC):
             elif self.mode == "prior+A":
                 F[:, :32] = F_true[:, :32]
         f = F_true @ z + f_true - F @ z  # exact at the current (x, u)
-        plan = self.solver.solve(x, np.repeat(F[None], self.horizon, 0), np.repeat(f[None], self.horizon, 0),
-                                 self.cost, self.U)
-        u = plan.u[0].copy()
-        self.U = np.vstack([plan.u[1:], plan.u[-1:]])
+        _, u = self.planner.plan(x, np.repeat(F[None], self.horizon, 0), np.repeat(f[None], self.horizon, 0))
         self.x_prev, self.u_prev = x, u
         return u
 
@@ -77,7 +75,7 @@ def _job(job: tuple[str, str, str, int, str]) -> tuple[str, str, str, bool]:
     env = make(task)
     prior = None
     if mode != "exact":
-        prior = network_prior("nn2", task) if prior_name == "nn2" else hold_one_out_prior("adapt-linear", task, Path(data))
+        prior = network_prior("nn2", task) if prior_name == "nn2" else hold_one_out_prior("linear", task, Path(data))
     res = run_episode(env, HybridMPC(env, prior, mode), seed)
     return prior_name, mode, task, res.success
 
@@ -92,7 +90,7 @@ def main() -> int:
 
     torch.set_num_threads(1)
     for task in TASKS:  # fit once, before the workers fork
-        hold_one_out_prior("adapt-linear", task, args.data)
+        hold_one_out_prior("linear", task, args.data)
     seeds = range(100, 100 + args.seeds)
     jobs = [("-", "exact", t, s, str(args.data)) for t in TASKS for s in seeds]
     jobs += [(p, m, t, s, str(args.data)) for p in ("linear", "nn2") for m in MODES[1:] for t in TASKS for s in seeds]

@@ -7,8 +7,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from adaptmpc.adaptive import AdaptiveMPC
-from adaptmpc.core import EndEffectorCost
+from adaptmpc.controllers import AdaptiveMPC, MPCOptions
+from adaptmpc.core import DegenerateCovarianceError, EndEffectorCost
 from adaptmpc.data import TransitionDataset
 from adaptmpc.priors import GMMPrior, LinearPrior, NIWParams, PriorContext, gmm_components
 
@@ -34,7 +34,8 @@ def dataset(A, B, c, n, rng, task="other"):
 
 def controller(prior, seed=0, explore=0.0):
     cost = EndEffectorCost(6, 3, [0], np.array([[0.3, -0.2, 0.1]]), 1e-3 * np.eye(3), Q=np.diag([0, 0, 0, 0.01, 0.01, 0.01]))
-    return AdaptiveMPC(prior, cost, explore_scale=explore, seed=seed, u_min=-5 * np.ones(3), u_max=5 * np.ones(3))
+    return AdaptiveMPC(prior, cost, options=MPCOptions(explore_scale=explore), seed=seed, u_min=-5 * np.ones(3),
+                       u_max=5 * np.ones(3))
 
 
 def run(ctl, A, B, c, steps, rng):
@@ -83,7 +84,7 @@ def test_records_stay_within_their_bounds_and_actions_within_the_limits():
         assert np.all(np.abs(u) <= 5.0)
         x = A @ x + B @ u + c
     recs = ctl.records[1:]
-    (b_lo, b_hi), (n_lo, n_hi) = ctl.beta_bounds, ctl.n_bounds
+    (b_lo, b_hi), (n_lo, n_hi) = ctl.forgetting.beta_bounds, ctl.forgetting.n_bounds
     assert (b_lo, b_hi, n_lo, n_hi) == (0.1, 0.99, 0.1, 1e4)  # the documented defaults
     assert all(b_lo <= r.beta <= b_hi and n_lo <= r.N <= n_hi for r in recs)
     assert all(np.isfinite(r.rho) for r in recs)
@@ -135,7 +136,26 @@ def test_singular_covariances_are_handled_or_rejected_as_documented():
     # an indefinite prior and singular moments at the first step: no model can
     # be formed and there is no earlier one to keep -> a clear error
     ctl = controller(_FixedPrior(-np.eye(d), np.zeros(d), np.zeros((d, d))))
-    with pytest.raises(ValueError, match="not positive definite"):
+    with pytest.raises(DegenerateCovarianceError, match="not positive definite"):
+        ctl.act(np.zeros(6))
+
+
+class _BrokenPrior(_FixedPrior):
+    """A prior with a bug: its Phi has the wrong shape."""
+
+    def evaluate(self, context):
+        return NIWParams(Phi=np.eye(self.dim - 1), mu0=np.zeros(self.dim), m=1.0, n0=1.0)
+
+
+def test_only_numerical_failures_are_handled_inside_a_step():
+    d = 15
+    # a degenerate posterior falls back to the prior's model and says so
+    ctl = controller(_FixedPrior(np.eye(d), np.zeros(d), -2.0 * np.eye(d)))
+    ctl.act(np.zeros(6))
+    assert ctl.records[-1].fallback == "prior-only"
+    # a bug (a wrong shape) is not a numerical failure: it is raised, not logged and skipped
+    ctl = controller(_BrokenPrior(np.eye(d), np.zeros(d), np.eye(d)))
+    with pytest.raises(ValueError, match=r"Phi must have shape \(dim, dim\) = \(15, 15\)"):
         ctl.act(np.zeros(6))
 
 
@@ -165,7 +185,7 @@ def test_hold_one_out_split_never_contains_the_held_out_task(tmp_path):
 
 
 def test_collection_is_labelled_resumable_and_loads(tmp_path):
-    from adaptmpc.collect import FREE, collect
+    from adaptmpc.experiments.collect import FREE, collect
 
     counts = collect(tmp_path, episodes_per_task=1, free_motion=1, max_steps=10, tasks=("insert-cross",), progress=False)
     assert counts == {"insert-cross": 10, FREE: 10}

@@ -12,7 +12,10 @@ import numpy as np
 import pytest
 
 from adaptmpc.envs import make
-from adaptmpc.episodes import ZeroController, completed, evaluate, run_episode, summarise
+from adaptmpc.controllers import ZeroController
+from adaptmpc.experiments.episodes import run_episode
+from adaptmpc.experiments.evaluate import evaluate
+from adaptmpc.experiments.records import completed, summarise
 
 
 def test_episode_record_of_a_zero_controller():
@@ -70,7 +73,7 @@ def test_eval_command_rejects_unknown_tasks(tmp_path):
 
 @pytest.fixture(scope="module")
 def tiny_data(tmp_path_factory):
-    from adaptmpc.collect import collect
+    from adaptmpc.experiments.collect import collect
 
     out = tmp_path_factory.mktemp("data")
     collect(out, episodes_per_task=1, free_motion=2, max_steps=40, progress=False)
@@ -78,7 +81,8 @@ def tiny_data(tmp_path_factory):
 
 
 def test_adaptive_episode_records_diagnostics_and_the_prior_is_cached(tiny_data, tmp_path):
-    from adaptmpc.episodes import _PRIOR_CACHE, hold_one_out_prior, make_controller
+    from adaptmpc.experiments.methods import make_controller
+    from adaptmpc.experiments.prior_cache import clear_loaded, hold_one_out_prior
 
     env = make("insert-cylinder")
     controller = make_controller("adapt-linear", env, tiny_data)
@@ -86,47 +90,57 @@ def test_adaptive_episode_records_diagnostics_and_the_prior_is_cached(tiny_data,
     for name in ("beta", "N", "rho", "estimator_s", "prior_s", "planner_s"):
         assert len(res.diagnostics[name]) == 200
     assert all(0.1 <= b <= 0.99 for b in res.diagnostics["beta"])
-    cached = list((tiny_data / ".priors").glob("adapt-linear-insert-cylinder-*.pkl"))
+    cached = list((tiny_data / ".priors").glob("linear-insert-cylinder-*.pkl"))
     assert len(cached) == 1
     mtime = cached[0].stat().st_mtime_ns
-    _PRIOR_CACHE.clear()
-    prior = hold_one_out_prior("adapt-linear", "insert-cylinder", tiny_data)
+    clear_loaded()
+    prior = hold_one_out_prior("linear", "insert-cylinder", tiny_data)
     assert cached[0].stat().st_mtime_ns == mtime  # loaded, not refitted
     assert prior.dim == 71
 
 
 def test_a_new_prior_fitting_version_refits_instead_of_loading(tiny_data, monkeypatch):
-    from adaptmpc import priors
-    from adaptmpc.episodes import _PRIOR_CACHE, hold_one_out_prior
+    from adaptmpc.experiments import prior_cache
+    from adaptmpc.experiments.prior_cache import clear_loaded, hold_one_out_prior
 
-    hold_one_out_prior("adapt-linear", "stack-square", tiny_data)
-    before = set((tiny_data / ".priors").glob("adapt-linear-stack-square-*.pkl"))
-    _PRIOR_CACHE.clear()
-    monkeypatch.setattr(priors, "FIT_VERSION", priors.FIT_VERSION + 1)
-    hold_one_out_prior("adapt-linear", "stack-square", tiny_data)
-    after = set((tiny_data / ".priors").glob("adapt-linear-stack-square-*.pkl"))
+    hold_one_out_prior("linear", "stack-square", tiny_data)
+    before = set((tiny_data / ".priors").glob("linear-stack-square-*.pkl"))
+    clear_loaded()
+    monkeypatch.setattr(prior_cache, "FIT_VERSION", prior_cache.FIT_VERSION + 1)
+    hold_one_out_prior("linear", "stack-square", tiny_data)
+    after = set((tiny_data / ".priors").glob("linear-stack-square-*.pkl"))
     assert len(before) == 1 and len(after) == 2  # a second file under the new key
-    _PRIOR_CACHE.clear()
+    clear_loaded()
 
 
 def test_adaptive_exploration_is_reproducible_per_episode_and_independent_across(tiny_data):
-    from adaptmpc.adaptive import DEFAULT_EXPLORE_SCALE
-    from adaptmpc.episodes import make_controller
+    from adaptmpc.controllers import DEFAULT_EXPLORE_SCALE
+    from adaptmpc.experiments.episodes import controller_seed
+    from adaptmpc.experiments.methods import make_controller
 
     env = make("stack-cylinder", max_steps=15)
     controller = make_controller("adapt-linear", env, tiny_data)
-    assert controller.mpc.explore_scale == DEFAULT_EXPLORE_SCALE > 0
+    assert controller.mpc.options.explore_scale == DEFAULT_EXPLORE_SCALE > 0
     first = run_episode(env, controller, seed=4).actions
     again = run_episode(env, controller, seed=4).actions
     other = run_episode(env, controller, seed=5)
-    assert first == again
-    # the same start state with another seed's noise gives other actions
+    assert first == again and other.actions != first
+    # the controller's seed follows the episode's seed
+    x4, _ = env.reset(seed=4)
+    s4 = controller_seed(env)
     env.reset(seed=5)
-    controller.reset(env.state())
-    noise_a = controller.mpc.seed
+    assert controller_seed(env) != s4
     env.reset(seed=4)
-    controller.reset(env.state())
-    assert controller.mpc.seed != noise_a and other.actions != first
+    assert controller_seed(env) == s4
+
+    # from one state, the same noise seed gives the same action and another seed another one
+    def first_action(seed):
+        controller.reset(x4, seed=seed)
+        return controller.act(x4)
+
+    a, b, c = first_action(s4), first_action(s4 + 1), first_action(s4)
+    np.testing.assert_array_equal(a, c)
+    assert not np.array_equal(a, b)
 
 
 def test_plot_episode_writes_a_png(tiny_data, tmp_path):

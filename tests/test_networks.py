@@ -12,10 +12,10 @@ import pytest
 import torch
 
 from adaptmpc.data import TransitionDataset
-from adaptmpc.networks import DynamicsNet, arm_layout, network_inputs, train_network
+from adaptmpc.priors.networks import DynamicsNet, arm_layout, network_inputs, train_network
 from adaptmpc.priors import NetworkPrior, PriorContext
-from adaptmpc.serialization import data_hash, load_network, save_network
-from adaptmpc.train import SHIPPED, train_prior
+from adaptmpc.priors.serialization import SHIPPED, data_hash, load_network, save_network
+from adaptmpc.experiments.training import train_prior
 
 TASKS = ("insert-cylinder", "insert-cross", "stack-cylinder", "stack-square")
 
@@ -236,7 +236,7 @@ def test_a_prior_trained_with_the_task_is_refused(tmp_path):
     import shutil
 
     from adaptmpc.envs import make
-    from adaptmpc.episodes import make_controller
+    from adaptmpc.experiments.methods import make_controller
 
     # a copy of the insert-cylinder network filed under another task's name
     for ext in (".pt", ".json"):

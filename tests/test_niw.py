@@ -9,7 +9,15 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from adaptmpc import _reference as ref
-from adaptmpc.core import OnlineNIW, adapt_forgetting, condition_gaussian, niw_map
+from adaptmpc.core import (
+    AdaptiveEstimator,
+    DegenerateCovarianceError,
+    ForgettingOptions,
+    OnlineNIW,
+    adapt_forgetting,
+    condition_gaussian,
+    niw_map,
+)
 
 from problems import random_spd
 
@@ -59,23 +67,6 @@ def test_niw_map_matches_reference(dim, N, m, n0, seed):
     np.testing.assert_array_equal(Sigma, Sigma.T)
 
 
-def test_fused_dynamics_equals_the_separate_calls(rng):
-    d, n_in = 9, 6
-    est = OnlineNIW.from_gaussian(rng.normal(size=d), random_spd(rng, d))
-    for _ in range(5):
-        est.update(rng.normal(size=d), 0.8)
-    Phi, mu0 = random_spd(rng, d), rng.normal(size=d)
-    mu, Sigma = niw_map(est.mean, est.cov, 3.0, Phi, mu0, 1.0, 2.0)
-    want = condition_gaussian(mu, Sigma, n_in, 1e-6)
-    got = est.dynamics(Phi, mu0, 1.0, 2.0, 3.0, n_in)
-    for g, w in zip(got, want):
-        np.testing.assert_allclose(g, w, rtol=1e-12, atol=1e-14)
-    with pytest.raises(ValueError, match=r"Phi must have shape \(dim, dim\) = \(9, 9\)"):
-        est.dynamics(np.eye(8), mu0, 1.0, 1.0, 1.0, n_in)
-    with pytest.raises(ValueError, match="n_in must satisfy"):
-        est.dynamics(Phi, mu0, 1.0, 1.0, 1.0, 9)
-
-
 def test_niw_map_uses_the_standard_posterior_mean(rng):
     mu_hat, mu0 = rng.normal(size=3), rng.normal(size=3)
     S = np.eye(3)
@@ -123,7 +114,7 @@ def test_conditioning_matches_reference(dim, seed, ridge):
     want = ref.condition_gaussian(mu, Sigma, n_in, ridge)
     for g, w in zip(got, want):
         np.testing.assert_allclose(g, w, rtol=1e-9, atol=1e-11)
-    np.testing.assert_array_equal(got.F, got.F.T)
+    np.testing.assert_array_equal(got.cov, got.cov.T)
 
 
 def test_conditioning_recovers_a_known_linear_gaussian_model(rng):
@@ -137,7 +128,7 @@ def test_conditioning_recovers_a_known_linear_gaussian_model(rng):
     got = condition_gaussian(mu, Sigma, dx + du, ridge=0.0)
     np.testing.assert_allclose(got.Fxu, Fxu, rtol=1e-9, atol=1e-10)
     np.testing.assert_allclose(got.fc, c, rtol=1e-9, atol=1e-10)
-    np.testing.assert_allclose(got.F, noise, rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(got.cov, noise, rtol=1e-8, atol=1e-10)
 
 
 def test_ridge_goes_on_the_diagonal_of_the_input_block_only(rng):
@@ -154,14 +145,14 @@ def test_ridge_goes_on_the_diagonal_of_the_input_block_only(rng):
 def test_singular_input_covariance_is_rejected():
     Sigma = np.zeros((3, 3))
     Sigma[2, 2] = 1.0
-    with pytest.raises(ValueError, match=r"Sigma\[:n_in, :n_in\] \+ ridge\*I is not positive definite"):
+    with pytest.raises(DegenerateCovarianceError, match=r"Sigma\[:n_in, :n_in\] \+ ridge\*I is not positive definite"):
         condition_gaussian(np.zeros(3), Sigma, 2, ridge=0.0)
     condition_gaussian(np.zeros(3), Sigma, 2, ridge=1e-6)  # the ridge makes it usable
 
 
 def test_indefinite_joint_covariance_is_rejected():
     Sigma = np.array([[1.0, 2.0], [2.0, 1.0]])  # eigenvalues 3 and -1
-    with pytest.raises(ValueError, match="not positive semi-definite"):
+    with pytest.raises(DegenerateCovarianceError, match="not positive semi-definite"):
         condition_gaussian(np.zeros(2), Sigma, 1, ridge=0.0)
 
 
@@ -204,7 +195,8 @@ def test_forgetting_clamps_and_guards():
     assert r.rho == pytest.approx(1.0) and r.beta == 0.1 and r.N == 1.0
     # Empirical model far worse than the prior: rho huge, N at its floor.
     mu_hat = np.array([0.0, 0.0, 5.0])
-    r = adapt_forgetting(mu_hat, S, mu0, S, 1.0, np.zeros(2), np.zeros(1), n_bounds=(0.5, 50.0))
+    r = adapt_forgetting(mu_hat, S, mu0, S, 1.0, np.zeros(2), np.zeros(1),
+                         ForgettingOptions(n_bounds=(0.5, 50.0)))
     assert r.beta == 0.1 and r.N == 0.5 and r.err_emp == pytest.approx(25.0)
 
 
@@ -222,10 +214,145 @@ def test_forgetting_clamps_and_guards():
         (lambda: condition_gaussian(np.zeros(3), np.eye(3), 3), "n_in must satisfy 1 <= n_in < d"),
         (lambda: condition_gaussian(np.zeros(3), np.eye(3), 1, ridge=-1.0), "ridge must be finite and >= 0"),
         (lambda: adapt_forgetting(np.zeros(3), np.eye(3), np.zeros(3), np.eye(3), 1.0, np.zeros(2), np.zeros(2)), r"x must have shape"),
-        (lambda: adapt_forgetting(np.zeros(3), np.eye(3), np.zeros(3), np.eye(3), 1.0, np.zeros(2), np.zeros(1), beta_bounds=(0.9, 0.1)), "beta_bounds must be"),
+        (lambda: ForgettingOptions(beta_bounds=(0.9, 0.1)), "beta_bounds must be"),
+        (lambda: ForgettingOptions(eta0=-5.0), "eta0 must be finite and > 0"),
+        (lambda: ForgettingOptions(n_bounds=(1.0, float("inf"))), "n_bounds must be"),
+        (lambda: ForgettingOptions(beta_init=2.0), r"beta_init must be in \[0, 1\]"),
         (lambda: adapt_forgetting(np.zeros(3), np.eye(3), np.zeros(3), np.eye(3), 0.0, np.zeros(2), np.zeros(1)), "n0 must be finite and > 0"),
     ],
 )
 def test_bad_inputs_are_rejected(call, message):
     with pytest.raises(ValueError, match=message):
         call()
+
+
+# ----------------------------------------------------------------------------- the estimator step
+
+
+def estimator_problem(rng, dx, du):
+    """Moments, a prior and a short run of tuples from a noisy linear system."""
+    d = 2 * dx + du
+    A, B, c, P = linear_data(rng, 60, dx, du, noise=0.05)
+    mean, cov = P.mean(axis=0) + 0.1 * rng.normal(size=d), random_spd(rng, d)
+    return mean, cov, P
+
+
+@given(dx=st.integers(1, 5), du=st.integers(1, 3), seed=st.integers(0, 2**32 - 1),
+       eta0=st.sampled_from([0.5, 8.0]), beta_init=st.floats(0.0, 1.0))
+def test_estimator_steps_match_the_twin(dx, du, seed, eta0, beta_init):
+    rng = np.random.default_rng(seed)
+    options = ForgettingOptions(eta0=eta0, beta_init=beta_init, n_bounds=(0.1, 1e3))
+    mean, cov, P = estimator_problem(rng, dx, du)
+    est, twin = AdaptiveEstimator(dx, du, options), ref.AdaptiveEstimator(dx, du, options)
+    est.reset(mean, cov)
+    twin.reset(mean, cov)
+    d = 2 * dx + du
+    first = est.posterior(*prior_params(rng, d))
+    for t in range(12):
+        Phi, mu0, m, n0 = prior_params(rng, d)
+        got = est.step(P[t], Phi, mu0, m, n0)
+        want = twin.step(P[t], Phi, mu0, m, n0)
+        for g, w in zip(got.dynamics, want):
+            np.testing.assert_allclose(g, w, rtol=1e-8, atol=1e-10)
+        np.testing.assert_allclose(got.forgetting, twin.last, rtol=1e-8, atol=1e-12)
+        assert got.fell_back == twin.fell_back
+        assert (est.beta, est.N) == (got.forgetting.beta, got.forgetting.N)
+    np.testing.assert_allclose(est.mean, twin.moments.mean, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(est.cov, twin.moments.cov, rtol=1e-9, atol=1e-12)
+    assert np.isnan(first.forgetting.rho) and first.forgetting.beta == beta_init
+
+
+def prior_params(rng, d):
+    return random_spd(rng, d), rng.normal(size=d), float(rng.uniform(0.5, 2)), float(rng.uniform(0.5, 2))
+
+
+def test_the_fused_step_equals_the_separate_calls(rng):
+    dx, du = 4, 2
+    d, n_in = 2 * dx + du, dx + du
+    options = ForgettingOptions()
+    mean, cov, P = estimator_problem(rng, dx, du)
+    est, moments = AdaptiveEstimator(dx, du, options), OnlineNIW.from_gaussian(mean, cov)
+    est.reset(mean, cov)
+    beta = options.beta_init
+    Phi, mu0 = random_spd(rng, d), rng.normal(size=d)
+    for t in range(20):
+        # the same prior at every step, as the linear prior gives: the rule reuses its factor
+        moments.update(P[t], beta)
+        fr = adapt_forgetting(moments.mean, moments.cov, mu0, Phi, 2.0, P[t, :n_in], P[t, n_in:], options)
+        mu, Sigma = niw_map(moments.mean, moments.cov, fr.N, Phi, mu0, 1.0, 2.0)
+        want = condition_gaussian(mu, Sigma, n_in, options.ridge)
+        got = est.step(P[t], Phi, mu0, 1.0, 2.0)
+        for g, w in zip(got.dynamics, want):
+            np.testing.assert_array_equal(g, w)  # the same kernels in the same order
+        assert tuple(got.forgetting) == tuple(fr)
+        beta = fr.beta
+
+
+def test_a_prior_that_comes_back_is_factored_again(rng):
+    """The rule reuses the factor of an unchanged prior block only: alternating
+    priors give what a fresh estimator gives for each."""
+    dx, du = 3, 2
+    d = 2 * dx + du
+    mean, cov, P = estimator_problem(rng, dx, du)
+    priors = [prior_params(rng, d) for _ in range(2)]
+    est = AdaptiveEstimator(dx, du)
+    est.reset(mean, cov)
+    outs = [est.step(P[t], *priors[t % 2]) for t in range(6)]
+    for t in range(6):
+        fresh = AdaptiveEstimator(dx, du)
+        fresh.reset(mean, cov)
+        for s in range(t + 1):
+            last = fresh.step(P[s], *priors[s % 2])
+        for g, w in zip(outs[t].dynamics, last.dynamics):
+            np.testing.assert_array_equal(g, w)
+
+
+def test_a_degenerate_empirical_covariance_falls_back_and_a_degenerate_posterior_raises():
+    dx, du = 2, 1
+    d = 2 * dx + du
+    options = ForgettingOptions(ridge=0.0)
+    est = AdaptiveEstimator(dx, du, options)
+    est.reset(np.zeros(d), np.zeros((d, d)))  # exact, singular moments
+    p = np.zeros(d)
+    out = est.step(p, np.eye(d), np.zeros(d), 1.0, 1.0)  # beta = 0.9 keeps the moments singular
+    assert out.fell_back and (out.forgetting.beta, out.forgetting.N) == (0.1, 0.1)
+    assert np.isnan(out.forgetting.rho) and np.all(np.isfinite(out.dynamics.Fxu))
+    last, fell_back = est.forgetting
+    assert fell_back and (last.beta, last.N) == (0.1, 0.1) and np.isnan(last.rho)
+    with pytest.raises(DegenerateCovarianceError, match="posterior"):
+        est.step(p, -np.eye(d), np.zeros(d), 1.0, 1.0)
+    assert est.forgetting[1]  # the rule's outcome is kept
+
+
+@pytest.mark.parametrize("call, message", [
+    (lambda e: e.step(np.zeros(6), np.eye(7), np.zeros(7), 1.0, 1.0), r"p must have shape \(dim,\)"),
+    (lambda e: e.step(np.full(7, np.nan), np.eye(7), np.zeros(7), 1.0, 1.0), "p contains NaN or inf"),
+    (lambda e: e.step(np.zeros(7), np.triu(np.ones((7, 7))), np.zeros(7), 1.0, 1.0), "Phi must be symmetric"),
+    (lambda e: e.posterior(np.eye(7), np.zeros(7), 0.0, 1.0), "m must be finite and > 0"),
+    (lambda e: e.reset(np.zeros(7), np.eye(6)), r"cov must have shape \(dim, dim\) = \(7, 7\)"),
+])
+def test_estimator_arguments_are_checked_before_any_work(call, message):
+    est = AdaptiveEstimator(3, 1)
+    est.reset(np.zeros(7), np.eye(7))
+    mean_before = est.mean
+    with pytest.raises(ValueError, match=message):
+        call(est)
+    np.testing.assert_array_equal(est.mean, mean_before)
+
+
+def test_a_checked_prior_is_not_trusted_when_it_changes():
+    """The estimator checks Phi once while it stays the same matrix; any
+    change (here an asymmetry, then a NaN) is checked again."""
+    est = AdaptiveEstimator(3, 1)
+    est.reset(np.zeros(7), np.eye(7))
+    Phi = np.eye(7)
+    est.posterior(Phi, np.zeros(7), 1.0, 1.0)
+    est.posterior(Phi, np.zeros(7), 1.0, 1.0)  # the same matrix again
+    bad = Phi.copy()
+    bad[0, 1] = 0.5
+    for _ in range(2):  # a failed check is not remembered as a pass
+        with pytest.raises(ValueError, match="Phi must be symmetric"):
+            est.posterior(bad, np.zeros(7), 1.0, 1.0)
+    Phi[2, 2] = np.nan  # changed in place after it passed
+    with pytest.raises(ValueError, match="Phi contains NaN or inf"):
+        est.step(np.zeros(7), Phi, np.zeros(7), 1.0, 1.0)

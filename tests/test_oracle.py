@@ -6,7 +6,8 @@ from __future__ import annotations
 import numpy as np
 
 from adaptmpc.envs import make
-from adaptmpc.oracle import OracleMPC
+from adaptmpc.controllers import MPCOptions
+from adaptmpc.controllers.oracle import OracleMPC
 
 
 def test_linearisation_predicts_a_small_step():
@@ -53,7 +54,7 @@ def test_exploration_noise_is_seeded_and_within_limits():
     x, _ = env.reset(seed=0)
 
     def first_actions(seed):
-        ctl = OracleMPC(env, explore_scale=1e-3, seed=seed)
+        ctl = OracleMPC(env, options=MPCOptions(explore_scale=1e-3), seed=seed)
         ctl.reset(x)
         return np.array([ctl.act(x) for _ in range(3)])
 

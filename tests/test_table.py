@@ -13,7 +13,9 @@ import time
 
 import pytest
 
-from adaptmpc.table import PAPER, render_markdown, tally
+from adaptmpc.experiments.methods import METHODS
+from adaptmpc.experiments.records import tally
+from adaptmpc.experiments.table import render_markdown
 
 
 def test_rendered_table_equals_the_json_lines():
@@ -28,7 +30,7 @@ def test_rendered_table_equals_the_json_lines():
     rows = {line.split("|")[1].strip(): [c.strip() for c in line.split("|")[2:-1]] for line in text.splitlines()[2:] if line}
     full = rows["adaptation + network #2 (full method)"]
     assert full[:5] == ["2/3", "0/0", "0/0", "1/3", "3/6"]
-    assert full[5] == f"{' / '.join(map(str, PAPER['adapt-nn2']))}; 75"
+    assert full[5] == f"{' / '.join(map(str, METHODS['adapt-nn2'].paper))}; 75"
     assert rows["network #2 without adaptation"][:5] == ["0/0", "3/3", "0/0", "0/0", "3/3"]
     # only the chosen seeds count
     assert tally(rng_records, seeds=[0])["adapt-nn2"]["insert-cylinder"] == [1, 1]
@@ -52,7 +54,7 @@ def test_a_killed_table_run_resumes_with_nothing_lost_or_repeated(tmp_path):
     keys = [(r["task"], r["seed"]) for r in records]
     assert len(keys) == len(set(keys)) == 120  # 4 tasks x 30 seeds, each once
     table = (tmp_path / "table.md").read_text()
-    assert re.search(r"\| zero \| 0/30 \| 0/30 \| 0/30 \| 0/30 \| 0/120 \|", table)
+    assert re.search(r"\| zero torque \| 0/30 \| 0/30 \| 0/30 \| 0/30 \| 0/120 \|", table)
     assert {"python", "adaptmpc", "numpy", "mujoco"} <= set(records[0]["versions"])
     assert records[0]["time_to_success"] is None and "step_time_max" in records[0]
 
@@ -69,7 +71,7 @@ def test_table_rejects_bad_arguments(tmp_path, argv, message):
 
 def test_robustness_records_carry_the_target_error_and_bad_offsets_are_rejected(tmp_path):
     from adaptmpc.envs import make
-    from adaptmpc.episodes import evaluate
+    from adaptmpc.experiments.evaluate import evaluate
 
     rec = list(evaluate(["stack-cylinder"], ["zero"], [0], tmp_path, progress=False, target_error=0.01))[0]
     assert rec["target_error"] == 0.01

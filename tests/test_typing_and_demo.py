@@ -1,28 +1,16 @@
-"""The typed surface passes mypy --strict against the stubs, and the core
-demonstration reaches its target."""
+"""The demonstrations: the core demo reaches its target, the one-shot demo
+prints its outcome and writes its media, and the command line refuses
+unknown commands. (mypy --strict over the package runs in ``make test``.)"""
 
 from __future__ import annotations
 
 import os
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
-from adaptmpc.demo import run_core_demo
-
-PACKAGE = Path(__file__).resolve().parents[1] / "python" / "adaptmpc"
-
-
-def test_public_layer_type_checks_against_the_stubs():
-    files = [PACKAGE / "core.py", PACKAGE / "_core.pyi", PACKAGE / "__init__.py", PACKAGE / "demo.py", PACKAGE / "cli.py"]
-    result = subprocess.run(
-        [sys.executable, "-m", "mypy", "--strict", "--no-incremental", *map(str, files)],
-        capture_output=True, text=True, check=False,
-    )
-    assert result.returncode == 0, result.stdout + result.stderr
-
+from adaptmpc.experiments.demos import run_core_demo
 
 def test_core_demo_reaches_the_target(capsys):
     final = run_core_demo(steps=60, seed=3)
@@ -53,10 +41,3 @@ def test_one_shot_demo_prints_the_outcome_and_writes_a_video_and_a_plot(tmp_path
     gif = tmp_path / "insert-cylinder-adapt-nn2-seed0.gif"
     png = tmp_path / "insert-cylinder-adapt-nn2-seed0.png"
     assert gif.read_bytes()[:6] == b"GIF89a" and png.read_bytes()[:4] == b"\x89PNG"
-
-
-def test_task_names_without_the_simulator_match_the_suite():
-    from adaptmpc.envs import TASKS
-    from adaptmpc.methods import TASK_NAMES
-
-    assert TASK_NAMES == TASKS

@@ -6,6 +6,7 @@
 #include <pybind11/numpy.h>
 #include <pybind11/pybind11.h>
 
+#include <algorithm>
 #include <cmath>
 #include <initializer_list>
 #include <string>
@@ -73,32 +74,63 @@ inline void expect_positive(double v, const char* name) {
     throw py::value_error(std::string(name) + " must be finite and > 0, got " + std::to_string(v));
 }
 
-// A square array whose two triangles agree to round-off (relative 1e-8).
-inline void expect_symmetric(const Array& a, const char* name) {
+// The largest |entry| of a, after checking in the same pass that every
+// entry is finite (NaN or inf raise naming the argument).
+inline double expect_finite_max_abs(const Array& a, const char* name) {
+  const double* p = a.data();
+  const py::ssize_t n = a.size();
+  double m0 = 0.0, m1 = 0.0, z = 0.0;
+  py::ssize_t i = 0;
+  for (; i + 1 < n; i += 2) {
+    m0 = std::max(m0, std::abs(p[i]));
+    m1 = std::max(m1, std::abs(p[i + 1]));
+    z += p[i] * 0.0 + p[i + 1] * 0.0;  // NaN exactly when an entry is NaN or inf
+  }
+  for (; i < n; ++i) {
+    m0 = std::max(m0, std::abs(p[i]));
+    z += p[i] * 0.0;
+  }
+  if (std::isnan(z)) throw py::value_error(std::string(name) + " contains NaN or inf");
+  return std::max(m0, m1);
+}
+
+// A square array whose two triangles agree to round-off: relative 1e-8 of
+// max_abs, its largest |entry|. The comparison walks 8 x 8 tiles against
+// their mirror tiles, so that the strided side of each comparison reuses the
+// cache lines of the tile.
+inline void expect_symmetric(const Array& a, const char* name, double max_abs) {
   const py::ssize_t n = a.shape(0);
   const double* p = a.data();
-  const double tol = 1e-8 * Eigen::Map<const Eigen::ArrayXd>(p, n * n).abs().maxCoeff();
-  // Four independent running maxima keep the strided comparison from being
-  // one long dependency chain.
-  double w0 = 0.0, w1 = 0.0, w2 = 0.0, w3 = 0.0;
-  for (py::ssize_t j = 0; j < n; ++j) {
-    const double* row = p + j * n;  // a[j, :]
-    py::ssize_t i = j + 1;
-    for (; i + 3 < n; i += 4) {
-      w0 = std::max(w0, std::abs(row[i] - p[i * n + j]));
-      w1 = std::max(w1, std::abs(row[i + 1] - p[(i + 1) * n + j]));
-      w2 = std::max(w2, std::abs(row[i + 2] - p[(i + 2) * n + j]));
-      w3 = std::max(w3, std::abs(row[i + 3] - p[(i + 3) * n + j]));
+  const double tol = 1e-8 * max_abs;
+  bool ok = true;
+  constexpr py::ssize_t B = 8;
+  for (py::ssize_t i0 = 0; i0 < n && ok; i0 += B) {
+    const py::ssize_t i1 = std::min(n, i0 + B);
+    for (py::ssize_t j0 = 0; j0 <= i0 && ok; j0 += B) {
+      const py::ssize_t j1 = std::min(n, j0 + B);
+      double worst = 0.0;
+      for (py::ssize_t i = i0; i < i1; ++i)
+        for (py::ssize_t j = j0; j < std::min(j1, i); ++j)
+          worst = std::max(worst, std::abs(p[i * n + j] - p[j * n + i]));
+      ok = worst <= tol;
     }
-    for (; i < n; ++i) w0 = std::max(w0, std::abs(row[i] - p[i * n + j]));
   }
-  if (std::max(std::max(w0, w1), std::max(w2, w3)) <= tol) return;
+  if (ok) return;
   for (py::ssize_t i = 0; i < n; ++i)
     for (py::ssize_t j = i + 1; j < n; ++j)
       if (std::abs(p[i * n + j] - p[j * n + i]) > tol)
         throw py::value_error(std::string(name) + " must be symmetric; entries (" +
                               std::to_string(i) + ", " + std::to_string(j) + ") and (" +
                               std::to_string(j) + ", " + std::to_string(i) + ") differ");
+}
+
+inline void expect_symmetric(const Array& a, const char* name) {
+  expect_symmetric(a, name, Eigen::Map<const Eigen::ArrayXd>(a.data(), a.size()).abs().maxCoeff());
+}
+
+// A finite symmetric n x n array (a covariance), checked in two passes.
+inline void expect_finite_symmetric(const Array& a, const char* name) {
+  expect_symmetric(a, name, expect_finite_max_abs(a, name));
 }
 
 inline Array new_array(std::initializer_list<py::ssize_t> dims) {

@@ -16,10 +16,12 @@ PYBIND11_MODULE(_core, m) {
   m.doc() = "adaptmpc C++ core: LQR/iLQR solver and the online NIW dynamics estimator";
   m.attr("__version__") = ADAPTMPC_VERSION;
   auto linalg = py::module_::import("numpy.linalg");
-  // InvalidArgument derives from std::invalid_argument, which pybind11
-  // already raises as ValueError.
+  // Numerical failures are LinAlgErrors; bad arguments are ValueErrors,
+  // raised by the checks before any work.
   py::register_exception<adaptmpc::NotPositiveDefinite>(m, "NotPositiveDefiniteError",
                                                          linalg.attr("LinAlgError"));
+  py::register_exception<adaptmpc::DegenerateCovariance>(m, "DegenerateCovarianceError",
+                                                          linalg.attr("LinAlgError"));
   adaptmpc::bind::register_lqr(m);
   adaptmpc::bind::register_ilqr(m);
   adaptmpc::bind::register_niw(m);

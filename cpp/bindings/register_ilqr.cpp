@@ -236,8 +236,15 @@ void register_ilqr(py::module_& m) {
                                      std::to_string(cost.du()) + "), the solver (" +
                                      std::to_string(dx) + ", " + std::to_string(du) + ")");
              checked_vec(x0, "x0", "(dX,)", dx);
-             expect_shape(F, "F", "(T, dX, dX+dU)", {T, dx, n});
-             expect_shape(f, "f", "(T, dX)", {T, dx});
+             // One model for every step (F (dX, dX+dU), f (dX,)), or a stack of T.
+             const bool invariant = F.ndim() == 2;
+             if (invariant) {
+               expect_shape(F, "F", "(dX, dX+dU) or (T, dX, dX+dU)", {dx, n});
+               expect_shape(f, "f", "(dX,), as F is one model", {dx});
+             } else {
+               expect_shape(F, "F", "(T, dX, dX+dU)", {T, dx, n});
+               expect_shape(f, "f", "(T, dX)", {T, dx});
+             }
              expect_shape(u_init, "u_init", "(T, dU)", {T, du});
              expect_finite(F, "F");
              expect_finite(f, "f");
@@ -257,7 +264,8 @@ void register_ilqr(py::module_& m) {
                // Solve and copy out under one lock, without the GIL.
                py::gil_scoped_release release;
                std::lock_guard<std::mutex> lock(h.mutex);
-               status = s.solve(vec_map(x0), ILQRDynamics{F.data(), f.data()}, cost, u_init.data());
+               const ILQRDynamics dyn{F.data(), f.data(), invariant ? 0 : dx * n, invariant ? 0 : dx};
+               status = s.solve(vec_map(x0), dyn, cost, u_init.data());
                RowMap(Xp, T + 1, dx) = s.X();
                RowMap(Up, T, du) = s.U();
                RowMap(kp, T, du) = s.k();

@@ -51,9 +51,9 @@ void register_lqr(py::module_& m) {
       py::arg("F"), py::arg("f"), py::arg("C"), py::arg("c"), py::arg("gamma") = 1.0,
       py::arg("reg") = 0.0,
       "Discounted finite-horizon LQR backward pass; returns (K, k, Quu, Vxx, Vx, reg).");
-  m.attr("REG_MIN") = kRegMin;
-  m.attr("REG_FACTOR") = kRegFactor;
-  m.attr("REG_MAX") = kRegMax;
+  m.attr("REG_MIN") = kRegularisation.min;
+  m.attr("REG_FACTOR") = kRegularisation.factor;
+  m.attr("REG_MAX") = kRegularisation.max;
 }
 
 }  // namespace adaptmpc::bind

@@ -1,8 +1,10 @@
 // Bindings of the online NIW estimator, the MAP posterior, Gaussian
 // conditioning and the adaptive forgetting rule.
+#include <cstring>
 #include <memory>
 #include <mutex>
 #include <utility>
+#include <vector>
 
 #include "adaptmpc/niw.hpp"
 #include "checks.hpp"
@@ -12,15 +14,22 @@ namespace adaptmpc::bind {
 namespace {
 
 struct OnlineNIWHolder {
-  explicit OnlineNIWHolder(int dim)
-      : est(dim), S_hat(dim, dim), mu(dim), Sigma(dim, dim) {}
+  explicit OnlineNIWHolder(int dim) : est(dim) {}
   OnlineNIW est;
-  // Workspace of dynamics(): the posterior and its conditioner, sized once.
-  Mat S_hat;
-  Vec mu;
-  Mat Sigma;
-  std::unique_ptr<GaussianConditioner> cond;
   std::mutex mutex;
+};
+
+struct EstimatorHolder {
+  EstimatorHolder(int dx, int du, const ForgettingOptions& o, double beta_init, double n_init)
+      : est(dx, du, o, beta_init, n_init),
+        checked_phi(static_cast<std::size_t>(est.dim()) * static_cast<std::size_t>(est.dim())) {}
+  AdaptiveEstimator est;
+  std::mutex mutex;
+  // The last Phi that passed the checks (finite, symmetric): a prior that
+  // gives the same matrix at every step (the linear prior) is checked once.
+  // Touched only with the GIL held.
+  std::vector<double> checked_phi;
+  bool has_checked_phi = false;
 };
 
 void expect_vec(const Array& a, const char* name, const char* what, py::ssize_t n) {
@@ -30,8 +39,7 @@ void expect_vec(const Array& a, const char* name, const char* what, py::ssize_t 
 
 void expect_cov(const Array& a, const char* name, const char* what, py::ssize_t n) {
   expect_shape(a, name, what, {n, n});
-  expect_finite(a, name);
-  expect_symmetric(a, name);
+  expect_finite_symmetric(a, name);
 }
 
 void expect_bounds(const std::pair<double, double>& b, const char* name, double lo, double hi) {
@@ -41,9 +49,63 @@ void expect_bounds(const std::pair<double, double>& b, const char* name, double 
                           " <= low <= high <= " + std::to_string(hi));
 }
 
+ForgettingOptions checked_options(double eta0, double nu0, std::pair<double, double> beta_bounds,
+                                  std::pair<double, double> n_bounds, double ridge) {
+  expect_positive(eta0, "eta0");
+  expect_positive(nu0, "nu0");
+  expect_bounds(beta_bounds, "beta_bounds", 0.0, 1.0);
+  expect_bounds(n_bounds, "n_bounds", 0.0, std::numeric_limits<double>::max());
+  expect_nonneg(ridge, "ridge");
+  return ForgettingOptions{eta0, nu0, beta_bounds.first, beta_bounds.second,
+                           n_bounds.first, n_bounds.second, ridge};
+}
+
+// reset(mean, second_moment) of an object holding moments (OnlineNIW or
+// AdaptiveEstimator) in h.est.
+template <typename Holder>
+void reset_moments(Holder& h, Array mean, Array second_moment) {
+  const py::ssize_t d = h.est.dim();
+  expect_vec(mean, "mean", "(dim,)", d);
+  expect_cov(second_moment, "second_moment", "(dim, dim)", d);
+  std::lock_guard<std::mutex> lock(h.mutex);
+  h.est.reset(vec_map(mean), row_map(second_moment, d, d));
+}
+
+// The prior's arguments of one estimator step, checked before any work; a
+// Phi bitwise equal to the last one that passed is not checked again.
+void expect_prior(EstimatorHolder& h, const Array& Phi, const Array& mu0, double m, double n0,
+                  py::ssize_t d) {
+  expect_shape(Phi, "Phi", "(dim, dim)", {d, d});
+  const std::size_t bytes = sizeof(double) * static_cast<std::size_t>(d * d);
+  if (!(h.has_checked_phi && std::memcmp(Phi.data(), h.checked_phi.data(), bytes) == 0)) {
+    h.has_checked_phi = false;
+    expect_finite_symmetric(Phi, "Phi");
+    std::memcpy(h.checked_phi.data(), Phi.data(), bytes);
+    h.has_checked_phi = true;
+  }
+  expect_vec(mu0, "mu0", "(dim,)", d);
+  expect_positive(m, "m");
+  expect_positive(n0, "n0");
+}
+
+py::tuple forgetting_tuple(const AdaptiveEstimator& est) {
+  const ForgettingResult& r = est.forgetting();
+  return py::make_tuple(r.beta, r.N, r.rho, r.err_emp, r.err_prior, est.forgetting_fell_back());
+}
+
+py::tuple estimator_result(EstimatorStatus status, const AdaptiveEstimator& est, Array Fxu,
+                           Array fc, Array F) {
+  if (status == EstimatorStatus::kDegenerate)
+    throw DegenerateCovariance(
+        "the NIW posterior's covariance over [x; u] + ridge*I is not positive definite (or the "
+        "posterior is not positive semi-definite); the moments, beta and N are updated");
+  return py::make_tuple(Fxu, fc, F, forgetting_tuple(est));
+}
+
 }  // namespace
 
 void register_niw(py::module_& m) {
+  m.attr("RHO_GUARD") = kRhoGuard;
   py::class_<OnlineNIWHolder>(m, "OnlineNIW")
       .def(py::init([](int dim) {
              if (dim < 2) throw py::value_error("dim must be >= 2, got " + std::to_string(dim));
@@ -61,73 +123,110 @@ void register_niw(py::module_& m) {
              h.est.update(vec_map(p), beta);
            },
            py::arg("p"), py::arg("beta"))
-      .def("reset",
-           [](OnlineNIWHolder& h, Array mean, Array second_moment) {
-             const py::ssize_t d = h.est.dim();
-             expect_vec(mean, "mean", "(dim,)", d);
-             expect_cov(second_moment, "second_moment", "(dim, dim)", d);
-             std::lock_guard<std::mutex> lock(h.mutex);
-             h.est.reset(vec_map(mean), row_map(second_moment, d, d));
-           },
-           py::arg("mean"), py::arg("second_moment"))
+      .def("reset", &reset_moments<OnlineNIWHolder>, py::arg("mean"), py::arg("second_moment"))
       .def_property_readonly("mean",
                              [](OnlineNIWHolder& h) {
                                std::lock_guard<std::mutex> lock(h.mutex);
-                               const Vec& mu = h.est.mean();
-                               Array a = new_array({mu.size()});
-                               VecMap(a.mutable_data(), mu.size()) = mu;
-                               return a;
+                               return to_array(h.est.mean());
                              })
       .def_property_readonly("second_moment",
                              [](OnlineNIWHolder& h) {
                                std::lock_guard<std::mutex> lock(h.mutex);
                                return to_array(h.est.second_moment());
                              })
-      .def(
-          "dynamics",
-          [](OnlineNIWHolder& h, Array Phi, Array mu0, double m_, double n0, double N, int n_in,
-             double ridge) {
-            const py::ssize_t d = h.est.dim();
-            expect_cov(Phi, "Phi", "(dim, dim)", d);
-            expect_vec(mu0, "mu0", "(dim,)", d);
-            expect_positive(m_, "m");
-            expect_positive(n0, "n0");
-            expect_nonneg(N, "N");
-            if (n_in < 1 || n_in >= d)
-              throw py::value_error("n_in must satisfy 1 <= n_in < dim = " + std::to_string(d));
-            expect_nonneg(ridge, "ridge");
-            const py::ssize_t n_out = d - n_in;
-            Array Fxu = new_array({n_out, n_in}), fc = new_array({n_out}),
-                  F = new_array({n_out, n_out});
-            double* Fxup = Fxu.mutable_data();
-            double* fcp = fc.mutable_data();
-            double* Fp = F.mutable_data();
-            {
-              py::gil_scoped_release release;
-              std::lock_guard<std::mutex> lock(h.mutex);
-              if (!h.cond || h.cond->n_in() != n_in)
-                h.cond = std::make_unique<GaussianConditioner>(static_cast<int>(d), n_in);
-              h.est.cov(h.S_hat);
-              const Eigen::Map<const Mat> P(Phi.data(), d, d);
-              niw_map(h.est.mean(), h.S_hat, N, P, vec_map(mu0), m_, n0, h.mu, h.Sigma);
-              Eigen::Map<Mat> FxuT_map(Fxup, n_in, n_out);  // row-major Fxu == col-major Fxu^T
-              Eigen::Map<Mat> F_map(Fp, n_out, n_out);
-              h.cond->condition(h.mu, h.Sigma, ridge, FxuT_map, VecMap(fcp, n_out), F_map);
-            }
-            return py::make_tuple(Fxu, fc, F);
-          },
-          py::arg("Phi"), py::arg("mu0"), py::arg("m"), py::arg("n0"), py::arg("N"),
-          py::arg("n_in"), py::arg("ridge") = 1e-6,
-          "Posterior dynamics: niw_map of the current moments, conditioned on [x; u].")
       .def_property_readonly("cov", [](OnlineNIWHolder& h) {
         const py::ssize_t d = h.est.dim();
         Array a = new_array({d, d});
         std::lock_guard<std::mutex> lock(h.mutex);
-        Mat S(d, d);
-        h.est.cov(S);
-        RowMap(a.mutable_data(), d, d) = S;
+        // S_hat is exactly symmetric, so its column-major storage is its row-major one.
+        h.est.cov(Eigen::Map<Mat>(a.mutable_data(), d, d));
         return a;
       });
+
+  py::class_<EstimatorHolder>(m, "AdaptiveEstimator")
+      .def(py::init([](int dx, int du, double eta0, double nu0, std::pair<double, double> beta_bounds,
+                       std::pair<double, double> n_bounds, double ridge, double beta_init,
+                       double n_init) {
+             if (dx < 1 || du < 1) throw py::value_error("dx and du must be >= 1");
+             const ForgettingOptions o = checked_options(eta0, nu0, beta_bounds, n_bounds, ridge);
+             if (!(beta_init >= 0.0 && beta_init <= 1.0))
+               throw py::value_error("beta_init must be in [0, 1], got " + std::to_string(beta_init));
+             expect_nonneg(n_init, "n_init");
+             return std::make_unique<EstimatorHolder>(dx, du, o, beta_init, n_init);
+           }),
+           py::arg("dx"), py::arg("du"), py::arg("eta0"), py::arg("nu0"), py::arg("beta_bounds"),
+           py::arg("n_bounds"), py::arg("ridge"), py::arg("beta_init"), py::arg("n_init"))
+      .def_property_readonly("dx", [](const EstimatorHolder& h) { return h.est.dx(); })
+      .def_property_readonly("du", [](const EstimatorHolder& h) { return h.est.du(); })
+      .def_property_readonly("dim", [](const EstimatorHolder& h) { return h.est.dim(); })
+      .def_property_readonly("beta", [](EstimatorHolder& h) {
+        std::lock_guard<std::mutex> lock(h.mutex);
+        return h.est.beta();
+      })
+      .def_property_readonly("N", [](EstimatorHolder& h) {
+        std::lock_guard<std::mutex> lock(h.mutex);
+        return h.est.N();
+      })
+      .def_property_readonly("mean", [](EstimatorHolder& h) {
+        std::lock_guard<std::mutex> lock(h.mutex);
+        return to_array(h.est.moments().mean());
+      })
+      .def_property_readonly("second_moment", [](EstimatorHolder& h) {
+        std::lock_guard<std::mutex> lock(h.mutex);
+        return to_array(h.est.moments().second_moment());
+      })
+      .def_property_readonly("forgetting", [](EstimatorHolder& h) {
+        std::lock_guard<std::mutex> lock(h.mutex);
+        return forgetting_tuple(h.est);
+      })
+      .def_property_readonly("cov", [](EstimatorHolder& h) {
+        const py::ssize_t d = h.est.dim();
+        Array a = new_array({d, d});
+        std::lock_guard<std::mutex> lock(h.mutex);
+        h.est.moments().cov(Eigen::Map<Mat>(a.mutable_data(), d, d));
+        return a;
+      })
+      .def("reset", &reset_moments<EstimatorHolder>, py::arg("mean"), py::arg("second_moment"))
+      .def(
+          "step",
+          [](EstimatorHolder& h, Array p, Array Phi, Array mu0, double m_, double n0) {
+            const py::ssize_t d = h.est.dim(), n_in = h.est.n_in(), n_out = d - n_in;
+            expect_vec(p, "p", "(dim,) = [x_prev; u_prev; x]", d);
+            expect_prior(h, Phi, mu0, m_, n0, d);
+            Array Fxu = new_array({n_out, n_in}), fc = new_array({n_out}), F = new_array({n_out, n_out});
+            EstimatorStatus status;
+            {
+              py::gil_scoped_release release;
+              std::lock_guard<std::mutex> lock(h.mutex);
+              // Phi is symmetric: its row-major storage read column-major is Phi^T = Phi.
+              status = h.est.step(vec_map(p), Eigen::Map<const Mat>(Phi.data(), d, d), vec_map(mu0),
+                                  m_, n0, Eigen::Map<Mat>(Fxu.mutable_data(), n_in, n_out),
+                                  VecMap(fc.mutable_data(), n_out),
+                                  Eigen::Map<Mat>(F.mutable_data(), n_out, n_out));
+            }
+            return estimator_result(status, h.est, Fxu, fc, F);
+          },
+          py::arg("p"), py::arg("Phi"), py::arg("mu0"), py::arg("m"), py::arg("n0"),
+          "One estimator step; returns (Fxu, fc, F, (beta, N, rho, err_emp, err_prior, fell_back)).")
+      .def(
+          "posterior",
+          [](EstimatorHolder& h, Array Phi, Array mu0, double m_, double n0) {
+            const py::ssize_t d = h.est.dim(), n_in = h.est.n_in(), n_out = d - n_in;
+            expect_prior(h, Phi, mu0, m_, n0, d);
+            Array Fxu = new_array({n_out, n_in}), fc = new_array({n_out}), F = new_array({n_out, n_out});
+            EstimatorStatus status;
+            {
+              py::gil_scoped_release release;
+              std::lock_guard<std::mutex> lock(h.mutex);
+              status = h.est.posterior(Eigen::Map<const Mat>(Phi.data(), d, d), vec_map(mu0), m_, n0,
+                                       Eigen::Map<Mat>(Fxu.mutable_data(), n_in, n_out),
+                                       VecMap(fc.mutable_data(), n_out),
+                                       Eigen::Map<Mat>(F.mutable_data(), n_out, n_out));
+            }
+            return estimator_result(status, h.est, Fxu, fc, F);
+          },
+          py::arg("Phi"), py::arg("mu0"), py::arg("m"), py::arg("n0"),
+          "The posterior dynamics without a new transition; returns the same tuple as step().");
 
   m.def(
       "niw_map",
@@ -204,19 +303,7 @@ void register_niw(py::module_& m) {
         expect_vec(xu_prev, "xu_prev", "(dX+dU,)", n_in);
         expect_vec(x, "x", "(dX,) with dX = d - len(xu_prev)", d - n_in);
         expect_positive(n0, "n0");
-        expect_positive(eta0, "eta0");
-        expect_positive(nu0, "nu0");
-        expect_bounds(beta_bounds, "beta_bounds", 0.0, 1.0);
-        expect_bounds(n_bounds, "n_bounds", 0.0, std::numeric_limits<double>::max());
-        expect_nonneg(ridge, "ridge");
-        ForgettingOptions o;
-        o.eta0 = eta0;
-        o.nu0 = nu0;
-        o.beta_min = beta_bounds.first;
-        o.beta_max = beta_bounds.second;
-        o.n_min = n_bounds.first;
-        o.n_max = n_bounds.second;
-        o.ridge = ridge;
+        const ForgettingOptions o = checked_options(eta0, nu0, beta_bounds, n_bounds, ridge);
         ForgettingResult r{};
         {
           py::gil_scoped_release release;
@@ -227,9 +314,8 @@ void register_niw(py::module_& m) {
         return py::make_tuple(r.beta, r.N, r.rho, r.err_emp, r.err_prior);
       },
       py::arg("mu_hat"), py::arg("S_hat"), py::arg("mu0"), py::arg("Phi"), py::arg("n0"),
-      py::arg("xu_prev"), py::arg("x"), py::arg("eta0") = 8.0, py::arg("nu0") = 1.0,
-      py::arg("beta_bounds") = std::make_pair(0.1, 0.99),
-      py::arg("n_bounds") = std::make_pair(0.1, 1e4), py::arg("ridge") = 1e-6,
+      py::arg("xu_prev"), py::arg("x"), py::arg("eta0"), py::arg("nu0"), py::arg("beta_bounds"),
+      py::arg("n_bounds"), py::arg("ridge"),
       "Adaptive forgetting (paper Eq. 5); returns (beta, N, rho, err_emp, err_prior).");
 }
 

@@ -1,5 +1,7 @@
 #include "adaptmpc/box_qp.hpp"
 
+#include "adaptmpc/dense.hpp"
+
 #include <algorithm>
 #include <cmath>
 
@@ -47,20 +49,11 @@ bool BoxQP::factor_free(const Eigen::Ref<const Mat>& H) {
     factored_free_[i] = free_[i];
     if (free_[i]) idx_[m++] = i;
   }
-  // Cholesky of H restricted to the free coordinates, into L_'s lower triangle.
-  for (int j = 0; j < m; ++j) {
-    double d = H(idx_[j], idx_[j]);
-    for (int p = 0; p < j; ++p) d -= L_(j, p) * L_(j, p);
-    if (!(d > 0.0) || !std::isfinite(d)) return false;
-    const double ljj = std::sqrt(d);
-    L_(j, j) = ljj;
-    for (int i = j + 1; i < m; ++i) {
-      double s = H(idx_[i], idx_[j]);
-      for (int p = 0; p < j; ++p) s -= L_(i, p) * L_(j, p);
-      L_(i, j) = s / ljj;
-    }
-  }
-  return true;
+  // Cholesky of H restricted to the free coordinates, into L_'s leading
+  // m x m block (lower triangle).
+  for (int j = 0; j < m; ++j)
+    for (int i = j; i < m; ++i) L_(i, j) = H(idx_[i], idx_[j]);
+  return cholesky_lower(L_.data(), m, n_);
 }
 
 BoxQPStatus BoxQP::solve(const Eigen::Ref<const Mat>& H, const Eigen::Ref<const Vec>& g,
@@ -136,28 +129,22 @@ BoxQPStatus BoxQP::solve(const Eigen::Ref<const Mat>& H, const Eigen::Ref<const 
 
 void BoxQP::solve_free(Eigen::Ref<RowMat> B) {
   const Eigen::Index m = B.cols();
-  // Substitution row by row: each step is an AXPY along a contiguous row of
-  // m entries, which vectorises; dividing once per row keeps the long-latency
-  // divisions off the inner loop.
+  const Eigen::Index ld = L_.rows();
+  // Substitution row by row: each row is reduced by the rows before (after)
+  // it in one register-resident chain along its m contiguous entries, then
+  // scaled; dividing once per row keeps the long-latency divisions off the
+  // inner loop.
   for (int a = 0; a < nf_; ++a) {
     double* ra = tmp_.data() + static_cast<std::ptrdiff_t>(a) * m;
     const double* src = B.data() + static_cast<std::ptrdiff_t>(idx_[a]) * B.outerStride();
     for (Eigen::Index c = 0; c < m; ++c) ra[c] = src[c];
-    for (int b = 0; b < a; ++b) {
-      const double l = L_(a, b);
-      const double* rb = tmp_.data() + static_cast<std::ptrdiff_t>(b) * m;
-      for (Eigen::Index c = 0; c < m; ++c) ra[c] -= l * rb[c];
-    }
+    subtract_chain(ra, m, tmp_.data(), m, L_.data() + a, ld, a);  // L(a, b), b < a
     const double inv = 1.0 / L_(a, a);
     for (Eigen::Index c = 0; c < m; ++c) ra[c] *= inv;
   }
   for (int a = nf_ - 1; a >= 0; --a) {
     double* ra = tmp_.data() + static_cast<std::ptrdiff_t>(a) * m;
-    for (int b = a + 1; b < nf_; ++b) {
-      const double l = L_(b, a);
-      const double* rb = tmp_.data() + static_cast<std::ptrdiff_t>(b) * m;
-      for (Eigen::Index c = 0; c < m; ++c) ra[c] -= l * rb[c];
-    }
+    subtract_chain(ra, m, ra + m, m, L_.data() + a * ld + a + 1, 1, nf_ - a - 1);  // L(b, a), b > a
     const double inv = 1.0 / L_(a, a);
     for (Eigen::Index c = 0; c < m; ++c) ra[c] *= inv;
   }

@@ -1,5 +1,7 @@
 #include "adaptmpc/ilqr.hpp"
 
+#include "adaptmpc/dense.hpp"
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -11,7 +13,7 @@ ILQR::ILQR(int T, int dx, int du, const Vec& u_min, const Vec& u_max, ILQROption
       bounded_(u_min.size() == du && u_max.size() == du), opts_(opts), X_(T + 1, dx),
       U_(T, du), Xn_(T + 1, dx), Un_(T, du), kff_(T, du), K_(T, RowMat(du, dx)),
       Quu_(T, Mat(du, du)), stage_(dx, du), gains_(dx, du), qp_(du, dx),
-      Vxx_(dx, dx), Quu_reg_(du, du), QuuF_(du, du), Qux_(du, dx),
+      Vxx_(dx, dx), Quu_reg_(du, du), QuuF_(du, du),
       c_(dx + du), Vx_(dx), z_(dx + du), xt_(dx), xnext_(dx), dxb_(dx), ut_(du),
       lo_(du), hi_(du), kt_(du), Qk_(du) {
   if (!bounded_) {
@@ -21,12 +23,9 @@ ILQR::ILQR(int T, int dx, int du, const Vec& u_min, const Vec& u_max, ILQROption
   costs_.reserve(static_cast<std::size_t>(opts_.max_iter) + 1);
 }
 
-void ILQR::increase_reg() { reg_ = std::max(opts_.reg_min, reg_ * opts_.reg_factor); }
+void ILQR::increase_reg() { reg_ = kRegularisation.raised(reg_); }
 
-void ILQR::decrease_reg() {
-  reg_ /= opts_.reg_factor;
-  if (reg_ < opts_.reg_min) reg_ = 0.0;
-}
+void ILQR::decrease_reg() { reg_ = kRegularisation.lowered(reg_); }
 
 double ILQR::rollout(const Eigen::Ref<const Vec>& x0, const ILQRDynamics& dyn, const Cost& cost,
                      double alpha) {
@@ -44,9 +43,9 @@ double ILQR::rollout(const Eigen::Ref<const Vec>& x0, const ILQRDynamics& dyn, c
     J += discount * cost.stage(xt_, ut_);
     z_.head(dx_) = xt_;
     z_.tail(du_) = ut_;
-    const CRowMap F(dyn.F + static_cast<std::ptrdiff_t>(t) * dx_ * n, dx_, n);
+    const CRowMap F(dyn.F + t * dyn.F_stride, dx_, n);
     xnext_.noalias() = F * z_;
-    xnext_ += CVecMap(dyn.f + static_cast<std::ptrdiff_t>(t) * dx_, dx_);
+    xnext_ += CVecMap(dyn.f + t * dyn.f_stride, dx_);
     xt_ = xnext_;
     discount *= opts_.gamma;
   }
@@ -60,14 +59,20 @@ bool ILQR::backward(const ILQRDynamics& dyn, const Cost& cost) {
   dV1_ = 0.0;
   dV2_ = 0.0;
   cost.terminal_expand(X_.row(T_).transpose(), Vx_, Vxx_);
+  Mat& Q = stage_.Q();
+  // Vxx_{t+1}: the terminal Hessian, then the top-left block of Q, which each
+  // stage turns into its Vxx in place once its own Q has been read.
+  using StridedMap = Eigen::Map<const Mat, 0, Eigen::OuterStride<>>;
+  const double* V = Vxx_.data();
+  Eigen::Index ldv = dx_;
   for (int t = T_ - 1; t >= 0; --t) {
     xt_ = X_.row(t).transpose();
     ut_ = U_.row(t).transpose();
-    const CRowMap F(dyn.F + static_cast<std::ptrdiff_t>(t) * dx_ * n, dx_, n);
-    stage_.form_hessian(F, Vxx_, opts_.gamma);
-    Mat& Q = stage_.Q();
+    const CRowMap F(dyn.F + t * dyn.F_stride, dx_, n);
+    const StridedMap Vxx_next(V, dx_, dx_, Eigen::OuterStride<>(ldv));
+    stage_.form_hessian(F, Vxx_next, opts_.gamma);
     cost.accumulate(xt_, ut_, c_, Q);  // gradient into c_, Hessian added to Q
-    stage_.form_gradient(F, nullptr, c_, Vxx_, Vx_, opts_.gamma);
+    stage_.form_gradient(F, nullptr, c_, Vxx_next, Vx_, opts_.gamma);
     const auto qx = stage_.q().head(dx_);
     const auto qu = stage_.q().tail(du_);
 
@@ -79,9 +84,8 @@ bool ILQR::backward(const ILQRDynamics& dyn, const Cost& cost) {
       lo_ = u_min_ - ut_;
       hi_ = u_max_ - ut_;
       kt_ = kff_.row(t).transpose();
-      Qux_ = Q.topRightCorner(dx_, du_).transpose();
       if (qp_.solve(Quu_reg_, qu, lo_, hi_, kt_) == BoxQPStatus::kHessianNotPD) return false;
-      K = -Qux_;
+      K = -Q.topRightCorner(dx_, du_).transpose();
       qp_.solve_free(K);
     } else {
       if (!gains_.compute(Q, qu, reg_, K, kt_)) return false;
@@ -99,9 +103,12 @@ bool ILQR::backward(const ILQRDynamics& dyn, const Cost& cost) {
     Vx_ = qx;
     Vx_.noalias() += K.transpose() * Qk_;
     Vx_.noalias() += Q.topRightCorner(dx_, du_) * kt_;
-    Vxx_ = Q.topLeftCorner(dx_, dx_);
-    Vxx_.noalias() += Q.topRightCorner(dx_, du_) * K;
-    if (reg_ > 0.0) Vxx_.noalias() -= reg_ * (K.transpose() * K);
+    auto Vxx = Q.topLeftCorner(dx_, dx_);  // Qxx + Cxx, becoming Vxx_t
+    small_product(dx_, dx_, du_, 1.0, Q.data() + static_cast<std::ptrdiff_t>(dx_) * n, n, K.data(), dx_, 1, true,
+                  Q.data(), n);  // += Qxu K
+    if (reg_ > 0.0) Vxx.noalias() -= reg_ * (K.transpose() * K);
+    V = Q.data();  // the next (earlier) stage reads it before rewriting Q
+    ldv = Q.rows();
 
     // Expected improvement of a step alpha: alpha dV1 + alpha^2 dV2.
     dV1_ = kt_.dot(qu) + opts_.gamma * dV1_;
@@ -114,7 +121,7 @@ bool ILQR::backward(const ILQRDynamics& dyn, const Cost& cost) {
 bool ILQR::backward_regularised(const ILQRDynamics& dyn, const Cost& cost) {
   while (!backward(dyn, cost)) {
     increase_reg();
-    if (reg_ > opts_.reg_max) return false;
+    if (kRegularisation.exhausted(reg_)) return false;
   }
   return true;
 }
@@ -158,7 +165,7 @@ ILQRStatus ILQR::solve(const Eigen::Ref<const Vec>& x0, const ILQRDynamics& dyn,
     ++iterations_;
     if (!accepted) {
       increase_reg();
-      if (reg_ > opts_.reg_max) {
+      if (kRegularisation.exhausted(reg_)) {
         status = ILQRStatus::kLineSearchFailed;
         break;
       }

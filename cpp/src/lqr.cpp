@@ -1,5 +1,7 @@
 #include "adaptmpc/lqr.hpp"
 
+#include "adaptmpc/dense.hpp"
+
 #include <algorithm>
 #include <cmath>
 
@@ -10,15 +12,18 @@ QStage::QStage(int dx, int du)
 
 void QStage::form_hessian(const CRowMap& F, const Eigen::Ref<const Mat>& Vxx_next,
                           double gamma) {
-  // Plain GEMMs beat Eigen's symmetric and triangular kernels at these sizes.
   // Only the blocks Qxx, Qxu and Quu are formed: Qux = Qxu^T is never read,
-  // which saves a fifth of the F^T Vxx F product.
-  VF_.noalias() = gamma * (Vxx_next * F);
-  const auto A = F.leftCols(dx_);
-  const auto B = F.rightCols(du_);
-  Q_.topLeftCorner(dx_, dx_).noalias() = A.transpose() * VF_.leftCols(dx_);
-  Q_.topRightCorner(dx_, du_).noalias() = A.transpose() * VF_.rightCols(du_);
-  Q_.bottomRightCorner(du_, du_).noalias() = B.transpose() * VF_.rightCols(du_);
+  // which saves a fifth of the F^T Vxx F product. The products are the
+  // core's small_product (register-blocked, about twice Eigen's speed here).
+  const Eigen::Index n = dx_ + du_;
+  // VF = gamma Vxx' F  (F row-major: F(k, j) = F[k n + j])
+  small_product(dx_, n, dx_, gamma, Vxx_next.data(), Vxx_next.outerStride(), F.data(), n, 1, false,
+                VF_.data(), dx_);
+  // [Qxx Qxu] = A^T VF with A = F[:, :dx]: (A^T)(i, k) = F[k n + i], column k of A^T is row k of F
+  small_product(dx_, n, dx_, 1.0, F.data(), n, VF_.data(), 1, dx_, false, Q_.data(), n);
+  // Quu = B^T VF[:, dx:] with B = F[:, dx:]
+  small_product(du_, du_, dx_, 1.0, F.data() + dx_, n, VF_.data() + static_cast<std::ptrdiff_t>(dx_) * dx_, 1,
+                dx_, false, Q_.data() + dx_ + static_cast<std::ptrdiff_t>(dx_) * n, n);
 }
 
 void QStage::form_gradient(const CRowMap& F, const double* f, const Eigen::Ref<const Vec>& c,
@@ -43,20 +48,9 @@ bool UnconstrainedGains::compute(const Mat& Q, const Eigen::Ref<const Vec>& qu, 
   for (int j = 0; j < du; ++j)
     for (int i = 0; i < du; ++i)
       Quu_(i, j) = 0.5 * (Q(dx + i, dx + j) + Q(dx + j, dx + i)) + (i == j ? reg : 0.0);
-  // Cholesky Quu = L L^T.
-  L_.setZero();
-  for (int j = 0; j < du; ++j) {
-    double d = Quu_(j, j);
-    for (int p = 0; p < j; ++p) d -= L_(j, p) * L_(j, p);
-    if (!(d > 0.0) || !std::isfinite(d)) return false;
-    const double ljj = std::sqrt(d);
-    L_(j, j) = ljj;
-    for (int i = j + 1; i < du; ++i) {
-      double s = Quu_(i, j);
-      for (int p = 0; p < j; ++p) s -= L_(i, p) * L_(j, p);
-      L_(i, j) = s / ljj;
-    }
-  }
+  // Cholesky Quu = L L^T (only L's lower triangle is read below).
+  L_ = Quu_;
+  if (!cholesky_lower(L_)) return false;
   // Linv = L^{-1} (lower), Qinv = Linv^T Linv = Quu^{-1}.
   Linv_.setZero();
   for (int i = 0; i < du; ++i) Linv_(i, i) = 1.0 / L_(i, i);
@@ -134,7 +128,8 @@ bool LQRBackward::pass(const LQRProblem& p, const LQRSolutionView& out, double g
     Vx = q.head(dx_);
     Vx.noalias() += Q.topRightCorner(dx_, du_) * kt_;
     Vtmp_ = Q.topLeftCorner(dx_, dx_) + C.topLeftCorner(dx_, dx_);
-    Vtmp_.noalias() += Q.topRightCorner(dx_, du_) * K;
+    small_product(dx_, dx_, du_, 1.0, Q.data() + static_cast<std::ptrdiff_t>(dx_) * n, n, K.data(), dx_, 1, true,
+                  Vtmp_.data(), dx_);  // += Qxu K
     RowMap(out.Vxx + static_cast<std::ptrdiff_t>(t) * dx_ * dx_, dx_, dx_) =
         0.5 * (Vtmp_ + Vtmp_.transpose());
     RowMap(out.Quu + static_cast<std::ptrdiff_t>(t) * du_ * du_, du_, du_) = gains_.Quu();
@@ -145,11 +140,11 @@ bool LQRBackward::pass(const LQRProblem& p, const LQRSolutionView& out, double g
 double LQRBackward::run(const LQRProblem& p, const LQRSolutionView& out, double gamma,
                         double reg) {
   while (!pass(p, out, gamma, reg)) {
-    reg = std::max(kRegMin, kRegFactor * reg);
-    if (reg > kRegMax) {
+    reg = kRegularisation.raised(reg);
+    if (kRegularisation.exhausted(reg)) {
       throw NotPositiveDefinite(
           "lqr_backward: Quu is not positive definite even with regularisation " +
-          std::to_string(kRegMax) + " on its diagonal; the cost is not convex in u");
+          std::to_string(kRegularisation.max) + " on its diagonal; the cost is not convex in u");
     }
   }
   return reg;

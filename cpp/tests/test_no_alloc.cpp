@@ -77,7 +77,7 @@ int main() {
     Ft.leftCols(dx) = Mat::Identity(dx, dx) + 0.01 * Mat::Random(dx, dx);
     Ft.rightCols(du) = 0.1 * Mat::Random(dx, du);
   }
-  const ILQRDynamics dyn{Fd.data(), fd.data()};
+  const ILQRDynamics dyn{Fd.data(), fd.data(), dx * n, dx};
   const Vec x0 = 0.1 * Vec::Random(dx);
   ILQROptions opts;
   opts.gamma = 0.95;
@@ -97,7 +97,7 @@ int main() {
   Mat S_hat(d, d), Sigma(d, d), Fxu_T(n, dx), Fc(dx, dx);
   Vec mu(d), fc(dx);
   GaussianConditioner cond(d, n);
-  ForgettingRule rule(d, n, ForgettingOptions{});
+  ForgettingRule rule(d, n, ForgettingOptions{8.0, 1.0, 0.1, 0.99, 0.1, 1e4, 1e-6});
   expect_no_alloc("OnlineNIW::update + cov", [&] {
     est.update(p, 0.9);
     est.cov(S_hat);
@@ -109,6 +109,20 @@ int main() {
   expect_no_alloc("ForgettingRule::update", [&] {
     rule.update(est.mean(), S_hat, mu, Sigma, 1.0, p.head(n), p.tail(dx));
   });
+
+  // The whole estimator step, with a prior that changes at every call (no
+  // factor reused) and one that does not.
+  AdaptiveEstimator estimator(dx, du, ForgettingOptions{8.0, 1.0, 0.1, 0.99, 0.1, 1e4, 1e-6}, 0.9, 1.0);
+  estimator.reset(Vec::Zero(d), S);
+  Mat Phi = S;
+  expect_no_alloc("AdaptiveEstimator::step (prior changes)", [&] {
+    Phi(0, 0) += 1e-3;
+    estimator.step(p, Phi, mu0, 1.0, 1.0, Fxu_T, fc, Fc);
+  });
+  expect_no_alloc("AdaptiveEstimator::step (same prior)",
+                  [&] { estimator.step(p, S, mu0, 1.0, 1.0, Fxu_T, fc, Fc); });
+  expect_no_alloc("AdaptiveEstimator::posterior",
+                  [&] { estimator.posterior(S, mu0, 1.0, 1.0, Fxu_T, fc, Fc); });
 
   std::printf("no-allocation check: %s\n", failures == 0 ? "every call allocation-free" : "FAILED");
   return failures == 0 ? 0 : 1;

@@ -1,5 +1,5 @@
 import sys
 
-from adaptmpc.cli import main
+from adaptmpc.experiments.cli import main
 
 sys.exit(main())

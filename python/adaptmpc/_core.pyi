@@ -11,8 +11,10 @@ __version__: str
 REG_MIN: float
 REG_FACTOR: float
 REG_MAX: float
+RHO_GUARD: float
 
 class NotPositiveDefiniteError(np.linalg.LinAlgError): ...
+class DegenerateCovarianceError(np.linalg.LinAlgError): ...
 
 def lqr_backward(
     F: ArrayLike, f: ArrayLike, C: ArrayLike, c: ArrayLike, gamma: float = 1.0, reg: float = 0.0
@@ -30,11 +32,11 @@ def adapt_forgetting(
     n0: float,
     xu_prev: ArrayLike,
     x: ArrayLike,
-    eta0: float = 8.0,
-    nu0: float = 1.0,
-    beta_bounds: tuple[float, float] = (0.1, 0.99),
-    n_bounds: tuple[float, float] = (0.1, 1e4),
-    ridge: float = 1e-06,
+    eta0: float,
+    nu0: float,
+    beta_bounds: tuple[float, float],
+    n_bounds: tuple[float, float],
+    ridge: float,
 ) -> tuple[float, float, float, float, float]: ...
 
 class EndEffectorCost:
@@ -128,6 +130,40 @@ class OnlineNIW:
     def second_moment(self) -> _F: ...
     @property
     def cov(self) -> _F: ...
-    def dynamics(
-        self, Phi: ArrayLike, mu0: ArrayLike, m: float, n0: float, N: float, n_in: int, ridge: float = 1e-06
-    ) -> tuple[_F, _F, _F]: ...
+
+_Forgetting = tuple[float, float, float, float, float, bool]
+
+class AdaptiveEstimator:
+    def __init__(
+        self,
+        dx: int,
+        du: int,
+        eta0: float,
+        nu0: float,
+        beta_bounds: tuple[float, float],
+        n_bounds: tuple[float, float],
+        ridge: float,
+        beta_init: float,
+        n_init: float,
+    ) -> None: ...
+    @property
+    def dx(self) -> int: ...
+    @property
+    def du(self) -> int: ...
+    @property
+    def dim(self) -> int: ...
+    @property
+    def beta(self) -> float: ...
+    @property
+    def N(self) -> float: ...
+    @property
+    def mean(self) -> _F: ...
+    @property
+    def second_moment(self) -> _F: ...
+    @property
+    def forgetting(self) -> _Forgetting: ...
+    @property
+    def cov(self) -> _F: ...
+    def reset(self, mean: ArrayLike, second_moment: ArrayLike) -> None: ...
+    def step(self, p: ArrayLike, Phi: ArrayLike, mu0: ArrayLike, m: float, n0: float) -> tuple[_F, _F, _F, _Forgetting]: ...
+    def posterior(self, Phi: ArrayLike, mu0: ArrayLike, m: float, n0: float) -> tuple[_F, _F, _F, _Forgetting]: ...

@@ -9,32 +9,37 @@ Nothing in the package's control path imports this module.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Sequence
+from typing import Any, Sequence
 
 import numpy as np
+from numpy.typing import NDArray
 
-REG_MIN, REG_FACTOR, REG_MAX = 1e-6, 10.0, 1e10
+from adaptmpc.core import REG_FACTOR, REG_MAX, REG_MIN, RHO_GUARD, ForgettingOptions
+
+A = NDArray[Any]  # the twins are written for clarity; their arrays are float64
 
 
-def _sym(A: np.ndarray) -> np.ndarray:
-    return 0.5 * (A + A.T)
+def _sym(M: A) -> A:
+    out: A = 0.5 * (M + M.T)
+    return out
 
 
 # ----------------------------------------------------------------------------- LQR
 
 
-def lqr_backward(F, f, C, c, gamma=1.0, reg=0.0):
+def lqr_backward(F: A, f: A, C: A, c: A, gamma: float = 1.0, reg: float = 0.0) -> tuple[A, A, A, A, A, float]:
     """Twin of :func:`adaptmpc.core.lqr_backward`; returns (K, k, Quu, Vxx, Vx, reg)."""
     while True:
         try:
-            return (*_lqr_pass(F, f, C, c, gamma, reg), reg)
+            K, k, Quu, Vxx, Vx = _lqr_pass(F, f, C, c, gamma, reg)
+            return K, k, Quu, Vxx, Vx, reg
         except np.linalg.LinAlgError:
             reg = max(REG_MIN, REG_FACTOR * reg)
             if reg > REG_MAX:
                 raise
 
 
-def _lqr_pass(F, f, C, c, gamma, reg):
+def _lqr_pass(F: A, f: A, C: A, c: A, gamma: float, reg: float) -> tuple[A, A, A, A, A]:
     T, dX, n = F.shape
     dU = n - dX
     K = np.zeros((T, dU, dX))
@@ -68,66 +73,67 @@ class EndEffectorCost:
     dx: int
     du: int
     point_index: Sequence[int]
-    targets: np.ndarray
-    R: np.ndarray
+    targets: A
+    R: A
     w: float = 1.0
     v: float = 0.01
     alpha: float = 1e-5
-    Q: np.ndarray | None = None
-    x_ref: np.ndarray | None = None
+    Q: A | None = None
+    x_ref: A | None = None
     terminal_weight: float = 1.0
-    _idx: np.ndarray = field(init=False, repr=False)
+    _idx: NDArray[np.intp] = field(init=False, repr=False)
+    _Q: A = field(init=False, repr=False)
+    _xr: A = field(init=False, repr=False)
 
-    def __post_init__(self):
+    def __post_init__(self) -> None:
         self._idx = np.concatenate([np.arange(i, i + 3) for i in self.point_index])
         self.targets = np.asarray(self.targets, dtype=float).reshape(-1, 3)
-        if self.Q is None:
-            self.Q = np.zeros((self.dx, self.dx))
-        if self.x_ref is None:
-            self.x_ref = np.zeros(self.dx)
+        self._Q = np.zeros((self.dx, self.dx)) if self.Q is None else np.asarray(self.Q, float)
+        self._xr = np.zeros(self.dx) if self.x_ref is None else np.asarray(self.x_ref, float)
 
-    def error(self, x):
-        return x[self._idx] - self.targets.ravel()
+    def error(self, x: A) -> A:
+        out: A = x[self._idx] - self.targets.ravel()
+        return out
 
-    def state_value(self, x):
+    def state_value(self, x: A) -> float:
         e = self.error(x)
         d2 = e @ e
-        r = x - self.x_ref
-        return self.w * d2 + self.v * np.log(d2 + self.alpha) + 0.5 * r @ self.Q @ r
+        r = x - self._xr
+        return float(self.w * d2 + self.v * np.log(d2 + self.alpha) + 0.5 * r @ self._Q @ r)
 
-    def stage(self, x, u):
-        return self.state_value(x) + 0.5 * u @ self.R @ u
+    def stage(self, x: A, u: A) -> float:
+        return float(self.state_value(x) + 0.5 * u @ self.R @ u)
 
-    def terminal(self, x):
+    def terminal(self, x: A) -> float:
         return self.terminal_weight * self.state_value(x)
 
-    def state_gradient(self, x):
+    def state_gradient(self, x: A) -> A:
         e = self.error(x)
         s = e @ e + self.alpha
-        g = self.Q @ (x - self.x_ref)
+        g: A = self._Q @ (x - self._xr)
         g[self._idx] += 2.0 * (self.w + self.v / s) * e
         return g
 
-    def state_hessian_exact(self, x):
+    def state_hessian_exact(self, x: A) -> A:
         e = self.error(x)
         s = e @ e + self.alpha
-        H = self.Q.copy()
+        H = self._Q.copy()
         H[np.ix_(self._idx, self._idx)] += 2.0 * (self.w + self.v / s) * np.eye(e.size) - 4.0 * self.v * np.outer(e, e) / s**2
         return H
 
-    def state_hessian(self, x):
+    def state_hessian(self, x: A) -> A:
         """The exact Hessian with its curvature along e clipped at zero."""
         e = self.error(x)
-        d2 = e @ e
+        d2 = float(e @ e)
         s = d2 + self.alpha
         a = 2.0 * (self.w + self.v / s)
         lam = max(0.0, 2.0 * self.w + 2.0 * self.v * (self.alpha - d2) / s**2)
         b = (lam - a) / d2 if d2 > 0 else 0.0
-        H = self.Q.copy()
+        H = self._Q.copy()
         H[np.ix_(self._idx, self._idx)] += a * np.eye(e.size) + b * np.outer(e, e)
         return H
 
-    def expand(self, x, u):
+    def expand(self, x: A, u: A) -> tuple[A, A]:
         n = self.dx + self.du
         g = np.zeros(n)
         H = np.zeros((n, n))
@@ -137,20 +143,21 @@ class EndEffectorCost:
         H[self.dx :, self.dx :] = self.R
         return g, H
 
-    def terminal_expand(self, x):
+    def terminal_expand(self, x: A) -> tuple[A, A]:
         return self.terminal_weight * self.state_gradient(x), self.terminal_weight * self.state_hessian(x)
 
 
 # ----------------------------------------------------------------------------- box QP
 
 
-def box_qp(H, g, lo, hi, x0, max_iter=100, min_grad=1e-8, min_rel_improve=1e-8, step_dec=0.6, min_step=1e-22, armijo=0.1):
+def box_qp(H: A, g: A, lo: A, hi: A, x0: A, max_iter: int = 100, min_grad: float = 1e-8, min_rel_improve: float = 1e-8,
+           step_dec: float = 0.6, min_step: float = 1e-22, armijo: float = 0.1) -> tuple[A, int, NDArray[np.bool_], A | None]:
     """Twin of :func:`adaptmpc.core.box_qp`; returns (x, status, free, L_free)."""
 
-    def value(x):
-        return 0.5 * x @ H @ x + g @ x
+    def value(x: A) -> float:
+        return float(0.5 * x @ H @ x + g @ x)
 
-    def classify(x):
+    def classify(x: A) -> tuple[A, NDArray[np.bool_]]:
         grad = g + H @ x
         clamped = ((x <= lo) & (grad > 0)) | ((x >= hi) & (grad < 0))
         return grad, ~clamped
@@ -158,8 +165,8 @@ def box_qp(H, g, lo, hi, x0, max_iter=100, min_grad=1e-8, min_rel_improve=1e-8, 
     x = np.clip(x0, lo, hi)
     val = value(x)
     status = 0
-    factored = None
-    L = None
+    factored: NDArray[np.bool_] | None = None
+    L: A | None = None
     for _ in range(max_iter):
         grad, free = classify(x)
         if factored is None or np.any(free != factored):
@@ -175,7 +182,7 @@ def box_qp(H, g, lo, hi, x0, max_iter=100, min_grad=1e-8, min_rel_improve=1e-8, 
         if np.linalg.norm(grad[free]) < min_grad:
             status = 2
             break
-        direction = np.zeros_like(x)
+        direction: A = np.zeros_like(x)
         direction[free] = -np.linalg.solve(H[np.ix_(free, free)], grad[free])
         sdotg = direction @ grad
         step = 1.0
@@ -215,14 +222,15 @@ class ILQRResult:
     K: np.ndarray
     k: np.ndarray
     Quu: np.ndarray
-    costs: list
+    costs: list[float]
     iterations: int
     status: int
     reg: float
 
 
-def ilqr(x0, F, f, cost, u_init, u_min=None, u_max=None, gamma=1.0, max_iter=20, tol=1e-4,
-         reg_init=0.0, reg_min=1e-6, reg_max=1e10, reg_factor=10.0, line_search_steps=10, armijo=1e-4):
+def ilqr(x0: A, F: A, f: A, cost: EndEffectorCost, u_init: A, u_min: A | None = None, u_max: A | None = None,
+         gamma: float = 1.0, max_iter: int = 20, tol: float = 1e-4, reg_init: float = 0.0, line_search_steps: int = 10,
+         armijo: float = 1e-4) -> ILQRResult:
     """Twin of :meth:`adaptmpc.core.ILQR.solve` (same schedule and tests)."""
     T, dX, n = F.shape
     dU = n - dX
@@ -230,7 +238,7 @@ def ilqr(x0, F, f, cost, u_init, u_min=None, u_max=None, gamma=1.0, max_iter=20,
     lo_u = np.asarray(u_min, float) if bounded else np.full(dU, -np.inf)
     hi_u = np.asarray(u_max, float) if bounded else np.full(dU, np.inf)
 
-    def rollout(X, U, K, k, alpha):
+    def rollout(X: A, U: A, K: A, k: A, alpha: float) -> tuple[A, A, float]:
         Xn = np.zeros((T + 1, dX))
         Un = np.zeros((T, dU))
         x = np.array(x0, float)
@@ -248,7 +256,7 @@ def ilqr(x0, F, f, cost, u_init, u_min=None, u_max=None, gamma=1.0, max_iter=20,
         J += disc * cost.terminal(x)
         return Xn, Un, J
 
-    def backward(X, U, k_warm, reg):
+    def backward(X: A, U: A, k_warm: A, reg: float) -> tuple[A, A, A, float, float] | None:
         K = np.zeros((T, dU, dX))
         k = np.zeros((T, dU))
         Quu_out = np.zeros((T, dU, dU))
@@ -279,17 +287,17 @@ def ilqr(x0, F, f, cost, u_init, u_min=None, u_max=None, gamma=1.0, max_iter=20,
             Vx = qx + Kt.T @ Quu @ kt + Kt.T @ qu + Qux.T @ kt
             Vxx = Qxx + Kt.T @ Quu @ Kt + Kt.T @ Qux + Qux.T @ Kt
             Vxx = _sym(Vxx)
-            dV1 = kt @ qu + gamma * dV1
-            dV2 = 0.5 * kt @ Quu @ kt + gamma * dV2
+            dV1 = float(kt @ qu + gamma * dV1)
+            dV2 = float(0.5 * kt @ Quu @ kt + gamma * dV2)
         return K, k, Quu_out, dV1, dV2
 
-    def backward_regularised(X, U, k_warm, reg):
+    def backward_regularised(X: A, U: A, k_warm: A, reg: float) -> tuple[tuple[A, A, A, float, float] | None, float]:
         while True:
             out = backward(X, U, k_warm, reg)
             if out is not None:
                 return out, reg
-            reg = max(reg_min, reg * reg_factor)
-            if reg > reg_max:
+            reg = max(REG_MIN, reg * REG_FACTOR)
+            if reg > REG_MAX:
                 return None, reg
 
     reg = reg_init
@@ -323,8 +331,8 @@ def ilqr(x0, F, f, cost, u_init, u_min=None, u_max=None, gamma=1.0, max_iter=20,
             alpha *= 0.5
         iterations += 1
         if not accepted:
-            reg = max(reg_min, reg * reg_factor)
-            if reg > reg_max:
+            reg = max(REG_MIN, reg * REG_FACTOR)
+            if reg > REG_MAX:
                 status = 2
                 break
             continue
@@ -332,8 +340,8 @@ def ilqr(x0, F, f, cost, u_init, u_min=None, u_max=None, gamma=1.0, max_iter=20,
         X, U, J = Xn, Un, Jn
         costs.append(J)
         gains_current = False
-        reg /= reg_factor
-        if reg < reg_min:
+        reg /= REG_FACTOR
+        if reg < REG_MIN:
             reg = 0.0
         if improvement < tol * abs(J):
             status = 1
@@ -349,24 +357,25 @@ def ilqr(x0, F, f, cost, u_init, u_min=None, u_max=None, gamma=1.0, max_iter=20,
 class OnlineNIW:
     """Twin of :class:`adaptmpc.core.OnlineNIW`."""
 
-    def __init__(self, dim):
-        self.mean = np.zeros(dim)
-        self.second_moment = np.zeros((dim, dim))
+    def __init__(self, dim: int) -> None:
+        self.mean: A = np.zeros(dim)
+        self.second_moment: A = np.zeros((dim, dim))
 
-    def reset(self, mean, second_moment):
+    def reset(self, mean: A, second_moment: A) -> None:
         self.mean = np.array(mean, float)
         self.second_moment = _sym(np.array(second_moment, float))
 
-    def update(self, p, beta):
+    def update(self, p: A, beta: float) -> None:
         self.mean = beta * self.mean + (1 - beta) * p
         self.second_moment = beta * self.second_moment + (1 - beta) * np.outer(p, p)
 
     @property
-    def cov(self):
-        return self.second_moment - np.outer(self.mean, self.mean)
+    def cov(self) -> A:
+        out: A = self.second_moment - np.outer(self.mean, self.mean)
+        return out
 
 
-def niw_map(mu_hat, S_hat, N, Phi, mu0, m, n0):
+def niw_map(mu_hat: A, S_hat: A, N: float, Phi: A, mu0: A, m: float, n0: float) -> tuple[A, A]:
     """Twin of :func:`adaptmpc.core.niw_map`."""
     diff = mu_hat - mu0
     Sigma = (Phi + N * S_hat + (N * m / (N + m)) * np.outer(diff, diff)) / (N + n0)
@@ -374,29 +383,76 @@ def niw_map(mu_hat, S_hat, N, Phi, mu0, m, n0):
     return mu, _sym(Sigma)
 
 
-def condition_gaussian(mu, Sigma, n_in, ridge=1e-6):
-    """Twin of :func:`adaptmpc.core.condition_gaussian`."""
+def condition_gaussian(mu: A, Sigma: A, n_in: int, ridge: float = 1e-6) -> tuple[A, A, A]:
+    """Twin of :func:`adaptmpc.core.condition_gaussian` (raises
+    ``numpy.linalg.LinAlgError`` where it raises DegenerateCovarianceError)."""
     Saa = Sigma[:n_in, :n_in] + ridge * np.eye(n_in)
+    np.linalg.cholesky(Saa)
     Sba = Sigma[n_in:, :n_in]
     Fxu = np.linalg.solve(Saa, Sba.T).T
     fc = mu[n_in:] - Fxu @ mu[:n_in]
-    F = _sym(Sigma[n_in:, n_in:] - Fxu @ Saa @ Fxu.T)
-    return Fxu, fc, F
+    cov = _sym(Sigma[n_in:, n_in:] - Fxu @ Saa @ Fxu.T)
+    if np.any(np.diag(cov) < -1e-9 * np.maximum(1.0, np.abs(np.diag(Sigma[n_in:, n_in:])))):
+        raise np.linalg.LinAlgError("Sigma is not positive semi-definite")
+    return Fxu, fc, cov
 
 
-def predict(mu, Sigma, n_in, a, scale=1.0, ridge=1e-6):
+def predict(mu: A, Sigma: A, n_in: int, a: A, scale: float = 1.0, ridge: float = 1e-6) -> A:
     """E[b | a] under N(mu, scale * Sigma) with the ridge on the a block."""
     Saa = scale * Sigma[:n_in, :n_in] + ridge * np.eye(n_in)
-    return mu[n_in:] + scale * Sigma[n_in:, :n_in] @ np.linalg.solve(Saa, a - mu[:n_in])
+    np.linalg.cholesky(Saa)
+    out: A = mu[n_in:] + scale * Sigma[n_in:, :n_in] @ np.linalg.solve(Saa, a - mu[:n_in])
+    return out
 
 
-def adapt_forgetting(mu_hat, S_hat, mu0, Phi, n0, xu_prev, x, eta0=8.0, nu0=1.0,
-                     beta_bounds=(0.1, 0.99), n_bounds=(0.1, 1e4), ridge=1e-6, eps=1e-12):
+def adapt_forgetting(mu_hat: A, S_hat: A, mu0: A, Phi: A, n0: float, xu_prev: A, x: A,
+                     options: ForgettingOptions = ForgettingOptions()) -> tuple[float, float, float, float, float]:
     """Twin of :func:`adaptmpc.core.adapt_forgetting`."""
     n_in = xu_prev.shape[0]
-    e_emp = float(np.sum((predict(mu_hat, S_hat, n_in, xu_prev, 1.0, ridge) - x) ** 2))
-    e_pri = float(np.sum((predict(mu0, Phi, n_in, xu_prev, 1.0 / n0, ridge) - x) ** 2))
-    rho = (e_emp + eps) / (e_pri + eps)
-    beta = float(np.clip(1.0 - eta0 * rho, *beta_bounds))
-    N = float(np.clip(nu0 / rho, *n_bounds))
+    e_emp = float(np.sum((predict(mu_hat, S_hat, n_in, xu_prev, 1.0, options.ridge) - x) ** 2))
+    e_pri = float(np.sum((predict(mu0, Phi, n_in, xu_prev, 1.0 / n0, options.ridge) - x) ** 2))
+    rho = (e_emp + RHO_GUARD) / (e_pri + RHO_GUARD)
+    beta = float(np.clip(1.0 - options.eta0 * rho, *options.beta_bounds))
+    N = float(np.clip(options.nu0 / rho, *options.n_bounds))
     return beta, N, rho, e_emp, e_pri
+
+
+class AdaptiveEstimator:
+    """Twin of :class:`adaptmpc.core.AdaptiveEstimator`: the moments, the
+    forgetting rule and the posterior, one step at a time."""
+
+    def __init__(self, dx: int, du: int, options: ForgettingOptions = ForgettingOptions()) -> None:
+        self.dx, self.du, self.options = dx, du, options
+        self.moments = OnlineNIW(2 * dx + du)
+        self.beta, self.N = options.beta_init, options.n_init
+        self.last: tuple[float, float, float, float, float] = (self.beta, self.N, np.nan, np.nan, np.nan)
+        self.fell_back = False
+
+    def reset(self, mean: A, cov: A) -> None:
+        self.moments.reset(mean, cov + np.outer(mean, mean))
+        self.beta, self.N = self.options.beta_init, self.options.n_init
+        self.last = (self.beta, self.N, np.nan, np.nan, np.nan)
+        self.fell_back = False
+
+    def step(self, p: A, Phi: A, mu0: A, m: float, n0: float) -> tuple[A, A, A]:
+        n_in = self.dx + self.du
+        self.moments.update(p, self.beta)
+        try:
+            self.last = adapt_forgetting(self.moments.mean, self.moments.cov, mu0, Phi, n0, p[:n_in], p[n_in:],
+                                         self.options)
+            self.beta, self.N = self.last[0], self.last[1]
+            self.fell_back = False
+        except np.linalg.LinAlgError:
+            self.beta, self.N = self.options.beta_bounds[0], self.options.n_bounds[0]
+            self.last = (self.beta, self.N, np.nan, np.nan, np.nan)
+            self.fell_back = True
+        return self._dynamics(Phi, mu0, m, n0)
+
+    def posterior(self, Phi: A, mu0: A, m: float, n0: float) -> tuple[A, A, A]:
+        self.last = (self.beta, self.N, np.nan, np.nan, np.nan)
+        self.fell_back = False
+        return self._dynamics(Phi, mu0, m, n0)
+
+    def _dynamics(self, Phi: A, mu0: A, m: float, n0: float) -> tuple[A, A, A]:
+        mu, Sigma = niw_map(self.moments.mean, self.moments.cov, self.N, Phi, mu0, m, n0)
+        return condition_gaussian(mu, Sigma, self.dx + self.du, self.options.ridge)

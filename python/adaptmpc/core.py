@@ -1,6 +1,9 @@
 """The numerical core of the controller: the discounted LQR backward pass, the
 box-constrained iLQR solver with the paper's end-effector cost, and the online
-normal-inverse-Wishart dynamics estimator (SPEC sections 1-3).
+normal-inverse-Wishart dynamics estimator (SPEC sections 1-3): its parts
+(:class:`OnlineNIW`, :func:`niw_map`, :func:`condition_gaussian`,
+:func:`adapt_forgetting`) and the whole step in one C++ call
+(:class:`AdaptiveEstimator`), with its settings (:class:`ForgettingOptions`).
 
 Everything here is a typed layer over the C++ extension ``adaptmpc._core``.
 Arrays are float64 NumPy arrays (other real dtypes are converted; complex,
@@ -12,6 +15,7 @@ it should have. The C++ routines release the GIL while they compute.
 from __future__ import annotations
 
 import enum
+import math
 from dataclasses import dataclass
 from typing import NamedTuple, Sequence
 
@@ -26,13 +30,27 @@ NotPositiveDefiniteError = _core.NotPositiveDefiniteError
 """Raised (a ``numpy.linalg.LinAlgError``) when Quu cannot be made positive
 definite within the regularisation schedule."""
 
+DegenerateCovarianceError = _core.DegenerateCovarianceError
+"""Raised (a ``numpy.linalg.LinAlgError``) when a Gaussian model cannot be
+used: the covariance over [x; u] (plus the ridge) is not positive definite,
+or the conditional covariance is clearly negative. A numerical failure, not
+bad input: a control loop catches it and falls back to another model."""
+
+# The regularisation schedule of Quu (the LQR backward pass and iLQR): raised
+# to max(REG_MIN, REG_FACTOR * reg) on a failed factorisation, given up past REG_MAX.
 REG_MIN: float = _core.REG_MIN
 REG_FACTOR: float = _core.REG_FACTOR
 REG_MAX: float = _core.REG_MAX
+# rho = (e_emp + RHO_GUARD) / (e_prior + RHO_GUARD) in the forgetting rule.
+RHO_GUARD: float = _core.RHO_GUARD
 
 __all__ = [
+    "AdaptiveEstimator",
     "BoxQPResult",
+    "DegenerateCovarianceError",
     "EndEffectorCost",
+    "EstimatorStep",
+    "ForgettingOptions",
     "ForgettingUpdate",
     "ILQR",
     "ILQRResult",
@@ -50,9 +68,12 @@ __all__ = [
 ]
 
 
+_FLOAT64 = np.dtype(np.float64)
+
+
 def _f64(name: str, value: ArrayLike) -> FloatArray:
     """Returns ``value`` as a float64 array, refusing non-real dtypes."""
-    if type(value) is np.ndarray and value.dtype == np.float64:
+    if type(value) is np.ndarray and value.dtype is _FLOAT64:
         return value
     arr = np.asarray(value)
     if arr.dtype.kind not in "fiu":
@@ -61,6 +82,8 @@ def _f64(name: str, value: ArrayLike) -> FloatArray:
 
 
 def _real(name: str, value: float) -> float:
+    if type(value) is float:
+        return value
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
     return float(value)
@@ -415,8 +438,9 @@ class ILQR:
 
         Args:
             x0: (dX,) initial state.
-            F: (T, dX, dX+dU) dynamics matrices.
-            f: (T, dX) dynamics offsets.
+            F: (T, dX, dX+dU) dynamics matrices, or one (dX, dX+dU) matrix
+                for every step (a time-invariant model, used without copies).
+            f: (T, dX) dynamics offsets, or one (dX,) offset with a single F.
             cost: the cost, with matching (dx, du).
             u_init: (T, dU) warm start, clipped to the limits (default zeros).
         """
@@ -454,7 +478,9 @@ class OnlineNIW:
         S_hat   = D - mu_hat mu_hat^T
 
     The moments start at zero; :meth:`reset` (or :meth:`from_gaussian`) sets
-    them from one Gaussian fitted to the prior data, as the paper does.
+    them from one Gaussian fitted to the prior data, as the paper does. The
+    controller uses :class:`AdaptiveEstimator`, which holds these moments and
+    does the rest of the step in the same call.
     """
 
     __slots__ = ("_impl",)
@@ -502,23 +528,6 @@ class OnlineNIW:
         """S_hat = D - mu_hat mu_hat^T (a copy)."""
         return self._impl.cov
 
-    def dynamics(
-        self, Phi: ArrayLike, mu0: ArrayLike, m: float, n0: float, N: float, n_in: int, ridge: float = 1e-6
-    ) -> LinearGaussianDynamics:
-        """The local linear-Gaussian dynamics of SPEC section 1 steps 5-6 in
-        one call: :func:`niw_map` of the current moments under the prior
-        (Phi, mu0, m, n0) with N effective samples, conditioned on the first
-        ``n_in`` = dX + dU entries by :func:`condition_gaussian`. Equal to
-        calling the two functions, without the intermediate copies and checks;
-        the workspace is kept between calls.
-        """
-        return LinearGaussianDynamics(
-            *self._impl.dynamics(
-                _f64("Phi", Phi), _f64("mu0", mu0), _real("m", m), _real("n0", n0), _real("N", N),
-                _int("n_in", n_in), _real("ridge", ridge),
-            )
-        )
-
 
 class NIWPosterior(NamedTuple):
     mu: FloatArray
@@ -561,11 +570,12 @@ def niw_map(
 
 
 class LinearGaussianDynamics(NamedTuple):
-    """p(x' | x, u) = N(Fxu [x; u] + fc, F)."""
+    """p(x' | x, u) = N(Fxu [x; u] + fc, cov): the dynamics matrix Fxu
+    (dX, dX+dU), the offset fc (dX,) and the noise covariance cov (dX, dX)."""
 
     Fxu: FloatArray
     fc: FloatArray
-    F: FloatArray
+    cov: FloatArray
 
 
 def condition_gaussian(mu: ArrayLike, Sigma: ArrayLike, n_in: int, ridge: float = 1e-6) -> LinearGaussianDynamics:
@@ -573,15 +583,79 @@ def condition_gaussian(mu: ArrayLike, Sigma: ArrayLike, n_in: int, ridge: float 
     ``n_in`` entries a (the paper's Eq. 2)::
 
         Fxu = Sigma_ba (Sigma_aa + ridge I)^{-1},  fc = mu_b - Fxu mu_a
-        F   = Sigma_bb - Fxu (Sigma_aa + ridge I) Fxu^T   (symmetric)
+        cov = Sigma_bb - Fxu (Sigma_aa + ridge I) Fxu^T   (symmetric)
 
     The ridge is added to the diagonal of Sigma_aa only. Raises ``ValueError``
-    when Sigma is not symmetric, Sigma_aa + ridge I is not positive definite, or
-    F has a negative diagonal (Sigma not positive semi-definite).
+    for a wrong shape, NaN/inf or an asymmetric Sigma, and
+    :data:`DegenerateCovarianceError` when Sigma_aa + ridge I is not positive
+    definite or cov has a negative diagonal (Sigma not positive semi-definite).
     """
     return LinearGaussianDynamics(
         *_core.condition_gaussian(_f64("mu", mu), _f64("Sigma", Sigma), _int("n_in", n_in), _real("ridge", ridge))
     )
+
+
+def _bounds(name: str, value: object, lo: float, hi: float) -> tuple[float, float]:
+    if not isinstance(value, (tuple, list)) or len(value) != 2:
+        raise TypeError(f"{name} must be a pair (low, high), got {value!r}")
+    a, b = (_real(name, v) for v in value)
+    if not (math.isfinite(a) and math.isfinite(b) and lo <= a <= b <= hi):
+        raise ValueError(f"{name} must be (low, high) with {lo:g} <= low <= high <= {hi:g}, got {value!r}")
+    return a, b
+
+
+@dataclass(frozen=True)
+class ForgettingOptions:
+    """The online estimator's adaptive forgetting (the paper's Eq. 5) and
+    start, validated on construction; the defaults are defined here only.
+
+    At every step the empirical Gaussian N(mu_hat, S_hat) and the prior's
+    N(mu0, Phi/n0) predict x_t from [x_{t-1}; u_{t-1}], and with
+    rho = (|x_emp - x_t|^2 + g) / (|x_pri - x_t|^2 + g), g = RHO_GUARD (so
+    that 0/0, both models exact, gives rho = 1)::
+
+        beta = clip(1 - eta0 rho, *beta_bounds),   N = clip(nu0 / rho, *n_bounds)
+
+    Attributes:
+        eta0, nu0: the paper's 8 and 1.
+        beta_bounds: the paper gives none; [0.1, 0.99] keeps at least a tenth
+            of the old statistics and forgets at least 1 % per step.
+        n_bounds: N is the weight of the empirical moments against the
+            prior's Phi (with n0 = 1, one "sample" of the prior data's spread,
+            far wider than the recent samples' spread), not a count of
+            samples: where the local data predict well rho is 1e-5..1e-3, and
+            the paper's N = nu0 / rho = 1e3..1e5 is what lets them outweigh
+            Phi. [0.1, 1e4] only guards rho -> 0 and rho -> inf (on the arm
+            tasks' development seeds, upper bounds of 200, 1e4 and 1e6 gave
+            adapt-linear 19, 23 and 27 successes of 128: within the noise).
+        beta_init: beta of the first update of an episode.
+        n_init: N at the first step, before any transition is seen.
+        ridge: added to the diagonal of the [x; u] block whenever a Gaussian
+            is conditioned on [x; u] (the two predictions and the posterior).
+    """
+
+    eta0: float = 8.0
+    nu0: float = 1.0
+    beta_bounds: tuple[float, float] = (0.1, 0.99)
+    n_bounds: tuple[float, float] = (0.1, 1e4)
+    beta_init: float = 0.9
+    n_init: float = 1.0
+    ridge: float = 1e-6
+
+    def __post_init__(self) -> None:
+        for name in ("eta0", "nu0"):
+            v = _real(name, getattr(self, name))
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"{name} must be finite and > 0, got {getattr(self, name)!r}")
+        _bounds("beta_bounds", self.beta_bounds, 0.0, 1.0)
+        _bounds("n_bounds", self.n_bounds, 0.0, 1.7976931348623157e308)
+        beta_init = _real("beta_init", self.beta_init)
+        if not 0.0 <= beta_init <= 1.0:
+            raise ValueError(f"beta_init must be in [0, 1], got {self.beta_init!r}")
+        for name in ("n_init", "ridge"):
+            v = _real(name, getattr(self, name))
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"{name} must be finite and >= 0, got {getattr(self, name)!r}")
 
 
 class ForgettingUpdate(NamedTuple):
@@ -603,35 +677,18 @@ def adapt_forgetting(
     n0: float,
     xu_prev: ArrayLike,
     x: ArrayLike,
-    *,
-    eta0: float = 8.0,
-    nu0: float = 1.0,
-    beta_bounds: tuple[float, float] = (0.1, 0.99),
-    n_bounds: tuple[float, float] = (0.1, 1e4),
-    ridge: float = 1e-6,
+    options: ForgettingOptions = ForgettingOptions(),
 ) -> ForgettingUpdate:
-    """The paper's adaptive forgetting rule (Eq. 5).
+    """The paper's adaptive forgetting rule (Eq. 5; see :class:`ForgettingOptions`).
 
     Conditions the empirical Gaussian N(mu_hat, S_hat) and the prior Gaussian
-    N(mu0, Phi/n0) on xu_prev = [x_{t-1}; u_{t-1}] to predict x_t, and sets::
-
-        rho  = (|x_emp - x_t|^2 + eps) / (|x_pri - x_t|^2 + eps),  eps = 1e-12
-        beta = clip(1 - eta0 rho, *beta_bounds)
-        N    = clip(nu0 / rho, *n_bounds)
-
-    eps makes 0/0 (both models exact) give rho = 1. The paper gives no bounds;
-    beta in [0.1, 0.99] keeps at least a tenth of the old statistics and
-    forgets at least 1 % per step. N is the weight of the empirical moments
-    against the prior's Phi (with n0 = 1, one "sample" of the prior data's
-    spread, which is far wider than the recent samples' spread), not a count
-    of samples: where the local data predict well rho is 1e-5..1e-3, and the
-    paper's N = nu0 / rho = 1e3..1e5 is what lets them outweigh Phi. The
-    bounds [0.1, 1e4] only guard rho -> 0 and rho -> inf (on the arm tasks'
-    development seeds, upper bounds of 200, 1e4 and 1e6 gave adapt-linear
-    19, 23 and 27 successes of 128: within the noise).
+    N(mu0, Phi/n0) on xu_prev = [x_{t-1}; u_{t-1}] to predict x_t and returns
+    beta and N for the next step with rho and both squared errors. Raises
+    :data:`DegenerateCovarianceError` when either Gaussian cannot predict
+    (its [x; u] block plus the ridge is not positive definite).
     """
-    lo_b, hi_b = (_real("beta_bounds", b) for b in beta_bounds)
-    lo_n, hi_n = (_real("n_bounds", b) for b in n_bounds)
+    if not isinstance(options, ForgettingOptions):
+        raise TypeError(f"options must be ForgettingOptions, got {type(options).__name__}")
     return ForgettingUpdate(
         *_core.adapt_forgetting(
             _f64("mu_hat", mu_hat),
@@ -641,10 +698,109 @@ def adapt_forgetting(
             _real("n0", n0),
             _f64("xu_prev", xu_prev),
             _f64("x", x),
-            _real("eta0", eta0),
-            _real("nu0", nu0),
-            (lo_b, hi_b),
-            (lo_n, hi_n),
-            _real("ridge", ridge),
+            options.eta0,
+            options.nu0,
+            options.beta_bounds,
+            options.n_bounds,
+            options.ridge,
         )
     )
+
+
+class EstimatorStep(NamedTuple):
+    """What :meth:`AdaptiveEstimator.step` returns: the local dynamics, the
+    forgetting rule's output (beta and N now in force; rho and both squared
+    prediction errors, NaN where nothing was predicted) and whether the rule
+    fell back (it could not predict; beta and N at their lower bounds)."""
+
+    dynamics: LinearGaussianDynamics
+    forgetting: ForgettingUpdate
+    fell_back: bool
+
+
+def _estimator_step(out: tuple[FloatArray, FloatArray, FloatArray, tuple[float, float, float, float, float, bool]],
+                    ) -> EstimatorStep:
+    # tuple.__new__ builds the named tuples without their Python-level
+    # __new__: this runs at every control step.
+    Fxu, fc, cov, forgetting = out
+    return tuple.__new__(EstimatorStep, (tuple.__new__(LinearGaussianDynamics, (Fxu, fc, cov)),
+                                         tuple.__new__(ForgettingUpdate, forgetting[:5]), forgetting[5]))
+
+
+class AdaptiveEstimator:
+    """The online dynamics estimator of one episode (SPEC section 1 steps 2,
+    4, 5 and 6), one call per control step, in C++ without allocation.
+
+    It owns the moments (mu_hat, D) of the tuples p = [x_{t-1}; u_{t-1}; x_t],
+    the forgetting factor beta and the weight N of the moments against the
+    prior. :meth:`step` with the newest tuple and the prior's NIW parameters
+    (Phi, mu0, m, n0):
+
+    1. folds p into the moments with the current beta (:class:`OnlineNIW`);
+    2. the forgetting rule (paper Eq. 5, :class:`ForgettingOptions`) predicts
+       x_t from [x_{t-1}; u_{t-1}] with the moments and with the prior and
+       sets beta (for the next step) and N; when it cannot predict (a
+       degenerate empirical covariance), beta and N fall to their lower
+       bounds (forget fast, lean on the prior);
+    3. the NIW MAP posterior (:func:`niw_map`) with N is conditioned on
+       [x; u] (:func:`condition_gaussian`) into the local dynamics.
+
+    :meth:`posterior` is step 3 alone, for the first step of an episode.
+    Both raise :data:`DegenerateCovarianceError` when the posterior cannot be
+    conditioned (the moments, beta and N are updated all the same). The
+    results equal those of the separate functions on the same inputs.
+
+    Args:
+        dx, du: state and control dimensions (the tuples have 2 dX + dU entries).
+        options: the forgetting rule, its bounds, the start and the ridge.
+    """
+
+    __slots__ = ("_impl", "options")
+
+    def __init__(self, dx: int, du: int, options: ForgettingOptions = ForgettingOptions()) -> None:
+        if not isinstance(options, ForgettingOptions):
+            raise TypeError(f"options must be ForgettingOptions, got {type(options).__name__}")
+        self.options = options
+        self._impl = _core.AdaptiveEstimator(
+            _int("dx", dx), _int("du", du), options.eta0, options.nu0, options.beta_bounds, options.n_bounds,
+            options.ridge, options.beta_init, options.n_init,
+        )
+
+    dx = property(lambda self: self._impl.dx, doc="State dimension.")
+    du = property(lambda self: self._impl.du, doc="Control dimension.")
+    dim = property(lambda self: self._impl.dim, doc="2 dX + dU, the size of a tuple.")
+    beta = property(lambda self: self._impl.beta, doc="The forgetting factor of the next update.")
+    N = property(lambda self: self._impl.N, doc="The weight of the moments against the prior.")
+    mean = property(lambda self: self._impl.mean, doc="mu_hat (a copy).")
+    second_moment = property(lambda self: self._impl.second_moment, doc="D (a copy).")
+    cov = property(lambda self: self._impl.cov, doc="S_hat = D - mu_hat mu_hat^T (a copy).")
+
+    @property
+    def forgetting(self) -> tuple[ForgettingUpdate, bool]:
+        """The forgetting rule's output at the last step and whether it fell back."""
+        beta, N, rho, err_emp, err_prior, fell_back = self._impl.forgetting
+        return ForgettingUpdate(beta, N, rho, err_emp, err_prior), bool(fell_back)
+
+    def reset(self, mean: ArrayLike, cov: ArrayLike) -> None:
+        """A new episode: the moments of N(mean, cov) (the paper initialises
+        them from one Gaussian of all prior data), beta and N at their initial values."""
+        mean = _f64("mean", mean)
+        cov = _f64("cov", cov)
+        d = self.dim
+        if mean.shape != (d,):
+            raise ValueError(f"mean must have shape (dim,) = ({d},), got {mean.shape}")
+        if cov.shape != (d, d):
+            raise ValueError(f"cov must have shape (dim, dim) = ({d}, {d}), got {cov.shape}")
+        self._impl.reset(mean, cov + np.outer(mean, mean))
+
+    def step(self, p: ArrayLike, Phi: ArrayLike, mu0: ArrayLike, m: float, n0: float) -> EstimatorStep:
+        """One control step with the newest tuple p (dim,) under the prior
+        (Phi (dim, dim) symmetric, mu0 (dim,), m > 0, n0 > 0)."""
+        return _estimator_step(self._impl.step(_f64("p", p), _f64("Phi", Phi), _f64("mu0", mu0), _real("m", m),
+                                               _real("n0", n0)))
+
+    def posterior(self, Phi: ArrayLike, mu0: ArrayLike, m: float, n0: float) -> EstimatorStep:
+        """The local dynamics of the current moments under the prior with the
+        current N, without a new tuple (the first step of an episode)."""
+        return _estimator_step(self._impl.posterior(_f64("Phi", Phi), _f64("mu0", mu0), _real("m", m),
+                                                    _real("n0", n0)))

@@ -18,10 +18,7 @@ struct ILQROptions {
   double gamma = 1.0;          // discount of the objective sum_t gamma^t l_t + gamma^T l_T
   int max_iter = 20;           // cap on backward/forward iterations
   double tol = 1e-4;           // stop when the relative cost improvement falls below tol
-  double reg_init = 0.0;       // initial LM regularisation on Quu's diagonal
-  double reg_min = 1e-6;       // smallest non-zero regularisation
-  double reg_max = 1e10;       // give up past this
-  double reg_factor = 10.0;    // raise/lower factor
+  double reg_init = 0.0;       // initial LM regularisation on Quu's diagonal (then kRegularisation)
   int line_search_steps = 10;  // step sizes 1, 1/2, ..., 2^-(steps-1)
   double armijo = 1e-4;        // accept when actual >= armijo * expected improvement
 };
@@ -34,9 +31,14 @@ enum class ILQRStatus : int {
   kNonFinite = 4,  // the warm-start rollout produced NaN or inf
 };
 
+// x_{t+1} = F_t [x_t; u_t] + f_t with F_t = F + t * F_stride (dx x (dx+du),
+// row-major) and f_t = f + t * f_stride. The strides are dx (dx + du) and dx
+// for a stack of T models, 0 for one model used at every step.
 struct ILQRDynamics {
-  const double* F;  // (T, dx, dx+du) row-major
-  const double* f;  // (T, dx)
+  const double* F;
+  const double* f;
+  std::ptrdiff_t F_stride;
+  std::ptrdiff_t f_stride;
 };
 
 class ILQR {
@@ -87,7 +89,7 @@ class ILQR {
   QStage stage_;
   UnconstrainedGains gains_;
   BoxQP qp_;
-  Mat Vxx_, Quu_reg_, QuuF_, Qux_;
+  Mat Vxx_, Quu_reg_, QuuF_;
   Vec c_, Vx_, z_, xt_, xnext_, dxb_, ut_, lo_, hi_, kt_, Qk_;
   double dV1_ = 0.0, dV2_ = 0.0;  // expected improvement: alpha dV1 + alpha^2 dV2
   double reg_ = 0.0;

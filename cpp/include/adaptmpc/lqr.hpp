@@ -4,16 +4,10 @@
 
 #include <Eigen/Cholesky>
 
+#include "adaptmpc/regularisation.hpp"
 #include "adaptmpc/types.hpp"
 
 namespace adaptmpc {
-
-// Regularisation schedule for Quu: on a failed Cholesky the value added to
-// Quu's diagonal becomes max(kRegMin, kRegFactor * reg) and the pass restarts
-// at the last step; past kRegMax the pass gives up.
-constexpr double kRegMin = 1e-6;
-constexpr double kRegFactor = 10.0;
-constexpr double kRegMax = 1e10;
 
 // Workspace for one stage of the backward recursion, without the cost:
 //   Q = gamma F^T Vxx' F,   q = c + gamma F^T (Vx' + Vxx' f).
@@ -77,8 +71,9 @@ struct LQRSolutionView {
 class LQRBackward {
  public:
   LQRBackward(int T, int dx, int du);
-  // Returns the regularisation finally used; throws NotPositiveDefinite when
-  // reg would exceed kRegMax.
+  // On a failed Cholesky the pass restarts at the last step with the
+  // regularisation raised by kRegularisation. Returns the regularisation
+  // finally used; throws NotPositiveDefinite when it is exhausted.
   double run(const LQRProblem& p, const LQRSolutionView& out, double gamma, double reg);
 
  private:

@@ -24,11 +24,13 @@ class NotPositiveDefinite : public std::runtime_error {
   using std::runtime_error::runtime_error;
 };
 
-// Raised for inputs that are well-typed but mathematically invalid
-// (for example a covariance whose input block is not positive definite).
-class InvalidArgument : public std::invalid_argument {
+// Raised when a covariance that must be positive definite is not: a
+// degenerate or indefinite Gaussian model, a numerical failure that a control
+// loop can recover from (fall back to another model). Bound to Python as
+// DegenerateCovarianceError, a numpy.linalg.LinAlgError.
+class DegenerateCovariance : public std::runtime_error {
  public:
-  using std::invalid_argument::invalid_argument;
+  using std::runtime_error::runtime_error;
 };
 
 }  // namespace adaptmpc

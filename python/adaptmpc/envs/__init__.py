@@ -1,19 +1,42 @@
 """The simulated task suite: a PR2-like 7-DoF arm in MuJoCo with four
-contact-rich manipulation tasks, as Gymnasium environments."""
+contact-rich manipulation tasks, as Gymnasium environments.
+
+``TaskSpec``, ``TASKS_SPECS`` and ``TASKS`` (:mod:`adaptmpc.envs.specs`) need
+NumPy only. The environment (``make``, ``ArmTaskEnv``, ``task_cost``,
+``solve_ik``; :mod:`adaptmpc.envs.env`) needs MuJoCo and Gymnasium (the
+``sim`` extra) and is imported on first use. Importing this package
+registers the tasks with Gymnasium as ``adaptmpc/<task>-v0`` when Gymnasium
+is installed (the Gymnasium convention; the entry point is a string, so
+MuJoCo is imported only when an environment is made).
+"""
 
 from __future__ import annotations
 
-import gymnasium
+import importlib
+import importlib.util
+from typing import TYPE_CHECKING, Any
 
-from adaptmpc.envs.env import ArmTaskEnv, make, solve_ik, task_cost
-from adaptmpc.envs.tasks import TASKS_SPECS, TaskSpec
+from adaptmpc.envs.specs import TASKS, TASKS_SPECS, TaskSpec
 
-TASKS: tuple[str, ...] = tuple(TASKS_SPECS)
+if TYPE_CHECKING:
+    from adaptmpc.envs.env import ArmTaskEnv, make, solve_ik, task_cost
 
 __all__ = ["TASKS", "TASKS_SPECS", "ArmTaskEnv", "TaskSpec", "make", "solve_ik", "task_cost"]
 
+_ENV_NAMES = ("ArmTaskEnv", "make", "solve_ik", "task_cost")
 
-def _register() -> None:
+
+def __getattr__(name: str) -> Any:
+    if name in _ENV_NAMES:
+        return getattr(importlib.import_module("adaptmpc.envs.env"), name)
+    raise AttributeError(f"module 'adaptmpc.envs' has no attribute {name!r}")
+
+
+def _register_with_gymnasium() -> None:
+    if importlib.util.find_spec("gymnasium") is None:
+        return
+    import gymnasium
+
     for name in TASKS:
         env_id = f"adaptmpc/{name}-v0"
         if env_id not in gymnasium.registry:
@@ -21,4 +44,4 @@ def _register() -> None:
                                max_episode_steps=None)
 
 
-_register()
+_register_with_gymnasium()

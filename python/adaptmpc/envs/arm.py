@@ -24,6 +24,7 @@ with 5 steps per 20 Hz control step. Our own choices, documented here:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -94,8 +95,9 @@ def add_arm(spec: mujoco.MjSpec) -> mujoco.MjsBody:
         joint = body.add_joint(name=name, type=mujoco.mjtJoint.mjJNT_HINGE, axis=list(_AXES[i]))
         joint.damping = [DAMPING[i], 0.0, 0.0]  # MuJoCo 4: linear term first
         joint.armature = ARMATURE
-        if JOINT_RANGES[i] is not None:
-            joint.range = list(JOINT_RANGES[i])
+        joint_range = JOINT_RANGES[i]
+        if joint_range is not None:
+            joint.range = list(joint_range)
             joint.limited = mujoco.mjtLimited.mjLIMITED_TRUE
         else:
             joint.limited = mujoco.mjtLimited.mjLIMITED_FALSE
@@ -124,11 +126,13 @@ def new_spec() -> mujoco.MjSpec:
     return spec
 
 
-def object_geom(body: mujoco.MjsBody, **kwargs) -> None:
+def object_geom(body: mujoco.MjsBody, **kwargs: Any) -> None:
+    """A geom of the held object (collides with the fixture only)."""
     body.add_geom(rgba=[0.85, 0.45, 0.1, 1], mass=0, **_OBJECT_BITS, **_CONTACT, **kwargs)
 
 
-def fixture_geom(body: mujoco.MjsBody, **kwargs) -> None:
+def fixture_geom(body: mujoco.MjsBody, **kwargs: Any) -> None:
+    """A geom of the fixture (collides with the object only)."""
     body.add_geom(rgba=[0.3, 0.5, 0.8, 1], **_FIXTURE_BITS, **_CONTACT, **kwargs)
 
 

@@ -24,7 +24,8 @@ import mujoco
 import numpy as np
 
 from adaptmpc.envs import arm
-from adaptmpc.envs.tasks import TASKS_SPECS, TaskSpec, build, seated_points
+from adaptmpc.envs.geometry import build
+from adaptmpc.envs.specs import TASKS_SPECS, TaskSpec, seated_points
 
 if TYPE_CHECKING:
     from adaptmpc.core import EndEffectorCost
@@ -141,7 +142,8 @@ class ArmTaskEnv(gymnasium.Env):
     def distances(self, x: np.ndarray | None = None) -> np.ndarray:
         """Distance of each point to its true target."""
         x = self.state() if x is None else x
-        return np.linalg.norm(x[POINTS_SLICE].reshape(3, 3) - self.targets_true, axis=1)
+        dist: np.ndarray = np.linalg.norm(x[POINTS_SLICE].reshape(3, 3) - self.targets_true, axis=1)
+        return dist
 
     def _info(self, x: np.ndarray) -> dict[str, Any]:
         dist = self.distances(x)
@@ -161,7 +163,8 @@ class ArmTaskEnv(gymnasium.Env):
 
     # ------------------------------------------------------------------ gym API
 
-    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+    def reset(self, *, seed: int | None = None,
+              options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
         rng = self.np_random
         task = self.task
@@ -178,7 +181,7 @@ class ArmTaskEnv(gymnasium.Env):
         self._steps = 0
         return x, self._info(x)
 
-    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         a = np.asarray(action, dtype=float)
         if a.shape != (ACT_DIM,):
             raise ValueError(f"action must have shape ({ACT_DIM},), got {a.shape}")
@@ -204,7 +207,8 @@ class ArmTaskEnv(gymnasium.Env):
         cam.lookat[:] = [*self.targets_true[0][:2], self.task.fixture_top]
         cam.distance, cam.azimuth, cam.elevation = 1.4, 150, -25
         self._renderer.update_scene(self.data, cam)
-        return self._renderer.render()
+        frame: np.ndarray = self._renderer.render()
+        return frame
 
     def close(self) -> None:
         if self._renderer is not None:

@@ -36,7 +36,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 import numpy as np
 import torch
@@ -69,6 +69,16 @@ class DynamicsNet(nn.Module):
         dt: the control step (s).
         substeps: n, the simulator's semi-implicit substeps per control step.
     """
+
+    if TYPE_CHECKING:  # the registered buffers, declared for the type checker only
+        pos_index: Tensor
+        vel_index: Tensor
+        in_mean: Tensor
+        in_std: Tensor
+        acc_mean: Tensor
+        acc_std: Tensor
+        base: Tensor
+        gain: Tensor
 
     def __init__(self, dx: int, du: int, context: bool, pos_index: list[int], vel_index: list[int],
                  dt: float = 0.05, substeps: int = 1, hidden: tuple[int, int] = HIDDEN) -> None:
@@ -125,7 +135,8 @@ class DynamicsNet(nn.Module):
         z = (inputs - self.in_mean) / self.in_std
         h = torch.relu(self.l1(z))
         h = torch.relu(self.l2(h))
-        return self.l3(h) * self.acc_std + self.acc_mean
+        a: Tensor = self.l3(h) * self.acc_std + self.acc_mean
+        return a
 
     def integrate(self, x: Tensor, a: Tensor) -> Tensor:
         """v' = v + a dt, p' = p + v dt + c a dt^2 (x: (..., dx))."""
@@ -230,14 +241,18 @@ def train_network(data: TransitionDataset, arch: str, *, pos_index: list[int] | 
     delta_std = (data.x_next - data.x)[tr].std(0) + 1e-6
 
     model = DynamicsNet(dx, du, context, pos_index, vel_index, dt=dt, substeps=substeps)
-    as_t = lambda a: torch.as_tensor(a, dtype=torch.float32)  # noqa: E731
+
+    def as_t(a: np.ndarray) -> Tensor:
+        return torch.as_tensor(a, dtype=torch.float32)
+
     model.set_normalisation(as_t(in_mean), as_t(in_std), as_t(acc_mean), as_t(acc_std))
     X_tr, Y_tr = as_t(inputs[tr]), as_t(data.x_next[tr])
     X_va, Y_va = as_t(inputs[val]), as_t(data.x_next[val])
     scale = as_t(1.0 / delta_std)
 
     def loss_of(X: Tensor, Y: Tensor) -> Tensor:
-        return (((model(X) - Y) * scale) ** 2).mean()
+        prediction: Tensor = model(X)
+        return (((prediction - Y) * scale) ** 2).mean()
 
     opt = torch.optim.Adam(model.parameters(), lr=lr)
     bar = None
@@ -258,7 +273,7 @@ def train_network(data: TransitionDataset, arch: str, *, pos_index: list[int] | 
             idx = perm[i : i + batch_size]
             opt.zero_grad()
             loss = loss_of(X_tr[idx], Y_tr[idx])
-            loss.backward()
+            loss.backward()  # type: ignore[no-untyped-call]
             opt.step()
             total += loss.item() * idx.numel()
         model.eval()

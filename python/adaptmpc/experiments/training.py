@@ -4,7 +4,7 @@
 transition of ``data`` except those of task ``exclude`` and writes, in
 ``out``: ``ARCH-without-TASK.pt`` (TorchScript), ``ARCH-without-TASK.json``
 (manifest) and ``ARCH-without-TASK.png`` (the loss curves). The shipped
-priors (``adaptmpc/shipped_priors``) are made by ``make priors``: the
+priors (``adaptmpc/priors/shipped``) are made by ``make priors``: the
 standard data collection followed by this for both networks and all four
 tasks.
 """
@@ -15,46 +15,9 @@ import platform
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from adaptmpc.data import TransitionDataset
-from adaptmpc.priors import tuple_gaussian
-
-SHIPPED = Path(__file__).parent / "shipped_priors"
-
-
-def prior_name(arch: str, exclude: str) -> str:
-    return f"{arch}-without-{exclude}"
-
-
-def shipped_prior(arch: str, task: str, folder: Path | None = None) -> Path:
-    """The file of network ``arch`` trained without ``task`` (in ``folder``,
-    default the priors shipped with the package)."""
-    path = (SHIPPED if folder is None else Path(folder)) / f"{prior_name(arch, task)}.pt"
-    if not path.is_file():
-        raise FileNotFoundError(f"no network prior {path}; make it with "
-                                f"'adaptmpc train-prior --arch {arch} --exclude {task} --data DATA --out {path.parent}'")
-    return path
-
-
-def plot_losses(train: list[float], val: list[float], best: int, title: str, path: Path) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(5, 3.2), dpi=100)
-    ax.semilogy(np.arange(1, len(train) + 1), train, label="training")
-    ax.semilogy(np.arange(1, len(val) + 1), val, label="validation")
-    ax.axvline(best + 1, color="0.6", ls="--", lw=1, label=f"kept (epoch {best + 1})")
-    ax.set_xlabel("epoch")
-    ax.set_ylabel("normalised next-state MSE")
-    ax.set_title(title, fontsize=9)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+from adaptmpc.priors.base import tuple_gaussian
+from adaptmpc.priors.serialization import prior_name
 
 
 def train_prior(data: Path | TransitionDataset, arch: str, exclude: str, out: Path, *, seed: int = 0,
@@ -62,8 +25,9 @@ def train_prior(data: Path | TransitionDataset, arch: str, exclude: str, out: Pa
     """Trains, checks the split and writes the three files; returns the .pt path."""
     import torch
 
-    from adaptmpc.networks import train_network
-    from adaptmpc.serialization import data_hash, save_network
+    from adaptmpc.experiments.media import plot_losses
+    from adaptmpc.priors.networks import train_network
+    from adaptmpc.priors.serialization import data_hash, save_network
 
     full = data if isinstance(data, TransitionDataset) else TransitionDataset.load(Path(data))
     if exclude not in full.tasks:
@@ -90,4 +54,4 @@ def train_prior(data: Path | TransitionDataset, arch: str, exclude: str, out: Pa
     return path
 
 
-__all__ = ["SHIPPED", "plot_losses", "prior_name", "shipped_prior", "train_prior"]
+__all__ = ["train_prior"]

@@ -15,63 +15,62 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
-from adaptmpc.core import ILQR
+from adaptmpc.controllers.mpc import MPCOptions, RecedingHorizon
+from adaptmpc.core import FloatArray
 from adaptmpc.envs import arm
 from adaptmpc.envs.env import ACT_DIM, OBS_DIM, ArmTaskEnv, task_cost
-from adaptmpc.exploration import exploration_noise
 
 _NS = 14  # the joint state [q; dq]; the point coordinates are functions of it
+
+
+# The oracle is deterministic by default: it is the upper bound of every
+# table, not a method that needs to explore.
+ORACLE_OPTIONS = MPCOptions(explore_scale=0.0)
 
 
 class OracleMPC:
     """iLQR MPC under finite-difference linearisations of the simulator.
 
     Args:
-        env: the environment whose model (including the fixture's position) is used.
-        horizon, gamma: as for the adaptive controller (15, 0.95).
-        max_iter: iLQR iterations per control step (warm-started).
+        env: the environment whose model (including the fixture's position)
+            is used; every ``reset`` reads the targets it gives for the episode.
+        options: as for the adaptive controller (horizon 15, discount 0.95,
+            3 iterations), without exploration by default.
         eps: forward-difference step for joint angles, velocities and torques.
-        explore_scale: s in u ~ N(u_plan, s Quu^{-1}), the paper's exploration
-            noise (SPEC section 1 step 8); 0 gives the deterministic controller.
-        seed: seed of the exploration noise (re-seeded by ``reset``).
+        seed: seed of the exploration noise for every ``reset`` that gives none.
         linearize: "along" the nominal plan (the oracle proper) or at the
             "current" state only, reused over the horizon (15 times cheaper;
             used to collect prior data).
     """
 
-    def __init__(self, env: ArmTaskEnv, horizon: int = 15, gamma: float = 0.95, max_iter: int = 3,
-                 eps: float = 1e-5, explore_scale: float = 0.0, seed: int | None = None,
-                 linearize: str = "along") -> None:
+    def __init__(self, env: ArmTaskEnv, *, options: MPCOptions = ORACLE_OPTIONS, eps: float = 1e-5,
+                 seed: int | None = None, linearize: str = "along") -> None:
         if linearize not in ("along", "current"):
             raise ValueError(f"linearize must be 'along' or 'current', got {linearize!r}")
-        self.linearize_mode = linearize
-        if not (np.isfinite(explore_scale) and explore_scale >= 0):
-            raise ValueError(f"explore_scale must be finite and >= 0, got {explore_scale}")
-        self.explore_scale = float(explore_scale)
-        self.seed = seed
-        self.rng = np.random.default_rng(seed)
-        self.env = env
-        self.model = env.model
-        self.sim = mujoco.MjData(self.model)
-        self.horizon = horizon
-        self.eps = eps
-        self.solver = ILQR(horizon, OBS_DIM, ACT_DIM, u_min=-env.torque_limits, u_max=env.torque_limits,
-                           gamma=gamma, max_iter=max_iter)
-        self.cost = task_cost(env)
-        self.U = np.zeros((horizon, ACT_DIM))
-        m = self.model
+        if not (np.isfinite(eps) and eps > 0):
+            raise ValueError(f"eps must be finite and > 0, got {eps!r}")
+        m = env.model
         if m.nq != 7 or m.nv != 7 or m.na != 0:
             raise ValueError("OracleMPC expects a model whose only degrees of freedom are the 7 arm joints")
+        self.linearize_mode = linearize
+        self.seed = seed
+        self.env = env
+        self.model = m
+        self.sim = mujoco.MjData(m)
+        self.eps = eps
+        self.planner = RecedingHorizon(task_cost(env), options, -env.torque_limits, env.torque_limits)
+        self.horizon = options.horizon
         self._spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
         mujoco.mj_resetData(m, self.sim)
         template = np.empty(mujoco.mj_stateSize(m, self._spec))
         mujoco.mj_getState(m, self.sim, template, self._spec)
         self._template = template  # [time, qpos (7), qvel (7), ...]
 
-    def reset(self, x0: np.ndarray) -> None:
-        self.cost = task_cost(self.env)  # the targets given for this episode
-        self.U = np.zeros((self.horizon, ACT_DIM))
-        self.rng = np.random.default_rng(self.seed)
+    def reset(self, x0: FloatArray, *, seed: int | None = None) -> None:
+        """A new episode: the targets the environment gives for it, a zero
+        warm start, exploration noise from ``seed`` (default: the constructor's)."""
+        self.planner.cost.set_targets(self.env.targets_given)
+        self.planner.restart(self.seed if seed is None else seed)
 
     def _initial_states(self, S: np.ndarray) -> np.ndarray:
         init = np.repeat(self._template[None], S.shape[0], axis=0)
@@ -130,18 +129,12 @@ class OracleMPC:
         F, f = self.linearize_along(np.vstack([x, x]), u[None])
         return F[0], f[0]
 
-    def act(self, x: np.ndarray) -> np.ndarray:
+    def act(self, x: FloatArray) -> FloatArray:
+        """The action for state x: iLQR under the simulator's linearisation."""
+        U = self.planner.U
         if self.linearize_mode == "along":
-            X = self.nominal(x, self.U)
-            F, f = self.linearize_along(X, self.U)
+            X = self.nominal(x, U)
+            F, f = self.linearize_along(X, U)
         else:
-            F1, f1 = self.linearize(x, self.U[0])
-            F = np.repeat(F1[None], self.horizon, axis=0)
-            f = np.repeat(f1[None], self.horizon, axis=0)
-        plan = self.solver.solve(x, F, f, self.cost, self.U)
-        u = plan.u[0].copy()
-        self.U = np.vstack([plan.u[1:], plan.u[-1:]])
-        if self.explore_scale > 0:
-            u = u + exploration_noise(plan.Quu[0], self.explore_scale, self.rng)
-            u = np.clip(u, -self.env.torque_limits, self.env.torque_limits)
-        return u
+            F, f = self.linearize(x, U[0])  # one model for the whole horizon
+        return self.planner.plan(x, F, f)[1]

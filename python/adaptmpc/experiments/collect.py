@@ -57,9 +57,10 @@ def _episode(job: tuple[str, int, str, int]) -> tuple[str, int]:
         hi = np.where(np.isfinite(arm.JOINT_UPPER), arm.JOINT_UPPER - 0.2, q0 + 1.5)
         target, switch = rng.uniform(lo, hi), 0
     else:
-        from adaptmpc.oracle import OracleMPC
+        from adaptmpc.controllers.mpc import MPCOptions
+        from adaptmpc.controllers.oracle import OracleMPC
 
-        controller = OracleMPC(env, explore_scale=1e-3, seed=seed, linearize="current")
+        controller = OracleMPC(env, options=MPCOptions(explore_scale=1e-3), seed=seed, linearize="current")
         controller.reset(x)
     xs, us, xn = [], [], []
     truncated = False

@@ -1,6 +1,7 @@
-"""Saving and loading network priors: the only module that touches the
-serialisation format, so that moving from TorchScript to ``torch.export`` is
-a change here alone.
+"""Saving, loading and finding network priors: the only module that touches
+the serialisation format, so that moving from TorchScript to ``torch.export``
+is a change here alone. The priors shipped with the package are in
+``adaptmpc/priors/shipped/`` (:func:`shipped_prior` finds one).
 
 A network prior is two files side by side:
 
@@ -34,6 +35,7 @@ from typing import Any, Iterator
 import numpy as np
 
 FORMAT = 1
+SHIPPED = Path(__file__).parent / "shipped"
 _DEPRECATED = r"`torch\.jit\.(script|save|load)` is deprecated"
 
 
@@ -55,7 +57,7 @@ def data_hash(x: np.ndarray, u: np.ndarray, x_next: np.ndarray, task: np.ndarray
 
 def save_network(model: Any, path: Path, manifest: dict[str, Any], tuple_mean: np.ndarray, tuple_cov: np.ndarray,
                  residual_cov: np.ndarray) -> Path:
-    """Scripts ``model`` (a :class:`~adaptmpc.networks.DynamicsNet`) in
+    """Scripts ``model`` (a :class:`~adaptmpc.priors.networks.DynamicsNet`) in
     float64 with the prior's buffers, writes ``path`` and the manifest beside
     it (each to a temporary name first, then renamed); returns ``path``."""
     import torch
@@ -81,6 +83,21 @@ def save_network(model: Any, path: Path, manifest: dict[str, Any], tuple_mean: n
     return path
 
 
+def prior_name(arch: str, exclude: str) -> str:
+    """The file stem of network ``arch`` trained without task ``exclude``."""
+    return f"{arch}-without-{exclude}"
+
+
+def shipped_prior(arch: str, task: str, folder: Path | None = None) -> Path:
+    """The file of network ``arch`` trained without ``task`` (in ``folder``,
+    default the priors shipped with the package)."""
+    path = (SHIPPED if folder is None else Path(folder)) / f"{prior_name(arch, task)}.pt"
+    if not path.is_file():
+        raise FileNotFoundError(f"no network prior {path}; make it with "
+                                f"'adaptmpc train-prior --arch {arch} --exclude {task} --data DATA --out {path.parent}'")
+    return path
+
+
 def manifest_path(path: Path) -> Path:
     return Path(path).with_suffix(".json")
 
@@ -95,7 +112,7 @@ def load_manifest(path: Path) -> dict[str, Any]:
     return meta
 
 
-def load_network(path: Path) -> tuple[Any, dict[str, Any]]:
+def load_network(path: str | Path) -> tuple[Any, dict[str, Any]]:
     """(scripted module, manifest) of the network prior at ``path``."""
     import torch
 
@@ -104,9 +121,10 @@ def load_network(path: Path) -> tuple[Any, dict[str, Any]]:
         raise FileNotFoundError(f"no network prior at {path}")
     meta = load_manifest(path)
     with _torchscript_calls():
-        module = torch.jit.load(str(path), map_location="cpu")
+        module = torch.jit.load(str(path), map_location="cpu")  # type: ignore[no-untyped-call]
     module.eval()
     return module, meta
 
 
-__all__ = ["FORMAT", "data_hash", "load_manifest", "load_network", "manifest_path", "save_network"]
+__all__ = ["FORMAT", "SHIPPED", "data_hash", "load_manifest", "load_network", "manifest_path", "prior_name",
+           "save_network", "shipped_prior"]

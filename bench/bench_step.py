@@ -1,0 +1,77 @@
+"""The control step of the adaptive controllers as a robot would see it: the
+time of each ``act`` call over whole episodes (development seeds, one
+thread), median and 90th percentile, with the estimator / prior / planner
+split from the controller's records.
+
+    python bench/bench_step.py [--data data] [--methods adapt-linear,adapt-nn2] [--seeds 100,101,102,103]
+
+It also runs on the build before the package's restructuring (it falls back
+to that build's module names), so that a before/after pair can be measured
+on the same machine one right after the other.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+try:
+    from adaptmpc.experiments.episodes import controller_seed
+    from adaptmpc.experiments.methods import make_controller
+
+    def reset(controller, env, x):
+        controller.reset(x, seed=controller_seed(env))
+except ImportError:  # the layout before adaptmpc.experiments
+    from adaptmpc.episodes import make_controller
+
+    def reset(controller, env, x):
+        controller.reset(x)
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--data", type=Path, default=Path("data"))
+    parser.add_argument("--methods", default="adapt-linear")
+    parser.add_argument("--task", default="insert-cylinder")
+    parser.add_argument("--seeds", default="100,101,102,103")
+    args = parser.parse_args()
+    threadpool_limits(1)
+    import adaptmpc
+    from adaptmpc.envs import make
+
+    env = make(args.task)
+    print(f"adaptmpc {adaptmpc.__file__}, task {args.task}, seeds {args.seeds}")
+    for method in args.methods.split(","):
+        if method in ("adapt-nn1", "adapt-nn2", "nn2-only"):
+            import torch
+
+            torch.set_num_threads(1)
+        controller = make_controller(method, env, args.data)
+        steps, estimator, prior, planner = [], [], [], []
+        for seed in (int(s) for s in args.seeds.split(",")):
+            x, _ = env.reset(seed=seed)
+            reset(controller, env, x)
+            truncated = False
+            while not truncated:
+                tic = time.perf_counter()
+                u = controller.act(x)
+                steps.append(time.perf_counter() - tic)
+                x, _, _, truncated, _ = env.step(u)
+            records = controller.records
+            estimator += [r.estimator_s for r in records]
+            prior += [r.prior_s for r in records]
+            planner += [r.planner_s for r in records]
+        ms = lambda v: 1e3 * float(np.median(v))  # noqa: E731
+        print(f"{method:13s} control step {ms(steps):.3f} ms median ({1e3 * np.percentile(steps, 90):.3f} p90) "
+              f"over {len(steps)} steps; estimator {ms(estimator):.3f}, prior {ms(prior):.3f}, "
+              f"planner {ms(planner):.3f} ms")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

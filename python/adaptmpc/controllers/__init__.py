@@ -1,0 +1,26 @@
+"""The controllers: what an episode drives (:class:`Controller`), the
+receding-horizon planner they share (:mod:`~adaptmpc.controllers.mpc`), the
+adaptive method (:class:`AdaptiveMPC`), the simulator's oracle
+(:class:`~adaptmpc.controllers.oracle.OracleMPC`, needs MuJoCo; imported on
+first use) and the zero-torque baseline."""
+
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+from adaptmpc.controllers.adaptive import AdaptiveMPC, StepRecord
+from adaptmpc.controllers.base import Controller, ZeroController
+from adaptmpc.controllers.mpc import DEFAULT_EXPLORE_SCALE, MPCOptions, RecedingHorizon
+
+if TYPE_CHECKING:
+    from adaptmpc.controllers.oracle import OracleMPC
+
+__all__ = ["DEFAULT_EXPLORE_SCALE", "AdaptiveMPC", "Controller", "MPCOptions", "OracleMPC", "RecedingHorizon",
+           "StepRecord", "ZeroController"]
+
+
+def __getattr__(name: str) -> Any:
+    if name == "OracleMPC":
+        return importlib.import_module("adaptmpc.controllers.oracle").OracleMPC
+    raise AttributeError(f"module 'adaptmpc.controllers' has no attribute {name!r}")

@@ -1,0 +1,162 @@
+"""The receding-horizon part that every model-predictive controller here
+shares (SPEC section 1 steps 7-8): one iLQR solver sized once, warm-started
+at every step from the previous plan shifted by one, the action drawn from
+u ~ N(u_plan, s Quu^{-1}) and clipped to the torque limits, and the options
+that set it (:class:`MPCOptions`). The controllers differ only in where the
+local dynamics come from (:mod:`~adaptmpc.controllers.adaptive`,
+:mod:`~adaptmpc.controllers.oracle`).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from adaptmpc.core import ILQR, EndEffectorCost, FloatArray, ILQRResult
+
+log = logging.getLogger(__name__)
+
+# s of u ~ N(u_plan, s Quu^{-1}). The paper samples every action from this
+# distribution ("a small amount of Gaussian noise", so that a jammed object is
+# wiggled and the data excite the dynamics); the scale of Quu^{-1} follows
+# the cost. On the arm tasks' development seeds (100..131, never the
+# evaluation seeds), each episode with its own noise, adapt-linear succeeded
+# on 21, 18, 23, 20 of 128 with s = 0, 1e-3, 3e-3, 1e-2: the noise neither
+# helps nor hurts much there, so the default keeps the paper's method with
+# the best of these. (One noise sequence shared by all episodes gave 40 to
+# 69 of 128 depending on the sequence: the first steps, where the model is
+# still the prior, decide much of an episode.)
+DEFAULT_EXPLORE_SCALE = 3e-3
+
+
+def _positive_int(name: str, value: object) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+    return int(value)
+
+
+def _real(name: str, value: object) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
+    return float(value)
+
+
+@dataclass(frozen=True)
+class MPCOptions:
+    """Settings of the receding-horizon planner, validated on construction.
+
+    Attributes:
+        horizon: H, the number of planned controls (the paper's 15).
+        gamma: discount of the objective, in (0, 1] (0.95).
+        max_iter: iLQR iterations per control step, warm-started (3).
+        explore_scale: s of the exploration noise u ~ N(u_plan, s Quu^{-1})
+            (``DEFAULT_EXPLORE_SCALE``, chosen for the arm tasks on
+            development seeds; 0 gives the deterministic controller).
+    """
+
+    horizon: int = 15
+    gamma: float = 0.95
+    max_iter: int = 3
+    explore_scale: float = DEFAULT_EXPLORE_SCALE
+
+    def __post_init__(self) -> None:
+        _positive_int("horizon", self.horizon)
+        _positive_int("max_iter", self.max_iter)
+        gamma = _real("gamma", self.gamma)
+        if not 0.0 < gamma <= 1.0:
+            raise ValueError(f"gamma must be in (0, 1], got {self.gamma!r}")
+        scale = _real("explore_scale", self.explore_scale)
+        if not (math.isfinite(scale) and scale >= 0.0):
+            raise ValueError(f"explore_scale must be finite and >= 0, got {self.explore_scale!r}")
+
+
+def exploration_noise(Quu: FloatArray, scale: float, rng: np.random.Generator) -> FloatArray:
+    """A draw from N(0, scale Quu^{-1}). When the solver could not give a
+    positive-definite Quu (a failed plan), its eigenvalues are floored at
+    1e-6 of the largest (or 1 if all vanish) and the event is logged, so a
+    numerical failure never stops the control loop."""
+    z = rng.standard_normal(Quu.shape[0])
+    try:
+        L = np.linalg.cholesky(Quu)
+    except np.linalg.LinAlgError:
+        w, V = np.linalg.eigh(0.5 * (Quu + Quu.T))
+        top = float(np.max(w)) if np.max(w) > 0 else 1.0
+        w = np.maximum(w, 1e-6 * top)
+        log.warning("Quu not positive definite; exploration uses its floored eigenvalues")
+        noise: FloatArray = np.sqrt(scale) * (V @ (z / np.sqrt(w)))
+        return noise
+    out: FloatArray = np.sqrt(scale) * np.linalg.solve(L.T, z)
+    return out
+
+
+def torque_limits(du: int, u_min: ArrayLike | None, u_max: ArrayLike | None) -> tuple[FloatArray | None, FloatArray | None]:
+    """Checked (u_min, u_max): both None, or finite (dU,) vectors with u_min < u_max."""
+    if (u_min is None) != (u_max is None):
+        raise ValueError("u_min and u_max must be given together")
+    if u_min is None or u_max is None:
+        return None, None
+    lo, hi = np.array(u_min, dtype=float), np.array(u_max, dtype=float)
+    for name, v in (("u_min", lo), ("u_max", hi)):
+        if v.shape != (du,):
+            raise ValueError(f"{name} must have shape ({du},), got {v.shape}")
+        if not np.all(np.isfinite(v)):
+            raise ValueError(f"{name} contains NaN or inf")
+    if not np.all(lo < hi):
+        raise ValueError("u_min must be < u_max in every coordinate")
+    return lo, hi
+
+
+class RecedingHorizon:
+    """The planner and the warm start of one controller.
+
+    ``plan(x, F, f)`` runs iLQR from x under the dynamics stacks (F, f),
+    warm-started from the previous plan shifted by one step, and returns the
+    plan and the action to apply: the plan's first control, plus exploration
+    noise N(0, s Quu^{-1}) drawn from the episode's generator, clipped to
+    the limits. ``restart(seed)`` begins an episode: a zero warm start and a
+    new generator.
+
+    Args:
+        cost: the task cost (its dx, du fix the sizes).
+        options: horizon, discount, iterations, exploration.
+        u_min, u_max: torque limits (both or neither).
+    """
+
+    def __init__(self, cost: EndEffectorCost, options: MPCOptions, u_min: ArrayLike | None = None,
+                 u_max: ArrayLike | None = None) -> None:
+        if not isinstance(cost, EndEffectorCost):
+            raise TypeError(f"cost must be an EndEffectorCost, got {type(cost).__name__}")
+        if not isinstance(options, MPCOptions):
+            raise TypeError(f"options must be MPCOptions, got {type(options).__name__}")
+        self.cost, self.options = cost, options
+        self.dx, self.du = cost.dx, cost.du
+        self.u_min, self.u_max = torque_limits(self.du, u_min, u_max)
+        self.solver = ILQR(options.horizon, self.dx, self.du, u_min=self.u_min, u_max=self.u_max,
+                           gamma=options.gamma, max_iter=options.max_iter)
+        self.U: FloatArray = np.zeros((options.horizon, self.du))
+        self.rng = np.random.default_rng(0)
+
+    def restart(self, seed: int | None) -> None:
+        """A new episode: zero warm start, exploration noise from ``seed``."""
+        self.U = np.zeros((self.options.horizon, self.du))
+        self.rng = np.random.default_rng(seed)
+
+    def plan(self, x: FloatArray, F: FloatArray, f: FloatArray) -> tuple[ILQRResult, FloatArray]:
+        """The plan from x under (F, f) (a (T, dX, dX+dU) stack, or one model
+        for every step, as :meth:`~adaptmpc.core.ILQR.solve` takes them) and
+        the action to apply now."""
+        result = self.solver.solve(x, F, f, self.cost, self.U)
+        u: FloatArray = result.u[0].copy()
+        if self.options.explore_scale > 0:
+            u = u + exploration_noise(result.Quu[0], self.options.explore_scale, self.rng)
+            if self.u_min is not None:
+                u = np.clip(u, self.u_min, self.u_max)
+        self.U = np.vstack([result.u[1:], result.u[-1:]])
+        return result, u
+
+
+__all__ = ["DEFAULT_EXPLORE_SCALE", "MPCOptions", "RecedingHorizon", "exploration_noise", "torque_limits"]

@@ -1,0 +1,330 @@
+"""The ``adaptmpc`` command line: one sub-command per experiment. The methods
+and tasks it accepts come from the registry (:mod:`.methods`) and the task
+specs; a command whose optional dependencies are missing exits with one line
+naming the extra to install.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import os
+from pathlib import Path
+from typing import Sequence
+
+from adaptmpc.envs.specs import TASKS
+from adaptmpc.experiments.methods import METHODS, TABLE_METHODS, method
+
+# The optional dependencies of each extra (pyproject.toml), by import name.
+EXTRAS: dict[str, tuple[str, ...]] = {
+    "sim": ("mujoco", "gymnasium", "tqdm", "threadpoolctl", "PIL"),
+    "learn": ("torch", "sklearn", "matplotlib"),
+    "ray": ("ray",),
+}
+ROBUSTNESS_METHODS = ("nn2-only", "adapt-nn2")
+
+
+def _installed(module: str) -> bool:
+    try:
+        return importlib.util.find_spec(module) is not None
+    except (ImportError, ValueError):
+        return False
+
+
+def require(command: str, *extras: str) -> None:
+    """Exits with one line when a module of one of ``extras`` is missing."""
+    for extra in extras:
+        missing = [m for m in EXTRAS[extra] if not _installed(m)]
+        if missing:
+            raise SystemExit(f"adaptmpc {command} needs the '{extra}' extra ({', '.join(missing)} not installed): "
+                             f"pip install 'adaptmpc[{extra}]'")
+
+
+def _extras_of(methods: Sequence[str], backend: str = "local") -> list[str]:
+    """The extras that running ``methods`` needs (beyond the core)."""
+    extras = ["sim"]
+    if any(method(m).prior in ("gmm", "gp", "nn1", "nn2") for m in methods):
+        extras.append("learn")
+    if backend == "ray":
+        extras.append("ray")
+    return extras
+
+
+def _tasks(text: str, parser: argparse.ArgumentParser) -> list[str]:
+    tasks = list(TASKS) if text == "all" else [text]
+    for t in tasks:
+        if t not in TASKS:
+            parser.error(f"unknown task {t!r}; known: {', '.join(TASKS)}, all")
+    return tasks
+
+
+def _parse_seeds(text: str) -> list[int]:
+    """'0-24' or '0,3,7' (or a mix: '0-4,10')."""
+    seeds: list[int] = []
+    for part in text.split(","):
+        part = part.strip()
+        if "-" in part:
+            lo, hi = part.split("-", 1)
+            seeds.extend(range(int(lo), int(hi) + 1))
+        elif part:
+            seeds.append(int(part))
+    if not seeds or len(set(seeds)) != len(seeds) or min(seeds) < 0:
+        raise ValueError(f"--seeds must list distinct non-negative seeds, got {text!r}")
+    return seeds
+
+
+def _trial_seeds(args: argparse.Namespace, parser: argparse.ArgumentParser) -> list[int]:
+    """--seeds if given, else --trials seeds from --seed."""
+    try:
+        return _parse_seeds(args.seeds) if args.seeds else list(range(args.seed, args.seed + args.trials))
+    except ValueError as err:
+        parser.error(str(err))
+
+
+def _eval(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    tasks = _tasks(args.task, parser)
+    if method(args.method).needs_data and args.data is None:
+        parser.error(f"--method {args.method} fits its prior to prior data: give --data (from 'adaptmpc collect')")
+    require("eval", *_extras_of([args.method], args.backend))
+    if args.video:
+        os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen; must precede the first mujoco import
+    from adaptmpc.experiments.evaluate import evaluate
+    from adaptmpc.experiments.records import summarise
+
+    seeds = list(range(args.seed, args.seed + args.trials))
+    for _ in evaluate(tasks, [args.method], seeds, args.out, workers=args.workers, progress=not args.quiet,
+                      data=args.data, priors=args.priors, backend=args.backend, address=args.address):
+        pass
+    table = summarise(args.out / "episodes.jsonl")
+    for t in tasks:
+        k, n = table.get((t, args.method), (0, 0))
+        print(f"{args.method} on {t}: {k}/{n} successes")
+    if args.video:
+        _write_videos(tasks, args.method, seeds[0], args.out, args.data, args.priors)
+    return 0
+
+
+def _write_videos(tasks: list[str], name: str, seed: int, out: Path, data: Path | None, priors: Path | None) -> None:
+    """Replays the first trial of each task with rendering (episodes are
+    deterministic, so it is the recorded one) and writes an animated GIF."""
+    from typing import Any
+
+    from adaptmpc.envs import make
+    from adaptmpc.experiments.episodes import run_episode
+    from adaptmpc.experiments.media import write_gif
+    from adaptmpc.experiments.methods import make_controller
+
+    (out / "videos").mkdir(parents=True, exist_ok=True)
+    for task in tasks:
+        env = make(task, render_mode="rgb_array")
+        frames: list[Any] = []
+        run_episode(env, make_controller(name, env, data, priors), seed, method=name, on_frame=frames.append)
+        path = write_gif(frames, out / "videos" / f"{task}-{name}-seed{seed}.gif")
+        env.close()
+        print(f"wrote {path}")
+
+
+def _table(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    methods = list(TABLE_METHODS) if args.methods is None else [m.strip() for m in args.methods.split(",")]
+    bad = [m for m in methods if m not in METHODS]
+    if bad:
+        parser.error(f"unknown methods {bad}; known: {', '.join(METHODS)}")
+    seeds = _trial_seeds(args, parser)
+    require("table", *_extras_of(methods, args.backend), "learn")  # learn: the table's plot
+    workers = args.workers or os.cpu_count() or 1
+    from adaptmpc.experiments.evaluate import evaluate
+    from adaptmpc.experiments.table import write_table
+
+    if any(method(m).needs_data for m in methods) and not any(Path(args.data).rglob("*.npz")):
+        from adaptmpc.experiments.collect import main_collect
+
+        print(f"no prior data in {args.data}: collecting the standard set first")
+        main_collect(Path(args.data), 100, 100, workers, 10_000)
+    for _ in evaluate(TASKS, methods, seeds, args.out, workers=workers, progress=not args.quiet, data=args.data,
+                      priors=args.priors, backend=args.backend, address=args.address):
+        pass
+    note = (f"{len(seeds)} trials per task (seeds {seeds[0]}..{seeds[-1]}), from {args.out / 'episodes.jsonl'}; "
+            "paper: Fu, Levine & Abbeel 2016, Table I (simulated, of 25 per task).")
+    write_table(args.out, methods, seeds, note)
+    print((args.out / "table.md").read_text())
+    print(f"wrote {args.out / 'table.md'} and {args.out / 'table.png'}")
+    return 0
+
+
+def _robustness(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    try:
+        offsets = [float(v) for v in args.offsets.split(",") if v.strip()]
+    except ValueError:
+        parser.error(f"--offsets must be comma-separated metres, got {args.offsets!r}")
+    if not offsets or any(not (0 <= e < 1) for e in offsets):
+        parser.error(f"--offsets must be metres in [0, 1), got {args.offsets!r}")
+    seeds = _trial_seeds(args, parser)
+    require("robustness", *_extras_of(ROBUSTNESS_METHODS, args.backend))
+    workers = args.workers or os.cpu_count() or 1
+    from adaptmpc.experiments.evaluate import evaluate
+    from adaptmpc.experiments.records import Tally, read_records, tally
+    from adaptmpc.experiments.table import render_robustness
+
+    counts: dict[float, Tally] = {}
+    for e in offsets:
+        sub = args.out / f"offset-{1000 * e:.0f}mm"
+        for _ in evaluate(TASKS, ROBUSTNESS_METHODS, seeds, sub, workers=workers, progress=not args.quiet,
+                          priors=args.priors, target_error=e, backend=args.backend, address=args.address):
+            pass
+        counts[e] = tally(read_records(sub / "episodes.jsonl"), seeds)
+    note = (f"{len(seeds)} trials per task and offset (seeds {seeds[0]}..{seeds[-1]}); the target given to the cost is "
+            "shifted by the offset in a random horizontal direction, success is judged against the true target; in "
+            f"brackets per task ({', '.join(TASKS)}). Episodes in {args.out}/offset-*/episodes.jsonl.")
+    text = render_robustness(counts, ROBUSTNESS_METHODS, note)
+    (args.out / "robustness.md").write_text(text)
+    print(text)
+    print(f"wrote {args.out / 'robustness.md'}")
+    return 0
+
+
+def _train_prior(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    tasks = list(TASKS) if args.exclude == "all" else [args.exclude]
+    if any(t not in TASKS for t in tasks):
+        parser.error(f"--exclude must be one of {', '.join(TASKS)}, all; got {args.exclude!r}")
+    require("train-prior", "learn")
+    from adaptmpc.data import TransitionDataset
+    from adaptmpc.experiments.training import train_prior
+    from adaptmpc.priors.serialization import load_manifest
+
+    data = TransitionDataset.load(args.data)
+    for task in tasks:
+        path = train_prior(data, args.arch, task, args.out, seed=args.seed, progress=not args.quiet)
+        meta = load_manifest(path)
+        print(f"wrote {path} ({path.stat().st_size / 1024:.0f} kB): {meta['epochs']} epochs in {meta['seconds']} s, "
+              f"validation RMSE {meta['val_rmse_normalised']:.3f} (normalised), trained on {', '.join(meta['trained_on'])}")
+    return 0
+
+
+def _collect(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    if args.episodes_per_task < 0 or args.free_motion < 0 or args.workers < 1:
+        parser.error("--episodes-per-task and --free-motion must be >= 0, --workers >= 1")
+    require("collect", "sim")
+    from adaptmpc.experiments.collect import main_collect
+
+    return main_collect(args.out, args.episodes_per_task, args.free_motion, args.workers, args.seed)
+
+
+def _demo(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    if args.core:
+        from adaptmpc.experiments.demos import run_core_demo
+
+        run_core_demo(steps=args.steps, seed=args.seed)
+        return 0
+    if args.task not in TASKS:
+        parser.error(f"--task must be one of {', '.join(TASKS)}; got {args.task!r}")
+    require("demo", "sim", "learn")
+    from adaptmpc.experiments.demos import run_one_shot_demo
+
+    run_one_shot_demo(args.task, args.seed, args.out, video=not args.no_video)
+    return 0
+
+
+def _plot_episode(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    require("plot-episode", "learn")
+    from adaptmpc.experiments.media import plot_episode
+    from adaptmpc.experiments.records import find_episode, records_path
+
+    jsonl = records_path(args.run)
+    out = args.out or jsonl.parent / "plots" / f"{args.task}-{args.method}-seed{args.seed}.png"
+    print(f"wrote {plot_episode(find_episode(jsonl, args.task, args.method, args.seed), out)}")
+    return 0
+
+
+def _methods(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    from adaptmpc.experiments.table import render_methods
+
+    print(render_methods(), end="")
+    return 0
+
+
+def _add_executor(p: argparse.ArgumentParser, workers_default: int, workers_help: str) -> None:
+    p.add_argument("--workers", type=int, default=workers_default, help=workers_help)
+    p.add_argument("--backend", choices=["local", "ray"], default="local",
+                   help="local process pool, or Ray tasks (pip install 'adaptmpc[ray]')")
+    p.add_argument("--address", default=None, help="Ray cluster address (default: a local Ray instance)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _add_trials(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--trials", type=int, default=25)
+    p.add_argument("--seed", type=int, default=0, help="first trial seed (trial i uses seed + i)")
+    p.add_argument("--seeds", default=None, help="explicit trial seeds, e.g. '0-24' or '0,5,9' (overrides --trials)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="adaptmpc", description="One-shot manipulation with online dynamics adaptation.")
+    sub = parser.add_subparsers(dest="command", required=True)
+    demo = sub.add_parser("demo", help="one-shot insertion by adapt-nn2 (or --core: the solver demo)")
+    demo.add_argument("--seed", type=int, default=0)
+    demo.add_argument("--task", default="insert-cylinder")
+    demo.add_argument("--out", type=Path, default=Path("runs/demo"), help="folder for the GIF and the plot")
+    demo.add_argument("--no-video", action="store_true")
+    demo.add_argument("--core", action="store_true", help="the core demo: iLQR MPC of a point mass")
+    demo.add_argument("--steps", type=int, default=60, help="steps of the core demo")
+    ev = sub.add_parser("eval", help="evaluate a method on a task; one JSON line per episode in OUT/episodes.jsonl")
+    ev.add_argument("--method", required=True, choices=list(METHODS))
+    ev.add_argument("--data", type=Path, default=None,
+                    help="prior data (from 'adaptmpc collect') for the methods whose prior is fitted to it: "
+                         + ", ".join(m for m in METHODS if method(m).needs_data))
+    ev.add_argument("--priors", type=Path, default=None,
+                    help="folder of network priors (default: the shipped ones)")
+    ev.add_argument("--task", required=True, help="a task name or 'all'")
+    ev.add_argument("--trials", type=int, default=25)
+    ev.add_argument("--seed", type=int, default=0, help="first trial seed; trial i uses seed + i")
+    ev.add_argument("--out", type=Path, required=True)
+    ev.add_argument("--video", action="store_true", help="also write a GIF of the first trial of each task")
+    _add_executor(ev, 1, "parallel processes")
+    co = sub.add_parser("collect", help="collect prior data: the oracle on every task plus free-space motion")
+    co.add_argument("--out", type=Path, required=True)
+    co.add_argument("--episodes-per-task", type=int, default=100)
+    co.add_argument("--free-motion", type=int, default=100, help="free-space episodes")
+    co.add_argument("--workers", type=int, default=1)
+    co.add_argument("--seed", type=int, default=10_000)
+    tp = sub.add_parser("train-prior", help="train a network prior without one task's data (hold-one-out)")
+    tp.add_argument("--arch", required=True, choices=["nn1", "nn2"])
+    tp.add_argument("--exclude", required=True, help="the held-out task, or 'all' for one network per task")
+    tp.add_argument("--data", type=Path, required=True, help="prior data from 'adaptmpc collect'")
+    tp.add_argument("--out", type=Path, required=True, help="folder for ARCH-without-TASK.{pt,json,png}")
+    tp.add_argument("--seed", type=int, default=0)
+    tp.add_argument("--quiet", action="store_true", help="no progress bar")
+    tb = sub.add_parser("table", help="the paper's Table I: every method on every task, beside the paper")
+    _add_trials(tb)
+    tb.add_argument("--methods", default=None, help="comma-separated methods (default: all of the table)")
+    tb.add_argument("--out", type=Path, required=True)
+    tb.add_argument("--data", type=Path, default=Path("data"), help="prior data (collected first if empty)")
+    tb.add_argument("--priors", type=Path, default=None, help="network priors (default: the shipped ones)")
+    _add_executor(tb, 0, "processes (default: all cores)")
+    rb = sub.add_parser("robustness", help="targets offset by a fixed error: nn2-only versus adapt-nn2")
+    rb.add_argument("--offsets", default="0.005,0.01,0.015", help="target errors in metres, comma-separated")
+    _add_trials(rb)
+    rb.add_argument("--out", type=Path, required=True)
+    rb.add_argument("--priors", type=Path, default=None)
+    _add_executor(rb, 0, "processes (default: all cores)")
+    sub.add_parser("methods", help="list the evaluated methods (the registry)")
+    pe = sub.add_parser("plot-episode", help="plot distance, beta, N and rho of a recorded episode")
+    pe.add_argument("--run", type=Path, required=True, help="an eval output folder or its episodes.jsonl")
+    pe.add_argument("--task", required=True)
+    pe.add_argument("--method", required=True)
+    pe.add_argument("--seed", type=int, default=0)
+    pe.add_argument("--out", type=Path, default=None, help="PNG path (default: RUN/plots/TASK-METHOD-seedS.png)")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command in ("eval",) and (args.trials < 1 or args.workers < 1):
+        parser.error("--trials and --workers must be >= 1")
+    if args.command in ("table", "robustness") and (args.trials < 1 or args.workers < 0):
+        parser.error("--trials must be >= 1 and --workers >= 0")
+    commands = {"demo": _demo, "eval": _eval, "collect": _collect, "train-prior": _train_prior, "table": _table,
+                "robustness": _robustness, "plot-episode": _plot_episode, "methods": _methods}
+    return commands[args.command](args, parser)
+
+
+__all__ = ["EXTRAS", "build_parser", "main", "require"]

@@ -1,0 +1,105 @@
+"""The demonstrations. The main one (``make demo``, ``adaptmpc demo``):
+one-shot insertion of the cylindrical peg by the full method (adapt-nn2, the
+contextual network prior adapted online), with the shipped prior that was
+trained without any insertion of that peg; it prints the outcome and writes
+an animated GIF of the episode and a plot of distance, beta, N and rho. The
+core one (``adaptmpc demo --core``): iLQR MPC of a 3-D point mass with
+torque limits, the solver alone.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from adaptmpc.core import ILQR, EndEffectorCost
+
+
+def run_one_shot_demo(task: str = "insert-cylinder", seed: int = 0, out: Path = Path("runs/demo"),
+                      method: str = "adapt-nn2", video: bool = True) -> dict[str, Any]:
+    """Runs one episode of ``method`` on ``task`` from scratch and returns its record."""
+    if video:
+        os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen; before mujoco is imported
+    from adaptmpc.envs import make
+    from adaptmpc.experiments.episodes import run_episode
+    from adaptmpc.experiments.media import plot_episode, write_gif
+    from adaptmpc.experiments.methods import make_controller
+    from adaptmpc.experiments.methods import method as method_spec
+    from adaptmpc.experiments.prior_cache import NETWORK_PRIORS, network_prior
+
+    start = time.perf_counter()
+    env = make(task, render_mode="rgb_array" if video else None)
+    controller = make_controller(method, env)
+    arch = method_spec(method).prior
+    if arch in NETWORK_PRIORS:
+        prior = network_prior(arch, task)  # the controller's own (loaded once per process)
+        print(f"prior: {Path(prior.path).name}, trained on {', '.join(prior.manifest['trained_on'])} "
+              f"(never on {task})")
+    frames: list[Any] = []
+    result = run_episode(env, controller, seed, method=method, on_frame=frames.append if video else None)
+    record = result.to_json()
+    outcome = "success" if result.success else "failure"
+    first = "" if result.time_to_success is None else f", first within the threshold at {result.time_to_success:.2f} s"
+    print(f"{method} on {task}, seed {seed}, first attempt: {outcome}; final distance "
+          f"{100 * result.final_distance:.2f} cm{first}; control step {1e3 * result.step_time_mean:.2f} ms mean, "
+          f"{1e3 * result.step_time_max:.2f} ms max")
+    out = Path(out)
+    plot = plot_episode(record, out / f"{task}-{method}-seed{seed}.png")
+    print(f"wrote {plot}")
+    if video and frames:
+        print(f"wrote {write_gif(frames, out / f'{task}-{method}-seed{seed}.gif')}")
+    env.close()
+    print(f"done in {time.perf_counter() - start:.0f} s")
+    return record
+
+
+def point_mass_dynamics(dt: float, mass: float, horizon: int) -> tuple[np.ndarray, np.ndarray]:
+    """x = [p (3), v (3)], u = force (3), semi-implicit Euler, as (F, f) stacks."""
+    A = np.eye(6)
+    A[:3, 3:] = dt * np.eye(3)
+    B = np.zeros((6, 3))
+    B[3:] = dt / mass * np.eye(3)
+    B[:3] = dt * dt / mass * np.eye(3)
+    F = np.repeat(np.hstack([A, B])[None], horizon, axis=0)
+    return F, np.zeros((horizon, 6))
+
+
+def run_core_demo(steps: int = 60, horizon: int = 15, seed: int = 0) -> float:
+    """Runs the demo and returns the final distance to the target (metres)."""
+    rng = np.random.default_rng(seed)
+    dt, mass, limit = 0.05, 1.0, 2.0
+    F, f = point_mass_dynamics(dt, mass, horizon)
+    target = rng.uniform(-0.3, 0.3, size=3)
+    Q = np.diag([0.0] * 3 + [0.01] * 3)  # a little velocity damping
+    cost = EndEffectorCost(6, 3, [0], target[None], 1e-3 * np.eye(3), Q=Q)
+    solver = ILQR(horizon, 6, 3, u_min=-limit * np.ones(3), u_max=limit * np.ones(3), gamma=0.95, max_iter=20)
+
+    x = np.zeros(6)
+    plan = solver.solve(x, F, f, cost)
+    print(f"target {np.round(target, 3)} m, torque limit {limit} N, horizon {horizon}")
+    print("first plan, total cost per iteration:")
+    for i, c in enumerate(plan.costs):
+        print(f"  iteration {i:2d}: {c: .6f}")
+    print(f"  status: {plan.status.name}, {plan.iterations} iterations")
+
+    u_warm = plan.u
+    times = []
+    for t in range(steps):
+        start = time.perf_counter()
+        plan = solver.solve(x, F, f, cost, u_warm)
+        times.append(time.perf_counter() - start)
+        u = plan.u[0]
+        x = F[0] @ np.concatenate([x, u]) + f[0]
+        u_warm = np.vstack([plan.u[1:], plan.u[-1:]])  # shift by one step
+        if t % 10 == 9 or t == steps - 1:
+            print(f"step {t + 1:3d}: distance {cost.distance(x) * 100:6.2f} cm, |u| {np.abs(u).max():.2f} N")
+    final = cost.distance(x)
+    print(f"final distance {final * 100:.2f} cm; median MPC solve {np.median(times) * 1e6:.0f} us")
+    return final
+
+
+__all__ = ["point_mass_dynamics", "run_core_demo", "run_one_shot_demo"]

@@ -1,0 +1,145 @@
+"""Evaluating methods on tasks: every (task, method, seed) episode not yet
+recorded runs on a local pool of forked processes or as Ray tasks, and its
+record is appended to ``OUT/episodes.jsonl`` as soon as it finishes, so an
+interrupted evaluation resumes where it stopped. The records are identical
+whichever executor runs them.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+from collections.abc import Iterable, Iterator
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from adaptmpc.experiments import records
+from adaptmpc.experiments.methods import make_controller, method
+from adaptmpc.experiments.prior_cache import hold_one_out_prior
+
+if TYPE_CHECKING:
+    from adaptmpc.envs.env import ArmTaskEnv
+
+Job = tuple[str, str, int, str | None, str | None, float]  # task, method, seed, data, priors, target error
+
+_ENVS: dict[tuple[str, float], ArmTaskEnv] = {}
+
+
+def _run_job(job: Job) -> records.Record:
+    from adaptmpc.envs import make
+    from adaptmpc.experiments.episodes import package_versions, run_episode
+
+    task, name, seed, data, priors, target_error = job
+    # A control step's linear algebra is small: threads would only contend
+    # with the other workers (two 2-thread BLAS pools on two cores ran ~5x slower).
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(1)
+    if method(name).prior in ("nn1", "nn2"):
+        import torch
+
+        torch.set_num_threads(1)
+    env = _ENVS.get((task, target_error))
+    if env is None:
+        env = _ENVS[(task, target_error)] = make(task, target_error=target_error)
+    controller = make_controller(name, env, None if data is None else Path(data),
+                                 None if priors is None else Path(priors))
+    rec = run_episode(env, controller, seed, method=name).to_json()
+    rec["versions"] = package_versions()
+    rec["target_error"] = target_error
+    return rec
+
+
+def _ray_results(jobs: list[Job]) -> Iterator[records.Record]:
+    """The jobs as Ray tasks (one CPU each), yielded as each finishes."""
+    import ray
+
+    remote = ray.remote(num_cpus=1)(_run_job)
+    pending = [remote.remote(job) for job in jobs]
+    try:
+        while pending:
+            done, pending = ray.wait(pending, num_returns=1)
+            yield ray.get(done[0])
+    finally:
+        for ref in pending:
+            ray.cancel(ref, force=True)
+
+
+def evaluate(tasks: Iterable[str], methods: Iterable[str], seeds: Iterable[int], out: Path,
+             workers: int = 1, progress: bool = True, data: Path | None = None,
+             priors: Path | None = None, target_error: float = 0.0, backend: str = "local",
+             address: str | None = None) -> Iterator[records.Record]:
+    """Runs every (task, method, seed) not yet in ``out/episodes.jsonl``,
+    appending each record as it finishes; yields the new records. With
+    ``target_error`` the controllers are given targets shifted by that much
+    (the robustness protocol); keep one ``out`` per target error.
+
+    backend "local" runs ``workers`` forked processes; "ray" runs the same
+    episodes as Ray tasks, on a local Ray instance of ``workers`` CPUs or on
+    the cluster at ``address`` (every node needs adaptmpc installed and the
+    prior data at the same path; priors are fitted here first and cached
+    beside the data)."""
+    if backend not in ("local", "ray"):
+        raise ValueError(f"backend must be 'local' or 'ray', got {backend!r}")
+    if not (np.isfinite(target_error) and target_error >= 0):
+        raise ValueError(f"target_error must be finite and >= 0, got {target_error}")
+    methods = list(methods)
+    specs = {name: method(name) for name in methods}
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / records.RECORDS_FILE
+    done = records.completed(path)
+    data_arg = None if data is None else str(data)
+    priors_arg = None if priors is None else str(priors)
+    jobs: list[Job] = [(t, m, s, data_arg, priors_arg, float(target_error)) for t in tasks for m in methods
+                       for s in seeds if (t, m, s) not in done]
+    # Fit (or load) every prior once here: forked workers inherit them
+    # instead of each fitting the same prior.
+    for t, m in sorted({(j[0], j[1]) for j in jobs}):
+        spec = specs[m]
+        if spec.needs_data:
+            if data is None:
+                raise ValueError(f"{m} needs prior data (--data)")
+            assert spec.prior is not None
+            hold_one_out_prior(spec.prior, t, data)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(jobs), unit="episode", dynamic_ncols=True)
+    successes = 0
+    pool = None
+    started_ray = False
+    results: Iterable[records.Record]
+    if backend == "ray":
+        import ray
+
+        if not ray.is_initialized():
+            ray.init(address=address, num_cpus=None if address else workers, include_dashboard=False,
+                     log_to_driver=False, configure_logging=False)
+            started_ray = True
+        results = _ray_results(jobs)
+    else:
+        pool = multiprocessing.get_context("fork").Pool(workers) if workers > 1 else None
+        results = pool.imap_unordered(_run_job, jobs) if pool else map(_run_job, jobs)
+    try:
+        with records.appending(path) as write:
+            for rec in results:
+                write(rec)
+                successes += rec["success"]
+                if bar is not None:
+                    bar.update(1)
+                    bar.set_postfix(successes=successes)
+                yield rec
+    finally:
+        if pool is not None:
+            pool.terminate()
+        if started_ray:
+            import ray
+
+            ray.shutdown()
+        if bar is not None:
+            bar.close()
+
+
+__all__ = ["evaluate"]

@@ -1,0 +1,101 @@
+"""The paper's simulated table (Table I): every method on every task, k/25
+successes, beside the paper's numbers; ``adaptmpc table``.
+
+The episodes are ``evaluate``'s: one JSON line per finished episode in
+``OUT/episodes.jsonl`` (so a rerun resumes where it stopped), and the table
+is always rendered from those lines: ``OUT/table.md`` in the paper's layout
+(one row per method, the four tasks and the total) and ``OUT/table.png``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from pathlib import Path
+
+from adaptmpc.envs.specs import TASKS
+from adaptmpc.experiments.media import plot_successes
+from adaptmpc.experiments.methods import METHODS
+from adaptmpc.experiments.records import Tally, read_records, tally
+
+
+def _label(method: str) -> str:
+    return METHODS[method].label if method in METHODS else method
+
+
+def format_successes(counts: Tally, methods: Iterable[str], width: int = 12) -> str:
+    """A plain-text k/n table (tasks as rows, methods as columns, a total row)
+    for benchmark scripts."""
+    methods = list(methods)
+    lines = [f"{'task':16s}" + "".join(f"{m:>{width}s}" for m in methods)]
+
+    def cell(k: int, n: int) -> str:
+        return f"{k:>{width - 4}d}/{n:<3d}"
+
+    for t in TASKS:
+        lines.append(f"{t:16s}" + "".join(cell(*counts.get(m, {}).get(t, [0, 0])) for m in methods))
+    totals = [[sum(c[i] for c in counts.get(m, {}).values()) for i in (0, 1)] for m in methods]
+    lines.append(f"{'total':16s}" + "".join(cell(k, n) for k, n in totals))
+    return "\n".join(lines)
+
+
+def render_markdown(counts: Tally, methods: Iterable[str], note: str = "") -> str:
+    """The table in the paper's layout: ours as k/n, the paper's beside it."""
+    tasks = TASKS
+    head = "| method | " + " | ".join(tasks) + " | total | paper (per task; total /100) |"
+    lines = [head, "|" + "---|" * (len(tasks) + 3)]
+    for m in methods:
+        row = counts.get(m, {})
+        cells, k_all, n_all = [], 0, 0
+        for t in tasks:
+            k, n = row.get(t, [0, 0])
+            cells.append(f"{k}/{n}")
+            k_all, n_all = k_all + k, n_all + n
+        paper = METHODS[m].paper if m in METHODS else None
+        ptxt = "—" if paper is None else f"{' / '.join(map(str, paper))}; {sum(paper)}"
+        lines.append(f"| {_label(m)} | " + " | ".join(cells) + f" | {k_all}/{n_all} | {ptxt} |")
+    text = "\n".join(lines) + "\n"
+    return text + (f"\n{note}\n" if note else "")
+
+
+def write_table(out: Path, methods: list[str], seeds: list[int], note: str = "") -> Tally:
+    """Renders OUT/table.md and OUT/table.png from OUT/episodes.jsonl."""
+    counts = tally(read_records(out / "episodes.jsonl"), seeds)
+    (out / "table.md").write_text(render_markdown(counts, methods, note))
+    ours = [100.0 * sum(c[0] for c in counts.get(m, {}).values()) / max(1, sum(c[1] for c in counts.get(m, {}).values()))
+            for m in methods]
+    paper = [None if (p := METHODS[m].paper if m in METHODS else None) is None else float(sum(p)) for m in methods]
+    plot_successes(methods, ours, paper, out / "table.png")
+    return counts
+
+
+def render_methods() -> str:
+    """The method registry as a markdown table (``adaptmpc methods``; the
+    README shows it)."""
+    lines = ["| method | prior | adapts online | prior fitted to `--data` | paper, Table I (of 25 per task) |",
+             "|---|---|---|---|---|"]
+    for m in METHODS.values():
+        paper = "—" if m.paper is None else " / ".join(map(str, m.paper)) + f" = {sum(m.paper)}"
+        adapts = "—" if m.prior is None else ("yes" if m.adapt else "no")
+        lines.append(f"| `{m.name}`: {m.label} | {m.prior or '—'} | {adapts} | {'yes' if m.needs_data else 'no'} | "
+                     f"{paper} |")
+    return "\n".join(lines) + "\n"
+
+
+def render_robustness(counts_by_offset: dict[float, Tally], methods: Iterable[str],
+                      note: str = "") -> str:
+    """Successes per method (rows) and target error (columns), summed over
+    the tasks, with the per-task counts in brackets (in the order of TASKS)."""
+    offsets = sorted(counts_by_offset)
+    lines = ["| method | " + " | ".join(f"{100 * e:.1f} cm" for e in offsets) + " |",
+             "|" + "---|" * (len(offsets) + 1)]
+    for m in methods:
+        cells = []
+        for e in offsets:
+            row = counts_by_offset[e].get(m, {})
+            per = [row.get(t, [0, 0]) for t in TASKS]
+            cells.append(f"{sum(c[0] for c in per)}/{sum(c[1] for c in per)} ({', '.join(str(c[0]) for c in per)})")
+        lines.append(f"| {_label(m)} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n" + (f"\n{note}\n" if note else "")
+
+
+__all__ = ["format_successes", "render_markdown", "render_methods", "render_robustness", "write_table"]

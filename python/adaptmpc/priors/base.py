@@ -1,0 +1,118 @@
+"""What a dynamics prior is (SPEC section 4): a global model of other tasks'
+experience that gives, at every control step, the normal-inverse-Wishart
+parameters (Phi, mu0, m, n0) of the local dynamics over [x; u; x']
+(:class:`NIWParams`) from what it may look at (:class:`PriorContext`); the
+protocol (:class:`DynamicsPrior`), and the parts the priors share: one
+Gaussian of the prior tuples, and the NIW parameters of a model linearised
+at the current state (:class:`LinearisedPrior`, the network and GP priors).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+# The linearised priors' strength alpha (see NetworkPrior), chosen on the arm
+# tasks' development seeds 100..131 (never the evaluation seeds): adapt-nn2
+# succeeded on 22, 25 and 29 of 128 with alpha = 0.1, 1 and 10.
+DEFAULT_NETWORK_ALPHA = 10.0
+
+# Raised whenever fitting a prior or storing it changes (a rule, a default,
+# a module's path), so that priors cached on disk by an earlier version are
+# refitted. 3: the priors moved to adaptmpc.priors.*.
+FIT_VERSION = 3
+
+
+@dataclass(frozen=True)
+class NIWParams:
+    """Normal-inverse-Wishart prior over the joint Gaussian of [x; u; x']."""
+
+    Phi: np.ndarray
+    mu0: np.ndarray
+    m: float
+    n0: float
+
+
+@dataclass(frozen=True)
+class PriorContext:
+    """What a prior may look at: the newest transition (x_{t-1}, u_{t-1}, x_t)
+    and the planned u_t. At the first step x_prev and u_prev are None."""
+
+    x: np.ndarray
+    u: np.ndarray
+    x_prev: np.ndarray | None = None
+    u_prev: np.ndarray | None = None
+
+    def newest_tuple(self) -> np.ndarray:
+        """[x_{t-1}; u_{t-1}; x_t], or [x_t; u_t; x_t] before any transition."""
+        if self.x_prev is None or self.u_prev is None:
+            return np.concatenate([self.x, self.u, self.x])
+        return np.concatenate([self.x_prev, self.u_prev, self.x])
+
+
+class DynamicsPrior(Protocol):
+    dim: int
+
+    def evaluate(self, context: PriorContext) -> NIWParams: ...
+
+    def moments(self) -> tuple[np.ndarray, np.ndarray]:
+        """Mean and covariance of one Gaussian fitted to the prior data (the
+        initial moments of the online estimator)."""
+        ...
+
+
+def tuple_gaussian(tuples: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and covariance of one Gaussian fitted to tuples (n, d), with a
+    1e-6 diagonal floor: the priors' initial moments."""
+    mean = tuples.mean(axis=0)
+    cov = np.cov(tuples.T, bias=True)
+    cov = 0.5 * (cov + cov.T) + 1e-6 * np.eye(tuples.shape[1])  # a floor keeps it positive definite
+    return mean, cov
+
+
+def niw_from_linearization(x: np.ndarray, u: np.ndarray, f: np.ndarray, J: np.ndarray, alpha: float,
+                           S_res: np.ndarray, n0: float = 1.0, m: float = 1.0) -> NIWParams:
+    """SPEC section 4's NIW parameters of a model linearised at (x, u):
+    mu_bar = [x; u; f], Sigma_bar = [[alpha I, alpha J^T], [alpha J,
+    alpha J J^T + S']], Phi = n0 Sigma_bar, mu0 = mu_bar."""
+    dx, n_in = J.shape
+    Sigma = np.empty((n_in + dx, n_in + dx))
+    Sigma[:n_in, :n_in] = alpha * np.eye(n_in)
+    Sigma[n_in:, :n_in] = alpha * J
+    Sigma[:n_in, n_in:] = alpha * J.T
+    Sigma[n_in:, n_in:] = alpha * (J @ J.T) + S_res
+    return NIWParams(Phi=n0 * Sigma, mu0=np.concatenate([x, u, f]), m=m, n0=n0)
+
+
+class LinearisedPrior:
+    """What the network and GP priors share: a model f(x, u) linearised at
+    the context, turned into NIW parameters by ``niw_from_linearization``.
+    Subclasses set dx, du, alpha, S_res, n0, m, mean, cov and define
+    ``linearize``."""
+
+    dx: int
+    du: int
+    alpha: float
+    S_res: np.ndarray
+    n0: float
+    m: float
+    mean: np.ndarray
+    cov: np.ndarray
+
+    def _current(self, context: PriorContext) -> tuple[np.ndarray, np.ndarray]:
+        x, u = np.asarray(context.x, float), np.asarray(context.u, float)
+        if x.shape != (self.dx,) or u.shape != (self.du,):
+            raise ValueError(f"context x and u must have shapes ({self.dx},), ({self.du},); got {x.shape}, {u.shape}")
+        return x, u
+
+    def linearize(self, context: PriorContext) -> tuple[np.ndarray, np.ndarray]:
+        raise NotImplementedError
+
+    def evaluate(self, context: PriorContext) -> NIWParams:
+        f, J = self.linearize(context)
+        return niw_from_linearization(context.x, context.u, f, J, self.alpha, self.S_res, self.n0, self.m)
+
+    def moments(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.mean, self.cov

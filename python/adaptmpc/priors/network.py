@@ -1,0 +1,79 @@
+"""The neural-network prior (SPEC section 4): a trained dynamics network
+(:mod:`adaptmpc.priors.networks`, saved as TorchScript) linearised at every
+step. torch is imported when a prior is loaded."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from adaptmpc.priors.base import DEFAULT_NETWORK_ALPHA, LinearisedPrior, PriorContext
+
+
+class NetworkPrior(LinearisedPrior):
+    """A neural-network dynamics model as the prior (SPEC section 4): at
+    every step the network is linearised at the current (x_t, u_t) (network
+    #2 also reads x_{t-1}, u_{t-1}), x' ~ f + J ([x; u] - [x_t; u_t]), and
+
+        mu_bar    = [x_t; u_t; f],
+        Sigma_bar = [[alpha I, alpha J^T], [alpha J, alpha J J^T + S']],
+
+    Phi = n0 Sigma_bar, mu0 = mu_bar, m = n0 = 1, with S' the covariance of
+    the network's residuals on its training data (from the saved file).
+    ``alpha`` is the prior's spread in [x; u]: how far from the linearisation
+    point the prior vouches for its Jacobian, and so its weight against the
+    recent data in every direction they do not cover.
+
+    Before the first transition (no x_{t-1}) the context is (x_t, 0), the
+    arm at rest, as in training.
+
+    Args:
+        path: a network prior file written by ``adaptmpc train-prior``
+            (TorchScript plus its JSON manifest beside it).
+        alpha: the strength parameter (see above).
+    """
+
+    def __init__(self, path: str | Path, alpha: float = DEFAULT_NETWORK_ALPHA, n0: float = 1.0, m: float = 1.0) -> None:
+        self._load(path, alpha, n0, m)
+
+    def _load(self, path: str | Path, alpha: float, n0: float, m: float) -> None:
+        import torch
+
+        from adaptmpc.priors.serialization import load_network
+
+        if not (np.isfinite(alpha) and alpha > 0):
+            raise ValueError(f"alpha must be finite and > 0, got {alpha}")
+        self.path = path
+        self.module, self.manifest = load_network(path)
+        self._torch = torch
+        self.dx, self.du = int(self.manifest["dx"]), int(self.manifest["du"])
+        self.dim = 2 * self.dx + self.du
+        self.alpha, self.n0, self.m = float(alpha), float(n0), float(m)
+        self.S_res = np.asarray(self.module.residual_cov.numpy(), float)
+        self.mean = np.asarray(self.module.tuple_mean.numpy(), float)
+        self.cov = np.asarray(self.module.tuple_cov.numpy(), float)
+        self.arch = str(self.manifest["arch"])
+        self.excluded_task = str(self.manifest["excluded_task"])
+
+    def __getstate__(self) -> dict[str, Any]:
+        # TorchScript modules do not pickle: a copy reloads from the file.
+        return {"path": self.path, "alpha": self.alpha, "n0": self.n0, "m": self.m}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self._load(state["path"], state["alpha"], state["n0"], state["m"])
+
+    def linearize(self, context: PriorContext) -> tuple[np.ndarray, np.ndarray]:
+        """(f, J) of the network at the context: the predicted x_{t+1} and
+        d x_{t+1} / d [x_t; u_t]."""
+        torch = self._torch
+        x, u = self._current(context)
+        if context.x_prev is None or context.u_prev is None:
+            xp, up = x, np.zeros(self.du)
+        else:
+            xp, up = np.asarray(context.x_prev, float), np.asarray(context.u_prev, float)
+        with torch.inference_mode():
+            f, J = self.module.linearize(torch.from_numpy(xp), torch.from_numpy(up), torch.from_numpy(x),
+                                         torch.from_numpy(u))
+        return f.numpy(), J.numpy()

@@ -1,0 +1,32 @@
+"""The README's examples run as written, and its table of methods is the
+registry's."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+
+README = Path(__file__).resolve().parents[1] / "README.md"
+
+
+def python_blocks() -> list[str]:
+    return re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)
+
+
+def test_the_readme_has_examples():
+    assert len(python_blocks()) >= 4
+
+
+@pytest.mark.parametrize("index", range(len(python_blocks())))
+def test_readme_example_runs(index, capsys):
+    exec(compile(python_blocks()[index], f"README.md example {index + 1}", "exec"), {"__name__": "readme"})
+
+
+def test_the_readme_lists_the_registry():
+    from adaptmpc.experiments.table import render_methods
+
+    text = README.read_text()
+    listed = text[text.index("<!-- methods -->") + len("<!-- methods -->\n"):text.index("<!-- /methods -->")]
+    assert listed == render_methods()
