@@ -15,11 +15,12 @@ from typing import Sequence
 from adaptmpc.envs.specs import TASKS
 from adaptmpc.experiments.methods import METHODS, TABLE_METHODS, method
 
-# The optional dependencies of each extra (pyproject.toml), by import name.
-EXTRAS: dict[str, tuple[str, ...]] = {
-    "sim": ("mujoco", "gymnasium", "tqdm", "threadpoolctl", "PIL"),
-    "learn": ("torch", "sklearn", "matplotlib"),
-    "ray": ("ray",),
+# The optional dependencies of each extra (pyproject.toml): import name -> package.
+EXTRAS: dict[str, dict[str, str]] = {
+    "sim": {"mujoco": "mujoco", "gymnasium": "gymnasium", "tqdm": "tqdm", "threadpoolctl": "threadpoolctl",
+            "PIL": "pillow"},
+    "learn": {"torch": "torch", "sklearn": "scikit-learn", "matplotlib": "matplotlib"},
+    "ray": {"ray": "ray"},
 }
 ROBUSTNESS_METHODS = ("nn2-only", "adapt-nn2")
 
@@ -34,7 +35,7 @@ def _installed(module: str) -> bool:
 def require(command: str, *extras: str) -> None:
     """Exits with one line when a module of one of ``extras`` is missing."""
     for extra in extras:
-        missing = [m for m in EXTRAS[extra] if not _installed(m)]
+        missing = [package for module, package in EXTRAS[extra].items() if not _installed(module)]
         if missing:
             raise SystemExit(f"adaptmpc {command} needs the '{extra}' extra ({', '.join(missing)} not installed): "
                              f"pip install 'adaptmpc[{extra}]'")
