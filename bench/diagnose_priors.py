@@ -65,7 +65,7 @@ class HybridMPC(OracleMPC):
             elif self.mode == "prior+A":
                 F[:, :32] = F_true[:, :32]
         f = F_true @ z + f_true - F @ z  # exact at the current (x, u)
-        _, u = self.planner.plan(x, np.repeat(F[None], self.horizon, 0), np.repeat(f[None], self.horizon, 0))
+        u = self.planner.plan(x, F, f)[1]
         self.x_prev, self.u_prev = x, u
         return u
 

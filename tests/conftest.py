@@ -22,3 +22,14 @@ settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "default"))
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(12345)
+
+
+@pytest.fixture(scope="session")
+def tiny_data(tmp_path_factory):
+    """A few seconds of prior data (one short episode per task, two of free
+    motion), shared by the tests that read it; copy it to change it."""
+    from adaptmpc.experiments.collect import collect
+
+    out = tmp_path_factory.mktemp("data")
+    collect(out, episodes_per_task=1, free_motion=2, max_steps=40, progress=False)
+    return out

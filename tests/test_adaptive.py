@@ -129,15 +129,18 @@ def test_singular_covariances_are_handled_or_rejected_as_documented():
     d = 15
     # singular moments, positive-definite prior: the posterior is usable
     ctl = controller(_FixedPrior(np.eye(d), np.zeros(d), np.zeros((d, d))))
-    assert np.all(np.isfinite(ctl.act(np.zeros(6))))
+    assert np.all(np.isfinite(ctl.act(np.zeros(6)))) and ctl.records[-1].fallback == ""
     # singular everything: the conditioning ridge still gives a (zero) model
     ctl = controller(_FixedPrior(np.zeros((d, d)), np.zeros(d), np.zeros((d, d))))
     assert np.all(np.isfinite(ctl.act(np.zeros(6))))
     # an indefinite prior and singular moments at the first step: no model can
-    # be formed and there is no earlier one to keep -> a clear error
+    # be formed and there is no earlier one to keep -> zero torque, recorded
     ctl = controller(_FixedPrior(-np.eye(d), np.zeros(d), np.zeros((d, d))))
-    with pytest.raises(DegenerateCovarianceError, match="not positive definite"):
-        ctl.act(np.zeros(6))
+    np.testing.assert_array_equal(ctl.act(np.zeros(6)), np.zeros(3))
+    assert ctl.records[-1].fallback == "no-model" and ctl.records[-1].status == "NO_MODEL"
+    # moments that are not a covariance are refused at reset, naming the argument
+    with pytest.raises(ValueError, match="cov must be positive semi-definite"):
+        controller(_FixedPrior(np.eye(d), np.zeros(d), -np.eye(d)))
 
 
 class _BrokenPrior(_FixedPrior):
@@ -147,15 +150,31 @@ class _BrokenPrior(_FixedPrior):
         return NIWParams(Phi=np.eye(self.dim - 1), mu0=np.zeros(self.dim), m=1.0, n0=1.0)
 
 
+class _DegenerateEstimator:
+    """Stands in for the estimator: every posterior is degenerate."""
+
+    def __init__(self, real):
+        self.real = real
+
+    def __getattr__(self, name):
+        return getattr(self.real, name)
+
+    def posterior(self, *args):
+        raise DegenerateCovarianceError("degenerate")
+
+    step = posterior
+
+
 def test_only_numerical_failures_are_handled_inside_a_step():
     d = 15
     # a degenerate posterior falls back to the prior's model and says so
-    ctl = controller(_FixedPrior(np.eye(d), np.zeros(d), -2.0 * np.eye(d)))
+    ctl = controller(_FixedPrior(np.eye(d), np.zeros(d), np.eye(d)))
+    ctl.estimator = _DegenerateEstimator(ctl.estimator)
     ctl.act(np.zeros(6))
     assert ctl.records[-1].fallback == "prior-only"
     # a bug (a wrong shape) is not a numerical failure: it is raised, not logged and skipped
     ctl = controller(_BrokenPrior(np.eye(d), np.zeros(d), np.eye(d)))
-    with pytest.raises(ValueError, match=r"Phi must have shape \(dim, dim\) = \(15, 15\)"):
+    with pytest.raises(ValueError, match=r"the prior returned Phi of shape \(14, 14\).*expected \(15, 15\)"):
         ctl.act(np.zeros(6))
 
 

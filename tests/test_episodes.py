@@ -15,7 +15,7 @@ from adaptmpc.envs import make
 from adaptmpc.controllers import ZeroController
 from adaptmpc.experiments.episodes import run_episode
 from adaptmpc.experiments.evaluate import evaluate
-from adaptmpc.experiments.records import completed, summarise
+from adaptmpc.experiments.records import RecordLog, summarise
 
 
 def test_episode_record_of_a_zero_controller():
@@ -36,7 +36,10 @@ def test_evaluation_resumes_without_loss_or_repetition(tmp_path):
     path = tmp_path / "episodes.jsonl"
     with path.open("a") as fh:  # a run killed in the middle of a write
         fh.write('{"task": "insert-cylinder", "meth')
-    assert completed(path) == {("insert-cylinder", "zero", 0), ("insert-cylinder", "zero", 1)}
+    with RecordLog(path) as record_log:
+        assert record_log.completed == {("insert-cylinder", "zero", 0), ("insert-cylinder", "zero", 1)}
+        assert record_log.rejected == 1  # the torn line, set aside
+    assert (tmp_path / "episodes.rejected.jsonl").read_text() == '{"task": "insert-cylinder", "meth\n'
     more = list(evaluate(["insert-cylinder"], ["zero"], [0, 1, 2, 3], tmp_path, progress=False))
     assert sorted(r["seed"] for r in more) == [2, 3]
     lines = path.read_text().splitlines()
@@ -71,15 +74,6 @@ def test_eval_command_rejects_unknown_tasks(tmp_path):
     assert result.returncode != 0 and "unknown task 'nope'" in result.stderr
 
 
-@pytest.fixture(scope="module")
-def tiny_data(tmp_path_factory):
-    from adaptmpc.experiments.collect import collect
-
-    out = tmp_path_factory.mktemp("data")
-    collect(out, episodes_per_task=1, free_motion=2, max_steps=40, progress=False)
-    return out
-
-
 def test_adaptive_episode_records_diagnostics_and_the_prior_is_cached(tiny_data, tmp_path):
     from adaptmpc.experiments.methods import make_controller
     from adaptmpc.experiments.prior_cache import clear_loaded, hold_one_out_prior
@@ -90,7 +84,7 @@ def test_adaptive_episode_records_diagnostics_and_the_prior_is_cached(tiny_data,
     for name in ("beta", "N", "rho", "estimator_s", "prior_s", "planner_s"):
         assert len(res.diagnostics[name]) == 200
     assert all(0.1 <= b <= 0.99 for b in res.diagnostics["beta"])
-    cached = list((tiny_data / ".priors").glob("linear-insert-cylinder-*.pkl"))
+    cached = list((tiny_data / ".priors").glob("linear-insert-cylinder-*.npz"))
     assert len(cached) == 1
     mtime = cached[0].stat().st_mtime_ns
     clear_loaded()
@@ -104,11 +98,11 @@ def test_a_new_prior_fitting_version_refits_instead_of_loading(tiny_data, monkey
     from adaptmpc.experiments.prior_cache import clear_loaded, hold_one_out_prior
 
     hold_one_out_prior("linear", "stack-square", tiny_data)
-    before = set((tiny_data / ".priors").glob("linear-stack-square-*.pkl"))
+    before = set((tiny_data / ".priors").glob("linear-stack-square-*.npz"))
     clear_loaded()
     monkeypatch.setattr(prior_cache, "FIT_VERSION", prior_cache.FIT_VERSION + 1)
     hold_one_out_prior("linear", "stack-square", tiny_data)
-    after = set((tiny_data / ".priors").glob("linear-stack-square-*.pkl"))
+    after = set((tiny_data / ".priors").glob("linear-stack-square-*.npz"))
     assert len(before) == 1 and len(after) == 2  # a second file under the new key
     clear_loaded()
 

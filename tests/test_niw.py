@@ -217,7 +217,7 @@ def test_forgetting_clamps_and_guards():
         (lambda: ForgettingOptions(beta_bounds=(0.9, 0.1)), "beta_bounds must be"),
         (lambda: ForgettingOptions(eta0=-5.0), "eta0 must be finite and > 0"),
         (lambda: ForgettingOptions(n_bounds=(1.0, float("inf"))), "n_bounds must be"),
-        (lambda: ForgettingOptions(beta_init=2.0), r"beta_init must be in \[0, 1\]"),
+        (lambda: ForgettingOptions(beta_init=2.0), r"beta_init must be within beta_bounds"),
         (lambda: adapt_forgetting(np.zeros(3), np.eye(3), np.zeros(3), np.eye(3), 0.0, np.zeros(2), np.zeros(1)), "n0 must be finite and > 0"),
     ],
 )
@@ -238,7 +238,7 @@ def estimator_problem(rng, dx, du):
 
 
 @given(dx=st.integers(1, 5), du=st.integers(1, 3), seed=st.integers(0, 2**32 - 1),
-       eta0=st.sampled_from([0.5, 8.0]), beta_init=st.floats(0.0, 1.0))
+       eta0=st.sampled_from([0.5, 8.0]), beta_init=st.floats(0.1, 0.99))
 def test_estimator_steps_match_the_twin(dx, du, seed, eta0, beta_init):
     rng = np.random.default_rng(seed)
     options = ForgettingOptions(eta0=eta0, beta_init=beta_init, n_bounds=(0.1, 1e3))
@@ -317,11 +317,11 @@ def test_a_degenerate_empirical_covariance_falls_back_and_a_degenerate_posterior
     out = est.step(p, np.eye(d), np.zeros(d), 1.0, 1.0)  # beta = 0.9 keeps the moments singular
     assert out.fell_back and (out.forgetting.beta, out.forgetting.N) == (0.1, 0.1)
     assert np.isnan(out.forgetting.rho) and np.all(np.isfinite(out.dynamics.Fxu))
-    last, fell_back = est.forgetting
+    last, fell_back = est.last_forgetting
     assert fell_back and (last.beta, last.N) == (0.1, 0.1) and np.isnan(last.rho)
     with pytest.raises(DegenerateCovarianceError, match="posterior"):
         est.step(p, -np.eye(d), np.zeros(d), 1.0, 1.0)
-    assert est.forgetting[1]  # the rule's outcome is kept
+    assert est.last_forgetting[1]  # the rule's outcome is kept
 
 
 @pytest.mark.parametrize("call, message", [

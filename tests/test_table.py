@@ -61,7 +61,7 @@ def test_a_killed_table_run_resumes_with_nothing_lost_or_repeated(tmp_path):
 
 @pytest.mark.parametrize("argv, message", [
     (["--methods", "bogus"], "unknown methods"),
-    (["--seeds", "3,3"], "distinct non-negative seeds"),
+    (["--seeds", "-3"], "--seeds must list non-negative seeds"),
 ])
 def test_table_rejects_bad_arguments(tmp_path, argv, message):
     result = subprocess.run([sys.executable, "-m", "adaptmpc", "table", "--out", str(tmp_path), *argv],

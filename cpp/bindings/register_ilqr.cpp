@@ -237,6 +237,11 @@ void register_ilqr(py::module_& m) {
                                      std::to_string(dx) + ", " + std::to_string(du) + ")");
              checked_vec(x0, "x0", "(dX,)", dx);
              // One model for every step (F (dX, dX+dU), f (dX,)), or a stack of T.
+             if (F.ndim() != 2 && F.ndim() != 3)
+               throw py::value_error("F must be one model (dX, dX+dU) = (" + std::to_string(dx) + ", " +
+                                     std::to_string(n) + ") or a stack of T (T, dX, dX+dU) = (" +
+                                     std::to_string(T) + ", " + std::to_string(dx) + ", " +
+                                     std::to_string(n) + "), got " + shape_string(F));
              const bool invariant = F.ndim() == 2;
              if (invariant) {
                expect_shape(F, "F", "(dX, dX+dU) or (T, dX, dX+dU)", {dx, n});
@@ -260,12 +265,15 @@ void register_ilqr(py::module_& m) {
              std::vector<double> costs;
              int iterations = 0;
              double reg = 0.0;
+             // A snapshot of the cost, taken with the GIL held: set_targets (which
+             // holds the GIL) on another thread cannot change it mid-solve.
+             const EndEffectorCost snapshot(cost);
              {
                // Solve and copy out under one lock, without the GIL.
                py::gil_scoped_release release;
                std::lock_guard<std::mutex> lock(h.mutex);
                const ILQRDynamics dyn{F.data(), f.data(), invariant ? 0 : dx * n, invariant ? 0 : dx};
-               status = s.solve(vec_map(x0), dyn, cost, u_init.data());
+               status = s.solve(vec_map(x0), dyn, snapshot, u_init.data());
                RowMap(Xp, T + 1, dx) = s.X();
                RowMap(Up, T, du) = s.U();
                RowMap(kp, T, du) = s.k();

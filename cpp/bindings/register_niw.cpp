@@ -37,6 +37,14 @@ void expect_vec(const Array& a, const char* name, const char* what, py::ssize_t 
   expect_finite(a, name);
 }
 
+// A tuple for the moments: finite, and small enough that its outer product
+// is (|entry| <= 1e150), so the moments cannot overflow to inf.
+void expect_tuple(const Array& p, const char* what, py::ssize_t n) {
+  expect_shape(p, "p", what, {n});
+  if (!(expect_finite_max_abs(p, "p") <= kMaxTupleMagnitude))
+    throw py::value_error("p has entries beyond 1e150 in magnitude: its outer product would overflow the moments");
+}
+
 void expect_cov(const Array& a, const char* name, const char* what, py::ssize_t n) {
   expect_shape(a, name, what, {n, n});
   expect_finite_symmetric(a, name);
@@ -106,6 +114,7 @@ py::tuple estimator_result(EstimatorStatus status, const AdaptiveEstimator& est,
 
 void register_niw(py::module_& m) {
   m.attr("RHO_GUARD") = kRhoGuard;
+  m.attr("MAX_TUPLE_MAGNITUDE") = kMaxTupleMagnitude;
   py::class_<OnlineNIWHolder>(m, "OnlineNIW")
       .def(py::init([](int dim) {
              if (dim < 2) throw py::value_error("dim must be >= 2, got " + std::to_string(dim));
@@ -115,7 +124,7 @@ void register_niw(py::module_& m) {
       .def_property_readonly("dim", [](const OnlineNIWHolder& h) { return h.est.dim(); })
       .def("update",
            [](OnlineNIWHolder& h, Array p, double beta) {
-             expect_vec(p, "p", "(dim,)", h.est.dim());
+             expect_tuple(p, "(dim,)", h.est.dim());
              if (!(beta >= 0.0 && beta <= 1.0))
                throw py::value_error("beta must be in [0, 1], got " + std::to_string(beta));
              py::gil_scoped_release release;
@@ -191,7 +200,7 @@ void register_niw(py::module_& m) {
           "step",
           [](EstimatorHolder& h, Array p, Array Phi, Array mu0, double m_, double n0) {
             const py::ssize_t d = h.est.dim(), n_in = h.est.n_in(), n_out = d - n_in;
-            expect_vec(p, "p", "(dim,) = [x_prev; u_prev; x]", d);
+            expect_tuple(p, "(dim,) = [x_prev; u_prev; x]", d);
             expect_prior(h, Phi, mu0, m_, n0, d);
             Array Fxu = new_array({n_out, n_in}), fc = new_array({n_out}), F = new_array({n_out, n_out});
             EstimatorStatus status;
@@ -233,6 +242,7 @@ void register_niw(py::module_& m) {
       [](Array mu_hat, Array S_hat, double N, Array Phi, Array mu0, double m_, double n0) {
         expect_ndim(mu_hat, "mu_hat", "(d,)", 1);
         const py::ssize_t d = mu_hat.shape(0);
+        if (d < 1) throw py::value_error("mu_hat must have at least one entry, got shape (0,)");
         expect_vec(mu_hat, "mu_hat", "(d,)", d);
         expect_cov(S_hat, "S_hat", "(d, d)", d);
         expect_cov(Phi, "Phi", "(d, d)", d);

@@ -11,8 +11,10 @@ using Index = Eigen::Index;
 
 // Eight doubles as one vector register (AVX-512) or two (AVX2); GCC lowers
 // the arithmetic to the widest instructions the target has. The reduced
-// alignment makes dereferencing an unaligned pointer to it well defined.
-typedef double V8 __attribute__((vector_size(64), aligned(8)));
+// alignment makes dereferencing an unaligned pointer to it well defined, and
+// may_alias lets it read and write the doubles of Eigen's storage without
+// breaking strict aliasing.
+typedef double V8 __attribute__((vector_size(64), aligned(8), may_alias));
 
 inline V8& at8(double* p) { return *reinterpret_cast<V8*>(p); }
 inline const V8& at8(const double* p) { return *reinterpret_cast<const V8*>(p); }

@@ -13,7 +13,7 @@ ILQR::ILQR(int T, int dx, int du, const Vec& u_min, const Vec& u_max, ILQROption
       bounded_(u_min.size() == du && u_max.size() == du), opts_(opts), X_(T + 1, dx),
       U_(T, du), Xn_(T + 1, dx), Un_(T, du), kff_(T, du), K_(T, RowMat(du, dx)),
       Quu_(T, Mat(du, du)), stage_(dx, du), gains_(dx, du), qp_(du, dx),
-      Vxx_(dx, dx), Quu_reg_(du, du), QuuF_(du, du),
+      Vxx_(dx, dx), Quu_reg_(du, du), QuuF_(du, du), Quu_default_(du, du),
       c_(dx + du), Vx_(dx), z_(dx + du), xt_(dx), xnext_(dx), dxb_(dx), ut_(du),
       lo_(du), hi_(du), kt_(du), Qk_(du) {
   if (!bounded_) {
@@ -28,15 +28,17 @@ void ILQR::increase_reg() { reg_ = kRegularisation.raised(reg_); }
 void ILQR::decrease_reg() { reg_ = kRegularisation.lowered(reg_); }
 
 double ILQR::rollout(const Eigen::Ref<const Vec>& x0, const ILQRDynamics& dyn, const Cost& cost,
-                     double alpha) {
+                     double alpha, bool feedback) {
   const int n = dx_ + du_;
   xt_ = x0;
   double J = 0.0;
   double discount = 1.0;
   for (int t = 0; t < T_; ++t) {
-    dxb_ = xt_ - X_.row(t).transpose();
     ut_ = U_.row(t).transpose() + alpha * kff_.row(t).transpose();
-    ut_.noalias() += K_[t] * dxb_;
+    if (feedback) {
+      dxb_ = xt_ - X_.row(t).transpose();
+      ut_.noalias() += K_[t] * dxb_;
+    }
     if (bounded_) ut_ = ut_.cwiseMax(u_min_).cwiseMin(u_max_);
     Xn_.row(t) = xt_.transpose();
     Un_.row(t) = ut_.transpose();
@@ -135,7 +137,21 @@ ILQRStatus ILQR::solve(const Eigen::Ref<const Vec>& x0, const ILQRDynamics& dyn,
   U_ = CRowMap(u_init, T_, du_);
   kff_.setZero();
   for (auto& K : K_) K.setZero();
-  cost_ = rollout(x0, dyn, cost, 0.0);
+  // Every output is defined whatever happens below: until a backward pass
+  // succeeds the gains are zero and Quu is the cost's own control Hessian
+  // (for the end-effector cost, R) with the initial regularisation.
+  {
+    Mat& Q = stage_.Q();
+    Q.setZero();
+    ut_ = U_.row(0).transpose();
+    cost.accumulate(x0, ut_, c_, Q);
+    Quu_default_ = 0.5 * (Q.bottomRightCorner(du_, du_) + Q.bottomRightCorner(du_, du_).transpose());
+    Quu_default_.diagonal().array() += reg_;
+    for (auto& M : Quu_) M = Quu_default_;
+  }
+  // The warm start rolled out open loop (no gains yet): the returned controls
+  // are the clipped warm start even when the states overflow.
+  cost_ = rollout(x0, dyn, cost, 0.0, false);
   X_.swap(Xn_);
   U_.swap(Un_);
   costs_.push_back(cost_);
@@ -144,7 +160,13 @@ ILQRStatus ILQR::solve(const Eigen::Ref<const Vec>& x0, const ILQRDynamics& dyn,
   ILQRStatus status = ILQRStatus::kMaxIterations;
   bool gains_current = false;  // do K, k belong to the nominal in X_, U_?
   for (int it = 0; it < opts_.max_iter; ++it) {
-    if (!backward_regularised(dyn, cost)) return ILQRStatus::kNotPositiveDefinite;
+    if (!backward_regularised(dyn, cost)) {
+      // The failed passes left partial gains: return the nominal without them.
+      kff_.setZero();
+      for (auto& K : K_) K.setZero();
+      for (auto& M : Quu_) M = Quu_default_;
+      return ILQRStatus::kNotPositiveDefinite;
+    }
     gains_current = true;
     const double expected_full = -(dV1_ + dV2_);
     if (expected_full <= opts_.tol * std::abs(cost_)) {
@@ -155,7 +177,7 @@ ILQRStatus ILQR::solve(const Eigen::Ref<const Vec>& x0, const ILQRDynamics& dyn,
     double alpha = 1.0;
     double J = cost_;
     for (int s = 0; s < opts_.line_search_steps; ++s, alpha *= 0.5) {
-      J = rollout(x0, dyn, cost, alpha);
+      J = rollout(x0, dyn, cost, alpha, true);
       const double expected = -(alpha * dV1_ + alpha * alpha * dV2_);
       if (std::isfinite(J) && J < cost_ && (cost_ - J) >= opts_.armijo * expected) {
         accepted = true;

@@ -163,6 +163,9 @@ bool ForgettingRule::try_update(const Eigen::Ref<const Vec>& mu_hat,
   r.err_emp = (pred_ - x).squaredNorm();
   if (!prior_.try_predict(mu0, Phi, 1.0 / n0, opts_.ridge, xu_prev, pred_, true)) return false;
   r.err_prior = (pred_ - x).squaredNorm();
+  // An overflowed prediction predicts nothing: fall back rather than let
+  // NaN into beta and N (and through them into the moments).
+  if (!std::isfinite(r.err_emp) || !std::isfinite(r.err_prior)) return false;
   r.rho = (r.err_emp + kRhoGuard) / (r.err_prior + kRhoGuard);
   r.beta = std::clamp(1.0 - opts_.eta0 * r.rho, opts_.beta_min, opts_.beta_max);
   r.N = std::clamp(opts_.nu0 / r.rho, opts_.n_min, opts_.n_max);

@@ -86,6 +86,9 @@ int main() {
   expect_no_alloc("ILQR::solve (no limits)", [&] { free_solver.solve(x0, dyn, cost, u0.data()); });
   ILQR boxed(T, dx, du, -0.2 * Vec::Ones(du), 0.2 * Vec::Ones(du), opts);
   expect_no_alloc("ILQR::solve (torque limits)", [&] { boxed.solve(x0, dyn, cost, u0.data()); });
+  // One model for the whole horizon (strides 0), as the adaptive controller plans.
+  const ILQRDynamics invariant{Fd.data(), fd.data(), 0, 0};
+  expect_no_alloc("ILQR::solve (one model, strides 0)", [&] { boxed.solve(x0, invariant, cost, u0.data()); });
 
   // Estimator, posterior, conditioning, forgetting.
   const int d = 2 * dx + du;

@@ -12,6 +12,7 @@ REG_MIN: float
 REG_FACTOR: float
 REG_MAX: float
 RHO_GUARD: float
+MAX_TUPLE_MAGNITUDE: float
 
 class NotPositiveDefiniteError(np.linalg.LinAlgError): ...
 class DegenerateCovarianceError(np.linalg.LinAlgError): ...

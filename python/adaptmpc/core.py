@@ -43,6 +43,8 @@ REG_FACTOR: float = _core.REG_FACTOR
 REG_MAX: float = _core.REG_MAX
 # rho = (e_emp + RHO_GUARD) / (e_prior + RHO_GUARD) in the forgetting rule.
 RHO_GUARD: float = _core.RHO_GUARD
+# The largest |entry| of a tuple p the moments take (its outer product must be finite).
+MAX_TUPLE_MAGNITUDE: float = _core.MAX_TUPLE_MAGNITUDE
 
 __all__ = [
     "AdaptiveEstimator",
@@ -53,6 +55,7 @@ __all__ = [
     "ForgettingOptions",
     "ForgettingUpdate",
     "ILQR",
+    "MAX_TUPLE_MAGNITUDE",
     "ILQRResult",
     "ILQRStatus",
     "LQRSolution",
@@ -87,6 +90,37 @@ def _real(name: str, value: float) -> float:
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
     return float(value)
+
+
+def _covariance(name: str, value: ArrayLike, dim: int) -> FloatArray:
+    """A (dim, dim) symmetric positive semi-definite float64 array, or a
+    ValueError naming the argument (checked by its eigenvalues: for the
+    start of an episode, not for every step)."""
+    cov = _f64(name, value)
+    if cov.shape != (dim, dim):
+        raise ValueError(f"{name} must have shape (dim, dim) = ({dim}, {dim}), got {cov.shape}")
+    if not np.all(np.isfinite(cov)):
+        raise ValueError(f"{name} contains NaN or inf")
+    scale = max(1.0, float(np.max(np.abs(cov))))
+    unit = cov / scale  # entries in [-1, 1]: nothing below can overflow
+    if np.max(np.abs(unit - unit.T)) > 1e-8:
+        raise ValueError(f"{name} must be symmetric")
+    lowest = float(np.linalg.eigvalsh(0.5 * unit + 0.5 * unit.T)[0])
+    if lowest < -1e-9:
+        raise ValueError(f"{name} must be positive semi-definite, but has the eigenvalue {lowest * scale:.3g}")
+    return cov
+
+
+def _moments_start(mean: FloatArray, cov: FloatArray) -> FloatArray:
+    """The second moment cov + mean mean^T, refused (naming mean and cov)
+    when it would not be finite."""
+    if np.max(np.abs(mean), initial=0.0) > MAX_TUPLE_MAGNITUDE:
+        raise ValueError(f"mean has entries beyond {MAX_TUPLE_MAGNITUDE:g} in magnitude: the second moment "
+                         "would overflow")
+    second = cov + np.outer(mean, mean)
+    if not np.all(np.isfinite(second)):
+        raise ValueError("cov + mean mean^T overflows: mean or cov too large")
+    return second
 
 
 def _int(name: str, value: int) -> int:
@@ -234,7 +268,9 @@ class EndEffectorCost:
     terminal_weight = property(lambda self: self._impl.terminal_weight, doc="Weight of the terminal cost.")
 
     def set_targets(self, targets: ArrayLike) -> None:
-        """Replaces the (P, 3) targets, e.g. when the goal moves."""
+        """Replaces the (P, 3) targets, e.g. when the goal moves. Safe while
+        another thread solves with this cost: that solve keeps the targets
+        it started with."""
         self._impl.set_targets(_f64("targets", targets))
 
     def distance(self, x: ArrayLike) -> float:
@@ -326,10 +362,15 @@ class ILQRResult:
         K: feedback gains, (T, dU, dX), zero on rows clamped at a limit.
         k: feed-forward steps still to take, (T, dU) (see above).
         Quu: control Hessians as factorised (with ``reg``), (T, dU, dU).
+            When no backward pass succeeded (status NOT_POSITIVE_DEFINITE or
+            NON_FINITE), the cost's own control Hessian plus ``reg_init``
+            (R + reg_init for the end-effector cost), with K and k zero and
+            u the clipped warm start rolled out.
         costs: total cost of the warm start and after each accepted step.
         iterations: number of backward/forward iterations run.
         status: why the solver stopped.
-        reg: the final Levenberg-Marquardt regularisation.
+        reg: the final Levenberg-Marquardt regularisation (on a
+            NOT_POSITIVE_DEFINITE stop, the value at which it gave up).
     """
 
     x: FloatArray
@@ -441,7 +482,10 @@ class ILQR:
             F: (T, dX, dX+dU) dynamics matrices, or one (dX, dX+dU) matrix
                 for every step (a time-invariant model, used without copies).
             f: (T, dX) dynamics offsets, or one (dX,) offset with a single F.
-            cost: the cost, with matching (dx, du).
+            cost: the cost, with matching (dx, du). The solve works on a
+                copy taken when it starts: ``set_targets`` from another
+                thread during a solve applies to the next one, never half
+                to this one.
             u_init: (T, dU) warm start, clipped to the limits (default zeros).
         """
         if not isinstance(cost, EndEffectorCost):
@@ -492,13 +536,11 @@ class OnlineNIW:
     def from_gaussian(cls, mean: ArrayLike, cov: ArrayLike) -> OnlineNIW:
         """An estimator whose moments equal those of N(mean, cov)."""
         mean = _f64("mean", mean)
-        cov = _f64("cov", cov)
         if mean.ndim != 1:
             raise ValueError(f"mean must have shape (dim,), got {mean.shape}")
+        cov = _covariance("cov", cov, mean.shape[0])
         est = cls(mean.shape[0])
-        if cov.shape != (mean.shape[0],) * 2:
-            raise ValueError(f"cov must have shape (dim, dim) = {(mean.shape[0],) * 2}, got {cov.shape}")
-        est.reset(mean, cov + np.outer(mean, mean))
+        est.reset(mean, _moments_start(mean, cov))
         return est
 
     @property
@@ -566,6 +608,9 @@ def niw_map(
         _real("m", m),
         _real("n0", n0),
     )
+    if not (np.all(np.isfinite(Sigma)) and np.all(np.isfinite(mu))):
+        raise ValueError("the posterior overflows: mu_hat, mu0, S_hat or Phi too large (|mu_hat - mu0| beyond "
+                         "about 1e150, or covariances beyond about 1e300)")
     return NIWPosterior(mu=mu, Sigma=Sigma)
 
 
@@ -628,8 +673,10 @@ class ForgettingOptions:
             Phi. [0.1, 1e4] only guards rho -> 0 and rho -> inf (on the arm
             tasks' development seeds, upper bounds of 200, 1e4 and 1e6 gave
             adapt-linear 19, 23 and 27 successes of 128: within the noise).
-        beta_init: beta of the first update of an episode.
-        n_init: N at the first step, before any transition is seen.
+        beta_init: beta of the first update of an episode (within beta_bounds).
+        n_init: N at the first step, before any transition is seen (at most
+            n_bounds' upper bound; it may be below the lower one: the rule has
+            not spoken yet).
         ridge: added to the diagonal of the [x; u] block whenever a Gaussian
             is conditioned on [x; u] (the two predictions and the posterior).
     """
@@ -643,19 +690,30 @@ class ForgettingOptions:
     ridge: float = 1e-6
 
     def __post_init__(self) -> None:
+        # Checked, then stored as plain floats and tuples (NumPy scalars and
+        # lists included), so that the options are hashable and exact.
+        values: dict[str, object] = {}
         for name in ("eta0", "nu0"):
             v = _real(name, getattr(self, name))
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"{name} must be finite and > 0, got {getattr(self, name)!r}")
-        _bounds("beta_bounds", self.beta_bounds, 0.0, 1.0)
-        _bounds("n_bounds", self.n_bounds, 0.0, 1.7976931348623157e308)
+            values[name] = v
+        values["beta_bounds"] = beta_lo, beta_hi = _bounds("beta_bounds", self.beta_bounds, 0.0, 1.0)
+        values["n_bounds"] = n_lo, n_hi = _bounds("n_bounds", self.n_bounds, 0.0, 1.7976931348623157e308)
         beta_init = _real("beta_init", self.beta_init)
-        if not 0.0 <= beta_init <= 1.0:
-            raise ValueError(f"beta_init must be in [0, 1], got {self.beta_init!r}")
-        for name in ("n_init", "ridge"):
-            v = _real(name, getattr(self, name))
-            if not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"{name} must be finite and >= 0, got {getattr(self, name)!r}")
+        if not beta_lo <= beta_init <= beta_hi:
+            raise ValueError(f"beta_init must be within beta_bounds [{beta_lo:g}, {beta_hi:g}], got {self.beta_init!r}")
+        n_init = _real("n_init", self.n_init)
+        if not (math.isfinite(n_init) and n_init >= 0):
+            raise ValueError(f"n_init must be finite and >= 0, got {self.n_init!r}")
+        if n_init > n_hi:
+            raise ValueError(f"n_init must not exceed n_bounds' upper bound {n_hi:g}, got {self.n_init!r}")
+        ridge = _real("ridge", self.ridge)
+        if not (math.isfinite(ridge) and ridge >= 0):
+            raise ValueError(f"ridge must be finite and >= 0, got {self.ridge!r}")
+        values.update(beta_init=beta_init, n_init=n_init, ridge=ridge)
+        for name, value in values.items():
+            object.__setattr__(self, name, value)
 
 
 class ForgettingUpdate(NamedTuple):
@@ -776,8 +834,10 @@ class AdaptiveEstimator:
     cov = property(lambda self: self._impl.cov, doc="S_hat = D - mu_hat mu_hat^T (a copy).")
 
     @property
-    def forgetting(self) -> tuple[ForgettingUpdate, bool]:
-        """The forgetting rule's output at the last step and whether it fell back."""
+    def last_forgetting(self) -> tuple[ForgettingUpdate, bool]:
+        """The forgetting rule's output at the last step (as in
+        :attr:`EstimatorStep.forgetting`) and whether it fell back; kept when
+        the step then raised :data:`DegenerateCovarianceError`."""
         beta, N, rho, err_emp, err_prior, fell_back = self._impl.forgetting
         return ForgettingUpdate(beta, N, rho, err_emp, err_prior), bool(fell_back)
 
@@ -785,13 +845,11 @@ class AdaptiveEstimator:
         """A new episode: the moments of N(mean, cov) (the paper initialises
         them from one Gaussian of all prior data), beta and N at their initial values."""
         mean = _f64("mean", mean)
-        cov = _f64("cov", cov)
         d = self.dim
         if mean.shape != (d,):
             raise ValueError(f"mean must have shape (dim,) = ({d},), got {mean.shape}")
-        if cov.shape != (d, d):
-            raise ValueError(f"cov must have shape (dim, dim) = ({d}, {d}), got {cov.shape}")
-        self._impl.reset(mean, cov + np.outer(mean, mean))
+        cov = _covariance("cov", cov, d)
+        self._impl.reset(mean, _moments_start(mean, cov))
 
     def step(self, p: ArrayLike, Phi: ArrayLike, mu0: ArrayLike, m: float, n0: float) -> EstimatorStep:
         """One control step with the newest tuple p (dim,) under the prior

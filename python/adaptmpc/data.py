@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -90,11 +91,16 @@ class TransitionDataset:
         """A shard, or every shard below a folder (sorted by path)."""
         path = Path(path)
         files = sorted(path.rglob("*.npz")) if path.is_dir() else [path]
-        files = [f for f in files if not f.name.endswith(".tmp.npz") and ".priors" not in f.parts]
+        files = [f for f in files if not f.name.endswith(".tmp.npz")
+                 and ".priors" not in (f.relative_to(path).parts if path.is_dir() else ())]
         if not files:
             raise FileNotFoundError(f"no dataset shards in {path}")
         parts = []
         for f in files:
-            with np.load(f, allow_pickle=False) as z:
-                parts.append(TransitionDataset(z["x"], z["u"], z["x_next"], z["task"], z["episode"]))
+            try:
+                # Our own handle: np.load leaks its file when the zip is corrupt.
+                with open(f, "rb") as fh, np.load(fh, allow_pickle=False) as z:
+                    parts.append(TransitionDataset(z["x"], z["u"], z["x_next"], z["task"], z["episode"]))
+            except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as err:
+                raise ValueError(f"cannot read the dataset shard {f}: {err}") from None
         return TransitionDataset.concatenate(parts)

@@ -27,8 +27,8 @@ enum class ILQRStatus : int {
   kMaxIterations = 0,
   kConverged = 1,        // relative improvement below tol
   kLineSearchFailed = 2, // no step decreased the cost even at reg_max
-  kNotPositiveDefinite = 3,  // Quu stayed indefinite up to reg_max
-  kNonFinite = 4,  // the warm-start rollout produced NaN or inf
+  kNotPositiveDefinite = 3,  // Quu stayed indefinite up to reg_max: the nominal, K = 0
+  kNonFinite = 4,  // the warm-start rollout overflowed: U is the clipped warm start, K = 0
 };
 
 // x_{t+1} = F_t [x_t; u_t] + f_t with F_t = F + t * F_stride (dx x (dx+du),
@@ -69,9 +69,10 @@ class ILQR {
   double total_cost() const { return cost_; }
 
  private:
-  // Rolls the policy u = U + alpha k + K (x - X) out from x0 into Xn_, Un_.
+  // Rolls the policy u = U + alpha k + K (x - X) (without the feedback term:
+  // u = U + alpha k) out from x0 into Xn_, Un_.
   double rollout(const Eigen::Ref<const Vec>& x0, const ILQRDynamics& dyn, const Cost& cost,
-                 double alpha);
+                 double alpha, bool feedback);
   // Backward passes, raising the regularisation until one succeeds.
   bool backward_regularised(const ILQRDynamics& dyn, const Cost& cost);
   bool backward(const ILQRDynamics& dyn, const Cost& cost);
@@ -89,7 +90,7 @@ class ILQR {
   QStage stage_;
   UnconstrainedGains gains_;
   BoxQP qp_;
-  Mat Vxx_, Quu_reg_, QuuF_;
+  Mat Vxx_, Quu_reg_, QuuF_, Quu_default_;
   Vec c_, Vx_, z_, xt_, xnext_, dxb_, ut_, lo_, hi_, kt_, Qk_;
   double dV1_ = 0.0, dV2_ = 0.0;  // expected improvement: alpha dV1 + alpha^2 dV2
   double reg_ = 0.0;

@@ -20,7 +20,7 @@ class QStage {
   // Q = gamma F^T Vxx' F (blocks Qxx, Qxu, Quu); Vxx_next must be symmetric.
   void form_hessian(const CRowMap& F, const Eigen::Ref<const Mat>& Vxx_next, double gamma);
   // q = c + gamma F^T (Vx' + Vxx' f); f may be null (deviation coordinates,
-  // as in iLQR).
+  // as in iLQR), and Vxx_next is then not read.
   void form_gradient(const CRowMap& F, const double* f, const Eigen::Ref<const Vec>& c,
                      const Eigen::Ref<const Mat>& Vxx_next, const Eigen::Ref<const Vec>& Vx_next,
                      double gamma);

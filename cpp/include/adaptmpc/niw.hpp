@@ -100,6 +100,10 @@ struct ForgettingOptions {
 // rho = (e_emp + kRhoGuard) / (e_prior + kRhoGuard): 0/0 (both models exact) gives 1.
 inline constexpr double kRhoGuard = 1e-12;
 
+// The largest |entry| of a tuple folded into the moments: its outer product
+// stays finite (1e300), so the moments cannot overflow.
+inline constexpr double kMaxTupleMagnitude = 1e150;
+
 struct ForgettingResult {
   double beta, N, rho, err_emp, err_prior;
 };

@@ -12,13 +12,14 @@ tested to be exact when the true dynamics are linear.
 from __future__ import annotations
 
 import logging
+import math
 import time
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from adaptmpc.controllers.mpc import MPCOptions, RecedingHorizon
+from adaptmpc.controllers.mpc import MPCOptions, RecedingHorizon, checked_seed
 from adaptmpc.core import (
     AdaptiveEstimator,
     DegenerateCovarianceError,
@@ -26,12 +27,18 @@ from adaptmpc.core import (
     FloatArray,
     ForgettingOptions,
     ForgettingUpdate,
+    MAX_TUPLE_MAGNITUDE,
     LinearGaussianDynamics,
     condition_gaussian,
 )
 from adaptmpc.priors.base import DynamicsPrior, NIWParams, PriorContext
 
 log = logging.getLogger(__name__)
+
+# The largest |entry| of a state the controller takes: its square must stay
+# finite inside the estimator's moments (larger values are a sensor fault,
+# not a state).
+MAX_MAGNITUDE = MAX_TUPLE_MAGNITUDE
 
 
 @dataclass
@@ -47,11 +54,18 @@ class StepRecord:
         estimator_s, prior_s, planner_s: seconds spent in the estimator, the
             prior and the planner (with the exploration draw).
         cost: stage cost of the state and the action taken.
-        status: the iLQR status name.
-        fallback: "" or which fallback the step used: "forgetting" (the rule
-            could not predict: beta and N at their lower bounds),
-            "prior-only" (the posterior could not be conditioned),
-            "previous-model" (neither could the prior's Gaussian).
+        status: the iLQR status name ("NO_MODEL" when nothing was planned).
+        fallback: "" or the fallbacks the step used, joined by "+":
+            "forgetting" (the rule could not predict: beta and N at their
+            lower bounds), "prior-only" (the posterior could not be
+            conditioned), "previous-model" (neither could the prior's
+            Gaussian), "prior-not-finite" (the prior gave NaN or inf, or a
+            Phi / n0 that overflows),
+            "model-not-finite", "no-model" (nothing to plan under: the
+            previous plan's next action, or zero torque), "planner-not-finite"
+            (the plan overflowed: the same hold), "planner-indefinite" (iLQR
+            found no positive-definite Quu: the warm start, without
+            exploration).
     """
 
     beta: float
@@ -108,7 +122,7 @@ class AdaptiveMPC:
         if prior.dim != 2 * self.dx + self.du:
             raise ValueError(f"prior.dim must be 2 dX + dU = {2 * self.dx + self.du}, got {prior.dim}")
         self.prior, self.forgetting = prior, forgetting
-        self.seed, self.adapt = seed, bool(adapt)
+        self.seed, self.adapt = checked_seed("seed", seed), bool(adapt)
         self.estimator = AdaptiveEstimator(self.dx, self.du, forgetting)
         self.reset(np.zeros(self.dx))
 
@@ -132,27 +146,28 @@ class AdaptiveMPC:
         if targets is not None:
             self.planner.cost.set_targets(targets)
         self.estimator.reset(*self.prior.moments())
-        self.planner.restart(self.seed if seed is None else seed)
+        self.planner.restart(self.seed if seed is None else checked_seed("seed", seed))
         self.x_prev: FloatArray | None = None
         self.u_prev: FloatArray | None = None
         self.model: LinearGaussianDynamics | None = None
         self.records: list[StepRecord] = []
 
-    def _prior_model(self, params: NIWParams, tag: str = "") -> tuple[LinearGaussianDynamics, str]:
+    def _prior_model(self, params: NIWParams, tag: str = "") -> tuple[LinearGaussianDynamics | None, str]:
         """The prior's own Gaussian conditioned on [x; u] (the non-adaptive
         model, and the adaptive one's fallback); the previous local model if
-        even that is degenerate."""
+        even that is degenerate; None if there is none."""
         try:
             return condition_gaussian(params.mu0, params.Phi / params.n0, self.dx + self.du,
                                       self.forgetting.ridge), tag
         except DegenerateCovarianceError as err:
             if self.model is None:
-                raise
+                log.warning("prior conditioning failed (%s); there is no earlier local model", err)
+                return None, ""
             log.warning("prior conditioning failed (%s); keeping the previous local model", err)
             return self.model, "previous-model"
 
     def _adapted_model(self, params: NIWParams,
-                       p: FloatArray | None) -> tuple[LinearGaussianDynamics, str, ForgettingUpdate]:
+                       p: FloatArray | None) -> tuple[LinearGaussianDynamics | None, str, ForgettingUpdate]:
         """The estimator's step (or, without a transition yet, its posterior):
         the local model, the fallback used and the forgetting rule's output."""
         try:
@@ -162,43 +177,103 @@ class AdaptiveMPC:
                 out = self.estimator.step(p, params.Phi, params.mu0, params.m, params.n0)
         except DegenerateCovarianceError as err:
             log.warning("posterior conditioning failed (%s); using the prior alone", err)
-            forgetting, fell_back = self.estimator.forgetting
+            forgetting, fell_back = self.estimator.last_forgetting
             model, used = self._prior_model(params, "prior-only")
-            return model, "forgetting" if fell_back else used, forgetting
+            return model, "+".join(t for t in ("forgetting" if fell_back else "", used) if t), forgetting
         if out.fell_back:
             log.warning("forgetting update failed (a degenerate empirical covariance); beta and N at their "
                         "lower bounds")
         return out.dynamics, "forgetting" if out.fell_back else "", out.forgetting
 
+    def _usable(self, params: NIWParams) -> bool:
+        """Whether the prior's parameters are finite, Phi / n0 included;
+        a ValueError for parameters no prior may return (a bug in the
+        prior, not a numerical failure): wrong shapes, n0 or m not a finite
+        number > 0. (An asymmetric Phi is refused by the core, also as a
+        ValueError.)"""
+        d = self.prior.dim
+        Phi, mu0 = np.asarray(params.Phi), np.asarray(params.mu0)
+        if Phi.shape != (d, d) or mu0.shape != (d,):
+            raise ValueError(f"the prior returned Phi of shape {Phi.shape} and mu0 of shape {mu0.shape}, expected "
+                             f"({d}, {d}) and ({d},)")
+        for name in ("n0", "m"):
+            value = getattr(params, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
+                    or not (math.isfinite(value) and value > 0):
+                raise ValueError(f"the prior returned {name} = {value!r}, expected a finite number > 0")
+        peak = float(np.abs(Phi).max())  # NaN and inf propagate
+        return math.isfinite(peak / float(params.n0)) and _finite(mu0)
+
+    def _checked_state(self, x: ArrayLike) -> FloatArray:
+        arr = np.asarray(x)
+        if arr.dtype.kind not in "fiu":
+            raise TypeError(f"x must be a real array, got dtype {arr.dtype}")
+        state: FloatArray = np.array(arr, dtype=float)  # a copy: the caller may reuse its buffer
+        if state.shape != (self.dx,):
+            raise ValueError(f"x must have shape ({self.dx},), got {state.shape}")
+        if not np.abs(state).max() <= MAX_MAGNITUDE:  # one reduction: NaN and inf fail it too
+            if not np.all(np.isfinite(state)):
+                raise ValueError("x contains NaN or inf")
+            raise ValueError(f"x has entries beyond {MAX_MAGNITUDE:g} in magnitude; no model can use them")
+        return state
+
     def act(self, x: ArrayLike) -> FloatArray:
-        """The action for state x (see the class docstring)."""
-        x = np.asarray(x, dtype=float)
-        if x.shape != (self.dx,):
-            raise ValueError(f"x must have shape ({self.dx},), got {x.shape}")
-        if not np.all(np.isfinite(x)):
-            raise ValueError("x contains NaN or inf")
+        """The action for state x (see the class docstring): always finite
+        torques within the limits. When no usable model or plan comes out of
+        the step (a prior or a model that is not finite, a degenerate
+        covariance at the first step, a plan whose rollout overflows), the
+        action is the next one of the last usable plan (zero torque at the
+        start of an episode), and the fallback is recorded."""
+        x = self._checked_state(x)
         t0 = time.perf_counter()
         params = self.prior.evaluate(PriorContext(x=x, u=self.planner.U[0], x_prev=self.x_prev, u_prev=self.u_prev))
         t1 = time.perf_counter()
-        if self.adapt:
+        nan = float("nan")
+        beta = N = rho = err_emp = err_prior = nan
+        model: LinearGaussianDynamics | None
+        if not self._usable(params):
+            log.warning("the prior's NIW parameters are not finite (or Phi / n0 overflows); keeping the previous "
+                        "local model")
+            model, fallback = self.model, "prior-not-finite"
+            if self.adapt:
+                beta, N = self.estimator.beta, self.estimator.N
+        elif self.adapt:
             p = None if self.x_prev is None or self.u_prev is None else np.concatenate([self.x_prev, self.u_prev, x])
             model, fallback, forgetting = self._adapted_model(params, p)
             beta, N = forgetting.beta, forgetting.N
             rho, err_emp, err_prior = forgetting.rho, forgetting.err_emp, forgetting.err_prior
         else:
             model, fallback = self._prior_model(params)
-            beta = N = rho = err_emp = err_prior = float("nan")
-        self.model = model
+        tags = [fallback] if fallback else []
+        if model is not None and not (_finite(model.Fxu) and _finite(model.fc)):
+            log.warning("the local model is not finite; keeping the previous one")
+            model = self.model
+            tags.append("model-not-finite")
         t2 = time.perf_counter()
-        plan, u = self.planner.plan(x, model.Fxu, model.fc)  # one model for the whole horizon
+        if model is None:
+            u, status = self.planner.hold(), "NO_MODEL"
+            tags.append("no-model")
+        else:
+            self.model = model  # finite: a fallback for the steps to come
+            plan, u, planned = self.planner.plan(x, model.Fxu, model.fc)  # one model for the whole horizon
+            status = plan.status.name
+            if planned:
+                tags.append(planned)
+        fallback = "+".join(tags)
         t3 = time.perf_counter()
         self.x_prev, self.u_prev = x, u
         self.records.append(StepRecord(
             beta=float(beta), N=float(N), rho=float(rho), err_emp=float(err_emp), err_prior=float(err_prior),
             estimator_s=t2 - t1, prior_s=t1 - t0, planner_s=t3 - t2, cost=self.cost.stage(x, u),
-            status=plan.status.name, fallback=fallback,
+            status=status, fallback=fallback,
         ))
-        return u
+        return u.copy()  # the caller's to change: u_prev stays the action taken
 
 
-__all__ = ["AdaptiveMPC", "StepRecord"]
+def _finite(a: FloatArray) -> bool:
+    """All entries finite (about 2 us for a 71 x 71 Phi: cheaper than a
+    sum under np.errstate, whose context manager alone costs more)."""
+    return bool(np.isfinite(a).all())
+
+
+__all__ = ["MAX_MAGNITUDE", "AdaptiveMPC", "StepRecord"]

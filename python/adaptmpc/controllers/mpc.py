@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from adaptmpc.core import ILQR, EndEffectorCost, FloatArray, ILQRResult
+from adaptmpc.core import ILQR, EndEffectorCost, FloatArray, ILQRResult, ILQRStatus
 
 log = logging.getLogger(__name__)
 
@@ -34,8 +34,21 @@ DEFAULT_EXPLORE_SCALE = 3e-3
 
 
 def _positive_int(name: str, value: object) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise TypeError(f"{name} must be an integer >= 1, got {type(value).__name__}")
+    if value < 1:
         raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
+    return int(value)
+
+
+def checked_seed(name: str, value: object) -> int | None:
+    """None, or a non-negative integer seed; a TypeError/ValueError naming the argument otherwise."""
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+        raise TypeError(f"{name} must be None or a non-negative integer, got {type(value).__name__}")
+    if value < 0:
+        raise ValueError(f"{name} must be None or a non-negative integer, got {value!r}")
     return int(value)
 
 
@@ -64,14 +77,17 @@ class MPCOptions:
     explore_scale: float = DEFAULT_EXPLORE_SCALE
 
     def __post_init__(self) -> None:
-        _positive_int("horizon", self.horizon)
-        _positive_int("max_iter", self.max_iter)
+        # Checked, then stored as plain int and float (NumPy scalars included).
+        horizon, max_iter = _positive_int("horizon", self.horizon), _positive_int("max_iter", self.max_iter)
         gamma = _real("gamma", self.gamma)
         if not 0.0 < gamma <= 1.0:
             raise ValueError(f"gamma must be in (0, 1], got {self.gamma!r}")
         scale = _real("explore_scale", self.explore_scale)
         if not (math.isfinite(scale) and scale >= 0.0):
             raise ValueError(f"explore_scale must be finite and >= 0, got {self.explore_scale!r}")
+        for name, value in (("horizon", horizon), ("max_iter", max_iter), ("gamma", gamma),
+                            ("explore_scale", scale)):
+            object.__setattr__(self, name, value)
 
 
 def exploration_noise(Quu: FloatArray, scale: float, rng: np.random.Generator) -> FloatArray:
@@ -145,18 +161,45 @@ class RecedingHorizon:
         self.U = np.zeros((self.options.horizon, self.du))
         self.rng = np.random.default_rng(seed)
 
-    def plan(self, x: FloatArray, F: FloatArray, f: FloatArray) -> tuple[ILQRResult, FloatArray]:
+    def plan(self, x: FloatArray, F: FloatArray, f: FloatArray) -> tuple[ILQRResult, FloatArray, str]:
         """The plan from x under (F, f) (a (T, dX, dX+dU) stack, or one model
-        for every step, as :meth:`~adaptmpc.core.ILQR.solve` takes them) and
-        the action to apply now."""
+        for every step, as :meth:`~adaptmpc.core.ILQR.solve` takes them), the
+        action to apply now, and "" or the fallback taken: when the plan is
+        not finite (the model overflowed its rollout), "planner-not-finite"
+        and the :meth:`hold` action, the plan not kept as the warm start."""
         result = self.solver.solve(x, F, f, self.cost, self.U)
+        if result.status is ILQRStatus.NON_FINITE or not np.all(np.isfinite(result.u)):
+            log.warning("the plan is not finite (status %s); holding the previous plan's next action",
+                        result.status.name)
+            return result, self.hold(), "planner-not-finite"
         u: FloatArray = result.u[0].copy()
-        if self.options.explore_scale > 0:
-            u = u + exploration_noise(result.Quu[0], self.options.explore_scale, self.rng)
+        if result.status is ILQRStatus.NOT_POSITIVE_DEFINITE:
+            # No backward pass succeeded: the plan is the warm start rolled out,
+            # and Quu (the cost's R) says nothing about the local problem, so no
+            # exploration is drawn from it.
+            log.warning("iLQR found no positive-definite Quu; applying the warm start without exploration")
+            self.U = np.vstack([result.u[1:], result.u[-1:]])
+            return result, u, "planner-indefinite"
+        if self.options.explore_scale > 0 and np.all(np.isfinite(result.Quu[0])):
+            noise = exploration_noise(result.Quu[0], self.options.explore_scale, self.rng)
+            if np.all(np.isfinite(noise)):  # a Quu with subnormal eigenvalues can overflow the draw
+                u = u + noise
+            else:
+                log.warning("the exploration noise is not finite (Quu nearly singular); none added")
             if self.u_min is not None:
                 u = np.clip(u, self.u_min, self.u_max)
         self.U = np.vstack([result.u[1:], result.u[-1:]])
-        return result, u
+        return result, u, ""
+
+    def hold(self) -> FloatArray:
+        """The action when there is no usable plan: the next action of the
+        last plan that was (the warm start, always finite and within the
+        limits; zero torque at the start of an episode), the warm start then
+        shifted by one as if that plan were followed."""
+        u: FloatArray = self.U[0].copy()
+        self.U = np.vstack([self.U[1:], self.U[-1:]])
+        return u
 
 
-__all__ = ["DEFAULT_EXPLORE_SCALE", "MPCOptions", "RecedingHorizon", "exploration_noise", "torque_limits"]
+__all__ = ["DEFAULT_EXPLORE_SCALE", "MPCOptions", "RecedingHorizon", "checked_seed", "exploration_noise",
+           "torque_limits"]

@@ -15,7 +15,7 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
-from adaptmpc.controllers.mpc import MPCOptions, RecedingHorizon
+from adaptmpc.controllers.mpc import MPCOptions, RecedingHorizon, checked_seed
 from adaptmpc.core import FloatArray
 from adaptmpc.envs import arm
 from adaptmpc.envs.env import ACT_DIM, OBS_DIM, ArmTaskEnv, task_cost
@@ -53,7 +53,7 @@ class OracleMPC:
         if m.nq != 7 or m.nv != 7 or m.na != 0:
             raise ValueError("OracleMPC expects a model whose only degrees of freedom are the 7 arm joints")
         self.linearize_mode = linearize
-        self.seed = seed
+        self.seed = checked_seed("seed", seed)
         self.env = env
         self.model = m
         self.sim = mujoco.MjData(m)
@@ -70,7 +70,7 @@ class OracleMPC:
         """A new episode: the targets the environment gives for it, a zero
         warm start, exploration noise from ``seed`` (default: the constructor's)."""
         self.planner.cost.set_targets(self.env.targets_given)
-        self.planner.restart(self.seed if seed is None else seed)
+        self.planner.restart(self.seed if seed is None else checked_seed("seed", seed))
 
     def _initial_states(self, S: np.ndarray) -> np.ndarray:
         init = np.repeat(self._template[None], S.shape[0], axis=0)

@@ -13,10 +13,17 @@ within ``target_range`` in x and y. With ``target_error = e`` the target
 handed to the controller (``info["targets_given"]``) is the true one shifted
 by e in a random horizontal direction, while success is judged against the
 true target (the paper's robustness protocol).
+
+``info["sim_warnings"]`` names the MuJoCo warnings raised during a step
+(e.g. ``mjWARN_BADQACC``: an acceleration MuJoCo could not integrate, after
+which it resets the simulator's state); it is empty in a sound step and each
+one is also logged.
 """
 
 from __future__ import annotations
 
+import copy
+import logging
 from typing import TYPE_CHECKING, Any
 
 import gymnasium
@@ -29,6 +36,8 @@ from adaptmpc.envs.specs import TASKS_SPECS, TaskSpec, seated_points
 
 if TYPE_CHECKING:
     from adaptmpc.core import EndEffectorCost
+
+log = logging.getLogger(__name__)
 
 OBS_DIM = 32
 ACT_DIM = 7
@@ -89,6 +98,14 @@ def task_configurations(built: arm.BuiltModel, task: TaskSpec) -> tuple[np.ndarr
             best = (margin, q_seat, q_start)
     if best is None:
         raise ValueError(f"task {task.name}: the arm cannot reach the seated and start poses; move target_xy or table_z")
+    # The fixture moves up to target_range in x and y: every corner of that
+    # square must be reachable too.
+    for corner in ((1, 1), (1, -1), (-1, 1), (-1, -1)):
+        xy = np.asarray(task.target_xy, dtype=float) + task.target_range * np.asarray(corner, dtype=float)
+        if solve_ik(built, seated_points(task, xy), best[1], 500)[1] > 1e-5:
+            raise ValueError(f"task {task.name}: the arm cannot reach the seated pose with the fixture moved by "
+                             f"target_range = {task.target_range} m (at x, y = {xy[0]:.3f}, {xy[1]:.3f}); reduce target_range "
+                             "or move target_xy")
     return best[1], best[2]
 
 
@@ -152,13 +169,34 @@ class ArmTaskEnv(gymnasium.Env):
             "success": bool(np.all(dist < self.task.success_threshold)),
             "targets_true": self.targets_true.copy(),
             "targets_given": self.targets_given.copy(),
+            "sim_warnings": (),
         }
 
     def set_joint_state(self, q: np.ndarray, qd: np.ndarray | None = None) -> np.ndarray:
-        """Places the arm at joint angles q (and velocities qd); returns the observation."""
+        """Places the arm at joint angles q (and velocities qd, default zero);
+        returns the observation.
+
+        Raises:
+            ValueError: q or qd not finite arrays of shape (7,), or a state
+                MuJoCo cannot integrate one control step from at zero torque
+                (tried on a scratch copy: a bad acceleration, position or
+                velocity warning, after which MuJoCo would reset the arm to
+                q = 0); the simulator's state is then left as it was.
+        """
+        q = _joint_vector("q", q)
+        qd = np.zeros(ACT_DIM) if qd is None else _joint_vector("qd", qd)
+        saved = self.data.qpos.copy(), self.data.qvel.copy()
         self.data.qpos[self.built.joint_qpos] = q
-        self.data.qvel[self.built.joint_dof] = 0.0 if qd is None else qd
+        self.data.qvel[self.built.joint_dof] = qd
         mujoco.mj_forward(self.model, self.data)
+        warnings = _trial_step(self.model, self.data)
+        if warnings:
+            self.data.qpos[:], self.data.qvel[:] = saved
+            mujoco.mj_forward(self.model, self.data)
+            peak = float(np.max(np.abs(qd)))
+            raise ValueError(f"q, qd: the simulator cannot integrate a step from this state ({', '.join(warnings)}; "
+                             f"joint speeds up to {peak:.3g} rad/s); give angles within the joint ranges and "
+                             "smaller velocities")
         return self.state()
 
     # ------------------------------------------------------------------ gym API
@@ -188,6 +226,7 @@ class ArmTaskEnv(gymnasium.Env):
         if not np.all(np.isfinite(a)):
             raise ValueError("action contains NaN or inf")
         self.data.ctrl[:] = np.clip(a, -self.torque_limits, self.torque_limits)
+        counts = [w.number for w in self.data.warning]
         mujoco.mj_step(self.model, self.data, nstep=arm.SUBSTEPS)
         # mj_step leaves positions and Jacobians at the start of its last
         # step; refresh them so the observation describes the new state.
@@ -195,6 +234,11 @@ class ArmTaskEnv(gymnasium.Env):
         self._steps += 1
         x = self.state()
         info = self._info(x)
+        info["sim_warnings"] = tuple(mujoco.mjtWarning(i).name for i, w in enumerate(self.data.warning)
+                                     if w.number > counts[i])
+        if info["sim_warnings"]:
+            log.warning("MuJoCo warned during step %d: %s (for a bad acceleration it resets the simulator's "
+                        "state)", self._steps, ", ".join(info["sim_warnings"]))
         reward = -info["distance"]
         return x, reward, False, self._steps >= self.max_steps, info
 
@@ -214,6 +258,30 @@ class ArmTaskEnv(gymnasium.Env):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+
+
+_UNSTABLE = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL)
+
+
+def _trial_step(model: mujoco.MjModel, data: mujoco.MjData) -> tuple[str, ...]:
+    """The instability warnings MuJoCo raises in one control step from
+    ``data`` at zero torque, on a scratch copy (``data`` is not touched)."""
+    scratch = copy.copy(data)
+    scratch.ctrl[:] = 0.0
+    before = [scratch.warning[int(w)].number for w in _UNSTABLE]
+    mujoco.mj_step(model, scratch, nstep=arm.SUBSTEPS)
+    return tuple(w.name for w, n in zip(_UNSTABLE, before) if scratch.warning[int(w)].number > n)
+
+
+def _joint_vector(name: str, value: object) -> np.ndarray:
+    arr = np.asarray(value)
+    if arr.dtype.kind not in "fiu":
+        raise TypeError(f"{name} must be a real array, got dtype {arr.dtype}")
+    if arr.shape != (ACT_DIM,):
+        raise ValueError(f"{name} must have shape ({ACT_DIM},), got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} contains NaN or inf")
+    return np.asarray(arr, dtype=float)
 
 
 def make(name_or_spec: str | TaskSpec, seed: int | None = None, target_error: float = 0.0, **kwargs: Any) -> ArmTaskEnv:

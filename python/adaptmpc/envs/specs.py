@@ -24,13 +24,26 @@ and where the fixture stands.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 OBJECT_SHAPES = ("cylinder", "cross", "square_tube")
+_POSITIVE = ("half_width", "object_length", "depth", "fixture_height", "thickness", "start_height",
+             "success_threshold")
+MAX_LENGTH = 1.0
 FIXTURE_SHAPES = ("round_hole", "cross_hole", "cylinder_post", "square_post")
+
+
+def _real(name: str, value: object) -> float:
+    """A finite real number (not a bool), or a TypeError/ValueError naming the field."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
+    if not math.isfinite(value):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+    return float(value)
 
 
 @dataclass(frozen=True)
@@ -73,19 +86,39 @@ class TaskSpec:
     success_threshold: float = 0.015
 
     def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name:
+            raise TypeError(f"name must be a non-empty string, got {self.name!r}")
         if self.kind not in ("insert", "stack"):
             raise ValueError(f"kind must be 'insert' or 'stack', got {self.kind!r}")
         if self.object_shape not in OBJECT_SHAPES:
             raise ValueError(f"object_shape must be one of {OBJECT_SHAPES}, got {self.object_shape!r}")
         if self.fixture_shape not in FIXTURE_SHAPES:
             raise ValueError(f"fixture_shape must be one of {FIXTURE_SHAPES}, got {self.fixture_shape!r}")
-        for name in ("half_width", "object_length", "depth", "fixture_height", "thickness", "success_threshold"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"{name} must be > 0, got {getattr(self, name)}")
+        # Lengths in metres, at most MAX_LENGTH (the arm reaches about a metre:
+        # a larger value is most likely millimetres).
+        for name in _POSITIVE:
+            if not 0 < _real(name, getattr(self, name)) <= MAX_LENGTH:
+                raise ValueError(f"{name} must be in (0, {MAX_LENGTH:g}] m, got {getattr(self, name)!r}")
+        if not 0 <= _real("target_range", self.target_range) <= MAX_LENGTH:
+            raise ValueError(f"target_range must be in [0, {MAX_LENGTH:g}] m, got {self.target_range!r}")
+        if not 0 <= _real("joint_noise", self.joint_noise) <= math.pi:
+            raise ValueError(f"joint_noise must be in [0, pi] rad, got {self.joint_noise!r}")
+        if abs(_real("table_z", self.table_z)) > 2.0:
+            raise ValueError(f"table_z must be within 2 m of the shoulder, got {self.table_z!r}")
+        _real("clearance", self.clearance)
+        xy = self.target_xy
+        if not isinstance(xy, (tuple, list)) or len(xy) != 2:
+            raise TypeError(f"target_xy must be a pair (x, y) of metres, got {xy!r}")
+        for v in xy:
+            if abs(_real("target_xy", v)) > 2.0:
+                raise ValueError(f"target_xy must be within 2 m of the shoulder, got {xy!r}")
         if not 0 < self.clearance <= 0.003:
             raise ValueError(f"clearance must be in (0, 0.003] m, got {self.clearance}")
         if self.depth > self.fixture_height:
             raise ValueError("depth must not exceed fixture_height")
+        if self.success_threshold >= self.start_height:
+            raise ValueError(f"success_threshold ({self.success_threshold}) must be below start_height "
+                             f"({self.start_height}): the start pose would count as seated")
 
     def replace(self, **changes: Any) -> TaskSpec:
         """A copy with the given fields changed (validated like a new spec)."""

@@ -9,7 +9,8 @@ demos (:mod:`.demos`), videos and plots (:mod:`.media`) and the command line
 from __future__ import annotations
 
 from adaptmpc.experiments.episodes import EpisodeResult, run_episode
-from adaptmpc.experiments.evaluate import evaluate
 from adaptmpc.experiments.methods import METHODS, Method, make_controller
 
-__all__ = ["METHODS", "EpisodeResult", "Method", "evaluate", "make_controller", "run_episode"]
+# (The evaluator is adaptmpc.experiments.evaluate.evaluate: re-exported here
+# it would hide the module of the same name.)
+__all__ = ["METHODS", "EpisodeResult", "Method", "make_controller", "run_episode"]

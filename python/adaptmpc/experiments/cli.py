@@ -14,6 +14,7 @@ from typing import Sequence
 
 from adaptmpc.envs.specs import TASKS
 from adaptmpc.experiments.methods import METHODS, TABLE_METHODS, method
+from adaptmpc.experiments.prior_cache import PRIOR_EXTRAS
 
 # The optional dependencies of each extra (pyproject.toml): import name -> package.
 EXTRAS: dict[str, dict[str, str]] = {
@@ -44,8 +45,9 @@ def require(command: str, *extras: str) -> None:
 def _extras_of(methods: Sequence[str], backend: str = "local") -> list[str]:
     """The extras that running ``methods`` needs (beyond the core)."""
     extras = ["sim"]
-    if any(method(m).prior in ("gmm", "gp", "nn1", "nn2") for m in methods):
-        extras.append("learn")
+    for m in methods:
+        prior = method(m).prior
+        extras += [e for e in (PRIOR_EXTRAS[prior] if prior else ()) if e not in extras]
     if backend == "ray":
         extras.append("ray")
     return extras
@@ -59,40 +61,66 @@ def _tasks(text: str, parser: argparse.ArgumentParser) -> list[str]:
     return tasks
 
 
+PLOT_FORMATS = (".png", ".pdf", ".svg")
+MAX_SEEDS = 1_000_000
+
+
 def _parse_seeds(text: str) -> list[int]:
-    """'0-24' or '0,3,7' (or a mix: '0-4,10')."""
+    """'0-24' or '0,3,7' (or a mix: '0-4,10'); a seed listed twice runs once."""
     seeds: list[int] = []
+    bad = ValueError(f"--seeds must list non-negative seeds such as '0-24' or '0,5,9', got {text!r}")
     for part in text.split(","):
         part = part.strip()
-        if "-" in part:
-            lo, hi = part.split("-", 1)
-            seeds.extend(range(int(lo), int(hi) + 1))
-        elif part:
-            seeds.append(int(part))
-    if not seeds or len(set(seeds)) != len(seeds) or min(seeds) < 0:
-        raise ValueError(f"--seeds must list distinct non-negative seeds, got {text!r}")
-    return seeds
+        try:
+            if "-" in part:
+                lo, hi = (int(v) for v in part.split("-", 1))
+                if hi - lo >= MAX_SEEDS:
+                    raise ValueError(f"--seeds: at most {MAX_SEEDS} seeds, got the range {part!r}")
+                seeds.extend(range(lo, hi + 1))
+            elif part:
+                seeds.append(int(part))
+        except ValueError as err:
+            raise (err if str(err).startswith("--seeds") else bad) from None
+    if not seeds or min(seeds) < 0 or len(seeds) > MAX_SEEDS:
+        raise bad
+    return list(dict.fromkeys(seeds))
 
 
 def _trial_seeds(args: argparse.Namespace, parser: argparse.ArgumentParser) -> list[int]:
     """--seeds if given, else --trials seeds from --seed."""
+    if args.seed < 0:
+        parser.error(f"--seed must be >= 0, got {args.seed}")
+    if args.trials < 1:
+        parser.error(f"--trials must be >= 1, got {args.trials}")
     try:
         return _parse_seeds(args.seeds) if args.seeds else list(range(args.seed, args.seed + args.trials))
     except ValueError as err:
         parser.error(str(err))
 
 
+def _data_folder(args: argparse.Namespace, parser: argparse.ArgumentParser, needed: bool) -> None:
+    """--data, when given (or needed), must be a folder of prior data."""
+    if args.data is None:
+        return
+    if args.data.exists() and not args.data.is_dir():
+        parser.error(f"--data must be a folder of prior data (from 'adaptmpc collect'), but {args.data} is a file")
+    if needed and not args.data.is_dir():
+        parser.error(f"--data {args.data}: no such folder (collect prior data with 'adaptmpc collect --out DATA')")
+
+
 def _eval(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     tasks = _tasks(args.task, parser)
-    if method(args.method).needs_data and args.data is None:
+    seeds = _trial_seeds(args, parser)
+    needs_data = method(args.method).needs_data
+    if needs_data and args.data is None:
         parser.error(f"--method {args.method} fits its prior to prior data: give --data (from 'adaptmpc collect')")
+    _data_folder(args, parser, needs_data)
     require("eval", *_extras_of([args.method], args.backend))
     if args.video:
         os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen; must precede the first mujoco import
     from adaptmpc.experiments.evaluate import evaluate
     from adaptmpc.experiments.records import summarise
 
-    seeds = list(range(args.seed, args.seed + args.trials))
     for _ in evaluate(tasks, [args.method], seeds, args.out, workers=args.workers, progress=not args.quiet,
                       data=args.data, priors=args.priors, backend=args.backend, address=args.address):
         pass
@@ -126,7 +154,8 @@ def _write_videos(tasks: list[str], name: str, seed: int, out: Path, data: Path 
 
 
 def _table(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
-    methods = list(TABLE_METHODS) if args.methods is None else [m.strip() for m in args.methods.split(",")]
+    methods = list(TABLE_METHODS) if args.methods is None else list(dict.fromkeys(
+        m.strip() for m in args.methods.split(",") if m.strip()))
     bad = [m for m in methods if m not in METHODS]
     if bad:
         parser.error(f"unknown methods {bad}; known: {', '.join(METHODS)}")
@@ -159,6 +188,7 @@ def _robustness(args: argparse.Namespace, parser: argparse.ArgumentParser) -> in
         parser.error(f"--offsets must be comma-separated metres, got {args.offsets!r}")
     if not offsets or any(not (0 <= e < 1) for e in offsets):
         parser.error(f"--offsets must be metres in [0, 1), got {args.offsets!r}")
+    offsets = list(dict.fromkeys(offsets))
     seeds = _trial_seeds(args, parser)
     require("robustness", *_extras_of(ROBUSTNESS_METHODS, args.backend))
     workers = args.workers or os.cpu_count() or 1
@@ -168,7 +198,7 @@ def _robustness(args: argparse.Namespace, parser: argparse.ArgumentParser) -> in
 
     counts: dict[float, Tally] = {}
     for e in offsets:
-        sub = args.out / f"offset-{1000 * e:.0f}mm"
+        sub = args.out / f"offset-{1000 * e:g}mm"  # one folder per distinct offset
         for _ in evaluate(TASKS, ROBUSTNESS_METHODS, seeds, sub, workers=workers, progress=not args.quiet,
                           priors=args.priors, target_error=e, backend=args.backend, address=args.address):
             pass
@@ -184,6 +214,8 @@ def _robustness(args: argparse.Namespace, parser: argparse.ArgumentParser) -> in
 
 
 def _train_prior(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    if args.seed < 0:
+        parser.error(f"--seed must be >= 0, got {args.seed}")
     tasks = list(TASKS) if args.exclude == "all" else [args.exclude]
     if any(t not in TASKS for t in tasks):
         parser.error(f"--exclude must be one of {', '.join(TASKS)}, all; got {args.exclude!r}")
@@ -192,7 +224,12 @@ def _train_prior(args: argparse.Namespace, parser: argparse.ArgumentParser) -> i
     from adaptmpc.experiments.training import train_prior
     from adaptmpc.priors.serialization import load_manifest
 
+    _data_folder(args, parser, True)
     data = TransitionDataset.load(args.data)
+    missing = [t for t in tasks if t not in data.tasks]
+    if missing:
+        parser.error(f"--exclude {args.exclude}: the data in {args.data} have no transitions of {', '.join(missing)} "
+                     f"(they have {', '.join(data.tasks)})")
     for task in tasks:
         path = train_prior(data, args.arch, task, args.out, seed=args.seed, progress=not args.quiet)
         meta = load_manifest(path)
@@ -204,6 +241,8 @@ def _train_prior(args: argparse.Namespace, parser: argparse.ArgumentParser) -> i
 def _collect(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     if args.episodes_per_task < 0 or args.free_motion < 0 or args.workers < 1:
         parser.error("--episodes-per-task and --free-motion must be >= 0, --workers >= 1")
+    if args.seed < 0:
+        parser.error(f"--seed must be >= 0, got {args.seed}")
     require("collect", "sim")
     from adaptmpc.experiments.collect import main_collect
 
@@ -211,7 +250,11 @@ def _collect(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
 
 
 def _demo(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    if args.seed < 0:
+        parser.error(f"--seed must be >= 0, got {args.seed}")
     if args.core:
+        if args.steps < 1:
+            parser.error(f"--steps must be >= 1, got {args.steps}")
         from adaptmpc.experiments.demos import run_core_demo
 
         run_core_demo(steps=args.steps, seed=args.seed)
@@ -231,8 +274,19 @@ def _plot_episode(args: argparse.Namespace, parser: argparse.ArgumentParser) -> 
     from adaptmpc.experiments.records import find_episode, records_path
 
     jsonl = records_path(args.run)
-    out = args.out or jsonl.parent / "plots" / f"{args.task}-{args.method}-seed{args.seed}.png"
-    print(f"wrote {plot_episode(find_episode(jsonl, args.task, args.method, args.seed), out)}")
+    if not jsonl.is_file():
+        parser.error(f"--run {args.run}: no episodes.jsonl there (an 'adaptmpc eval' or 'table' output folder)")
+    name = f"{args.task}-{args.method}-seed{args.seed}.png"
+    out = args.out or jsonl.parent / "plots" / name
+    if out.is_dir():
+        out = out / name
+    elif out.suffix.lower() not in PLOT_FORMATS:
+        parser.error(f"--out must be an existing folder or a file ending in {', '.join(PLOT_FORMATS)}, got {out}")
+    try:
+        record = find_episode(jsonl, args.task, args.method, args.seed)
+    except KeyError as err:
+        parser.error(str(err.args[0]))
+    print(f"wrote {plot_episode(record, out)}")
     return 0
 
 
@@ -275,8 +329,7 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--priors", type=Path, default=None,
                     help="folder of network priors (default: the shipped ones)")
     ev.add_argument("--task", required=True, help="a task name or 'all'")
-    ev.add_argument("--trials", type=int, default=25)
-    ev.add_argument("--seed", type=int, default=0, help="first trial seed; trial i uses seed + i")
+    _add_trials(ev)
     ev.add_argument("--out", type=Path, required=True)
     ev.add_argument("--video", action="store_true", help="also write a GIF of the first trial of each task")
     _add_executor(ev, 1, "parallel processes")
@@ -319,13 +372,28 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    if args.command in ("eval",) and (args.trials < 1 or args.workers < 1):
-        parser.error("--trials and --workers must be >= 1")
-    if args.command in ("table", "robustness") and (args.trials < 1 or args.workers < 0):
-        parser.error("--trials must be >= 1 and --workers >= 0")
+    if args.command == "eval" and args.workers < 1:
+        parser.error(f"--workers must be >= 1, got {args.workers}")
+    if args.command in ("table", "robustness") and args.workers < 0:
+        parser.error(f"--workers must be >= 0 (0: all cores), got {args.workers}")
+    out = getattr(args, "out", None)
+    if args.command in ("eval", "table", "robustness", "collect", "train-prior", "demo") and out is not None \
+            and out.exists() and not out.is_dir():
+        parser.error(f"--out must be a folder, but {out} is a file")
     commands = {"demo": _demo, "eval": _eval, "collect": _collect, "train-prior": _train_prior, "table": _table,
                 "robustness": _robustness, "plot-episode": _plot_episode, "methods": _methods}
-    return commands[args.command](args, parser)
+    from adaptmpc.experiments.records import RecordsInUseError
+
+    try:
+        return commands[args.command](args, parser)
+    except (RecordsInUseError, ValueError, OSError) as err:
+        # Bad data, files and values found while working (an unreadable
+        # shard, a network file that does not match its manifest, a folder
+        # that cannot be written) end in one line; ADAPTMPC_TRACEBACK=1
+        # shows where.
+        if os.environ.get("ADAPTMPC_TRACEBACK"):
+            raise
+        parser.exit(1, f"adaptmpc {args.command}: error: {err}\n(set ADAPTMPC_TRACEBACK=1 for the traceback)\n")
 
 
 __all__ = ["EXTRAS", "build_parser", "main", "require"]

@@ -15,8 +15,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from adaptmpc.experiments import records
-from adaptmpc.experiments.methods import make_controller, method
-from adaptmpc.experiments.prior_cache import hold_one_out_prior
+from adaptmpc.experiments.methods import Method, make_controller, method
+from adaptmpc.experiments.prior_cache import NETWORK_PRIORS, hold_one_out_prior
 
 if TYPE_CHECKING:
     from adaptmpc.envs.env import ArmTaskEnv
@@ -36,7 +36,7 @@ def _run_job(job: Job) -> records.Record:
     from threadpoolctl import threadpool_limits
 
     threadpool_limits(1)
-    if method(name).prior in ("nn1", "nn2"):
+    if method(name).prior in NETWORK_PRIORS:
         import torch
 
         torch.set_num_threads(1)
@@ -79,16 +79,62 @@ def evaluate(tasks: Iterable[str], methods: Iterable[str], seeds: Iterable[int],
     episodes as Ray tasks, on a local Ray instance of ``workers`` CPUs or on
     the cluster at ``address`` (every node needs adaptmpc installed and the
     prior data at the same path; priors are fitted here first and cached
-    beside the data)."""
+    beside the data).
+
+    The arguments are checked when ``evaluate`` is called, before any
+    episode runs (the records come as they finish, from the returned
+    iterator); each task, method and seed runs once however often it is
+    listed, and a second evaluation writing into the same ``out`` at the same
+    time is refused (:class:`~adaptmpc.experiments.records.RecordsInUseError`,
+    raised by the first ``next``). The records file stays locked until the
+    iterator is exhausted or closed: consume it fully, or close it
+    (``it.close()``, or ``contextlib.closing``) when stopping early."""
     if backend not in ("local", "ray"):
         raise ValueError(f"backend must be 'local' or 'ray', got {backend!r}")
+    if isinstance(target_error, bool) or not isinstance(target_error, (int, float, np.integer, np.floating)):
+        raise TypeError(f"target_error must be a number (metres), got {type(target_error).__name__}")
     if not (np.isfinite(target_error) and target_error >= 0):
         raise ValueError(f"target_error must be finite and >= 0, got {target_error}")
-    methods = list(methods)
+    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
+        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+    for name, given in (("tasks", tasks), ("methods", methods), ("seeds", seeds)):
+        if isinstance(given, (str, bytes)) or not isinstance(given, Iterable):
+            raise TypeError(f"{name} must be a list, got {type(given).__name__} {given!r}")
+    # Each task, method and seed once, in the order given.
+    tasks, methods = list(dict.fromkeys(tasks)), list(dict.fromkeys(methods))
+    seeds = list(dict.fromkeys(seeds))
+    for seed in seeds:
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise ValueError(f"seeds must be non-negative integers, got {seed!r}")
+    from adaptmpc.envs.specs import TASKS
+
+    for task in tasks:
+        if task not in TASKS:
+            raise ValueError(f"unknown task {task!r}; known: {', '.join(TASKS)}")
     specs = {name: method(name) for name in methods}
+    for name, spec in specs.items():
+        if spec.needs_data and data is None:
+            raise ValueError(f"{name} fits its prior to prior data: give data (--data)")
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise NotADirectoryError(f"out must be a folder for {records.RECORDS_FILE}, but {out} is a file")
+    return _evaluate(out, tasks, methods, specs, [int(seed) for seed in seeds], int(workers), progress, data, priors,
+                     float(target_error), backend, address)
+
+
+def _evaluate(out: Path, tasks: list[str], methods: list[str], specs: dict[str, Method], seeds: list[int],
+              workers: int, progress: bool, data: Path | None, priors: Path | None, target_error: float,
+              backend: str, address: str | None) -> Iterator[records.Record]:
     out.mkdir(parents=True, exist_ok=True)
-    path = out / records.RECORDS_FILE
-    done = records.completed(path)
+    with records.RecordLog(out / records.RECORDS_FILE, expect={"target_error": target_error}) as record_log:
+        yield from _run(record_log, tasks, methods, specs, seeds, workers, progress, data, priors, target_error,
+                        backend, address)
+
+
+def _run(record_log: records.RecordLog, tasks: list[str], methods: list[str], specs: dict[str, Method],
+         seeds: list[int], workers: int, progress: bool, data: Path | None, priors: Path | None,
+         target_error: float, backend: str, address: str | None) -> Iterator[records.Record]:
+    done = set(record_log.completed)
     data_arg = None if data is None else str(data)
     priors_arg = None if priors is None else str(priors)
     jobs: list[Job] = [(t, m, s, data_arg, priors_arg, float(target_error)) for t in tasks for m in methods
@@ -98,9 +144,7 @@ def evaluate(tasks: Iterable[str], methods: Iterable[str], seeds: Iterable[int],
     for t, m in sorted({(j[0], j[1]) for j in jobs}):
         spec = specs[m]
         if spec.needs_data:
-            if data is None:
-                raise ValueError(f"{m} needs prior data (--data)")
-            assert spec.prior is not None
+            assert spec.prior is not None and data is not None  # checked by evaluate
             hold_one_out_prior(spec.prior, t, data)
     bar = None
     if progress:
@@ -123,14 +167,13 @@ def evaluate(tasks: Iterable[str], methods: Iterable[str], seeds: Iterable[int],
         pool = multiprocessing.get_context("fork").Pool(workers) if workers > 1 else None
         results = pool.imap_unordered(_run_job, jobs) if pool else map(_run_job, jobs)
     try:
-        with records.appending(path) as write:
-            for rec in results:
-                write(rec)
-                successes += rec["success"]
-                if bar is not None:
-                    bar.update(1)
-                    bar.set_postfix(successes=successes)
-                yield rec
+        for rec in results:
+            record_log.append(rec)
+            successes += rec["success"]
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix(successes=successes)
+            yield rec
     finally:
         if pool is not None:
             pool.terminate()

@@ -6,62 +6,191 @@ per process.
 
 The fitted kinds are ``FITTED_PRIORS`` (linear, GMM, GP); the network kinds
 ``NETWORK_PRIORS`` (nn1, nn2).
+
+The disk cache holds no pickle: data folders and their caches are files
+people share, and unpickling runs code. A fitted prior is its arrays in an
+``.npz`` read with ``allow_pickle=False`` and a JSON manifest beside it
+(kind, task, the fitting code's version, the SHA-256 of the shards it was
+fitted to and of the ``.npz`` itself). The entry's name is a hash of the
+shards' contents, so a shard rewritten in place refits; an entry that
+cannot be read or does not match its manifest is refitted with a warning.
 """
 
 from __future__ import annotations
 
 import hashlib
-import pickle
+import io
+import json
+import logging
+import os
+import zipfile
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
+
+import numpy as np
 
 from adaptmpc.data import TransitionDataset
-from adaptmpc.priors.base import FIT_VERSION, DynamicsPrior
+from adaptmpc.priors.base import FIT_VERSION, DynamicsPrior, FittedPrior
 from adaptmpc.priors.network import NetworkPrior
 
+log = logging.getLogger(__name__)
+CACHE_FORMAT = 1
 
-def _fit_linear(data: TransitionDataset) -> DynamicsPrior:
+
+def _fit_linear(data: TransitionDataset) -> FittedPrior:
     from adaptmpc.priors.gaussian import LinearPrior
 
     return LinearPrior.fit(data)
 
 
-def _fit_gmm(data: TransitionDataset) -> DynamicsPrior:
+def _fit_gmm(data: TransitionDataset) -> FittedPrior:
     from adaptmpc.priors.gaussian import GMMPrior
 
     return GMMPrior.fit(data, seed=0)
 
 
-def _fit_gp(data: TransitionDataset) -> DynamicsPrior:
+def _fit_gp(data: TransitionDataset) -> FittedPrior:
     from adaptmpc.priors.gp import GPPrior
 
     return GPPrior.fit(data, seed=0)
 
 
-FITTED_PRIORS: dict[str, Callable[[TransitionDataset], DynamicsPrior]] = {
+FITTED_PRIORS: dict[str, Callable[[TransitionDataset], FittedPrior]] = {
     "linear": _fit_linear, "gmm": _fit_gmm, "gp": _fit_gp,
 }
 NETWORK_PRIORS = ("nn1", "nn2")
 PRIOR_KINDS = (*FITTED_PRIORS, *NETWORK_PRIORS)
+# The optional extras each kind needs beyond the core (pyproject.toml).
+PRIOR_EXTRAS: dict[str, tuple[str, ...]] = {"linear": (), "gmm": ("learn",), "gp": ("learn",), "nn1": ("learn",),
+                                            "nn2": ("learn",)}
+
+
+def _prior_class(kind: str) -> Any:
+    from adaptmpc.priors.gaussian import GMMPrior, LinearPrior
+    from adaptmpc.priors.gp import GPPrior
+
+    return {"linear": LinearPrior, "gmm": GMMPrior, "gp": GPPrior}[kind]
+
 
 _LOADED: dict[tuple[str, str, str], DynamicsPrior] = {}
+_DATA_HASHES: dict[tuple[str, tuple[tuple[str, int, int], ...]], str] = {}
 
 
 def clear_loaded() -> None:
     """Forgets the priors loaded in this process (the disk cache stays)."""
     _LOADED.clear()
+    _DATA_HASHES.clear()
+
+
+def _shards(data: Path) -> list[Path]:
+    return sorted(p for p in data.rglob("*.npz")
+                  if ".priors" not in p.relative_to(data).parts and not p.name.endswith(".tmp.npz"))
+
+
+def data_sha256(data: Path) -> str:
+    """SHA-256 of the prior data's shards: their paths below ``data`` and
+    their bytes (computed once per process while the listing, with sizes
+    and modification times, stays the same)."""
+    data = Path(data)
+    shards = _shards(data)
+    listing = tuple((str(p.relative_to(data)), p.stat().st_size, p.stat().st_mtime_ns) for p in shards)
+    key = (str(data.resolve()), listing)
+    if key not in _DATA_HASHES:
+        h = hashlib.sha256()
+        for p in shards:
+            h.update(str(p.relative_to(data)).encode() + b"\0")
+            h.update(hashlib.sha256(p.read_bytes()).digest())
+        _DATA_HASHES[key] = h.hexdigest()
+    return _DATA_HASHES[key]
 
 
 def cache_file(kind: str, task: str, data: Path) -> Path:
     """Where the fitted prior ``kind`` without ``task`` is cached:
-    ``DATA/.priors/KIND-TASK-DIGEST.pkl``, the digest over the shards' names
-    and sizes and the fitting code's version, so a prior is refitted exactly
-    when the data or the way priors are fitted change."""
-    data = Path(data)
-    shards = sorted(p for p in data.rglob("*.npz") if ".priors" not in p.parts)
-    key_text = f"fit={FIT_VERSION};" + "".join(f"{p.relative_to(data)}:{p.stat().st_size};" for p in shards)
-    digest = hashlib.sha256(key_text.encode()).hexdigest()[:16]
-    return data / ".priors" / f"{kind}-{task}-{digest}.pkl"
+    ``DATA/.priors/KIND-TASK-DIGEST.npz`` (and ``.json``), the digest over the
+    shards' contents and the fitting code's version, so a prior is refitted
+    exactly when the data or the way priors are fitted change."""
+    digest = hashlib.sha256(f"fit={FIT_VERSION};data={data_sha256(Path(data))}".encode()).hexdigest()[:16]
+    return Path(data) / ".priors" / f"{kind}-{task}-{digest}.npz"
+
+
+def _write_atomically(path: Path, write: Callable[[Path], None]) -> None:
+    tmp = path.with_name(path.name + f".{os.getpid()}.tmp")
+    write(tmp)
+    os.replace(tmp, path)
+
+
+def _save(prior: FittedPrior, kind: str, task: str, data: Path, path: Path) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    buffer = io.BytesIO()
+    np.savez(buffer, allow_pickle=False, **prior.to_arrays())
+    raw = buffer.getvalue()  # the manifest describes exactly these bytes
+
+    def write_arrays(tmp: Path) -> None:
+        tmp.write_bytes(raw)
+
+    _write_atomically(path, write_arrays)
+    manifest = {"format": CACHE_FORMAT, "kind": kind, "task": task, "fit_version": FIT_VERSION,
+                "data_sha256": data_sha256(data), "arrays_sha256": hashlib.sha256(raw).hexdigest()}
+
+    def write_manifest(tmp: Path) -> None:
+        tmp.write_text(json.dumps(manifest, indent=1))
+
+    _write_atomically(path.with_suffix(".json"), write_manifest)
+
+
+def _load(kind: str, task: str, data: Path, path: Path) -> DynamicsPrior:
+    """The cached prior at ``path``; ValueError (naming the file) when it
+    is unreadable, does not match its manifest, or is not a usable prior
+    (see :func:`_check_prior`)."""
+    manifest_file = path.with_suffix(".json")
+    try:
+        manifest = json.loads(manifest_file.read_text())
+        raw = path.read_bytes()
+    except (OSError, json.JSONDecodeError) as err:
+        raise ValueError(f"cannot read the cached prior {manifest_file}: {err}") from None
+    want = {"format": CACHE_FORMAT, "kind": kind, "task": task, "fit_version": FIT_VERSION,
+            "data_sha256": data_sha256(data), "arrays_sha256": hashlib.sha256(raw).hexdigest()}
+    if not isinstance(manifest, dict) or any(manifest.get(k) != v for k, v in want.items()):
+        raise ValueError(f"the cached prior {path} does not match its manifest {manifest_file}")
+    try:
+        with np.load(io.BytesIO(raw), allow_pickle=False) as z:  # the bytes hashed above, not a second read
+            arrays = {k: z[k] for k in z.files}
+        bad = [k for k, a in arrays.items() if a.dtype.kind not in "fiub" or not np.all(np.isfinite(a))]
+        if bad:
+            raise ValueError(f"arrays {', '.join(bad)} are not finite numbers")
+        prior: DynamicsPrior = _prior_class(kind).from_arrays(arrays)
+        _check_prior(prior, _data_dims(data))
+    except (OSError, ValueError, TypeError, KeyError, IndexError, EOFError, zipfile.BadZipFile) as err:
+        raise ValueError(f"cannot read the cached prior {path}: {err}") from None
+    return prior
+
+
+def _data_dims(data: Path) -> tuple[int, int]:
+    """(dX, dU) of the prior data, from its first shard's headers."""
+    with open(_shards(data)[0], "rb") as fh, np.load(fh, allow_pickle=False) as z:
+        return int(z["x"].shape[1]), int(z["u"].shape[1])
+
+
+def _check_prior(prior: DynamicsPrior, dims: tuple[int, int]) -> None:
+    """Refuses (ValueError) a prior that cannot serve the data's tasks: a
+    dimension other than 2 dX + dU, or initial moments that are not a finite
+    mean and a positive semi-definite covariance. Every prior is checked
+    after fitting (nothing unusable is cached) and after loading (the cache
+    guards against corruption and against code execution; anyone who can
+    write the data folder can still plant a different, valid prior: delete
+    ``DATA/.priors`` to refit everything)."""
+    dx, du = dims
+    if prior.dim != 2 * dx + du:
+        raise ValueError(f"the prior is over {prior.dim} numbers, the data's tuples over 2 dX + dU = {2 * dx + du}")
+    mean, cov = (np.asarray(a, float) for a in prior.moments())
+    if mean.shape != (prior.dim,) or cov.shape != (prior.dim, prior.dim):
+        raise ValueError(f"the prior's moments have shapes {mean.shape} and {cov.shape}")
+    if not (np.all(np.isfinite(mean)) and np.all(np.isfinite(cov))):
+        raise ValueError("the prior's moments are not finite")
+    scale = max(1.0, float(np.max(np.abs(cov))))
+    if np.max(np.abs(cov - cov.T)) > 1e-8 * scale or np.linalg.eigvalsh(0.5 * cov + 0.5 * cov.T)[0] < -1e-9 * scale:
+        raise ValueError("the prior's covariance is not symmetric positive semi-definite")
 
 
 def hold_one_out_prior(kind: str, task: str, data: Path) -> DynamicsPrior:
@@ -69,21 +198,36 @@ def hold_one_out_prior(kind: str, task: str, data: Path) -> DynamicsPrior:
     transition in ``data`` except those of ``task``."""
     if kind not in FITTED_PRIORS:
         raise ValueError(f"kind must be one of {', '.join(FITTED_PRIORS)}, got {kind!r}")
-    key = (kind, task, str(Path(data).resolve()))
+    data = Path(data)
+    if not _shards(data):
+        raise FileNotFoundError(f"no dataset shards in {data} (collect prior data with 'adaptmpc collect')")
+    key = (kind, task, data_sha256(data))  # the content: a folder rewritten in this process refits
     if key in _LOADED:
         return _LOADED[key]
     cache = cache_file(kind, task, data)
-    if cache.exists():
-        prior: DynamicsPrior = pickle.loads(cache.read_bytes())
-    else:
-        split = TransitionDataset.load(data).excluding(task)
+    prior: DynamicsPrior | None = None
+    if cache.exists() or cache.with_suffix(".json").exists():
+        try:
+            prior = _load(kind, task, data, cache)
+        except ValueError as err:
+            log.warning("%s; fitting it again", err)
+    if prior is None:
+        everything = TransitionDataset.load(data)
+        if task not in set(everything.task.tolist()):
+            log.warning("%s has no transitions of task %r: the %s prior is fitted to all of it", data, task, kind)
+        split = everything.excluding(task)
         if task in set(split.task.tolist()):
             raise AssertionError("hold-one-out split contains the held-out task")
-        prior = FITTED_PRIORS[kind](split)
-        cache.parent.mkdir(parents=True, exist_ok=True)
-        tmp = cache.with_suffix(".tmp")
-        tmp.write_bytes(pickle.dumps(prior))
-        tmp.replace(cache)
+        if len(split.x) == 0:
+            raise ValueError(f"{data} holds transitions of {task} only: nothing to fit a prior that never saw it to")
+        fitted = FITTED_PRIORS[kind](split)
+        try:
+            _check_prior(fitted, (split.x.shape[1], split.u.shape[1]))
+        except ValueError as err:
+            raise ValueError(f"the {kind} prior fitted to {data} without {task} is unusable ({err}); "
+                             "it is not cached") from None
+        _save(fitted, kind, task, data, cache)
+        prior = fitted
     _LOADED[key] = prior
     return prior
 
@@ -100,9 +244,10 @@ def network_prior(arch: str, task: str, priors: Path | None = None) -> NetworkPr
     key = (arch, task, str(path.resolve()))
     if key not in _LOADED:
         prior = NetworkPrior(path)
-        if prior.excluded_task != task or task in prior.manifest["trained_on"]:
+        trained_on = prior.manifest.get("trained_on", [])
+        if prior.excluded_task != task or task in trained_on:
             raise ValueError(f"{path} was not trained without {task} (manifest: excluded {prior.excluded_task!r}, "
-                             f"trained on {prior.manifest['trained_on']})")
+                             f"trained on {trained_on})")
         _LOADED[key] = prior
     loaded = _LOADED[key]
     assert isinstance(loaded, NetworkPrior)
@@ -121,5 +266,5 @@ def load_prior(kind: str, task: str, data: Path | None = None, priors: Path | No
     return hold_one_out_prior(kind, task, Path(data))
 
 
-__all__ = ["FITTED_PRIORS", "NETWORK_PRIORS", "PRIOR_KINDS", "cache_file", "clear_loaded", "hold_one_out_prior",
+__all__ = ["FITTED_PRIORS", "NETWORK_PRIORS", "PRIOR_EXTRAS", "PRIOR_KINDS", "cache_file", "clear_loaded", "hold_one_out_prior",
            "load_prior", "network_prior"]

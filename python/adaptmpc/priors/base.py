@@ -63,6 +63,14 @@ class DynamicsPrior(Protocol):
         ...
 
 
+class FittedPrior(DynamicsPrior, Protocol):
+    """A prior fitted to data that is nothing but its arrays: ``to_arrays``
+    and the class's ``from_arrays`` round-trip it exactly (files without
+    pickle)."""
+
+    def to_arrays(self) -> dict[str, np.ndarray]: ...
+
+
 def tuple_gaussian(tuples: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Mean and covariance of one Gaussian fitted to tuples (n, d), with a
     1e-6 diagonal floor: the priors' initial moments."""

@@ -31,6 +31,14 @@ class LinearPrior:
     def moments(self) -> tuple[np.ndarray, np.ndarray]:
         return self.mean, self.cov
 
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        """Everything that defines the prior, as arrays (for files without pickle)."""
+        return {"mean": self.mean, "cov": self.cov, "n0": np.array(self.params.n0), "m": np.array(self.params.m)}
+
+    @classmethod
+    def from_arrays(cls, a: dict[str, np.ndarray]) -> LinearPrior:
+        return cls(a["mean"], a["cov"], n0=float(a["n0"]), m=float(a["m"]))
+
 
 def gmm_components(n: int, dim: int, max_components: int = 20) -> int:
     """Component count: one component per 3 (dim + 1)(dim + 2)/2 samples (each
@@ -77,3 +85,31 @@ class GMMPrior:
 
     def moments(self) -> tuple[np.ndarray, np.ndarray]:
         return self.mean, self.cov
+
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        """Everything that defines the prior, as arrays: the mixture's fitted
+        parameters (for files without pickle)."""
+        g = self.gmm
+        return {"weights": g.weights_, "means": g.means_, "covariances": g.covariances_,
+                "precisions_cholesky": g.precisions_cholesky_, "mean": self.mean, "cov": self.cov,
+                "n0": np.array(self.n0), "m": np.array(self.m)}
+
+    @classmethod
+    def from_arrays(cls, a: dict[str, np.ndarray]) -> GMMPrior:
+        """The prior of :meth:`to_arrays`: a scikit-learn mixture set to the
+        stored parameters, so that its responsibilities are computed exactly
+        as by the mixture that was fitted."""
+        from sklearn.mixture import GaussianMixture
+
+        weights, means = np.asarray(a["weights"], float), np.asarray(a["means"], float)
+        k, d = means.shape
+        covariances, chol = np.asarray(a["covariances"], float), np.asarray(a["precisions_cholesky"], float)
+        if weights.shape != (k,) or covariances.shape != (k, d, d) or chol.shape != (k, d, d):
+            raise ValueError(f"inconsistent mixture arrays: weights {weights.shape}, means {means.shape}, "
+                             f"covariances {covariances.shape}, precisions_cholesky {chol.shape}")
+        gmm = GaussianMixture(n_components=k, covariance_type="full")
+        gmm.weights_, gmm.means_, gmm.covariances_, gmm.precisions_cholesky_ = weights, means, covariances, chol
+        gmm.precisions_ = np.einsum("kij,klj->kil", chol, chol)
+        gmm.converged_, gmm.n_iter_, gmm.lower_bound_, gmm.n_features_in_ = True, 0, -np.inf, d
+        return cls(gmm, np.asarray(a["mean"], float), np.asarray(a["cov"], float), n0=float(a["n0"]),
+                   m=float(a["m"]))

@@ -76,6 +76,19 @@ class GPPrior(LinearisedPrior):
         prior.S_res = 0.5 * (S + S.T)
         return prior
 
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        """Everything that defines the prior, as arrays (for files without pickle)."""
+        return {"Z": self.Z, "A": self.A, "z_mean": self.z_mean, "z_std": self.z_std, "y_mean": self.y_mean,
+                "y_std": self.y_std, "amplitude": np.array(self.amplitude), "length": np.array(self.length),
+                "S_res": self.S_res, "tuple_mean": self.mean, "tuple_cov": self.cov, "dx": np.array(self.dx),
+                "alpha": np.array(self.alpha), "n0": np.array(self.n0), "m": np.array(self.m)}
+
+    @classmethod
+    def from_arrays(cls, a: dict[str, np.ndarray]) -> GPPrior:
+        return cls(a["Z"], a["A"], a["z_mean"], a["z_std"], a["y_mean"], a["y_std"], float(a["amplitude"]),
+                   float(a["length"]), a["S_res"], a["tuple_mean"], a["tuple_cov"], int(a["dx"]),
+                   alpha=float(a["alpha"]), n0=float(a["n0"]), m=float(a["m"]))
+
     def predict(self, x: np.ndarray, u: np.ndarray) -> np.ndarray:
         """The predicted next state at (x, u)."""
         return self._mean_and_jacobian(x, u, jacobian=False)[0]

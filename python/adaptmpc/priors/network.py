@@ -55,7 +55,7 @@ class NetworkPrior(LinearisedPrior):
         self.mean = np.asarray(self.module.tuple_mean.numpy(), float)
         self.cov = np.asarray(self.module.tuple_cov.numpy(), float)
         self.arch = str(self.manifest["arch"])
-        self.excluded_task = str(self.manifest["excluded_task"])
+        self.excluded_task: str | None = self.manifest.get("excluded_task")  # None: trained on every task
 
     def __getstate__(self) -> dict[str, Any]:
         # TorchScript modules do not pickle: a copy reloads from the file.

@@ -12,8 +12,15 @@ A network prior is two files side by side:
   moments) and ``residual_cov`` (S', the covariance of the network's
   next-state residuals on its training data). It loads by path with plain
   ``torch.jit.load``, without any class of this package.
-* ``NAME.json``: the manifest (format, architecture, excluded task, the tasks
-  trained on, a hash of the training data, sizes, validation error, S').
+* ``NAME.json``: the manifest (format, the SHA-256 of ``NAME.pt``,
+  architecture, excluded task, the tasks trained on, a hash of the training
+  data, sizes, validation error, S').
+
+Loading checks the file against its manifest before TorchScript reads it
+(the SHA-256: a changed or corrupted file is refused, naming it), and the
+loaded module against the manifest after (architecture, sizes, buffers).
+The manifest itself is trusted: it says which task the network never saw,
+and whoever can rewrite both files can relabel a prior.
 
 torch 2.13 marks ``torch.jit.script``, ``save`` and ``load`` deprecated and
 warns on every call. The warning is expected and carries no information for
@@ -26,6 +33,7 @@ from __future__ import annotations
 import contextlib
 import copy
 import hashlib
+import io
 import json
 import os
 import warnings
@@ -34,7 +42,7 @@ from typing import Any, Iterator
 
 import numpy as np
 
-FORMAT = 1
+FORMAT = 2  # 2: the manifest carries the .pt file's SHA-256
 SHIPPED = Path(__file__).parent / "shipped"
 _DEPRECATED = r"`torch\.jit\.(script|save|load)` is deprecated"
 
@@ -53,6 +61,15 @@ def data_hash(x: np.ndarray, u: np.ndarray, x_next: np.ndarray, task: np.ndarray
         h.update(np.ascontiguousarray(a, dtype=np.float64).tobytes())
     h.update("\n".join(task.astype(str).tolist()).encode())
     return h.hexdigest()[:16]
+
+
+def file_sha256(path: Path) -> str:
+    """SHA-256 (hex) of a file's bytes, read in 1 MiB blocks."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
 
 
 def save_network(model: Any, path: Path, manifest: dict[str, Any], tuple_mean: np.ndarray, tuple_cov: np.ndarray,
@@ -75,8 +92,9 @@ def save_network(model: Any, path: Path, manifest: dict[str, Any], tuple_mean: n
     with _torchscript_calls():
         scripted = torch.jit.script(model)
         torch.jit.save(scripted, str(tmp))
+    meta = {"format": FORMAT, "sha256": file_sha256(tmp), **manifest,
+            "residual_cov": np.asarray(residual_cov).tolist()}
     os.replace(tmp, path)
-    meta = {"format": FORMAT, **manifest, "residual_cov": np.asarray(residual_cov).tolist()}
     mtmp = manifest_path(path).with_name(manifest_path(path).name + ".tmp")
     mtmp.write_text(json.dumps(meta, indent=1))
     os.replace(mtmp, manifest_path(path))
@@ -102,29 +120,86 @@ def manifest_path(path: Path) -> Path:
     return Path(path).with_suffix(".json")
 
 
+# Fields that loading relies on (required), and ones checked when present.
+_MANIFEST_FIELDS = {"sha256": str, "arch": str, "dx": int, "du": int}
+_OPTIONAL_FIELDS = {"excluded_task": str, "trained_on": list}
+
+
 def load_manifest(path: Path) -> dict[str, Any]:
+    """The manifest beside network prior ``path``, its format and the fields
+    that loading relies on checked."""
     mp = manifest_path(path)
     if not mp.is_file():
         raise FileNotFoundError(f"no manifest {mp} beside {path}")
-    meta: dict[str, Any] = json.loads(mp.read_text())
+    try:
+        meta = json.loads(mp.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise ValueError(f"{mp}: unreadable manifest ({err})") from err
+    if not isinstance(meta, dict):
+        raise ValueError(f"{mp}: a manifest is a JSON object, got {type(meta).__name__}")
     if meta.get("format") != FORMAT:
-        raise ValueError(f"{mp}: manifest format {meta.get('format')!r}, this version reads {FORMAT}")
+        hint = (" (written before manifests carried the file's SHA-256; train the prior again with "
+                "'adaptmpc train-prior')" if meta.get("format") == 1 else "")
+        raise ValueError(f"{mp}: manifest format {meta.get('format')!r}, this version reads {FORMAT}{hint}")
+    fields = {**_MANIFEST_FIELDS, **{k: v for k, v in _OPTIONAL_FIELDS.items() if meta.get(k) is not None}}
+    for name, kind in fields.items():
+        if not isinstance(meta.get(name), kind) or isinstance(meta.get(name), bool):
+            raise ValueError(f"{mp}: field {name!r} must be a {kind.__name__}, got {meta.get(name)!r}")
     return meta
 
 
+def _check_module(module: Any, meta: dict[str, Any], path: Path) -> None:
+    """Refuses a module that is not the network its manifest describes."""
+    from adaptmpc.priors.networks import ARCHS
+
+    arch, dx, du = meta["arch"], meta["dx"], meta["du"]
+    if arch not in ARCHS:
+        raise ValueError(f"{path}: manifest arch {arch!r} is not one of {', '.join(ARCHS)}")
+    try:
+        found = {"context": bool(module.context), "dx": int(module.dx), "du": int(module.du),
+                 "n_in": int(module.n_in)}
+        buffers = {name: tuple(getattr(module, name).shape) for name in ("tuple_mean", "tuple_cov", "residual_cov")}
+        residual = np.asarray(module.residual_cov.numpy(), float)
+        has_linearize = callable(getattr(module, "linearize", None))
+    except (AttributeError, RuntimeError) as err:
+        raise ValueError(f"{path}: not a network prior module ({err})") from err
+    d = 2 * dx + du
+    expected = {"context": arch == "nn2", "dx": dx, "du": du, "n_in": (2 if arch == "nn2" else 1) * (dx + du)}
+    wrong = [f"{k} {found[k]!r} (manifest: {expected[k]!r})" for k in expected if found[k] != expected[k]]
+    want = {"tuple_mean": (d,), "tuple_cov": (d, d), "residual_cov": (dx, dx)}
+    wrong += [f"{k} of shape {buffers[k]} (expected {want[k]})" for k in want if buffers[k] != want[k]]
+    if not has_linearize:
+        wrong.append("no linearize method")
+    elif "residual_cov" in meta and not np.array_equal(residual, np.asarray(meta["residual_cov"], float)):
+        wrong.append("residual_cov differs from the manifest's")
+    if wrong:
+        raise ValueError(f"{path}: the module does not match its manifest ({arch}): " + "; ".join(wrong))
+
+
 def load_network(path: str | Path) -> tuple[Any, dict[str, Any]]:
-    """(scripted module, manifest) of the network prior at ``path``."""
+    """(scripted module, manifest) of the network prior at ``path``, checked
+    against its manifest: the file's SHA-256 before it is read, the module's
+    architecture, sizes and buffers after."""
     import torch
 
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"no network prior at {path}")
     meta = load_manifest(path)
-    with _torchscript_calls():
-        module = torch.jit.load(str(path), map_location="cpu")  # type: ignore[no-untyped-call]
+    raw = path.read_bytes()  # hashed and loaded from the same bytes
+    digest = hashlib.sha256(raw).hexdigest()
+    if digest != meta["sha256"]:
+        raise ValueError(f"{path}: SHA-256 {digest[:16]}... does not match its manifest's {meta['sha256'][:16]}...; "
+                         "the file was changed or corrupted since it was written")
+    try:
+        with _torchscript_calls():
+            module = torch.jit.load(io.BytesIO(raw), map_location="cpu")  # type: ignore[no-untyped-call]
+    except RuntimeError as err:
+        raise ValueError(f"{path}: not a TorchScript file ({str(err).splitlines()[0]})") from err
+    _check_module(module, meta, path)
     module.eval()
     return module, meta
 
 
-__all__ = ["FORMAT", "SHIPPED", "data_hash", "load_manifest", "load_network", "manifest_path", "prior_name",
+__all__ = ["FORMAT", "SHIPPED", "data_hash", "file_sha256", "load_manifest", "load_network", "manifest_path", "prior_name",
            "save_network", "shipped_prior"]
