@@ -20,10 +20,11 @@ from adaptmpc.experiments.training import train_prior
 TASKS = ("insert-cylinder", "insert-cross", "stack-cylinder", "stack-square")
 
 
-def random_net(context: bool, seed: int = 0, substeps: int = 5) -> DynamicsNet:
+def random_net(context: bool, seed: int = 0, substeps: int = 5, activation: str = "relu",
+               hidden: tuple[int, int] = (60, 40)) -> DynamicsNet:
     torch.manual_seed(seed)
     pos, vel = arm_layout()
-    net = DynamicsNet(32, 7, context, pos, vel, substeps=substeps).double()
+    net = DynamicsNet(32, 7, context, pos, vel, substeps=substeps, activation=activation, hidden=hidden).double()
     net.rebuild_integration()
     n_in = net.n_in
     g = torch.Generator().manual_seed(seed)
@@ -40,9 +41,11 @@ def random_inputs(seed: int):
 
 
 @pytest.mark.parametrize("context", [False, True])
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_closed_form_jacobian_equals_autograd_and_finite_differences(context, seed):
-    net = random_net(context, seed)
+@pytest.mark.parametrize("seed, activation, hidden", [(0, "relu", (60, 40)), (1, "relu", (60, 40)),
+                                                      (2, "relu", (60, 40)), (3, "silu", (128, 128)),
+                                                      (4, "tanh", (20, 30))])
+def test_closed_form_jacobian_equals_autograd_and_finite_differences(context, seed, activation, hidden):
+    net = random_net(context, seed, activation=activation, hidden=hidden)
     xp, up, x, u = random_inputs(seed)
     f, J = net.linearize(xp, up, x, u)
 
@@ -63,6 +66,16 @@ def test_closed_form_jacobian_equals_autograd_and_finite_differences(context, se
         torch.testing.assert_close(net.linearize(xp * 3, up - 1, x, u)[0], f)
 
 
+def test_a_network_refuses_an_unknown_activation_and_training_an_unknown_schedule():
+    pos, vel = arm_layout()
+    with pytest.raises(ValueError, match="activation must be one of"):
+        DynamicsNet(32, 7, False, pos, vel, activation="gelu")
+    rng = np.random.default_rng(0)
+    with pytest.raises(ValueError, match="schedule must be"):
+        train_network(synthetic_dataset(4, 10, rng), "nn1", pos_index=[0, 1], vel_index=[2, 3], schedule="step",
+                      progress=False)
+
+
 @pytest.mark.parametrize("substeps", [1, 5])
 def test_integration_is_exact_for_constant_acceleration(substeps):
     net = random_net(False, substeps=substeps)
@@ -81,8 +94,9 @@ def test_integration_is_exact_for_constant_acceleration(substeps):
         torch.testing.assert_close(out[pos], x[pos] + out[vel] * net.dt)
 
 
-def test_torchscript_round_trip_gives_identical_outputs(tmp_path):
-    net = random_net(True, 3)
+@pytest.mark.parametrize("activation", ["relu", "silu"])
+def test_torchscript_round_trip_gives_identical_outputs(tmp_path, activation):
+    net = random_net(True, 3, activation=activation)
     path = save_network(net, tmp_path / "net.pt", {"arch": "nn2", "dx": 32, "du": 7}, np.zeros(71), np.eye(71),
                         np.eye(32) * 1e-3)
     module, meta = load_network(path)

@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import os
+import sys
 from pathlib import Path
 from typing import Sequence
 
@@ -290,6 +291,33 @@ def _plot_episode(args: argparse.Namespace, parser: argparse.ArgumentParser) -> 
     return 0
 
 
+def _prior_report(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    if args.tuples < 1 or args.jacobians < 0:
+        parser.error(f"--tuples must be >= 1 and --jacobians >= 0, got {args.tuples} and {args.jacobians}")
+    _data_folder(args, parser, True)
+    require("prior-report", "sim", "learn")
+    import json
+
+    from adaptmpc.data import TransitionDataset
+    from adaptmpc.experiments.prior_report import render, shipped_report
+
+    data = TransitionDataset.load(args.data)
+    say = None if args.quiet else (lambda text: print(f"  {text}", file=sys.stderr, flush=True))
+    rows = shipped_report(data, archs=args.archs.split(","), priors=args.priors, max_tuples=args.tuples,
+                          jacobian_tuples=args.jacobians, seed=args.seed, progress=say)
+    text = render(rows)
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "prior-report.md").write_text(text)
+    with open(args.out / "prior-report.jsonl", "w") as f:
+        for prior, where, q in rows:
+            f.write(json.dumps({"prior": prior, "data": where, "errors": q.errors, "jacobian_A": q.jacobian_A,
+                                "jacobian_B": q.jacobian_B, "n_tuples": q.n_tuples,
+                                "n_jacobians": q.n_jacobians}) + "\n")
+    print(text)
+    print(f"wrote {args.out / 'prior-report.md'} and prior-report.jsonl")
+    return 0
+
+
 def _methods(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     from adaptmpc.experiments.table import render_methods
 
@@ -359,6 +387,17 @@ def build_parser() -> argparse.ArgumentParser:
     rb.add_argument("--out", type=Path, required=True)
     rb.add_argument("--priors", type=Path, default=None)
     _add_executor(rb, 0, "processes (default: all cores)")
+    pr = sub.add_parser("prior-report", help="the network priors' one-step and Jacobian errors on held-out data")
+    pr.add_argument("--data", type=Path, required=True,
+                    help="transitions collected apart from the priors' training data (another --seed)")
+    pr.add_argument("--priors", type=Path, default=None, help="network priors (default: the shipped ones)")
+    pr.add_argument("--archs", default="nn1,nn2", help="comma-separated architectures")
+    pr.add_argument("--tuples", type=int, default=3000, help="tuples drawn per (prior, data) pair")
+    pr.add_argument("--jacobians", type=int, default=200,
+                    help="of them, tuples whose Jacobian is compared with the simulator's (0: none)")
+    pr.add_argument("--seed", type=int, default=0)
+    pr.add_argument("--out", type=Path, required=True)
+    pr.add_argument("--quiet", action="store_true")
     sub.add_parser("methods", help="list the evaluated methods (the registry)")
     pe = sub.add_parser("plot-episode", help="plot distance, beta, N and rho of a recorded episode")
     pe.add_argument("--run", type=Path, required=True, help="an eval output folder or its episodes.jsonl")
@@ -377,11 +416,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command in ("table", "robustness") and args.workers < 0:
         parser.error(f"--workers must be >= 0 (0: all cores), got {args.workers}")
     out = getattr(args, "out", None)
-    if args.command in ("eval", "table", "robustness", "collect", "train-prior", "demo") and out is not None \
+    if args.command in ("eval", "table", "robustness", "collect", "train-prior", "demo", "prior-report") and out is not None \
             and out.exists() and not out.is_dir():
         parser.error(f"--out must be a folder, but {out} is a file")
     commands = {"demo": _demo, "eval": _eval, "collect": _collect, "train-prior": _train_prior, "table": _table,
-                "robustness": _robustness, "plot-episode": _plot_episode, "methods": _methods}
+                "robustness": _robustness, "plot-episode": _plot_episode, "methods": _methods,
+                "prior-report": _prior_report}
     from adaptmpc.experiments.records import RecordsInUseError
 
     try:

@@ -32,6 +32,7 @@ import numpy as np
 
 from adaptmpc.data import TransitionDataset
 from adaptmpc.envs import TASKS, TASKS_SPECS, arm, make
+from adaptmpc.envs.env import ArmTaskEnv
 
 FREE = "free"
 # PD gains of the free-motion waypoint tracking (N m / rad, N m s / rad).
@@ -39,15 +40,24 @@ _FREE_KP = np.array([40.0, 40.0, 10.0, 10.0, 3.0, 3.0, 3.0])
 _FREE_KD = np.array([12.0, 12.0, 2.0, 2.0, 0.4, 0.4, 0.4])
 
 
+def collection_env(kind: str, seed: int, max_steps: int = 200) -> ArmTaskEnv:
+    """The environment an episode of ``kind`` (a task or "free") with
+    ``seed`` is collected in, reset with that seed: the same scene, fixture
+    position and start pose (so its transitions can be re-linearised)."""
+    scene = "insert-cylinder" if kind == FREE else kind
+    spec = TASKS_SPECS[scene]
+    env = make(spec.replace(joint_noise=3 * spec.joint_noise), max_steps=max_steps)
+    env.reset(seed=seed)
+    return env
+
+
 def _episode(job: tuple[str, int, str, int]) -> tuple[str, int]:
     kind, seed, out, max_steps = job
     path = Path(out) / kind / f"ep-{seed}.npz"
     if path.exists():
         return kind, 0
-    scene = "insert-cylinder" if kind == FREE else kind
-    spec = TASKS_SPECS[scene]
-    env = make(spec.replace(joint_noise=3 * spec.joint_noise), max_steps=max_steps)
-    x, _ = env.reset(seed=seed)
+    env = collection_env(kind, seed, max_steps)
+    x = env.state()
     rng = np.random.default_rng(seed)
     if kind == FREE:
         controller = None

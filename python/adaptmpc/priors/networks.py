@@ -46,6 +46,7 @@ from adaptmpc.data import TransitionDataset
 
 ARCHS = ("nn1", "nn2")
 HIDDEN = (60, 40)
+ACTIVATIONS = ("relu", "silu", "tanh")
 
 
 def arm_layout(dx: int = 32) -> tuple[list[int], list[int]]:
@@ -68,6 +69,9 @@ class DynamicsNet(nn.Module):
             which their velocities (same order; together every coordinate once).
         dt: the control step (s).
         substeps: n, the simulator's semi-implicit substeps per control step.
+        hidden: the two hidden layers' widths (the paper: 60 and 40).
+        activation: "relu" (the paper's) or a smooth one, "silu" or "tanh",
+            whose Jacobian varies continuously with the state.
     """
 
     if TYPE_CHECKING:  # the registered buffers, declared for the type checker only
@@ -81,8 +85,12 @@ class DynamicsNet(nn.Module):
         gain: Tensor
 
     def __init__(self, dx: int, du: int, context: bool, pos_index: list[int], vel_index: list[int],
-                 dt: float = 0.05, substeps: int = 1, hidden: tuple[int, int] = HIDDEN) -> None:
+                 dt: float = 0.05, substeps: int = 1, hidden: tuple[int, int] = HIDDEN,
+                 activation: str = "relu") -> None:
         super().__init__()
+        if activation not in ACTIVATIONS:
+            raise ValueError(f"activation must be one of {ACTIVATIONS}, got {activation!r}")
+        self.activation = activation
         if len(pos_index) != len(vel_index) or sorted(pos_index + vel_index) != list(range(dx)):
             raise ValueError("pos_index and vel_index must have equal lengths and together cover 0..dx-1 once")
         if not (math.isfinite(dt) and dt > 0):
@@ -131,10 +139,27 @@ class DynamicsNet(nn.Module):
             self.acc_mean.copy_(acc_mean)
             self.acc_std.copy_(acc_std)
 
+    def act(self, z: Tensor) -> Tensor:
+        if self.activation == "silu":
+            return z * torch.sigmoid(z)
+        if self.activation == "tanh":
+            return torch.tanh(z)
+        return torch.relu(z)
+
+    def act_grad(self, z: Tensor) -> Tensor:
+        """The activation's derivative at z."""
+        if self.activation == "silu":
+            s = torch.sigmoid(z)
+            return s * (1.0 + z * (1.0 - s))
+        if self.activation == "tanh":
+            t = torch.tanh(z)
+            return 1.0 - t * t
+        return (z > 0).to(z.dtype)
+
     def accelerations(self, inputs: Tensor) -> Tensor:
         z = (inputs - self.in_mean) / self.in_std
-        h = torch.relu(self.l1(z))
-        h = torch.relu(self.l2(h))
+        h = self.act(self.l1(z))
+        h = self.act(self.l2(h))
         a: Tensor = self.l3(h) * self.acc_std + self.acc_mean
         return a
 
@@ -163,13 +188,15 @@ class DynamicsNet(nn.Module):
         else:
             inputs = torch.cat([x, u])
         z = (inputs - self.in_mean) / self.in_std
-        h1 = torch.relu(self.l1(z))
-        h2 = torch.relu(self.l2(h1))
+        z1 = self.l1(z)
+        h1 = self.act(z1)
+        z2 = self.l2(h1)
+        h2 = self.act(z2)
         a = self.l3(h2) * self.acc_std + self.acc_mean
         off = self.n_in - (self.dx + self.du)
-        w1 = self.l1.weight[:, off:] / self.in_std[off:]          # (60, dx + du)
-        g1 = (h1 > 0).to(w1.dtype).unsqueeze(1) * w1              # active rows of layer 1
-        g2 = (h2 > 0).to(w1.dtype).unsqueeze(1) * (self.l2.weight @ g1)
+        w1 = self.l1.weight[:, off:] / self.in_std[off:]          # (H1, dx + du)
+        g1 = self.act_grad(z1).unsqueeze(1) * w1                  # (for ReLU: the active rows of layer 1)
+        g2 = self.act_grad(z2).unsqueeze(1) * (self.l2.weight @ g1)
         da = self.acc_std.unsqueeze(1) * (self.l3.weight @ g2)    # (n_acc, dx + du)
         return self.integrate(x, a), self.base + self.gain @ da
 
@@ -199,7 +226,8 @@ class TrainResult:
 def train_network(data: TransitionDataset, arch: str, *, pos_index: list[int] | None = None,
                   vel_index: list[int] | None = None, dt: float = 0.05, substeps: int = 5, seed: int = 0, max_epochs: int = 300,
                   patience: int = 15, batch_size: int = 512, lr: float = 2e-3, val_fraction: float = 0.1,
-                  time_limit: float = 240.0, progress: bool = True,
+                  time_limit: float = 240.0, progress: bool = True, hidden: tuple[int, int] = HIDDEN,
+                  activation: str = "relu", schedule: str = "constant", weight_decay: float = 0.0,
                   log: Callable[[str], None] | None = None) -> TrainResult:
     """Trains network ``arch`` ("nn1" or "nn2") on ``data``.
 
@@ -207,7 +235,9 @@ def train_network(data: TransitionDataset, arch: str, *, pos_index: list[int] | 
     that neighbouring steps of one episode never sit on both sides. Training
     stops when the validation loss has not improved for ``patience`` epochs,
     after ``max_epochs`` or after ``time_limit`` seconds, and keeps the best
-    validation epoch's weights.
+    validation epoch's weights. ``hidden`` and ``activation`` define the
+    network (the paper's: (60, 40), "relu"); ``schedule`` "cosine" anneals
+    the learning rate to 0 over ``max_epochs``; ``weight_decay`` > 0 uses AdamW.
     """
     if arch not in ARCHS:
         raise ValueError(f"arch must be one of {ARCHS}, got {arch!r}")
@@ -215,6 +245,12 @@ def train_network(data: TransitionDataset, arch: str, *, pos_index: list[int] | 
         raise ValueError(f"need at least 10 transitions to train, got {len(data)}")
     if not 0 < val_fraction < 1:
         raise ValueError(f"val_fraction must be in (0, 1), got {val_fraction}")
+    if schedule not in ("constant", "cosine"):
+        raise ValueError(f"schedule must be 'constant' or 'cosine', got {schedule!r}")
+    if activation not in ACTIVATIONS:
+        raise ValueError(f"activation must be one of {ACTIVATIONS}, got {activation!r}")
+    if not (math.isfinite(weight_decay) and weight_decay >= 0):
+        raise ValueError(f"weight_decay must be finite and >= 0, got {weight_decay!r}")
     dx, du = data.x.shape[1], data.u.shape[1]
     if pos_index is None or vel_index is None:
         pos_index, vel_index = arm_layout(dx)
@@ -240,7 +276,8 @@ def train_network(data: TransitionDataset, arch: str, *, pos_index: list[int] | 
     acc_mean, acc_std = acc[tr].mean(0), acc[tr].std(0) + 1e-6
     delta_std = (data.x_next - data.x)[tr].std(0) + 1e-6
 
-    model = DynamicsNet(dx, du, context, pos_index, vel_index, dt=dt, substeps=substeps)
+    model = DynamicsNet(dx, du, context, pos_index, vel_index, dt=dt, substeps=substeps, hidden=hidden,
+                        activation=activation)
 
     def as_t(a: np.ndarray) -> Tensor:
         return torch.as_tensor(a, dtype=torch.float32)
@@ -254,7 +291,9 @@ def train_network(data: TransitionDataset, arch: str, *, pos_index: list[int] | 
         prediction: Tensor = model(X)
         return (((prediction - Y) * scale) ** 2).mean()
 
-    opt = torch.optim.Adam(model.parameters(), lr=lr)
+    opt = torch.optim.AdamW(model.parameters(), lr=lr, weight_decay=weight_decay) if weight_decay > 0 \
+        else torch.optim.Adam(model.parameters(), lr=lr)
+    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, max_epochs) if schedule == "cosine" else None
     bar = None
     if progress:
         from tqdm import tqdm
@@ -276,6 +315,8 @@ def train_network(data: TransitionDataset, arch: str, *, pos_index: list[int] | 
             loss.backward()  # type: ignore[no-untyped-call]
             opt.step()
             total += loss.item() * idx.numel()
+        if sched is not None:
+            sched.step()
         model.eval()
         with torch.no_grad():
             v = float(loss_of(X_va, Y_va))
