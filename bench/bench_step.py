@@ -47,7 +47,7 @@ def main() -> int:
     env = make(args.task)
     print(f"adaptmpc {adaptmpc.__file__}, task {args.task}, seeds {args.seeds}")
     for method in args.methods.split(","):
-        if method in ("adapt-nn1", "adapt-nn2", "nn2-only"):
+        if "nn" in method:  # the network priors: torch on one thread too
             import torch
 
             torch.set_num_threads(1)

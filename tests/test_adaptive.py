@@ -216,6 +216,60 @@ def test_collection_is_labelled_resumable_and_loads(tmp_path):
     assert len(data.excluding("insert-cross")) == 10
 
 
+def test_free_motion_is_collected_without_contacts_at_a_drawn_speed(tmp_path):
+    import json
+
+    import mujoco
+
+    from adaptmpc.experiments.collect import FREE, POLICY, collect, collection_env
+
+    contact = int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    assert collection_env(FREE, 5).model.opt.disableflags & contact
+    assert not collection_env("insert-cross", 5).model.opt.disableflags & contact
+    collect(tmp_path, episodes_per_task=1, free_motion=2, max_steps=5, tasks=("insert-cross",), progress=False)
+    assert json.loads((tmp_path / "collection.json").read_text()) == {"policy": POLICY}
+    metas = []
+    for shard in sorted(tmp_path.rglob("ep-*.npz")):
+        with np.load(shard) as z:
+            metas.append(json.loads(str(z["meta"])))
+    free = [m for m in metas if m["kind"] == FREE]
+    task = [m for m in metas if m["kind"] != FREE]
+    assert len(free) == 2 and all(not m["contacts"] and 0.15 <= m["speed"] <= 1 and 0.3 <= m["spread"] <= 1.5
+                                  for m in free)
+    assert len(task) == 1 and 1e-3 <= task[0]["explore_scale"] <= 1e-2
+    assert free[0]["speed"] != free[1]["speed"]  # drawn per episode
+
+
+def test_a_folder_of_another_collection_policy_is_refused_before_any_work(tmp_path):
+    import json
+
+    from adaptmpc.experiments.collect import collect
+
+    old = tmp_path / "old"
+    (old / "free").mkdir(parents=True)
+    (old / "free" / "ep-1.npz").write_bytes(b"")  # a shard from before the policy record
+    with pytest.raises(ValueError, match="shards of an earlier collection policy"):
+        collect(old, 1, 1, max_steps=5, progress=False)
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "collection.json").write_text(json.dumps({"policy": 1}))
+    with pytest.raises(ValueError, match="collection policy 1"):
+        collect(other, 1, 1, max_steps=5, progress=False)
+    assert sorted(p.name for p in other.iterdir()) == ["collection.json"]
+
+
+def test_the_gmm_is_fitted_to_a_subset_of_large_data_and_its_moments_to_all():
+    rng = np.random.default_rng(8)
+    A, B, c = point_mass(1.0, np.zeros(3))
+    data = dataset(A, B, c, 600, rng)
+    prior = GMMPrior.fit(data, n_components=2, max_points=200)
+    full = LinearPrior.fit(data)
+    np.testing.assert_allclose(prior.moments()[0], full.moments()[0], atol=1e-12)
+    assert prior.gmm.n_components == 2 and prior.gmm.means_.shape == (2, 15)
+    with pytest.raises(ValueError, match="max_points must be an int >= 1"):
+        GMMPrior.fit(data, max_points=0)
+
+
 def test_gp_prior_jacobian_matches_finite_differences_and_predicts_a_smooth_system():
     from adaptmpc.priors import GPPrior
 
@@ -241,3 +295,145 @@ def test_gp_prior_jacobian_matches_finite_differences_and_predicts_a_smooth_syst
     assert np.linalg.eigvalsh(params.Phi).min() > -1e-9
     with pytest.raises(ValueError, match="n_points and n_hyper must be >= 10"):
         GPPrior.fit(data, n_points=5)
+
+
+# ----------------------------------------------------------------------------- our variant's parts
+
+
+class ModelPrior:
+    """A linearised prior of a known model f(x, u) (the network prior's
+    form): linear when ``bend`` is 0, else with a state-dependent Jacobian."""
+
+    def __init__(self, A, B, c, bend=0.0):
+        from adaptmpc.priors.base import LinearisedPrior
+
+        self.A, self.B, self.c, self.bend = A, B, c, bend
+        self.dx, self.du = B.shape
+        self.dim = 2 * self.dx + self.du
+        self.alpha, self.n0, self.m = 0.1, 1.0, 1.0
+        self.S_res = 1e-6 * np.eye(self.dx)
+        self.mean, self.cov = np.zeros(self.dim), np.eye(self.dim)
+        self._base = LinearisedPrior
+
+    def linearize(self, context):
+        x, u = np.asarray(context.x, float), np.asarray(context.u, float)
+        s = 1.0 + self.bend * float(np.sum(x[:3] ** 2))  # the torque gain grows with |p|^2
+        J = np.hstack([self.A, s * self.B])
+        f = self.A @ x + s * self.B @ u + self.c
+        if self.bend:
+            J[:, :3] += self.bend * 2.0 * np.outer(self.B @ u, x[:3])
+        return f, J
+
+    def evaluate(self, context):
+        return self._base.evaluate(self, context)
+
+    def moments(self):
+        return self.mean, self.cov
+
+    def linearize_along(self, X_prev, U_prev, X, U):
+        return self._base.linearize_along(self, X_prev, U_prev, X, U)
+
+
+def spy_plans(ctl):
+    """Records the (F, f) stacks every plan is made under."""
+    seen, plan = [], ctl.planner.plan
+
+    def spy(x, F, f):
+        seen.append((np.array(F), np.array(f)))
+        return plan(x, F, f)
+
+    ctl.planner.plan = spy
+    return seen
+
+
+def test_with_a_linear_prior_and_linear_dynamics_the_time_varying_model_is_the_single_model():
+    rng = np.random.default_rng(3)
+    A, B, c = point_mass(1.0, np.array([0.5, -0.3, 0.8]))
+    prior = ModelPrior(*point_mass(2.0, np.zeros(3)))  # wrong, so the posterior moves away from it
+    runs = []
+    for tv in (False, True):
+        cost = EndEffectorCost(6, 3, [0], np.array([[0.3, -0.2, 0.1]]), 1e-3 * np.eye(3),
+                               Q=np.diag([0, 0, 0, 0.01, 0.01, 0.01]))
+        ctl = AdaptiveMPC(prior, cost, options=MPCOptions(explore_scale=0.5), seed=4, u_min=-5 * np.ones(3),
+                          u_max=5 * np.ones(3), time_varying=tv)
+        seen = spy_plans(ctl)
+        x, us = np.zeros(6), []
+        ctl.reset(x)
+        for _ in range(40):
+            u = ctl.act(x)
+            us.append(u)
+            x = A @ x + B @ u + c
+        runs.append((np.array(us), seen, ctl))
+    (u_single, seen_single, _), (u_tv, seen_tv, ctl_tv) = runs
+    assert all(F.ndim == 2 for F, _ in seen_single)
+    for (F1, f1), (F2, f2) in zip(seen_single, seen_tv):
+        assert F2.shape == (15, 6, 9) and f2.shape == (15, 6)
+        np.testing.assert_allclose(F2, np.broadcast_to(F1, F2.shape), atol=1e-12)
+        np.testing.assert_allclose(f2, np.broadcast_to(f1, f2.shape), atol=1e-12)
+    np.testing.assert_allclose(u_tv, u_single, atol=1e-9)
+    assert not any(r.fallback for r in ctl_tv.records)
+
+
+def test_the_time_varying_model_carries_the_posterior_offset_along_the_prior():
+    A, B, c = point_mass(1.0, np.zeros(3))
+    prior = ModelPrior(A, B, c, bend=0.5)
+    cost = EndEffectorCost(6, 3, [0], np.array([[0.3, -0.2, 0.1]]), 1e-3 * np.eye(3))
+    ctl = AdaptiveMPC(prior, cost, options=MPCOptions(explore_scale=0.0), u_min=-5 * np.ones(3),
+                      u_max=5 * np.ones(3), time_varying=True)
+    seen = spy_plans(ctl)
+    x = np.array([0.2, 0.1, -0.1, 0.0, 0.0, 0.0])
+    ctl.reset(x)
+    for _ in range(6):
+        u = ctl.act(x)
+        x = A @ x + (1.0 + 0.5 * float(np.sum(x[:3] ** 2))) * (B @ u) + c
+    F, f = seen[-1]
+    model = ctl.model  # the posterior planned under at the current step
+    np.testing.assert_allclose(F[0], model.Fxu, atol=1e-12)  # the current step's model is the posterior
+    np.testing.assert_allclose(f[0], model.fc, atol=1e-12)
+    # every later step: the posterior plus the prior's change of Jacobian along the nominal
+    assert not np.allclose(F[5], F[0])  # the prior's Jacobian varies along the plan
+
+
+def test_the_divergence_guard_plans_under_the_prior_after_an_injected_model_error():
+    from adaptmpc.core import condition_gaussian
+
+    rng = np.random.default_rng(5)
+    A, B, c = point_mass(1.0, np.array([0.5, -0.3, 0.8]))
+    prior = LinearPrior.fit(dataset(*point_mass(2.0, np.zeros(3)), 2000, rng))  # a wrong prior
+    runs = {}
+    for guard, inject in ((None, True), (3.0, True), (3.0, False)):
+        ctl = controller(prior)
+        ctl.guard = guard
+        seen = spy_plans(ctl)
+        x = np.zeros(6)
+        ctl.reset(x)
+        for t in range(12):
+            if t == 8 and inject:  # a local model gone wrong: it mispredicts the next state by a lot
+                ctl.model = ctl.model._replace(fc=ctl.model.fc + 1.0)
+            if t == 8:
+                x8 = x
+            u = ctl.act(x)
+            x = A @ x + B @ u + c
+        runs[guard, inject] = ([r.fallback for r in ctl.records], seen, x8, ctl)
+    assert "guard" not in "".join(runs[None, True][0])  # off: the wrong model is planned under
+    tags, seen, x8, ctl = runs[3.0, True]
+    assert tags[8] == "guard" and runs[3.0, False][0][8] != "guard"  # the injected error trips it
+    assert tags[9] != "guard"  # and the next step's own model is trusted again
+    params = prior.evaluate(PriorContext(x=x8, u=np.zeros(3)))
+    own = condition_gaussian(params.mu0, params.Phi / params.n0, 9, ctl.forgetting.ridge)
+    np.testing.assert_allclose(seen[8][0], own.Fxu, atol=1e-12)  # planned under the prior's own model
+    np.testing.assert_allclose(seen[8][1], own.fc, atol=1e-12)
+
+
+def test_the_variant_options_are_checked():
+    rng = np.random.default_rng(6)
+    A, B, c = point_mass(1.0, np.zeros(3))
+    prior = LinearPrior.fit(dataset(A, B, c, 200, rng))
+    cost = EndEffectorCost(6, 3, [0], np.array([[0.3, -0.2, 0.1]]), 1e-3 * np.eye(3))
+    with pytest.raises(TypeError, match="time_varying needs a prior that can be linearised"):
+        AdaptiveMPC(prior, cost, time_varying=True)
+    with pytest.raises(TypeError, match="time_varying must be a bool"):
+        AdaptiveMPC(prior, cost, time_varying=1)
+    for bad in (0.0, -1.0, float("nan"), float("inf"), True, "3"):
+        with pytest.raises(ValueError, match="guard must be None or a finite number > 0"):
+            AdaptiveMPC(prior, cost, guard=bad)

@@ -218,6 +218,7 @@ def test_forgetting_clamps_and_guards():
         (lambda: ForgettingOptions(eta0=-5.0), "eta0 must be finite and > 0"),
         (lambda: ForgettingOptions(n_bounds=(1.0, float("inf"))), "n_bounds must be"),
         (lambda: ForgettingOptions(beta_init=2.0), r"beta_init must be within beta_bounds"),
+        (lambda: ForgettingOptions(order="first"), r"order must be one of paper, predict-first, got 'first'"),
         (lambda: adapt_forgetting(np.zeros(3), np.eye(3), np.zeros(3), np.eye(3), 0.0, np.zeros(2), np.zeros(1)), "n0 must be finite and > 0"),
     ],
 )
@@ -238,10 +239,11 @@ def estimator_problem(rng, dx, du):
 
 
 @given(dx=st.integers(1, 5), du=st.integers(1, 3), seed=st.integers(0, 2**32 - 1),
-       eta0=st.sampled_from([0.5, 8.0]), beta_init=st.floats(0.1, 0.99))
-def test_estimator_steps_match_the_twin(dx, du, seed, eta0, beta_init):
+       eta0=st.sampled_from([0.5, 8.0]), beta_init=st.floats(0.1, 0.99),
+       order=st.sampled_from(["paper", "predict-first"]))
+def test_estimator_steps_match_the_twin(dx, du, seed, eta0, beta_init, order):
     rng = np.random.default_rng(seed)
-    options = ForgettingOptions(eta0=eta0, beta_init=beta_init, n_bounds=(0.1, 1e3))
+    options = ForgettingOptions(eta0=eta0, beta_init=beta_init, n_bounds=(0.1, 1e3), order=order)
     mean, cov, P = estimator_problem(rng, dx, du)
     est, twin = AdaptiveEstimator(dx, du, options), ref.AdaptiveEstimator(dx, du, options)
     est.reset(mean, cov)
@@ -257,9 +259,31 @@ def test_estimator_steps_match_the_twin(dx, du, seed, eta0, beta_init):
         np.testing.assert_allclose(got.forgetting, twin.last, rtol=1e-8, atol=1e-12)
         assert got.fell_back == twin.fell_back
         assert (est.beta, est.N) == (got.forgetting.beta, got.forgetting.N)
-    np.testing.assert_allclose(est.mean, twin.moments.mean, rtol=1e-10, atol=1e-12)
-    np.testing.assert_allclose(est.cov, twin.moments.cov, rtol=1e-9, atol=1e-12)
+    # beta agrees to rounding (rtol 1e-8 above), and the moments with it
+    np.testing.assert_allclose(est.mean, twin.moments.mean, rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(est.cov, twin.moments.cov, rtol=1e-8, atol=1e-10)
     assert np.isnan(first.forgetting.rho) and first.forgetting.beta == beta_init
+
+
+def test_predict_first_predicts_with_the_moments_before_the_tuple(rng):
+    # The same kernels as the separate calls, in the other order: the rule
+    # sees the moments without P[t], then P[t] joins them with the new beta.
+    dx, du = 3, 2
+    d, n_in = 2 * dx + du, dx + du
+    options = ForgettingOptions(order="predict-first")
+    mean, cov, P = estimator_problem(rng, dx, du)
+    est, moments = AdaptiveEstimator(dx, du, options), OnlineNIW.from_gaussian(mean, cov)
+    est.reset(mean, cov)
+    Phi, mu0 = random_spd(rng, d), rng.normal(size=d)
+    for t in range(15):
+        fr = adapt_forgetting(moments.mean, moments.cov, mu0, Phi, 2.0, P[t, :n_in], P[t, n_in:], options)
+        moments.update(P[t], fr.beta)
+        mu, Sigma = niw_map(moments.mean, moments.cov, fr.N, Phi, mu0, 1.0, 2.0)
+        want = condition_gaussian(mu, Sigma, n_in, options.ridge)
+        got = est.step(P[t], Phi, mu0, 1.0, 2.0)
+        np.testing.assert_allclose(got.dynamics.Fxu, want.Fxu, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(got.dynamics.fc, want.fc, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(tuple(got.forgetting), tuple(fr), rtol=1e-9, atol=1e-14)
 
 
 def prior_params(rng, d):
@@ -356,3 +380,68 @@ def test_a_checked_prior_is_not_trusted_when_it_changes():
     Phi[2, 2] = np.nan  # changed in place after it passed
     with pytest.raises(ValueError, match="Phi contains NaN or inf"):
         est.step(np.zeros(7), Phi, np.zeros(7), 1.0, 1.0)
+
+
+# ----------------------------------------------------------------------------- the forgetting rule on a switch
+
+
+def _switching_run(seed: int, options: ForgettingOptions, dx: int = 8, du: int = 4, before: int = 100,
+                   after: int = 40) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A linear system whose dynamics switch suddenly at step ``before``,
+    under a global linear prior fitted to both regimes (wrong for each, as a
+    prior from other tasks is): the posterior model's relative error against
+    the new dynamics, beta and N at every step."""
+    from adaptmpc.priors.base import PriorContext
+    from adaptmpc.priors.gaussian import LinearPrior
+
+    r = np.random.default_rng(seed)
+    systems = [(0.9 * np.linalg.qr(r.normal(size=(dx, dx)))[0], r.normal(size=(dx, du))) for _ in range(2)]
+
+    def run(S, x, n):
+        P = []
+        for _ in range(n):
+            u = r.normal(size=du)
+            x_next = S[0] @ x + S[1] @ u + 0.01 * r.normal(size=dx)
+            P.append(np.concatenate([x, u, x_next]))
+            x = x_next
+        return np.array(P), x
+
+    both = np.vstack([run(systems[0], np.zeros(dx), 500)[0], run(systems[1], np.zeros(dx), 500)[0]])
+    prior = LinearPrior(both.mean(0), np.cov(both.T))
+    params = prior.evaluate(PriorContext(x=np.zeros(dx), u=np.zeros(du)))
+    P1, x = run(systems[0], np.zeros(dx), before)
+    P = np.vstack([P1, run(systems[1], x, after)[0]])
+    new = np.hstack(systems[1])
+    est = AdaptiveEstimator(dx, du, options)
+    est.reset(*prior.moments())
+    err, beta, N = [], [], []
+    for p in P:
+        out = est.step(p, params.Phi, params.mu0, params.m, params.n0)
+        err.append(np.linalg.norm(out.dynamics.Fxu - new) / np.linalg.norm(new))
+        beta.append(out.forgetting.beta)
+        N.append(out.forgetting.N)
+    return np.array(err), np.array(beta), np.array(N)
+
+
+def test_after_a_sudden_switch_the_fixed_rule_forgets_and_tracks_while_the_paper_rule_trusts_the_old_model():
+    from adaptmpc.core import FIXED_FORGETTING
+
+    tracked = {"paper": [], "fixed": []}
+    for seed in range(6):
+        for name, options in (("paper", ForgettingOptions()), ("fixed", FIXED_FORGETTING)):
+            err, beta, N = _switching_run(seed, options)
+            # the first step after which the model stays within 5 % of the new dynamics
+            tracked[name].append(next((k for k in range(40) if np.all(err[100 + k:] < 0.05)), 40))
+            wrong = err[100:105] > 0.3  # the first steps after the switch: the model is still wrong
+            assert wrong.all()
+            if name == "paper":
+                # its moments have absorbed the newest tuple, so they "predict" it and
+                # win: N at its upper bound while the model is wrong
+                assert N[100:105].max() == options.n_bounds[1]
+            else:
+                # honest predictions: the moments lose, beta and N drop and stay low
+                assert beta[100:105].max() <= options.beta_bounds[0] + 1e-12
+                assert N[100:105].max() < 5.0
+                assert beta[100 + tracked[name][-1]:].min() > 0.9  # and recover once it tracks
+    assert max(tracked["fixed"]) <= 25  # 1.25 s at 20 Hz
+    assert all(f < p for f, p in zip(tracked["fixed"], tracked["paper"]))

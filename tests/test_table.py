@@ -57,6 +57,23 @@ def test_a_killed_table_run_resumes_with_nothing_lost_or_repeated(tmp_path):
     assert re.search(r"\| zero torque \| 0/30 \| 0/30 \| 0/30 \| 0/30 \| 0/120 \|", table)
     assert {"python", "adaptmpc", "numpy", "mujoco"} <= set(records[0]["versions"])
     assert records[0]["time_to_success"] is None and "step_time_max" in records[0]
+    rates = json.loads((tmp_path / "rates.json").read_text())
+    assert rates["seeds"] == list(range(30))
+    assert rates["successes"] == {"zero": {t: [0, 30] for t in ("insert-cylinder", "insert-cross", "stack-cylinder",
+                                                                 "stack-square")}}
+
+
+def test_the_measured_rates_the_demo_prints_are_read_from_a_table_run(tmp_path):
+    from adaptmpc.experiments.table import measured_rate
+
+    path = tmp_path / "rates.json"
+    path.write_text(json.dumps({"seeds": list(range(25)), "successes": {"adapt-nn2": {"insert-cylinder": [7, 25]}}}))
+    assert measured_rate("adapt-nn2", "insert-cylinder", path) == (7, 25, "0-24")
+    assert measured_rate("adapt-nn2", "stack-square", path) is None
+    assert measured_rate("oracle", "insert-cylinder", path) is None
+    assert measured_rate("adapt-nn2", "insert-cylinder", tmp_path / "missing.json") is None
+    path.write_text(json.dumps({"seeds": [3, 9], "successes": {"adapt-nn2": {"insert-cylinder": [1, 2]}}}))
+    assert measured_rate("adapt-nn2", "insert-cylinder", path) == (1, 2, "3,9")
 
 
 @pytest.mark.parametrize("argv, message", [

@@ -58,14 +58,15 @@ void expect_bounds(const std::pair<double, double>& b, const char* name, double 
 }
 
 ForgettingOptions checked_options(double eta0, double nu0, std::pair<double, double> beta_bounds,
-                                  std::pair<double, double> n_bounds, double ridge) {
+                                  std::pair<double, double> n_bounds, double ridge,
+                                  bool predict_first = false) {
   expect_positive(eta0, "eta0");
   expect_positive(nu0, "nu0");
   expect_bounds(beta_bounds, "beta_bounds", 0.0, 1.0);
   expect_bounds(n_bounds, "n_bounds", 0.0, std::numeric_limits<double>::max());
   expect_nonneg(ridge, "ridge");
   return ForgettingOptions{eta0, nu0, beta_bounds.first, beta_bounds.second,
-                           n_bounds.first, n_bounds.second, ridge};
+                           n_bounds.first, n_bounds.second, ridge, predict_first};
 }
 
 // reset(mean, second_moment) of an object holding moments (OnlineNIW or
@@ -155,16 +156,18 @@ void register_niw(py::module_& m) {
   py::class_<EstimatorHolder>(m, "AdaptiveEstimator")
       .def(py::init([](int dx, int du, double eta0, double nu0, std::pair<double, double> beta_bounds,
                        std::pair<double, double> n_bounds, double ridge, double beta_init,
-                       double n_init) {
+                       double n_init, bool predict_first) {
              if (dx < 1 || du < 1) throw py::value_error("dx and du must be >= 1");
-             const ForgettingOptions o = checked_options(eta0, nu0, beta_bounds, n_bounds, ridge);
+             const ForgettingOptions o =
+                 checked_options(eta0, nu0, beta_bounds, n_bounds, ridge, predict_first);
              if (!(beta_init >= 0.0 && beta_init <= 1.0))
                throw py::value_error("beta_init must be in [0, 1], got " + std::to_string(beta_init));
              expect_nonneg(n_init, "n_init");
              return std::make_unique<EstimatorHolder>(dx, du, o, beta_init, n_init);
            }),
            py::arg("dx"), py::arg("du"), py::arg("eta0"), py::arg("nu0"), py::arg("beta_bounds"),
-           py::arg("n_bounds"), py::arg("ridge"), py::arg("beta_init"), py::arg("n_init"))
+           py::arg("n_bounds"), py::arg("ridge"), py::arg("beta_init"), py::arg("n_init"),
+           py::arg("predict_first") = false)
       .def_property_readonly("dx", [](const EstimatorHolder& h) { return h.est.dx(); })
       .def_property_readonly("du", [](const EstimatorHolder& h) { return h.est.du(); })
       .def_property_readonly("dim", [](const EstimatorHolder& h) { return h.est.dim(); })

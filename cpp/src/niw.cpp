@@ -214,7 +214,7 @@ EstimatorStatus AdaptiveEstimator::step(const Eigen::Ref<const Vec>& p,
                                         Eigen::Ref<Mat> Fxu_T, Eigen::Ref<Vec> fc,
                                         Eigen::Ref<Mat> F) {
   const int n_in = dx_ + du_;
-  moments_.update(p, beta_);
+  if (!opts_.predict_first) moments_.update(p, beta_);
   moments_.cov_lower(S_hat_);
   EstimatorStatus status = EstimatorStatus::kOk;
   fell_back_ = !rule_.try_update(moments_.mean(), S_hat_, mu0, Phi, n0, p.head(n_in), p.tail(dx_), last_);
@@ -227,6 +227,10 @@ EstimatorStatus AdaptiveEstimator::step(const Eigen::Ref<const Vec>& p,
     const double nan = std::numeric_limits<double>::quiet_NaN();
     last_ = {beta_, N_, nan, nan, nan};
     status = EstimatorStatus::kForgettingFallback;
+  }
+  if (opts_.predict_first) {  // p_t joins the moments with the beta it has just set
+    moments_.update(p, beta_);
+    moments_.cov_lower(S_hat_);
   }
   niw_map_lower(moments_.mean(), S_hat_, N_, Phi, mu0, m, n0, mu_, Sigma_);
   if (!cond_.try_condition(mu_, Sigma_, opts_.ridge, Fxu_T, fc, F)) return EstimatorStatus::kDegenerate;

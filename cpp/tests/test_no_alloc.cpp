@@ -126,6 +126,12 @@ int main() {
                   [&] { estimator.step(p, S, mu0, 1.0, 1.0, Fxu_T, fc, Fc); });
   expect_no_alloc("AdaptiveEstimator::posterior",
                   [&] { estimator.posterior(S, mu0, 1.0, 1.0, Fxu_T, fc, Fc); });
+  AdaptiveEstimator first(dx, du, ForgettingOptions{8.0, 1.0, 0.1, 0.99, 0.1, 1e4, 1e-6, true}, 0.9, 1.0);
+  first.reset(Vec::Zero(d), S);
+  expect_no_alloc("AdaptiveEstimator::step (predict first)", [&] {
+    Phi(0, 0) += 1e-3;
+    first.step(p, Phi, mu0, 1.0, 1.0, Fxu_T, fc, Fc);
+  });
 
   std::printf("no-allocation check: %s\n", failures == 0 ? "every call allocation-free" : "FAILED");
   return failures == 0 ? 0 : 1;

@@ -146,6 +146,7 @@ class AdaptiveEstimator:
         ridge: float,
         beta_init: float,
         n_init: float,
+        predict_first: bool = ...,
     ) -> None: ...
     @property
     def dx(self) -> int: ...

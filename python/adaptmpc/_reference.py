@@ -436,7 +436,9 @@ class AdaptiveEstimator:
 
     def step(self, p: A, Phi: A, mu0: A, m: float, n0: float) -> tuple[A, A, A]:
         n_in = self.dx + self.du
-        self.moments.update(p, self.beta)
+        first = self.options.order == "predict-first"
+        if not first:  # the paper's order: the moments see p_t before they predict x_t
+            self.moments.update(p, self.beta)
         try:
             self.last = adapt_forgetting(self.moments.mean, self.moments.cov, mu0, Phi, n0, p[:n_in], p[n_in:],
                                          self.options)
@@ -446,6 +448,8 @@ class AdaptiveEstimator:
             self.beta, self.N = self.options.beta_bounds[0], self.options.n_bounds[0]
             self.last = (self.beta, self.N, np.nan, np.nan, np.nan)
             self.fell_back = True
+        if first:  # an honest prediction: p_t joins with the beta it has just set
+            self.moments.update(p, self.beta)
         return self._dynamics(Phi, mu0, m, n0)
 
     def posterior(self, Phi: A, mu0: A, m: float, n0: float) -> tuple[A, A, A]:

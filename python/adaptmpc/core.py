@@ -52,6 +52,8 @@ __all__ = [
     "DegenerateCovarianceError",
     "EndEffectorCost",
     "EstimatorStep",
+    "FIXED_FORGETTING",
+    "FORGETTING_ORDERS",
     "ForgettingOptions",
     "ForgettingUpdate",
     "ILQR",
@@ -649,6 +651,9 @@ def _bounds(name: str, value: object, lo: float, hi: float) -> tuple[float, floa
     return a, b
 
 
+FORGETTING_ORDERS = ("paper", "predict-first")
+
+
 @dataclass(frozen=True)
 class ForgettingOptions:
     """The online estimator's adaptive forgetting (the paper's Eq. 5) and
@@ -679,6 +684,14 @@ class ForgettingOptions:
             not spoken yet).
         ridge: added to the diagonal of the [x; u] block whenever a Gaussian
             is conditioned on [x; u] (the two predictions and the posterior).
+        order: "paper" (as published: p_t is folded into the moments, then
+            both models predict x_t, so the moments predict a transition
+            they have just absorbed and rho is biased low: median 1e-3 on the
+            arm, N at its upper bound a fifth of the time) or
+            "predict-first" (the moments predict x_t as they were before p_t,
+            an honest one-step comparison; p_t then joins them with the beta
+            just set, so a sudden change is forgotten at once). See
+            docs/notebook.md (2026-12-14) for the measurements.
     """
 
     eta0: float = 8.0
@@ -688,6 +701,7 @@ class ForgettingOptions:
     beta_init: float = 0.9
     n_init: float = 1.0
     ridge: float = 1e-6
+    order: str = "paper"
 
     def __post_init__(self) -> None:
         # Checked, then stored as plain floats and tuples (NumPy scalars and
@@ -711,9 +725,23 @@ class ForgettingOptions:
         ridge = _real("ridge", self.ridge)
         if not (math.isfinite(ridge) and ridge >= 0):
             raise ValueError(f"ridge must be finite and >= 0, got {self.ridge!r}")
-        values.update(beta_init=beta_init, n_init=n_init, ridge=ridge)
+        if not isinstance(self.order, str) or self.order not in FORGETTING_ORDERS:
+            raise ValueError(f"order must be one of {', '.join(FORGETTING_ORDERS)}, got {self.order!r}")
+        values.update(beta_init=beta_init, n_init=n_init, ridge=ridge, order=self.order)
         for name, value in values.items():
             object.__setattr__(self, name, value)
+
+
+# The fixed rule of our variant (adapt-nn2-tv): the paper's Eq. 5 with its
+# eta0 = 8 and nu0 = 1, honest predictions (order "predict-first") and beta
+# at least 0.5. Predicting before p_t is absorbed, the moments of a short
+# window cannot predict out of sample (they need more tuples than the
+# dX + dU inputs), so they lose, beta falls and the window shrinks further:
+# with the floor at 0.1, beta sits there in 98 % of the arm's steps. A floor
+# of 0.5 breaks that trap. adapt-nn2 on development seeds 100-131 (128
+# episodes): 27 successes as published, 56 with this rule (52 with the floor
+# at 0.8; docs/notebook.md, 2026-12-14).
+FIXED_FORGETTING = ForgettingOptions(order="predict-first", beta_bounds=(0.5, 0.99))
 
 
 class ForgettingUpdate(NamedTuple):
@@ -800,6 +828,10 @@ class AdaptiveEstimator:
        sets beta (for the next step) and N; when it cannot predict (a
        degenerate empirical covariance), beta and N fall to their lower
        bounds (forget fast, lean on the prior);
+
+    (with ``options.order == "predict-first"``, 2 comes before 1: the
+    moments predict x_t before they have seen it, and p joins them with the
+    beta just set;)
     3. the NIW MAP posterior (:func:`niw_map`) with N is conditioned on
        [x; u] (:func:`condition_gaussian`) into the local dynamics.
 
@@ -821,7 +853,7 @@ class AdaptiveEstimator:
         self.options = options
         self._impl = _core.AdaptiveEstimator(
             _int("dx", dx), _int("du", du), options.eta0, options.nu0, options.beta_bounds, options.n_bounds,
-            options.ridge, options.beta_init, options.n_init,
+            options.ridge, options.beta_init, options.n_init, options.order == "predict-first",
         )
 
     dx = property(lambda self: self._impl.dx, doc="State dimension.")

@@ -18,6 +18,11 @@ from typing import Any
 
 import numpy as np
 
+# The standard prior data (``adaptmpc collect``'s defaults): episodes of
+# 200 steps per task and of free motion, 960 000 transitions in all.
+EPISODES_PER_TASK = 600
+FREE_MOTION_EPISODES = 2400
+
 
 @dataclass(frozen=True)
 class TransitionDataset:

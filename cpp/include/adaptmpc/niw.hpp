@@ -95,6 +95,12 @@ struct ForgettingOptions {
   double beta_min, beta_max;
   double n_min, n_max;
   double ridge;     // on the diagonal of the [x; u] block whenever a Gaussian is conditioned
+  // The order of the estimator's step (AdaptiveEstimator::step). false, the
+  // paper's: fold p_t into the moments, then predict x_t with them (they
+  // have seen it) and with the prior. true: predict x_t with the moments as
+  // they were before p_t (an honest one-step prediction), then fold p_t in
+  // with the beta just found.
+  bool predict_first = false;
 };
 
 // rho = (e_emp + kRhoGuard) / (e_prior + kRhoGuard): 0/0 (both models exact) gives 1.
@@ -145,7 +151,9 @@ enum class EstimatorStatus : int {
 // and every buffer it needs, sized once for (dX, dU):
 //   step(p, prior):  fold p = [x_{t-1}; u_{t-1}; x_t] into the moments with
 //                    the current beta; the forgetting rule sets beta (for the
-//                    next step) and N; then posterior(prior).
+//                    next step) and N; then posterior(prior). With
+//                    opts.predict_first, the rule first predicts x_t from the
+//                    moments without p; p is then folded in with that beta.
 //   posterior(prior): the NIW MAP posterior of the moments under the prior
 //                    (Phi, mu0, m, n0) with the current N, conditioned on [x; u].
 // When the rule cannot predict (a degenerate empirical covariance), beta and

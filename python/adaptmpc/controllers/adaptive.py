@@ -3,10 +3,22 @@ iLQR model-predictive control under a local linear model re-fitted at every
 control step from the newest transitions, under a normal-inverse-Wishart
 prior evaluated from a global model of other tasks.
 
-The horizon's dynamics: the one current local model (Fxu, fc) is used for
-every step of the horizon. This is what the paper describes (one local
-model, refitted at every step) and costs one conditioning per step; it is
-tested to be exact when the true dynamics are linear.
+The horizon's dynamics: as published, the one current local model
+(Fxu, fc) is used for every step of the horizon (one local model, refitted
+at every step; exact when the true dynamics are linear). Our variant
+(``time_varying=True``, the method adapt-nn2-tv) plans under a model per
+step of the horizon: the prior linearised along the nominal trajectory (the
+warm start rolled out from x_t under the current local model), each step's
+model shifted by what the posterior has learned at the current step:
+
+    Fxu_k = Fxu + (J_k - J_0),   fc_k = fc + (c_k - c_0),
+
+with J_k, c_k = f_k - J_k [x_k; u_k] the prior's linearisation at step k of
+the nominal and J_0, c_0 at the current step. The posterior's correction
+(Fxu - J_0, fc - c_0: what the recent data say the prior gets wrong here) is
+carried along the plan; the prior supplies how the dynamics change along it.
+With a prior whose Jacobian does not vary (a linear model) this is the
+single model exactly (tested).
 """
 
 from __future__ import annotations
@@ -28,6 +40,7 @@ from adaptmpc.core import (
     ForgettingOptions,
     ForgettingUpdate,
     MAX_TUPLE_MAGNITUDE,
+    RHO_GUARD,
     LinearGaussianDynamics,
     condition_gaussian,
 )
@@ -61,6 +74,8 @@ class StepRecord:
             conditioned), "previous-model" (neither could the prior's
             Gaussian), "prior-not-finite" (the prior gave NaN or inf, or a
             Phi / n0 that overflows),
+            "guard" (the divergence guard: planned under the prior's model),
+            "single-model" (the time-varying variant fell back to one model),
             "model-not-finite", "no-model" (nothing to plan under: the
             previous plan's next action, or zero torque), "planner-not-finite"
             (the plan overflowed: the same hold), "planner-indefinite" (iLQR
@@ -110,11 +125,22 @@ class AdaptiveMPC:
             on [x; u]; for a network prior, its linearisation), with no
             online estimator (steps 2, 4 and 5 skipped; beta, N and rho are
             recorded as NaN).
+        time_varying: plan under a model per horizon step (see the module
+            docstring); the prior must be linearisable along a trajectory
+            (a network or GP prior: ``linearize_along``).
+        guard: None (as published) or a ratio r > 0: when the local model
+            planned under at the previous step predicted the newest state
+            more than r times worse (squared error) than the prior did, the
+            adapted model is not trusted for this plan: the step plans under
+            the prior's own model and records the fallback "guard" (the
+            prior's error is floored at RHO_GUARD, so an exact prior does
+            not make every rounding error a divergence).
     """
 
     def __init__(self, prior: DynamicsPrior, cost: EndEffectorCost, *, options: MPCOptions = MPCOptions(),
                  forgetting: ForgettingOptions = ForgettingOptions(), u_min: ArrayLike | None = None,
-                 u_max: ArrayLike | None = None, seed: int | None = None, adapt: bool = True) -> None:
+                 u_max: ArrayLike | None = None, seed: int | None = None, adapt: bool = True,
+                 time_varying: bool = False, guard: float | None = None) -> None:
         if not isinstance(forgetting, ForgettingOptions):
             raise TypeError(f"forgetting must be ForgettingOptions, got {type(forgetting).__name__}")
         self.planner = RecedingHorizon(cost, options, u_min, u_max)
@@ -123,6 +149,17 @@ class AdaptiveMPC:
             raise ValueError(f"prior.dim must be 2 dX + dU = {2 * self.dx + self.du}, got {prior.dim}")
         self.prior, self.forgetting = prior, forgetting
         self.seed, self.adapt = checked_seed("seed", seed), bool(adapt)
+        if not isinstance(time_varying, bool):
+            raise TypeError(f"time_varying must be a bool, got {type(time_varying).__name__}")
+        if time_varying and not callable(getattr(prior, "linearize_along", None)):
+            raise TypeError(f"time_varying needs a prior that can be linearised along a trajectory "
+                            f"(linearize_along: a network or GP prior), got {type(prior).__name__}")
+        if guard is not None:
+            if isinstance(guard, bool) or not isinstance(guard, (int, float, np.integer, np.floating)) \
+                    or not (math.isfinite(guard) and guard > 0):
+                raise ValueError(f"guard must be None or a finite number > 0, got {guard!r}")
+            guard = float(guard)
+        self.time_varying, self.guard = time_varying, guard
         self.estimator = AdaptiveEstimator(self.dx, self.du, forgetting)
         self.reset(np.zeros(self.dx))
 
@@ -242,6 +279,12 @@ class AdaptiveMPC:
             model, fallback, forgetting = self._adapted_model(params, p)
             beta, N = forgetting.beta, forgetting.N
             rho, err_emp, err_prior = forgetting.rho, forgetting.err_emp, forgetting.err_prior
+            if self.guard is not None and p is not None and self.model is not None and math.isfinite(err_prior):
+                previous = self.model.Fxu @ p[:self.dx + self.du] + self.model.fc
+                if float(np.sum((previous - x) ** 2)) > self.guard * (err_prior + RHO_GUARD):
+                    log.info("the local model mispredicted the newest state; planning under the prior's model")
+                    model, used = self._prior_model(params, "guard")
+                    fallback = "+".join(t for t in (fallback, used) if t)
         else:
             model, fallback = self._prior_model(params)
         tags = [fallback] if fallback else []
@@ -255,7 +298,12 @@ class AdaptiveMPC:
             tags.append("no-model")
         else:
             self.model = model  # finite: a fallback for the steps to come
-            plan, u, planned = self.planner.plan(x, model.Fxu, model.fc)  # one model for the whole horizon
+            F, f = model.Fxu, model.fc  # one model for the whole horizon (the paper's)
+            if self.time_varying:
+                F, f, along = self._along_plan(x, model)
+                if along:
+                    tags.append(along)
+            plan, u, planned = self.planner.plan(x, F, f)
             status = plan.status.name
             if planned:
                 tags.append(planned)
@@ -268,6 +316,34 @@ class AdaptiveMPC:
             status=status, fallback=fallback,
         ))
         return u.copy()  # the caller's to change: u_prev stays the action taken
+
+    def _along_plan(self, x: FloatArray, model: LinearGaussianDynamics) -> tuple[FloatArray, FloatArray, str]:
+        """The time-varying stacks (F (H, dX, dX+dU), f (H, dX)) of the module
+        docstring, and "" or the fallback taken ("single-model": the nominal
+        or the prior's linearisation along it is not finite, so the one
+        model is used for the whole horizon)."""
+        n = self.dx + self.du
+        U = self.planner.U
+        H = U.shape[0]
+        X = np.empty((H, self.dx))
+        X[0] = x
+        Fx, Fu = model.Fxu[:, :self.dx], model.Fxu[:, self.dx:]
+        for k in range(H - 1):  # the warm start rolled out under the current model
+            X[k + 1] = Fx @ X[k] + Fu @ U[k] + model.fc
+        X_prev, U_prev = np.empty_like(X), np.empty_like(U)
+        X_prev[0] = x if self.x_prev is None else self.x_prev
+        U_prev[0] = 0.0 if self.u_prev is None else self.u_prev
+        X_prev[1:], U_prev[1:] = X[:-1], U[:-1]
+        if _finite(X):
+            fk, J = self.prior.linearize_along(X_prev, U_prev, X, U)  # type: ignore[attr-defined]
+            if _finite(fk) and _finite(J):
+                xu = np.concatenate([X, U], axis=1)
+                c = fk - np.einsum("tij,tj->ti", J, xu)
+                F = model.Fxu + (J - J[0])
+                f = model.fc + (c - c[0])
+                return F, f, ""
+        log.warning("the nominal trajectory or the prior along it is not finite; one model for the horizon")
+        return model.Fxu, model.fc, "single-model"
 
 
 def _finite(a: FloatArray) -> bool:

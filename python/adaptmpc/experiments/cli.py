@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 from typing import Sequence
 
+from adaptmpc.data import EPISODES_PER_TASK, FREE_MOTION_EPISODES
 from adaptmpc.envs.specs import TASKS
 from adaptmpc.experiments.methods import METHODS, TABLE_METHODS, method
 from adaptmpc.experiments.prior_cache import PRIOR_EXTRAS
@@ -170,7 +171,7 @@ def _table(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         from adaptmpc.experiments.collect import main_collect
 
         print(f"no prior data in {args.data}: collecting the standard set first")
-        main_collect(Path(args.data), 100, 100, workers, 10_000)
+        main_collect(Path(args.data), EPISODES_PER_TASK, FREE_MOTION_EPISODES, workers, 10_000)
     for _ in evaluate(TASKS, methods, seeds, args.out, workers=workers, progress=not args.quiet, data=args.data,
                       priors=args.priors, backend=args.backend, address=args.address):
         pass
@@ -217,6 +218,12 @@ def _robustness(args: argparse.Namespace, parser: argparse.ArgumentParser) -> in
 def _train_prior(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     if args.seed < 0:
         parser.error(f"--seed must be >= 0, got {args.seed}")
+    if args.epochs < 1 or args.patience < 1:
+        parser.error(f"--epochs and --patience must be >= 1, got {args.epochs} and {args.patience}")
+    if not (args.time_limit >= 0 and args.time_limit < float("inf")):
+        parser.error(f"--time-limit must be a finite number of seconds >= 0, got {args.time_limit}")
+    options = {"max_epochs": args.epochs, "patience": args.patience, "schedule": args.schedule,
+               "time_limit": args.time_limit or float("inf")}
     tasks = list(TASKS) if args.exclude == "all" else [args.exclude]
     if any(t not in TASKS for t in tasks):
         parser.error(f"--exclude must be one of {', '.join(TASKS)}, all; got {args.exclude!r}")
@@ -232,7 +239,7 @@ def _train_prior(args: argparse.Namespace, parser: argparse.ArgumentParser) -> i
         parser.error(f"--exclude {args.exclude}: the data in {args.data} have no transitions of {', '.join(missing)} "
                      f"(they have {', '.join(data.tasks)})")
     for task in tasks:
-        path = train_prior(data, args.arch, task, args.out, seed=args.seed, progress=not args.quiet)
+        path = train_prior(data, args.arch, task, args.out, seed=args.seed, progress=not args.quiet, **options)
         meta = load_manifest(path)
         print(f"wrote {path} ({path.stat().st_size / 1024:.0f} kB): {meta['epochs']} epochs in {meta['seconds']} s, "
               f"validation RMSE {meta['val_rmse_normalised']:.3f} (normalised), trained on {', '.join(meta['trained_on'])}")
@@ -363,8 +370,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_executor(ev, 1, "parallel processes")
     co = sub.add_parser("collect", help="collect prior data: the oracle on every task plus free-space motion")
     co.add_argument("--out", type=Path, required=True)
-    co.add_argument("--episodes-per-task", type=int, default=100)
-    co.add_argument("--free-motion", type=int, default=100, help="free-space episodes")
+    co.add_argument("--episodes-per-task", type=int, default=EPISODES_PER_TASK)
+    co.add_argument("--free-motion", type=int, default=FREE_MOTION_EPISODES, help="free-space episodes")
     co.add_argument("--workers", type=int, default=1)
     co.add_argument("--seed", type=int, default=10_000)
     tp = sub.add_parser("train-prior", help="train a network prior without one task's data (hold-one-out)")
@@ -373,6 +380,12 @@ def build_parser() -> argparse.ArgumentParser:
     tp.add_argument("--data", type=Path, required=True, help="prior data from 'adaptmpc collect'")
     tp.add_argument("--out", type=Path, required=True, help="folder for ARCH-without-TASK.{pt,json,png}")
     tp.add_argument("--seed", type=int, default=0)
+    tp.add_argument("--epochs", type=int, default=300, help="the most epochs (early stopping may end sooner)")
+    tp.add_argument("--patience", type=int, default=15, help="epochs without a better validation loss before stopping")
+    tp.add_argument("--schedule", choices=["constant", "cosine"], default="constant",
+                    help="learning rate: constant, or cosine-annealed to 0 over --epochs")
+    tp.add_argument("--time-limit", type=float, default=240.0,
+                    help="seconds per network (0: none; a limit makes the result depend on the machine's speed)")
     tp.add_argument("--quiet", action="store_true", help="no progress bar")
     tb = sub.add_parser("table", help="the paper's Table I: every method on every task, beside the paper")
     _add_trials(tb)

@@ -1,36 +1,46 @@
 """Collecting prior data: transitions of an earlier method on each task plus
 smooth random free-space arm motion, one shard per episode.
 
-* Task episodes: the oracle with exploration noise (``explore_scale`` 1e-3),
-  linearised at the current state (fast), from start poses drawn with three
-  times the task's joint noise.
-* Free-motion episodes (task label "free"): smooth random motion through
-  the joint ranges, from the same start poses in the insert-cylinder scene
-  (only the held object collides, and only with the fixture, which random
-  motion seldom meets). A PD
-  law tracks a random joint-space waypoint, drawn anew every 1-2 s at least
-  0.2 rad inside each joint's range (within 1.5 rad of the start for the
-  continuous rolls), plus low-pass filtered random torques (u_noise <-
-  0.8 u_noise + 0.2 w, w uniform within 30 % of the limits) so that the
-  torques vary independently of the state. (Purely random torques, as an
-  earlier version did, left 69 % of the steps pressed against a joint limit
-  and gave the priors little to learn from.)
+* Task episodes: the oracle with exploration noise, its scale drawn per
+  episode log-uniformly in [1e-3, 1e-2] (from careful insertions to ones
+  that probe and slide along the fixture), linearised at the current state
+  (fast), from start poses drawn with three times the task's joint noise.
+* Free-motion episodes (task label "free"): smooth random motion of the arm
+  without contacts (MuJoCo's contact constraint is disabled in these
+  episodes, so the held peg never meets the fixture or the table: an event
+  step the prior cannot learn from free motion; joint limits stay), from the
+  same start poses in the insert-cylinder scene. A PD law tracks a random
+  joint-space waypoint, drawn anew every 1-2 s within ``spread`` of the start
+  pose and at least 0.2 rad inside each joint's range, plus low-pass
+  filtered random torques (u_noise <- 0.8 u_noise + 0.2 w, w uniform within
+  ``speed`` x 30 % of the limits). Each episode draws its ``speed`` (which
+  scales the PD gains, the damping by its square root) log-uniformly in
+  [0.15, 1] and its ``spread`` uniformly in [0.3, 1.5] rad, so that slow,
+  precise motion near the task poses is covered as well as fast wide motion.
+  (Purely random torques, as an early version did, left 69 % of the steps
+  pressed against a joint limit; the previous version, always at full speed
+  over the whole range and with contacts, moved the roll joints faster than
+  5 rad/s in 8 % of the steps and had a contact in 3.5 %: see
+  docs/notebook.md.)
 
 Episode k of a kind uses seed ``seed + k`` (default seed 10000, far from the
 evaluation seeds 0.. and development seeds 100..). Shards are
 ``OUT/<task>/ep-<seed>.npz``; a shard that exists is not collected again, so
-an interrupted collection resumes where it stopped.
+an interrupted collection resumes where it stopped. The default size
+(600 episodes per task and 2400 of free motion, 200 steps each: 960 000
+transitions, 13.3 simulated hours at 20 Hz) is the paper's scale.
 """
 
 from __future__ import annotations
 
+import json
 import multiprocessing
 import time
 from pathlib import Path
 
 import numpy as np
 
-from adaptmpc.data import TransitionDataset
+from adaptmpc.data import EPISODES_PER_TASK, FREE_MOTION_EPISODES, TransitionDataset
 from adaptmpc.envs import TASKS, TASKS_SPECS, arm, make
 from adaptmpc.envs.env import ArmTaskEnv
 
@@ -40,15 +50,53 @@ _FREE_KP = np.array([40.0, 40.0, 10.0, 10.0, 3.0, 3.0, 3.0])
 _FREE_KD = np.array([12.0, 12.0, 2.0, 2.0, 0.4, 0.4, 0.4])
 
 
+POLICY = 2  # the collection policy's version, in every shard's metadata
+# The oracle's exploration scale in task episodes (log-uniform).
+_EXPLORE_RANGE = (1e-3, 1e-2)
+# Free motion: the speed factor (log-uniform) and the waypoints' spread
+# around the start pose in rad (uniform).
+_SPEED_RANGE = (0.15, 1.0)
+_SPREAD_RANGE = (0.3, 1.5)
+
+
 def collection_env(kind: str, seed: int, max_steps: int = 200) -> ArmTaskEnv:
     """The environment an episode of ``kind`` (a task or "free") with
     ``seed`` is collected in, reset with that seed: the same scene, fixture
-    position and start pose (so its transitions can be re-linearised)."""
+    position and start pose, and for free motion no contacts (so its
+    transitions can be re-linearised)."""
+    import mujoco
+
     scene = "insert-cylinder" if kind == FREE else kind
     spec = TASKS_SPECS[scene]
     env = make(spec.replace(joint_noise=3 * spec.joint_noise), max_steps=max_steps)
+    if kind == FREE:
+        env.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
     env.reset(seed=seed)
     return env
+
+
+def check_policy(out: Path) -> None:
+    """Marks ``out`` as collected by this :data:`POLICY`, or raises a
+    ValueError when it holds shards of another one."""
+    marker = out / "collection.json"
+    if marker.is_file():
+        try:
+            policy = json.loads(marker.read_text()).get("policy")
+        except (ValueError, AttributeError) as err:
+            raise ValueError(f"{marker} is not a collection record: {err}") from None
+        if policy != POLICY:
+            raise ValueError(f"{out} holds data of collection policy {policy}, this version collects policy "
+                             f"{POLICY}: collect into a new folder (or delete {out})")
+        return
+    if out.is_dir() and any(out.glob("*/ep-*.npz")):
+        raise ValueError(f"{out} holds shards of an earlier collection policy (no {marker.name}): collect into a "
+                         f"new folder (or delete {out})")
+    out.mkdir(parents=True, exist_ok=True)
+    marker.write_text(json.dumps({"policy": POLICY}) + "\n")
+
+
+def _log_uniform(rng: np.random.Generator, lo: float, hi: float) -> float:
+    return float(np.exp(rng.uniform(np.log(lo), np.log(hi))))
 
 
 def _episode(job: tuple[str, int, str, int]) -> tuple[str, int]:
@@ -63,14 +111,18 @@ def _episode(job: tuple[str, int, str, int]) -> tuple[str, int]:
         controller = None
         u_noise = np.zeros(7)
         q0 = x[:7].copy()
-        lo = np.where(np.isfinite(arm.JOINT_LOWER), arm.JOINT_LOWER + 0.2, q0 - 1.5)
-        hi = np.where(np.isfinite(arm.JOINT_UPPER), arm.JOINT_UPPER - 0.2, q0 + 1.5)
+        speed, spread = _log_uniform(rng, *_SPEED_RANGE), float(rng.uniform(*_SPREAD_RANGE))
+        kp, kd = speed * _FREE_KP, np.sqrt(speed) * _FREE_KD
+        lo = np.maximum(q0 - spread, np.where(np.isfinite(arm.JOINT_LOWER), arm.JOINT_LOWER + 0.2, -np.inf))
+        hi = np.minimum(q0 + spread, np.where(np.isfinite(arm.JOINT_UPPER), arm.JOINT_UPPER - 0.2, np.inf))
+        lo, hi = np.minimum(lo, hi), np.maximum(lo, hi)  # a start pose within 0.2 of a limit
         target, switch = rng.uniform(lo, hi), 0
     else:
         from adaptmpc.controllers.mpc import MPCOptions
         from adaptmpc.controllers.oracle import OracleMPC
 
-        controller = OracleMPC(env, options=MPCOptions(explore_scale=1e-3), seed=seed, linearize="current")
+        explore = _log_uniform(rng, *_EXPLORE_RANGE)
+        controller = OracleMPC(env, options=MPCOptions(explore_scale=explore), seed=seed, linearize="current")
         controller.reset(x)
     xs, us, xn = [], [], []
     truncated = False
@@ -79,8 +131,8 @@ def _episode(job: tuple[str, int, str, int]) -> tuple[str, int]:
             if switch <= 0:
                 target, switch = rng.uniform(lo, hi), int(rng.integers(20, 41))
             switch -= 1
-            u_noise = 0.8 * u_noise + 0.2 * rng.uniform(-0.3, 0.3, 7) * env.torque_limits
-            u = _FREE_KP * (target - x[:7]) - _FREE_KD * x[7:14] + u_noise
+            u_noise = 0.8 * u_noise + 0.2 * rng.uniform(-0.3, 0.3, 7) * speed * env.torque_limits
+            u = kp * (target - x[:7]) - kd * x[7:14] + u_noise
         else:
             u = controller.act(x)
         x_next, _, _, truncated, _ = env.step(u)
@@ -90,13 +142,22 @@ def _episode(job: tuple[str, int, str, int]) -> tuple[str, int]:
         x = x_next
     n = len(xs)
     data = TransitionDataset(np.array(xs), np.array(us), np.array(xn), np.full(n, kind), np.full(n, seed))
-    data.save(path, meta={"kind": kind, "seed": seed, "max_steps": max_steps})
+    meta: dict[str, object] = {"kind": kind, "seed": seed, "max_steps": max_steps, "policy": POLICY}
+    if kind == FREE:
+        meta.update(speed=speed, spread=spread, contacts=False)
+    else:
+        meta.update(explore_scale=explore)
+    data.save(path, meta=meta)
     return kind, n
 
 
 def collect(out: Path, episodes_per_task: int, free_motion: int, workers: int = 1, seed: int = 10_000,
             max_steps: int = 200, tasks: tuple[str, ...] = TASKS, progress: bool = True) -> dict[str, int]:
-    """Collects what is missing under ``out``; returns new transitions per kind."""
+    """Collects what is missing under ``out``; returns new transitions per
+    kind. A folder holds one collection policy: ``out/collection.json``
+    records it, and a folder of another policy's shards (or of shards from
+    before the record existed) is refused with a ValueError before any work."""
+    check_policy(Path(out))
     jobs = [(t, seed + k, str(out), max_steps) for t in tasks for k in range(episodes_per_task)]
     jobs += [(FREE, seed + k, str(out), max_steps) for k in range(free_motion)]
     counts = {kind: 0 for kind in (*tasks, FREE)}

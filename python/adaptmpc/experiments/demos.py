@@ -30,6 +30,7 @@ def run_one_shot_demo(task: str = "insert-cylinder", seed: int = 0, out: Path = 
     from adaptmpc.experiments.methods import make_controller
     from adaptmpc.experiments.methods import method as method_spec
     from adaptmpc.experiments.prior_cache import NETWORK_PRIORS, network_prior
+    from adaptmpc.experiments.table import measured_rate
 
     start = time.perf_counter()
     env = make(task, render_mode="rgb_array" if video else None)
@@ -47,6 +48,13 @@ def run_one_shot_demo(task: str = "insert-cylinder", seed: int = 0, out: Path = 
     print(f"{method} on {task}, seed {seed}, first attempt: {outcome}; final distance "
           f"{100 * result.final_distance:.2f} cm{first}; control step {1e3 * result.step_time_mean:.2f} ms mean, "
           f"{1e3 * result.step_time_max:.2f} ms max")
+    rate = measured_rate(method, task)
+    if rate is None:
+        print(f"(no measured success rate of {method} on {task} is shipped)")
+    else:
+        k, n, seeds = rate
+        print(f"measured: {method} succeeds on {task} in {k} of {n} first attempts ({100 * k / n:.0f} %; trial "
+              f"seeds {seeds}, the README's table), so one episode's outcome says little on its own")
     out = Path(out)
     plot = plot_episode(record, out / f"{task}-{method}-seed{seed}.png")
     print(f"wrote {plot}")

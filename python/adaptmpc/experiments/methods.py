@@ -41,13 +41,17 @@ class TaskAdaptiveMPC:
     environment: the task's cost and torque limits, and at every reset the
     targets the environment gives for the new episode."""
 
-    def __init__(self, env: ArmTaskEnv, prior: DynamicsPrior, *, adapt: bool = True) -> None:
+    def __init__(self, env: ArmTaskEnv, prior: DynamicsPrior, *, adapt: bool = True, time_varying: bool = False,
+                 fixed_forgetting: bool = False, guard: float | None = None) -> None:
         from adaptmpc.controllers.adaptive import AdaptiveMPC
+        from adaptmpc.core import FIXED_FORGETTING, ForgettingOptions
         from adaptmpc.envs.env import task_cost
 
         self.env = env
+        forgetting = FIXED_FORGETTING if fixed_forgetting else ForgettingOptions()
         self.mpc: AdaptiveMPC = AdaptiveMPC(prior, task_cost(env), u_min=-env.torque_limits,
-                                            u_max=env.torque_limits, adapt=adapt)
+                                            u_max=env.torque_limits, adapt=adapt, forgetting=forgetting,
+                                            time_varying=time_varying, guard=guard)
 
     def reset(self, x0: FloatArray, *, seed: int | None = None) -> None:
         self.mpc.reset(x0, seed=seed, targets=self.env.targets_given)
@@ -63,7 +67,8 @@ class TaskAdaptiveMPC:
 def _adaptive(method: Method, env: ArmTaskEnv, sources: PriorSources) -> Controller:
     assert method.prior is not None
     prior = load_prior(method.prior, env.task.name, sources.data, sources.priors)
-    return TaskAdaptiveMPC(env, prior, adapt=method.adapt)
+    return TaskAdaptiveMPC(env, prior, adapt=method.adapt, time_varying=method.time_varying,
+                           fixed_forgetting=method.fixed_forgetting, guard=method.guard)
 
 
 def _oracle(method: Method, env: ArmTaskEnv, sources: PriorSources) -> Controller:
@@ -91,6 +96,10 @@ class Method:
             cross insertion, cylinder stacking, square stacking), if any.
         in_table: part of ``adaptmpc table`` by default.
         build: makes the controller for a task environment.
+        time_varying, fixed_forgetting, guard: our variant's parts (see
+            :class:`~adaptmpc.controllers.AdaptiveMPC`): a model per horizon
+            step, the fixed forgetting rule (:data:`~adaptmpc.core.FIXED_FORGETTING`)
+            and the divergence guard's ratio (None: off).
     """
 
     name: str
@@ -100,6 +109,9 @@ class Method:
     paper: tuple[int, int, int, int] | None = None
     in_table: bool = True
     build: Callable[[Method, ArmTaskEnv, PriorSources], Controller] = _adaptive
+    time_varying: bool = False
+    fixed_forgetting: bool = False
+    guard: float | None = None
 
     def __post_init__(self) -> None:
         if self.prior is not None and self.prior not in PRIOR_KINDS:
@@ -119,6 +131,12 @@ METHODS: dict[str, Method] = {m.name: m for m in (
     Method("nn2-only", "network #2 without adaptation", prior="nn2", adapt=False, paper=(8, 1, 19, 12)),
     Method("adapt-nn1", "adaptation + network #1", prior="nn1", paper=(14, 8, 20, 14)),
     Method("adapt-nn2", "adaptation + network #2 (full method)", prior="nn2", paper=(19, 11, 25, 20)),
+    Method("adapt-nn2-fixed", "ours: adapt-nn2, fixed forgetting rule, divergence guard", prior="nn2",
+           fixed_forgetting=True, guard=3.0),
+    Method("adapt-nn2-tv", "ours: adapt-nn2-fixed's rule, a model per plan step", prior="nn2",
+           time_varying=True, fixed_forgetting=True),
+    Method("adapt-nn2-tv-paper", "ablation: adapt-nn2 with a model per plan step only", prior="nn2",
+           time_varying=True, in_table=False),
     Method("gp-only", "GP without adaptation (paper: robot only, 0/15)", prior="gp", adapt=False),
     Method("adapt-gp", "adaptation + GP prior (paper: robot only, 1/15)", prior="gp"),
     Method("oracle", "oracle (simulator's own model; ours only)", build=_oracle),

@@ -9,6 +9,8 @@ is always rendered from those lines: ``OUT/table.md`` in the paper's layout
 
 from __future__ import annotations
 
+import json
+
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -65,7 +67,30 @@ def write_table(out: Path, methods: list[str], seeds: list[int], note: str = "")
             for m in methods]
     paper = [None if (p := METHODS[m].paper if m in METHODS else None) is None else float(sum(p)) for m in methods]
     plot_successes(methods, ours, paper, out / "table.png")
+    rates = {"seeds": list(seeds),
+             "successes": {m: {t: list(counts[m][t]) for t in counts.get(m, {})} for m in methods if m in counts}}
+    (out / "rates.json").write_text(json.dumps(rates, indent=1) + "\n")
     return counts
+
+
+# The success rates the demo prints beside its outcome: a copy of the
+# rates.json of the README's trial-seed table (``adaptmpc table --seeds 0-24``).
+MEASURED_RATES = Path(__file__).with_name("measured_rates.json")
+
+
+def measured_rate(method: str, task: str, path: Path = MEASURED_RATES) -> tuple[int, int, str] | None:
+    """(successes, trials, seeds) of ``method`` on ``task`` in the shipped
+    measurements, or None when they have none."""
+    if not path.is_file():
+        return None
+    rates = json.loads(path.read_text())
+    k_n = rates.get("successes", {}).get(method, {}).get(task)
+    if k_n is None:
+        return None
+    seeds = [int(v) for v in rates.get("seeds", [])]
+    contiguous = bool(seeds) and seeds == list(range(seeds[0], seeds[0] + len(seeds)))
+    text = f"{seeds[0]}-{seeds[-1]}" if contiguous else ",".join(map(str, seeds))
+    return int(k_n[0]), int(k_n[1]), text
 
 
 def render_methods() -> str:
@@ -98,4 +123,4 @@ def render_robustness(counts_by_offset: dict[float, Tally], methods: Iterable[st
     return "\n".join(lines) + "\n" + (f"\n{note}\n" if note else "")
 
 
-__all__ = ["format_successes", "render_markdown", "render_methods", "render_robustness", "write_table"]
+__all__ = ["MEASURED_RATES", "format_successes", "measured_rate", "render_markdown", "render_methods", "render_robustness", "write_table"]

@@ -11,6 +11,7 @@ tasks.
 
 from __future__ import annotations
 
+import math
 import platform
 from pathlib import Path
 from typing import Any
@@ -46,6 +47,7 @@ def train_prior(data: Path | TransitionDataset, arch: str, exclude: str, out: Pa
         "n_train": result.n_train, "n_val": result.n_val, "epochs": len(result.val_loss),
         "best_epoch": result.best_epoch + 1, "val_rmse_normalised": result.val_rmse,
         "seconds": round(result.seconds, 1), "seed": seed, "torch": torch.__version__,
+        "training": {k: (v if not isinstance(v, float) or math.isfinite(v) else None) for k, v in options.items()},
         "python": platform.python_version(),
     }
     path = save_network(result.model, out / f"{name}.pt", manifest, mean, cov, result.residual_cov)

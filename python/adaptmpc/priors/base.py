@@ -118,6 +118,15 @@ class LinearisedPrior:
     def linearize(self, context: PriorContext) -> tuple[np.ndarray, np.ndarray]:
         raise NotImplementedError
 
+    def linearize_along(self, X_prev: np.ndarray, U_prev: np.ndarray, X: np.ndarray,
+                        U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(f (T, dX), J (T, dX, dX + dU)): :meth:`linearize` at the T
+        contexts (X_prev[k], U_prev[k], X[k], U[k]) of a trajectory, one
+        call per context (the network prior does all in one batched call)."""
+        out = [self.linearize(PriorContext(x=X[k], u=U[k], x_prev=X_prev[k], u_prev=U_prev[k]))
+               for k in range(X.shape[0])]
+        return np.stack([f for f, _ in out]), np.stack([J for _, J in out])
+
     def evaluate(self, context: PriorContext) -> NIWParams:
         f, J = self.linearize(context)
         return niw_from_linearization(context.x, context.u, f, J, self.alpha, self.S_res, self.n0, self.m)

@@ -40,6 +40,10 @@ class LinearPrior:
         return cls(a["mean"], a["cov"], n0=float(a["n0"]), m=float(a["m"]))
 
 
+# The most tuples the mixture is fitted to.
+GMM_MAX_POINTS = 100_000
+
+
 def gmm_components(n: int, dim: int, max_components: int = 20) -> int:
     """Component count: one component per 3 (dim + 1)(dim + 2)/2 samples (each
     full covariance and mean estimated from three samples per parameter),
@@ -64,13 +68,24 @@ class GMMPrior:
         self.n0, self.m = n0, m
 
     @classmethod
-    def fit(cls, data: TransitionDataset, n_components: int | None = None, seed: int = 0) -> GMMPrior:
+    def fit(cls, data: TransitionDataset, n_components: int | None = None, seed: int = 0,
+            max_points: int = GMM_MAX_POINTS) -> GMMPrior:
+        """EM on at most ``max_points`` tuples (a random subset, drawn with
+        ``seed``, of larger data: EM's cost is linear in the tuples, and at
+        the standard 960 000 a full fit would take hours here); the moments
+        (the estimator's start) from all of them."""
         from sklearn.mixture import GaussianMixture
 
+        if isinstance(max_points, bool) or not isinstance(max_points, int) or max_points < 1:
+            raise ValueError(f"max_points must be an int >= 1, got {max_points!r}")
         tuples = data.tuples()
-        k = n_components or gmm_components(len(data), tuples.shape[1])
+        fit_on = tuples
+        if len(tuples) > max_points:
+            pick = np.random.default_rng(seed).choice(len(tuples), size=max_points, replace=False)
+            fit_on = tuples[np.sort(pick)]
+        k = n_components or gmm_components(len(fit_on), tuples.shape[1])
         gmm = GaussianMixture(n_components=k, covariance_type="full", reg_covar=1e-6, random_state=seed, max_iter=200)
-        gmm.fit(tuples)
+        gmm.fit(fit_on)
         return cls(gmm, *tuple_gaussian(tuples))
 
     def evaluate(self, context: PriorContext) -> NIWParams:

@@ -55,6 +55,8 @@ class NetworkPrior(LinearisedPrior):
         self.mean = np.asarray(self.module.tuple_mean.numpy(), float)
         self.cov = np.asarray(self.module.tuple_cov.numpy(), float)
         self.arch = str(self.manifest["arch"])
+        # networks saved before the activation option are ReLU networks
+        self._activation = str(getattr(self.module, "activation", "relu"))
         self.excluded_task: str | None = self.manifest.get("excluded_task")  # None: trained on every task
 
     def __getstate__(self) -> dict[str, Any]:
@@ -77,3 +79,51 @@ class NetworkPrior(LinearisedPrior):
             f, J = self.module.linearize(torch.from_numpy(xp), torch.from_numpy(up), torch.from_numpy(x),
                                          torch.from_numpy(u))
         return f.numpy(), J.numpy()
+
+    def linearize_along(self, X_prev: np.ndarray, U_prev: np.ndarray, X: np.ndarray,
+                        U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(f (T, dX), J (T, dX, dX + dU)): the network and its Jacobian at T
+        contexts at once: the closed form of the module's ``linearize``,
+        batched over the rows (a few tensor operations on the module's
+        weights, whatever T; equal to T calls of :meth:`linearize` to
+        rounding)."""
+        torch = self._torch
+        mod = self.module
+        with torch.inference_mode():
+            x, u = torch.from_numpy(np.ascontiguousarray(X, float)), torch.from_numpy(np.ascontiguousarray(U, float))
+            if mod.context:
+                inputs = torch.cat([torch.from_numpy(np.ascontiguousarray(X_prev, float)),
+                                    torch.from_numpy(np.ascontiguousarray(U_prev, float)), x, u], dim=1)
+            else:
+                inputs = torch.cat([x, u], dim=1)
+            z = (inputs - mod.in_mean) / mod.in_std
+            W1, W2, W3 = mod.l1.weight, mod.l2.weight, mod.l3.weight
+            z1 = torch.addmm(mod.l1.bias, z, W1.t())
+            z2 = torch.addmm(mod.l2.bias, self._act(z1), W2.t())
+            a = torch.addmm(mod.l3.bias, self._act(z2), W3.t()) * mod.acc_std + mod.acc_mean
+            off = int(mod.n_in) - (self.dx + self.du)
+            w1 = W1[:, off:] / mod.in_std[off:]                       # (H1, dx + du)
+            g1 = self._act_grad(z1).unsqueeze(2) * w1                 # (T, H1, dx + du)
+            g2 = self._act_grad(z2).unsqueeze(2) * torch.matmul(W2, g1)
+            da = mod.acc_std.unsqueeze(1) * torch.matmul(W3, g2)      # (T, n_acc, dx + du)
+            f = mod.integrate(x, a)
+            J = mod.base + torch.matmul(mod.gain, da)
+        return f.numpy(), J.numpy()
+
+    def _act(self, z: Any) -> Any:
+        torch = self._torch
+        if self._activation == "silu":
+            return z * torch.sigmoid(z)
+        if self._activation == "tanh":
+            return torch.tanh(z)
+        return torch.relu(z)
+
+    def _act_grad(self, z: Any) -> Any:
+        torch = self._torch
+        if self._activation == "silu":
+            s = torch.sigmoid(z)
+            return s * (1.0 + z * (1.0 - s))
+        if self._activation == "tanh":
+            t = torch.tanh(z)
+            return 1.0 - t * t
+        return (z > 0).to(z.dtype)
