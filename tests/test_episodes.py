@@ -25,9 +25,18 @@ def test_episode_record_of_a_zero_controller():
     assert not res.success and res.first_success_step is None
     assert res.final_distance == pytest.approx(res.distances[-1])
     assert np.allclose(res.distances, res.distances[0])  # no torque, no gravity: nothing moves
+    assert res.contacts == [False] * 200  # the object hangs above the fixture
     json.dumps(res.to_json())
     again = run_episode(env, ZeroController(), seed=3, method="zero")
     assert again.distances == res.distances
+
+
+def test_contact_steps_are_recorded():
+    from adaptmpc.controllers.oracle import OracleMPC
+
+    env = make("stack-cylinder")
+    res = run_episode(env, OracleMPC(env, linearize="current"), seed=3, method="oracle")
+    assert len(res.contacts) == 200 and any(res.contacts) and not res.contacts[0]  # it meets the fixture
 
 
 def test_evaluation_resumes_without_loss_or_repetition(tmp_path):

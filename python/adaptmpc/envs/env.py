@@ -234,6 +234,8 @@ class ArmTaskEnv(gymnasium.Env):
         self._steps += 1
         x = self.state()
         info = self._info(x)
+        # The object touches the fixture or the table (only they collide).
+        info["contact"] = bool(self.data.ncon > 0)
         info["sim_warnings"] = tuple(mujoco.mjtWarning(i).name for i, w in enumerate(self.data.warning)
                                      if w.number > counts[i])
         if info["sim_warnings"]:

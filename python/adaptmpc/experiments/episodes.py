@@ -45,6 +45,7 @@ class EpisodeResult:
     step_time_max: float = 0.0
     diagnostics: dict[str, list[Any]] = field(default_factory=dict, repr=False)
     dt: float = 0.05  # the control step (s)
+    contacts: list[bool] = field(default_factory=list, repr=False)  # the object in contact after each step
 
     @property
     def time_to_success(self) -> float | None:
@@ -98,7 +99,7 @@ def run_episode(env: ArmTaskEnv, controller: Controller, seed: int, *, method: s
     x, info = env.reset(seed=seed)
     controller.reset(x, seed=controller_seed(env))
     cost = task_cost(env)
-    distances, costs, actions, step_times = [], [], [], []
+    distances, costs, actions, step_times, contacts = [], [], [], [], []
     first_success = None
     truncated = terminated = False
     t = 0
@@ -110,6 +111,7 @@ def run_episode(env: ArmTaskEnv, controller: Controller, seed: int, *, method: s
         costs.append(cost.stage(x, applied))
         x, _, terminated, truncated, info = env.step(u)
         distances.append(info["distance"])
+        contacts.append(bool(info.get("contact", False)))
         actions.append(applied.tolist())
         if info["success"] and first_success is None:
             first_success = t
@@ -123,7 +125,7 @@ def run_episode(env: ArmTaskEnv, controller: Controller, seed: int, *, method: s
         final_distance=float(info["distance"]), first_success_step=first_success, distances=distances,
         costs=[float(c) for c in costs], actions=actions, wall_time=time.perf_counter() - start,
         step_time_mean=float(np.mean(step_times)), step_time_max=float(np.max(step_times)),
-        diagnostics=step_diagnostics(getattr(controller, "records", [])), dt=env.dt,
+        diagnostics=step_diagnostics(getattr(controller, "records", [])), dt=env.dt, contacts=contacts,
     )
 
 

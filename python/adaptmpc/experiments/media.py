@@ -36,7 +36,8 @@ def write_gif(frames: list[Any], path: Path, frame_ms: int = 100) -> Path:
 
 def plot_episode(record: dict[str, Any], out: Path) -> Path:
     """Distance to the target and, for adaptive controllers, beta, N and rho
-    over time."""
+    over time; the steps in which the object touches the fixture or the
+    table are shaded."""
     plt = _pyplot()
     diag = record.get("diagnostics") or {}
     panels = [("distance (m)", record["distances"], "linear")]
@@ -46,11 +47,15 @@ def plot_episode(record: dict[str, Any], out: Path) -> Path:
     fig, axes = plt.subplots(len(panels), 1, figsize=(7, 1.8 * len(panels)), sharex=True, squeeze=False)
     dt = float(record.get("dt", 0.05))
     t = [dt * (i + 1) for i in range(len(record["distances"]))]
+    contacts = record.get("contacts") or []
     for ax, (label, values, scale) in zip(axes[:, 0], panels):
         ax.plot(t[: len(values)], values, lw=1.2)
         ax.set_ylabel(label)
         ax.set_yscale(scale)
         ax.grid(alpha=0.3)
+        for k, touching in enumerate(contacts):  # shade the steps in contact
+            if touching and k < len(t):
+                ax.axvspan(t[k] - dt, t[k], color="tab:orange", alpha=0.15, lw=0)
     axes[-1, 0].set_xlabel("time (s)")
     outcome = "success" if record["success"] else "failure"
     axes[0, 0].set_title(f"{record['method']} on {record['task']}, seed {record['seed']}: {outcome}, "
