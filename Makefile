@@ -27,12 +27,18 @@ bench: setup
 	$(PY) bench/bench_core.py
 
 # The shipped network priors (python/adaptmpc/priors/shipped): the standard
-# prior data (about 2 minutes on 2 cores), then both networks for each of the
-# four hold-one-out splits (about 30-60 s each). Deterministic for a seed.
+# prior data (collection policy 2, 960 000 transitions: about 17 minutes on 2
+# cores), then the three networks for each of the four hold-one-out splits
+# (30 epochs, cosine schedule, no early stop or time limit, so the result does
+# not depend on the machine's speed; 2-3 minutes per network). Deterministic
+# for a seed on one machine and thread count.
+TRAIN := --epochs 30 --schedule cosine --patience 100 --time-limit 0 --quiet
 priors: setup
-	$(PY) -m adaptmpc collect --out data --episodes-per-task 100 --free-motion 100 --workers 2
-	$(PY) -m adaptmpc train-prior --arch nn1 --exclude all --data data --out python/adaptmpc/priors/shipped --quiet
-	$(PY) -m adaptmpc train-prior --arch nn2 --exclude all --data data --out python/adaptmpc/priors/shipped --quiet
+	$(PY) -m adaptmpc collect --out data --workers 2
+	for arch in nn1 nn2 nn2s; do \
+	  OMP_NUM_THREADS=1 $(PY) -m adaptmpc train-prior --arch $$arch --exclude all --data data \
+	    --out python/adaptmpc/priors/shipped $(TRAIN) || exit 1; \
+	done
 
 setup: $(STAMPS)/build
 

@@ -97,7 +97,8 @@ def test_integration_is_exact_for_constant_acceleration(substeps):
 @pytest.mark.parametrize("activation", ["relu", "silu"])
 def test_torchscript_round_trip_gives_identical_outputs(tmp_path, activation):
     net = random_net(True, 3, activation=activation)
-    path = save_network(net, tmp_path / "net.pt", {"arch": "nn2", "dx": 32, "du": 7}, np.zeros(71), np.eye(71),
+    manifest = {"arch": "nn2", "dx": 32, "du": 7, "activation": activation}
+    path = save_network(net, tmp_path / "net.pt", manifest, np.zeros(71), np.eye(71),
                         np.eye(32) * 1e-3)
     module, meta = load_network(path)
     assert meta["arch"] == "nn2" and np.allclose(meta["residual_cov"], np.eye(32) * 1e-3)
@@ -178,15 +179,36 @@ def test_train_prior_holds_one_task_out_and_writes_its_files(tmp_path):
         train_prior(data, "nn1", "zzz", tmp_path, progress=False)
 
 
-@pytest.mark.parametrize("arch", ["nn1", "nn2"])
+def test_the_smooth_network_is_network_two_with_silu_layers_and_its_manifest_is_checked(tmp_path):
+    rng = np.random.default_rng(3)
+    parts = [synthetic_dataset(3, 20, rng, t) for t in ("a", "b")]
+    d = TransitionDataset.concatenate(parts)
+    data = TransitionDataset(np.hstack([d.x, np.zeros((len(d), 28))]), np.hstack([d.u, np.zeros((len(d), 5))]),
+                             np.hstack([d.x_next, np.zeros((len(d), 28))]), d.task, d.episode)
+    path = train_prior(data, "nn2s", "b", tmp_path, max_epochs=1, progress=False)
+    assert path.name == "nn2s-without-b.pt"
+    prior = NetworkPrior(path)
+    assert prior.arch == "nn2s" and bool(prior.module.context) and prior.module.activation == "silu"
+    assert tuple(prior.module.l1.weight.shape) == (128, 78) and tuple(prior.module.l2.weight.shape) == (128, 128)
+    meta = json.loads(path.with_suffix(".json").read_text())
+    assert meta["hidden"] == [128, 128] and meta["activation"] == "silu"
+    meta["activation"] = "relu"  # a manifest that says another network
+    path.with_suffix(".json").write_text(json.dumps(meta))
+    with pytest.raises(ValueError, match="does not match its manifest"):
+        NetworkPrior(path)
+
+
+@pytest.mark.parametrize("arch", ["nn1", "nn2", "nn2s"])
 @pytest.mark.parametrize("task", TASKS)
 def test_each_shipped_prior_was_trained_without_its_task(arch, task):
     path = SHIPPED / f"{arch}-without-{task}.pt"
-    assert path.stat().st_size <= 200 * 1024
+    assert path.stat().st_size <= 1024 * 1024  # the bound
     meta = json.loads(path.with_suffix(".json").read_text())
     assert meta["arch"] == arch and meta["excluded_task"] == task
     assert task not in meta["trained_on"] and set(meta["trained_on"]) == ({"free", *TASKS} - {task})
-    assert meta["n_train"] + meta["n_val"] >= 50_000
+    # the standard data of collection policy 2 without one task's 120 000 transitions
+    assert meta["n_train"] + meta["n_val"] == 840_000
+    assert meta["training"] == {"max_epochs": 30, "patience": 100, "schedule": "cosine", "time_limit": None}
 
 
 def test_network_prior_gives_a_symmetric_psd_phi_and_its_linearisation():

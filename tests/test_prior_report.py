@@ -97,6 +97,7 @@ def test_the_command_reports_every_shipped_network_on_its_held_out_task_and_free
 @pytest.mark.parametrize("argv, message", [
     (["--tuples", "0"], "--tuples must be >= 1"),
     (["--jacobians", "-1"], "--jacobians >= 0"),
+    (["--archs", "nn3"], "--archs must list some of nn1, nn2, nn2s"),
 ])
 def test_the_command_checks_its_values(tmp_path, capsys, argv, message):
     from adaptmpc.experiments.cli import main

@@ -30,3 +30,20 @@ def test_the_readme_lists_the_registry():
     text = README.read_text()
     listed = text[text.index("<!-- methods -->") + len("<!-- methods -->\n"):text.index("<!-- /methods -->")]
     assert listed == render_methods()
+
+
+def test_the_readme_trial_table_is_the_shipped_measured_rates():
+    """The trial-seed table of the README and the rates the demo prints come
+    from the same run (runs/table/rates.json, copied into the package)."""
+    import json
+
+    from adaptmpc.envs.specs import TASKS
+    from adaptmpc.experiments.methods import METHODS
+    from adaptmpc.experiments.table import MEASURED_RATES, render_markdown
+
+    rates = json.loads(MEASURED_RATES.read_text())
+    assert rates["seeds"] == list(range(25))
+    counts = {m: {t: rates["successes"][m][t] for t in TASKS} for m in rates["successes"]}
+    table = render_markdown(counts, list(counts))
+    assert table.split("\n\n")[0].strip() in README.read_text()
+    assert set(counts) == {m for m, spec in METHODS.items() if spec.in_table}

@@ -46,9 +46,10 @@ def main() -> int:
     ap.add_argument("--variant", action="append", required=True)
     ap.add_argument("--out", default="/tmp/variants")
     ap.add_argument("--jacobians", type=int, default=100)
+    ap.add_argument("--threads", type=int, default=1)
     args = ap.parse_args()
     logging.disable(logging.WARNING)
-    torch.set_num_threads(2)
+    torch.set_num_threads(args.threads)
     data = TransitionDataset.load(Path(args.data))
     report = TransitionDataset.load(Path(args.report))
     rows = []

@@ -16,7 +16,7 @@ from typing import Sequence
 from adaptmpc.data import EPISODES_PER_TASK, FREE_MOTION_EPISODES
 from adaptmpc.envs.specs import TASKS
 from adaptmpc.experiments.methods import METHODS, TABLE_METHODS, method
-from adaptmpc.experiments.prior_cache import PRIOR_EXTRAS
+from adaptmpc.experiments.prior_cache import NETWORK_PRIORS, PRIOR_EXTRAS
 
 # The optional dependencies of each extra (pyproject.toml): import name -> package.
 EXTRAS: dict[str, dict[str, str]] = {
@@ -25,7 +25,7 @@ EXTRAS: dict[str, dict[str, str]] = {
     "learn": {"torch": "torch", "sklearn": "scikit-learn", "matplotlib": "matplotlib"},
     "ray": {"ray": "ray"},
 }
-ROBUSTNESS_METHODS = ("nn2-only", "adapt-nn2")
+ROBUSTNESS_METHODS = ("nn2-only", "adapt-nn2", "adapt-nn2-fixed", "nn2s-only", "adapt-nn2s-tv")
 
 
 def _installed(module: str) -> bool:
@@ -301,6 +301,10 @@ def _plot_episode(args: argparse.Namespace, parser: argparse.ArgumentParser) -> 
 def _prior_report(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     if args.tuples < 1 or args.jacobians < 0:
         parser.error(f"--tuples must be >= 1 and --jacobians >= 0, got {args.tuples} and {args.jacobians}")
+    archs = [a for a in args.archs.split(",") if a]
+    bad = [a for a in archs if a not in NETWORK_PRIORS]
+    if not archs or bad:
+        parser.error(f"--archs must list some of {', '.join(NETWORK_PRIORS)}, got {args.archs!r}")
     _data_folder(args, parser, True)
     require("prior-report", "sim", "learn")
     import json
@@ -310,7 +314,7 @@ def _prior_report(args: argparse.Namespace, parser: argparse.ArgumentParser) -> 
 
     data = TransitionDataset.load(args.data)
     say = None if args.quiet else (lambda text: print(f"  {text}", file=sys.stderr, flush=True))
-    rows = shipped_report(data, archs=args.archs.split(","), priors=args.priors, max_tuples=args.tuples,
+    rows = shipped_report(data, archs=archs, priors=args.priors, max_tuples=args.tuples,
                           jacobian_tuples=args.jacobians, seed=args.seed, progress=say)
     text = render(rows)
     args.out.mkdir(parents=True, exist_ok=True)
@@ -349,7 +353,7 @@ def _add_trials(p: argparse.ArgumentParser) -> None:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="adaptmpc", description="One-shot manipulation with online dynamics adaptation.")
     sub = parser.add_subparsers(dest="command", required=True)
-    demo = sub.add_parser("demo", help="one-shot insertion by adapt-nn2 (or --core: the solver demo)")
+    demo = sub.add_parser("demo", help="one-shot insertion by adapt-nn2s-tv (or --core: the solver demo)")
     demo.add_argument("--seed", type=int, default=0)
     demo.add_argument("--task", default="insert-cylinder")
     demo.add_argument("--out", type=Path, default=Path("runs/demo"), help="folder for the GIF and the plot")
@@ -375,7 +379,8 @@ def build_parser() -> argparse.ArgumentParser:
     co.add_argument("--workers", type=int, default=1)
     co.add_argument("--seed", type=int, default=10_000)
     tp = sub.add_parser("train-prior", help="train a network prior without one task's data (hold-one-out)")
-    tp.add_argument("--arch", required=True, choices=["nn1", "nn2"])
+    tp.add_argument("--arch", required=True, choices=list(NETWORK_PRIORS),
+                    help="nn1, nn2: the paper's networks #1 and #2; nn2s: #2's inputs, two SiLU layers of 128")
     tp.add_argument("--exclude", required=True, help="the held-out task, or 'all' for one network per task")
     tp.add_argument("--data", type=Path, required=True, help="prior data from 'adaptmpc collect'")
     tp.add_argument("--out", type=Path, required=True, help="folder for ARCH-without-TASK.{pt,json,png}")
@@ -394,7 +399,7 @@ def build_parser() -> argparse.ArgumentParser:
     tb.add_argument("--data", type=Path, default=Path("data"), help="prior data (collected first if empty)")
     tb.add_argument("--priors", type=Path, default=None, help="network priors (default: the shipped ones)")
     _add_executor(tb, 0, "processes (default: all cores)")
-    rb = sub.add_parser("robustness", help="targets offset by a fixed error: nn2-only versus adapt-nn2")
+    rb = sub.add_parser("robustness", help="targets offset by a fixed error: the networks with and without adaptation")
     rb.add_argument("--offsets", default="0.005,0.01,0.015", help="target errors in metres, comma-separated")
     _add_trials(rb)
     rb.add_argument("--out", type=Path, required=True)
@@ -404,7 +409,7 @@ def build_parser() -> argparse.ArgumentParser:
     pr.add_argument("--data", type=Path, required=True,
                     help="transitions collected apart from the priors' training data (another --seed)")
     pr.add_argument("--priors", type=Path, default=None, help="network priors (default: the shipped ones)")
-    pr.add_argument("--archs", default="nn1,nn2", help="comma-separated architectures")
+    pr.add_argument("--archs", default=",".join(NETWORK_PRIORS), help="comma-separated architectures")
     pr.add_argument("--tuples", type=int, default=3000, help="tuples drawn per (prior, data) pair")
     pr.add_argument("--jacobians", type=int, default=200,
                     help="of them, tuples whose Jacobian is compared with the simulator's (0: none)")

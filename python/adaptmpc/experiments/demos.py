@@ -1,8 +1,11 @@
 """The demonstrations. The main one (``make demo``, ``adaptmpc demo``):
-one-shot insertion of the cylindrical peg by the full method (adapt-nn2, the
-contextual network prior adapted online), with the shipped prior that was
-trained without any insertion of that peg; it prints the outcome and writes
-an animated GIF of the episode and a plot of distance, beta, N and rho. The
+one-shot insertion of the cylindrical peg by our variant (adapt-nn2s-tv: the
+smooth contextual network prior adapted online with the fixed forgetting
+rule and a model per plan step, the best method on this task on development
+seeds), with the shipped prior that was trained without any insertion of
+that peg; it prints the outcome beside the method's measured success rate on
+the task (the README's trial-seed table) and writes an animated GIF of the
+episode and a plot of distance, beta, N and rho with the contact steps. The
 core one (``adaptmpc demo --core``): iLQR MPC of a 3-D point mass with
 torque limits, the solver alone.
 """
@@ -19,13 +22,17 @@ import numpy as np
 from adaptmpc.core import ILQR, EndEffectorCost
 
 
+DEMO_METHOD = "adapt-nn2s-tv"
+
+
 def run_one_shot_demo(task: str = "insert-cylinder", seed: int = 0, out: Path = Path("runs/demo"),
-                      method: str = "adapt-nn2", video: bool = True) -> dict[str, Any]:
+                      method: str = DEMO_METHOD, video: bool = True) -> dict[str, Any]:
     """Runs one episode of ``method`` on ``task`` from scratch and returns its record."""
     if video:
         os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen; before mujoco is imported
     from adaptmpc.envs import make
     from adaptmpc.experiments.episodes import run_episode
+    from adaptmpc.experiments.evaluate import single_threaded
     from adaptmpc.experiments.media import plot_episode, write_gif
     from adaptmpc.experiments.methods import make_controller
     from adaptmpc.experiments.methods import method as method_spec
@@ -33,6 +40,7 @@ def run_one_shot_demo(task: str = "insert-cylinder", seed: int = 0, out: Path = 
     from adaptmpc.experiments.table import measured_rate
 
     start = time.perf_counter()
+    single_threaded(method_spec(method).prior in NETWORK_PRIORS)
     env = make(task, render_mode="rgb_array" if video else None)
     controller = make_controller(method, env)
     arch = method_spec(method).prior
@@ -110,4 +118,4 @@ def run_core_demo(steps: int = 60, horizon: int = 15, seed: int = 0) -> float:
     return final
 
 
-__all__ = ["point_mass_dynamics", "run_core_demo", "run_one_shot_demo"]
+__all__ = ["DEMO_METHOD", "point_mass_dynamics", "run_core_demo", "run_one_shot_demo"]

@@ -26,20 +26,27 @@ Job = tuple[str, str, int, str | None, str | None, float]  # task, method, seed,
 _ENVS: dict[tuple[str, float], ArmTaskEnv] = {}
 
 
+def single_threaded(torch_too: bool) -> None:
+    """One thread for BLAS (and torch): a control step's linear algebra is
+    small, so threads only contend, with each other and with other workers
+    (two 2-thread BLAS pools on two cores ran ~5x slower; the demo's
+    adapt-nn2s-tv step took 28.6 ms on average with torch's two threads
+    beside a running evaluation)."""
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(1)
+    if torch_too:
+        import torch
+
+        torch.set_num_threads(1)
+
+
 def _run_job(job: Job) -> records.Record:
     from adaptmpc.envs import make
     from adaptmpc.experiments.episodes import package_versions, run_episode
 
     task, name, seed, data, priors, target_error = job
-    # A control step's linear algebra is small: threads would only contend
-    # with the other workers (two 2-thread BLAS pools on two cores ran ~5x slower).
-    from threadpoolctl import threadpool_limits
-
-    threadpool_limits(1)
-    if method(name).prior in NETWORK_PRIORS:
-        import torch
-
-        torch.set_num_threads(1)
+    single_threaded(method(name).prior in NETWORK_PRIORS)
     env = _ENVS.get((task, target_error))
     if env is None:
         env = _ENVS[(task, target_error)] = make(task, target_error=target_error)

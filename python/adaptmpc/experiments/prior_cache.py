@@ -5,7 +5,7 @@ it (shipped with the package, or from a folder). Each prior is loaded once
 per process.
 
 The fitted kinds are ``FITTED_PRIORS`` (linear, GMM, GP); the network kinds
-``NETWORK_PRIORS`` (nn1, nn2).
+``NETWORK_PRIORS`` (nn1, nn2, nn2s).
 
 The disk cache holds no pickle: data folders and their caches are files
 people share, and unpickling runs code. A fitted prior is its arrays in an
@@ -59,11 +59,11 @@ def _fit_gp(data: TransitionDataset) -> FittedPrior:
 FITTED_PRIORS: dict[str, Callable[[TransitionDataset], FittedPrior]] = {
     "linear": _fit_linear, "gmm": _fit_gmm, "gp": _fit_gp,
 }
-NETWORK_PRIORS = ("nn1", "nn2")
+NETWORK_PRIORS = ("nn1", "nn2", "nn2s")
 PRIOR_KINDS = (*FITTED_PRIORS, *NETWORK_PRIORS)
 # The optional extras each kind needs beyond the core (pyproject.toml).
 PRIOR_EXTRAS: dict[str, tuple[str, ...]] = {"linear": (), "gmm": ("learn",), "gp": ("learn",), "nn1": ("learn",),
-                                            "nn2": ("learn",)}
+                                            "nn2": ("learn",), "nn2s": ("learn",)}
 
 
 def _prior_class(kind: str) -> Any:

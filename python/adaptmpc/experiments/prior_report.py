@@ -195,7 +195,7 @@ def render(rows: Sequence[tuple[str, str, PriorQuality]], groups: Sequence[str] 
     return "\n".join(lines) + "\n"
 
 
-def shipped_report(data: TransitionDataset, *, archs: Sequence[str] = ("nn1", "nn2"), priors: Path | None = None,
+def shipped_report(data: TransitionDataset, *, archs: Sequence[str] = ("nn1", "nn2", "nn2s"), priors: Path | None = None,
                    max_tuples: int = 3000, jacobian_tuples: int = 200, seed: int = 0,
                    progress: Callable[[str], None] | None = None) -> list[tuple[str, str, PriorQuality]]:
     """The report of every network prior (``archs`` x the tasks of ``data``;

@@ -44,6 +44,8 @@ def train_prior(data: Path | TransitionDataset, arch: str, exclude: str, out: Pa
         "arch": arch, "excluded_task": exclude, "trained_on": split.tasks,
         "data_hash": data_hash(split.x, split.u, split.x_next, split.task),
         "dx": int(split.x.shape[1]), "du": int(split.u.shape[1]), "dt": result.model.dt,
+        "hidden": [int(result.model.l1.out_features), int(result.model.l2.out_features)],
+        "activation": result.model.activation,
         "n_train": result.n_train, "n_val": result.n_val, "epochs": len(result.val_loss),
         "best_epoch": result.best_epoch + 1, "val_rmse_normalised": result.val_rmse,
         "seconds": round(result.seconds, 1), "seed": seed, "torch": torch.__version__,

@@ -103,9 +103,11 @@ class NetworkPrior(LinearisedPrior):
             a = torch.addmm(mod.l3.bias, self._act(z2), W3.t()) * mod.acc_std + mod.acc_mean
             off = int(mod.n_in) - (self.dx + self.du)
             w1 = W1[:, off:] / mod.in_std[off:]                       # (H1, dx + du)
-            g1 = self._act_grad(z1).unsqueeze(2) * w1                 # (T, H1, dx + du)
-            g2 = self._act_grad(z2).unsqueeze(2) * torch.matmul(W2, g1)
-            da = mod.acc_std.unsqueeze(1) * torch.matmul(W3, g2)      # (T, n_acc, dx + du)
+            # From the output side (the 16 accelerations are fewer than the
+            # 39 inputs): (T, n_acc, H2) -> (T, n_acc, H1) -> (T, n_acc, dx + du).
+            a3 = (mod.acc_std.unsqueeze(1) * W3).unsqueeze(0) * self._act_grad(z2).unsqueeze(1)
+            a2 = torch.matmul(a3, W2) * self._act_grad(z1).unsqueeze(1)
+            da = torch.matmul(a2, w1)                                  # (T, n_acc, dx + du)
             f = mod.integrate(x, a)
             J = mod.base + torch.matmul(mod.gain, da)
         return f.numpy(), J.numpy()

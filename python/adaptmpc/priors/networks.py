@@ -44,9 +44,32 @@ from torch import Tensor, nn
 
 from adaptmpc.data import TransitionDataset
 
-ARCHS = ("nn1", "nn2")
 HIDDEN = (60, 40)
 ACTIVATIONS = ("relu", "silu", "tanh")
+
+
+@dataclass(frozen=True)
+class ArchSpec:
+    """A named network architecture: whether it reads the previous step
+    (x_{t-1}, u_{t-1}), its two hidden layers' widths and its activation."""
+
+    context: bool
+    hidden: tuple[int, int]
+    activation: str
+
+
+# nn1 and nn2 are the paper's networks #1 and #2 (two ReLU layers of 60 and
+# 40 units). nn2s is ours: network #2's inputs with two SiLU layers of 128,
+# whose Jacobian varies smoothly with the state (a ReLU network's jumps
+# between linear regions), which a model per plan step needs: on the
+# stack-square split of the standard data its free-motion Jacobian errors are
+# A 0.83 and B 0.25 against 1.33 and 0.41 for nn2 (docs/notebook.md).
+ARCH_SPECS: dict[str, ArchSpec] = {
+    "nn1": ArchSpec(False, HIDDEN, "relu"),
+    "nn2": ArchSpec(True, HIDDEN, "relu"),
+    "nn2s": ArchSpec(True, (128, 128), "silu"),
+}
+ARCHS = tuple(ARCH_SPECS)
 
 
 def arm_layout(dx: int = 32) -> tuple[list[int], list[int]]:
@@ -226,17 +249,17 @@ class TrainResult:
 def train_network(data: TransitionDataset, arch: str, *, pos_index: list[int] | None = None,
                   vel_index: list[int] | None = None, dt: float = 0.05, substeps: int = 5, seed: int = 0, max_epochs: int = 300,
                   patience: int = 15, batch_size: int = 512, lr: float = 2e-3, val_fraction: float = 0.1,
-                  time_limit: float = 240.0, progress: bool = True, hidden: tuple[int, int] = HIDDEN,
-                  activation: str = "relu", schedule: str = "constant", weight_decay: float = 0.0,
+                  time_limit: float = 240.0, progress: bool = True, hidden: tuple[int, int] | None = None,
+                  activation: str | None = None, schedule: str = "constant", weight_decay: float = 0.0,
                   log: Callable[[str], None] | None = None) -> TrainResult:
-    """Trains network ``arch`` ("nn1" or "nn2") on ``data``.
+    """Trains network ``arch`` (one of :data:`ARCHS`) on ``data``.
 
     Episodes (not single tuples) are split into training and validation, so
     that neighbouring steps of one episode never sit on both sides. Training
     stops when the validation loss has not improved for ``patience`` epochs,
     after ``max_epochs`` or after ``time_limit`` seconds, and keeps the best
-    validation epoch's weights. ``hidden`` and ``activation`` define the
-    network (the paper's: (60, 40), "relu"); ``schedule`` "cosine" anneals
+    validation epoch's weights. ``hidden`` and ``activation`` override the
+    architecture's (:data:`ARCH_SPECS`); ``schedule`` "cosine" anneals
     the learning rate to 0 over ``max_epochs``; ``weight_decay`` > 0 uses AdamW.
     """
     if arch not in ARCHS:
@@ -245,6 +268,9 @@ def train_network(data: TransitionDataset, arch: str, *, pos_index: list[int] | 
         raise ValueError(f"need at least 10 transitions to train, got {len(data)}")
     if not 0 < val_fraction < 1:
         raise ValueError(f"val_fraction must be in (0, 1), got {val_fraction}")
+    spec = ARCH_SPECS[arch]
+    hidden = spec.hidden if hidden is None else hidden
+    activation = spec.activation if activation is None else activation
     if schedule not in ("constant", "cosine"):
         raise ValueError(f"schedule must be 'constant' or 'cosine', got {schedule!r}")
     if activation not in ACTIVATIONS:
@@ -254,7 +280,7 @@ def train_network(data: TransitionDataset, arch: str, *, pos_index: list[int] | 
     dx, du = data.x.shape[1], data.u.shape[1]
     if pos_index is None or vel_index is None:
         pos_index, vel_index = arm_layout(dx)
-    context = arch == "nn2"
+    context = spec.context
     start = time.perf_counter()
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
@@ -342,4 +368,4 @@ def train_network(data: TransitionDataset, arch: str, *, pos_index: list[int] | 
                        n_train=int(tr.sum()), n_val=int(val.sum()))
 
 
-__all__ = ["ARCHS", "DynamicsNet", "TrainResult", "arm_layout", "network_inputs", "train_network"]
+__all__ = ["ARCHS", "ARCH_SPECS", "ArchSpec", "DynamicsNet", "TrainResult", "arm_layout", "network_inputs", "train_network"]

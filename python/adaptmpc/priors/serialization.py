@@ -122,7 +122,7 @@ def manifest_path(path: Path) -> Path:
 
 # Fields that loading relies on (required), and ones checked when present.
 _MANIFEST_FIELDS = {"sha256": str, "arch": str, "dx": int, "du": int}
-_OPTIONAL_FIELDS = {"excluded_task": str, "trained_on": list}
+_OPTIONAL_FIELDS = {"excluded_task": str, "trained_on": list, "activation": str}
 
 
 def load_manifest(path: Path) -> dict[str, Any]:
@@ -150,21 +150,25 @@ def load_manifest(path: Path) -> dict[str, Any]:
 
 def _check_module(module: Any, meta: dict[str, Any], path: Path) -> None:
     """Refuses a module that is not the network its manifest describes."""
-    from adaptmpc.priors.networks import ARCHS
+    from adaptmpc.priors.networks import ARCH_SPECS, ARCHS
 
     arch, dx, du = meta["arch"], meta["dx"], meta["du"]
     if arch not in ARCHS:
         raise ValueError(f"{path}: manifest arch {arch!r} is not one of {', '.join(ARCHS)}")
+    spec = ARCH_SPECS[arch]
     try:
         found = {"context": bool(module.context), "dx": int(module.dx), "du": int(module.du),
-                 "n_in": int(module.n_in)}
+                 "n_in": int(module.n_in),
+                 # networks saved before the activation option are ReLU networks
+                 "activation": str(getattr(module, "activation", "relu"))}
         buffers = {name: tuple(getattr(module, name).shape) for name in ("tuple_mean", "tuple_cov", "residual_cov")}
         residual = np.asarray(module.residual_cov.numpy(), float)
         has_linearize = callable(getattr(module, "linearize", None))
     except (AttributeError, RuntimeError) as err:
         raise ValueError(f"{path}: not a network prior module ({err})") from err
     d = 2 * dx + du
-    expected = {"context": arch == "nn2", "dx": dx, "du": du, "n_in": (2 if arch == "nn2" else 1) * (dx + du)}
+    expected = {"context": spec.context, "dx": dx, "du": du, "n_in": (2 if spec.context else 1) * (dx + du),
+                "activation": meta.get("activation", spec.activation)}
     wrong = [f"{k} {found[k]!r} (manifest: {expected[k]!r})" for k in expected if found[k] != expected[k]]
     want = {"tuple_mean": (d,), "tuple_cov": (d, d), "residual_cov": (dx, dx)}
     wrong += [f"{k} of shape {buffers[k]} (expected {want[k]})" for k in want if buffers[k] != want[k]]
