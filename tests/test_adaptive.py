@@ -11,6 +11,7 @@ from adaptmpc.controllers import AdaptiveMPC, MPCOptions
 from adaptmpc.core import DegenerateCovarianceError, EndEffectorCost
 from adaptmpc.data import TransitionDataset
 from adaptmpc.priors import GMMPrior, LinearPrior, NIWParams, PriorContext, gmm_components
+from adaptmpc.priors.base import LinearisedPrior
 
 DT = 0.05
 
@@ -300,20 +301,17 @@ def test_gp_prior_jacobian_matches_finite_differences_and_predicts_a_smooth_syst
 # ----------------------------------------------------------------------------- our variant's parts
 
 
-class ModelPrior:
+class ModelPrior(LinearisedPrior):
     """A linearised prior of a known model f(x, u) (the network prior's
     form): linear when ``bend`` is 0, else with a state-dependent Jacobian."""
 
     def __init__(self, A, B, c, bend=0.0):
-        from adaptmpc.priors.base import LinearisedPrior
-
         self.A, self.B, self.c, self.bend = A, B, c, bend
         self.dx, self.du = B.shape
         self.dim = 2 * self.dx + self.du
         self.alpha, self.n0, self.m = 0.1, 1.0, 1.0
         self.S_res = 1e-6 * np.eye(self.dx)
         self.mean, self.cov = np.zeros(self.dim), np.eye(self.dim)
-        self._base = LinearisedPrior
 
     def linearize(self, context):
         x, u = np.asarray(context.x, float), np.asarray(context.u, float)
@@ -323,15 +321,6 @@ class ModelPrior:
         if self.bend:
             J[:, :3] += self.bend * 2.0 * np.outer(self.B @ u, x[:3])
         return f, J
-
-    def evaluate(self, context):
-        return self._base.evaluate(self, context)
-
-    def moments(self):
-        return self.mean, self.cov
-
-    def linearize_along(self, X_prev, U_prev, X, U):
-        return self._base.linearize_along(self, X_prev, U_prev, X, U)
 
 
 def spy_plans(ctl):
@@ -437,3 +426,9 @@ def test_the_variant_options_are_checked():
     for bad in (0.0, -1.0, float("nan"), float("inf"), True, "3"):
         with pytest.raises(ValueError, match="guard must be None or a finite number > 0"):
             AdaptiveMPC(prior, cost, guard=bad)
+    with pytest.raises(ValueError, match="guard needs adapt=True"):
+        AdaptiveMPC(prior, cost, guard=3.0, adapt=False)
+    from adaptmpc.core import ForgettingOptions
+
+    with pytest.raises(TypeError, match="order must be a str"):
+        ForgettingOptions(order=1)

@@ -279,3 +279,20 @@ def test_a_prior_trained_with_the_task_is_refused(tmp_path):
         shutil.copy(SHIPPED / f"nn2-without-insert-cylinder{ext}", tmp_path / f"nn2-without-stack-square{ext}")
     with pytest.raises(ValueError, match="was not trained without stack-square"):
         make_controller("adapt-nn2", make("stack-square"), priors=tmp_path)
+
+
+def test_linearize_along_checks_its_arguments_before_any_work():
+    prior = NetworkPrior(SHIPPED / "nn2s-without-insert-cylinder.pt")
+    rng = np.random.default_rng(4)
+    X, U = rng.normal(size=(15, 32)), rng.normal(size=(15, 7))
+    bad_x = X.copy()
+    bad_x[3, 4] = np.nan
+    for args, error, message in [((X[:3], U, X, U), ValueError, r"U_prev must have shape \(T, 7\).*T = 3"),
+                                 ((X, U, X[:, :5], U), ValueError, r"X must have shape \(T, 32\)"),
+                                 ((X, U, X, U[0]), ValueError, r"U must have shape"),
+                                 ((X, U, bad_x, U), ValueError, "X contains NaN or inf"),
+                                 ((X, U, X, U.astype(complex)), TypeError, "U must be a real array")]:
+        with pytest.raises(error, match=message):
+            prior.linearize_along(*args)
+    f, J = prior.linearize_along(X, U, X, U)
+    assert f.shape == (15, 32) and J.shape == (15, 32, 39)

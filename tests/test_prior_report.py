@@ -106,3 +106,26 @@ def test_the_command_checks_its_values(tmp_path, capsys, argv, message):
         main(["prior-report", "--data", str(tmp_path), *argv, "--out", str(tmp_path / "out")])
     assert exit_info.value.code == 2 and message in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
+
+
+def test_assess_checks_its_arguments_before_any_work() -> None:
+    A, B = _system()
+    prior, data = LinearPrior.fit(_linear_data(A, B)), _linear_data(A, B, seed=3)
+    for kwargs, message in [({"max_tuples": 0}, "max_tuples must be an int >= 1"),
+                            ({"max_tuples": -1}, "max_tuples must be an int >= 1"),
+                            ({"jacobian_tuples": -2}, "jacobian_tuples must be an int >= 0"),
+                            ({"seed": 1.5}, "seed must be an int >= 0")]:
+        with pytest.raises(ValueError, match=message):
+            assess(prior, data, GROUPS, **kwargs)
+    with pytest.raises(ValueError, match="group 'c' must be a non-empty slice of the 4 state coordinates"):
+        assess(prior, data, {"a": slice(0, 2), "c": slice(3, 9)})
+
+
+def test_report_data_of_another_collection_policy_is_refused(tmp_path, tiny_data):
+    from adaptmpc.experiments.prior_report import check_report_data
+
+    (tmp_path / "free").mkdir()
+    with pytest.raises(ValueError, match="not collected by collection policy"):
+        check_report_data(tmp_path)
+    warnings = check_report_data(tiny_data)  # collected with the standard data's seeds
+    assert len(warnings) == 1 and "the shipped priors were trained on them" in warnings[0]

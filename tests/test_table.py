@@ -74,6 +74,13 @@ def test_the_measured_rates_the_demo_prints_are_read_from_a_table_run(tmp_path):
     assert measured_rate("adapt-nn2", "insert-cylinder", tmp_path / "missing.json") is None
     path.write_text(json.dumps({"seeds": [3, 9], "successes": {"adapt-nn2": {"insert-cylinder": [1, 2]}}}))
     assert measured_rate("adapt-nn2", "insert-cylinder", path) == (1, 2, "3,9")
+    for bad in ([3, 0], [5, 2], "7/25"):
+        path.write_text(json.dumps({"seeds": [0], "successes": {"adapt-nn2": {"insert-cylinder": bad}}}))
+        with pytest.raises(ValueError, match="must be \\[successes, trials\\] with trials >= 1"):
+            measured_rate("adapt-nn2", "insert-cylinder", path)
+    path.write_text("[1, 2]")
+    with pytest.raises(ValueError, match="not a rates file"):
+        measured_rate("adapt-nn2", "insert-cylinder", path)
 
 
 @pytest.mark.parametrize("argv, message", [

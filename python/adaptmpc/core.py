@@ -678,7 +678,9 @@ class ForgettingOptions:
             Phi. [0.1, 1e4] only guards rho -> 0 and rho -> inf (on the arm
             tasks' development seeds, upper bounds of 200, 1e4 and 1e6 gave
             adapt-linear 19, 23 and 27 successes of 128: within the noise).
-        beta_init: beta of the first update of an episode (within beta_bounds).
+        beta_init: beta of the first update of an episode (within beta_bounds;
+            with order "predict-first" unused: every update, the first
+            included, folds its tuple in with the beta it has just set).
         n_init: N at the first step, before any transition is seen (at most
             n_bounds' upper bound; it may be below the lower one: the rule has
             not spoken yet).
@@ -725,7 +727,9 @@ class ForgettingOptions:
         ridge = _real("ridge", self.ridge)
         if not (math.isfinite(ridge) and ridge >= 0):
             raise ValueError(f"ridge must be finite and >= 0, got {self.ridge!r}")
-        if not isinstance(self.order, str) or self.order not in FORGETTING_ORDERS:
+        if not isinstance(self.order, str):
+            raise TypeError(f"order must be a str, one of {', '.join(FORGETTING_ORDERS)}; got {type(self.order).__name__}")
+        if self.order not in FORGETTING_ORDERS:
             raise ValueError(f"order must be one of {', '.join(FORGETTING_ORDERS)}, got {self.order!r}")
         values.update(beta_init=beta_init, n_init=n_init, ridge=ridge, order=self.order)
         for name, value in values.items():
@@ -859,7 +863,8 @@ class AdaptiveEstimator:
     dx = property(lambda self: self._impl.dx, doc="State dimension.")
     du = property(lambda self: self._impl.du, doc="Control dimension.")
     dim = property(lambda self: self._impl.dim, doc="2 dX + dU, the size of a tuple.")
-    beta = property(lambda self: self._impl.beta, doc="The forgetting factor of the next update.")
+    beta = property(lambda self: self._impl.beta,
+                    doc="The forgetting factor the rule set last (the paper's order: that of the next update).")
     N = property(lambda self: self._impl.N, doc="The weight of the moments against the prior.")
     mean = property(lambda self: self._impl.mean, doc="mu_hat (a copy).")
     second_moment = property(lambda self: self._impl.second_moment, doc="D (a copy).")

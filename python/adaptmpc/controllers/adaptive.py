@@ -132,9 +132,10 @@ class AdaptiveMPC:
             planned under at the previous step predicted the newest state
             more than r times worse (squared error) than the prior did, the
             adapted model is not trusted for this plan: the step plans under
-            the prior's own model and records the fallback "guard" (the
-            prior's error is floored at RHO_GUARD, so an exact prior does
-            not make every rounding error a divergence).
+            the prior's own model and records the fallback "guard" (RHO_GUARD
+            is added to the prior's error, so an exact prior does not make
+            every rounding error a divergence; the guard does not act at a
+            step whose forgetting rule fell back, which has no prior error).
     """
 
     def __init__(self, prior: DynamicsPrior, cost: EndEffectorCost, *, options: MPCOptions = MPCOptions(),
@@ -159,6 +160,9 @@ class AdaptiveMPC:
                     or not (math.isfinite(guard) and guard > 0):
                 raise ValueError(f"guard must be None or a finite number > 0, got {guard!r}")
             guard = float(guard)
+            if not self.adapt:
+                raise ValueError("guard needs adapt=True: without adaptation the plan is always under the prior's "
+                                 "model")
         self.time_varying, self.guard = time_varying, guard
         self.estimator = AdaptiveEstimator(self.dx, self.du, forgetting)
         self.reset(np.zeros(self.dx))
@@ -322,7 +326,6 @@ class AdaptiveMPC:
         docstring, and "" or the fallback taken ("single-model": the nominal
         or the prior's linearisation along it is not finite, so the one
         model is used for the whole horizon)."""
-        n = self.dx + self.du
         U = self.planner.U
         H = U.shape[0]
         X = np.empty((H, self.dx))

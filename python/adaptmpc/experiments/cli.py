@@ -310,8 +310,10 @@ def _prior_report(args: argparse.Namespace, parser: argparse.ArgumentParser) -> 
     import json
 
     from adaptmpc.data import TransitionDataset
-    from adaptmpc.experiments.prior_report import render, shipped_report
+    from adaptmpc.experiments.prior_report import check_report_data, render, shipped_report
 
+    for warning in check_report_data(args.data):
+        print(f"warning: {warning}", file=sys.stderr)
     data = TransitionDataset.load(args.data)
     say = None if args.quiet else (lambda text: print(f"  {text}", file=sys.stderr, flush=True))
     rows = shipped_report(data, archs=archs, priors=args.priors, max_tuples=args.tuples,

@@ -153,6 +153,8 @@ METHODS: dict[str, Method] = {m.name: m for m in (
            time_varying=True, in_table=False),
     Method("gp-only", "GP without adaptation (paper: robot only, 0/15)", prior="gp", adapt=False),
     Method("adapt-gp", "adaptation + GP prior (paper: robot only, 1/15)", prior="gp"),
+    Method("adapt-gp-fixed", "ours: adaptation + GP prior, fixed forgetting rule, divergence guard", prior="gp",
+           fixed_forgetting=True, guard=3.0),
     Method("oracle", "oracle (simulator's own model; ours only)", build=_oracle),
     Method("zero", "zero torque", build=_zero, in_table=False),
 )}

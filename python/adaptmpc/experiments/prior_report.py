@@ -85,8 +85,16 @@ def assess(prior: DynamicsPrior, data: TransitionDataset, groups: dict[str, slic
     """The report's figures for ``prior`` on ``data`` (at most ``max_tuples``
     tuples drawn at random, and ``jacobian_tuples`` of them for the Jacobian
     errors when ``truth`` gives the true linearisation of a tuple by index)."""
+    for name, value, low in (("max_tuples", max_tuples, 1), ("jacobian_tuples", jacobian_tuples, 0),
+                             ("seed", seed, 0)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low:
+            raise ValueError(f"{name} must be an int >= {low}, got {value!r}")
     if len(data) == 0:
         raise ValueError("no transitions to assess the prior on")
+    dx_all = data.x.shape[1]
+    for name, sl in groups.items():
+        if not isinstance(sl, slice) or len(range(dx_all)[sl]) == 0 or (sl.stop is not None and sl.stop > dx_all):
+            raise ValueError(f"group {name!r} must be a non-empty slice of the {dx_all} state coordinates, got {sl!r}")
     rng = np.random.default_rng(seed)
     x_prev_all, u_prev_all = data.previous()
     first = np.all(u_prev_all == 0, axis=1) & np.all(x_prev_all == data.x, axis=1)  # no previous step
@@ -151,13 +159,46 @@ def jacobian_errors(Fxu: np.ndarray, true: tuple[np.ndarray, np.ndarray, np.ndar
     return _ratio(dA, nA), _ratio(dB, nB)
 
 
+def check_report_data(folder: Path) -> list[str]:
+    """Refuses (ValueError) a report folder not collected by this version's
+    collection policy (its scenes could not be rebuilt for the true
+    Jacobian: policy 1's free motion had contacts); returns warnings, such
+    as episodes whose seeds are those of the standard prior data (the
+    priors were trained on them)."""
+    import json
+
+    from adaptmpc.data import EPISODES_PER_TASK, FREE_MOTION_EPISODES
+    from adaptmpc.experiments.collect import POLICY
+
+    marker = Path(folder) / "collection.json"
+    try:
+        policy = json.loads(marker.read_text()).get("policy") if marker.is_file() else None
+    except (ValueError, AttributeError):
+        policy = None
+    if policy != POLICY:
+        raise ValueError(f"{folder} was not collected by collection policy {POLICY} (its {marker.name} says "
+                         f"{policy!r}): collect the report set with this version, e.g. 'adaptmpc collect --out "
+                         f"data-report --episodes-per-task 10 --free-motion 40 --seed 90000'")
+    data = TransitionDataset.load(Path(folder))
+    standard = 10_000, 10_000 + max(EPISODES_PER_TASK, FREE_MOTION_EPISODES)
+    overlap = int(np.sum((data.episode >= standard[0]) & (data.episode < standard[1])))
+    warnings = []
+    if overlap:
+        warnings.append(f"{overlap} transitions of {folder} come from episodes with the seeds of the standard "
+                        f"prior data ({standard[0]}..{standard[1] - 1}): the shipped priors were trained on them; "
+                        f"collect the report set with another --seed")
+    return warnings
+
+
 def arm_truth(data: TransitionDataset, scenes: dict[tuple[str, int], Any] | None = None) -> Truth:
     """The simulator's linearisation of the arm's 20 Hz step at a tuple of
     ``data`` (collected by :mod:`adaptmpc.experiments.collect`: the scene,
     including the fixture's position, is rebuilt from the tuple's task label
     and episode seed), by the oracle's finite differences; E by finite
     differences of the observation. ``scenes`` caches the simulators by
-    (task, episode) and may be shared between calls."""
+    (task, episode) and may be shared between calls. The oracle's torque
+    differences are one-sided, so at a torque limit the true column is
+    clipped: tuples with saturated torques overstate the B error a little."""
     from adaptmpc.controllers.oracle import OracleMPC
     from adaptmpc.experiments.collect import collection_env
 
@@ -230,4 +271,4 @@ def shipped_report(data: TransitionDataset, *, archs: Sequence[str] = ("nn1", "n
 
 
 __all__ = ["ARM_GROUPS", "PriorQuality", "Truth", "arm_truth", "assess", "group_errors", "jacobian_errors",
-           "prior_model", "render", "scaled_jacobian_errors", "shipped_report"]
+           "check_report_data", "prior_model", "render", "scaled_jacobian_errors", "shipped_report"]

@@ -83,11 +83,18 @@ def measured_rate(method: str, task: str, path: Path = MEASURED_RATES) -> tuple[
     measurements, or None when they have none."""
     if not path.is_file():
         return None
-    rates = json.loads(path.read_text())
-    k_n = rates.get("successes", {}).get(method, {}).get(task)
+    try:
+        rates = json.loads(path.read_text())
+        k_n = rates["successes"].get(method, {}).get(task)
+        seeds = [int(v) for v in rates["seeds"]]
+    except (ValueError, KeyError, TypeError, AttributeError) as err:
+        raise ValueError(f"{path}: not a rates file of 'adaptmpc table' ({err!r})") from None
     if k_n is None:
         return None
-    seeds = [int(v) for v in rates.get("seeds", [])]
+    if not (isinstance(k_n, list) and len(k_n) == 2 and all(isinstance(v, int) for v in k_n)
+            and 0 <= k_n[0] <= k_n[1] and k_n[1] >= 1):
+        raise ValueError(f"{path}: the rate of {method} on {task} must be [successes, trials] with trials >= 1, "
+                         f"got {k_n!r}")
     contiguous = bool(seeds) and seeds == list(range(seeds[0], seeds[0] + len(seeds)))
     text = f"{seeds[0]}-{seeds[-1]}" if contiguous else ",".join(map(str, seeds))
     return int(k_n[0]), int(k_n[1]), text

@@ -118,11 +118,34 @@ class LinearisedPrior:
     def linearize(self, context: PriorContext) -> tuple[np.ndarray, np.ndarray]:
         raise NotImplementedError
 
+    def _trajectory(self, X_prev: np.ndarray, U_prev: np.ndarray, X: np.ndarray,
+                    U: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The arguments of :meth:`linearize_along`, checked: real arrays of
+        shapes (T, dX), (T, dU), (T, dX), (T, dU) with T >= 1, finite."""
+        out = []
+        T = -1  # set by X_prev
+        for name, a, width in (("X_prev", X_prev, self.dx), ("U_prev", U_prev, self.du), ("X", X, self.dx),
+                               ("U", U, self.du)):
+            arr = np.asarray(a)
+            if arr.dtype.kind not in "fiu":
+                raise TypeError(f"{name} must be a real array, got dtype {arr.dtype}")
+            if T < 0 and arr.ndim == 2:
+                T = int(arr.shape[0])
+            if arr.ndim != 2 or arr.shape != (T, width) or T < 1:
+                raise ValueError(f"{name} must have shape (T, {width}) with one T >= 1 for all four arrays "
+                                 f"(T = {T} from X_prev), got {arr.shape}")
+            if not np.all(np.isfinite(arr)):
+                raise ValueError(f"{name} contains NaN or inf")
+            out.append(np.ascontiguousarray(arr, dtype=float))
+        return out[0], out[1], out[2], out[3]
+
     def linearize_along(self, X_prev: np.ndarray, U_prev: np.ndarray, X: np.ndarray,
                         U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(f (T, dX), J (T, dX, dX + dU)): :meth:`linearize` at the T
         contexts (X_prev[k], U_prev[k], X[k], U[k]) of a trajectory, one
-        call per context (the network prior does all in one batched call)."""
+        call per context (the network prior does all in one batched call).
+        The arguments are checked first (shapes, finite values)."""
+        X_prev, U_prev, X, U = self._trajectory(X_prev, U_prev, X, U)
         out = [self.linearize(PriorContext(x=X[k], u=U[k], x_prev=X_prev[k], u_prev=U_prev[k]))
                for k in range(X.shape[0])]
         return np.stack([f for f, _ in out]), np.stack([J for _, J in out])

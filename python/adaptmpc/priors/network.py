@@ -86,14 +86,14 @@ class NetworkPrior(LinearisedPrior):
         contexts at once: the closed form of the module's ``linearize``,
         batched over the rows (a few tensor operations on the module's
         weights, whatever T; equal to T calls of :meth:`linearize` to
-        rounding)."""
+        rounding). The arguments are checked first (shapes, finite values)."""
+        X_prev, U_prev, X, U = self._trajectory(X_prev, U_prev, X, U)
         torch = self._torch
         mod = self.module
         with torch.inference_mode():
-            x, u = torch.from_numpy(np.ascontiguousarray(X, float)), torch.from_numpy(np.ascontiguousarray(U, float))
+            x, u = torch.from_numpy(X), torch.from_numpy(U)
             if mod.context:
-                inputs = torch.cat([torch.from_numpy(np.ascontiguousarray(X_prev, float)),
-                                    torch.from_numpy(np.ascontiguousarray(U_prev, float)), x, u], dim=1)
+                inputs = torch.cat([torch.from_numpy(X_prev), torch.from_numpy(U_prev), x, u], dim=1)
             else:
                 inputs = torch.cat([x, u], dim=1)
             z = (inputs - mod.in_mean) / mod.in_std
