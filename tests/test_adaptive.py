@@ -239,6 +239,24 @@ def test_free_motion_is_collected_without_contacts_at_a_drawn_speed(tmp_path):
                                   for m in free)
     assert len(task) == 1 and 1e-3 <= task[0]["explore_scale"] <= 1e-2
     assert free[0]["speed"] != free[1]["speed"]  # drawn per episode
+    assert all(isinstance(m["controller_warnings"], int) for m in metas)
+
+
+def test_collection_counts_the_controllers_warnings_instead_of_printing_each(tmp_path, caplog):
+    from adaptmpc.experiments.collect import collect
+
+    import json
+
+    collect(tmp_path, episodes_per_task=2, free_motion=0, max_steps=60, tasks=("insert-cylinder",), progress=False)
+    counted = 0
+    for shard in tmp_path.rglob("ep-*.npz"):
+        with np.load(shard) as z:
+            counted += json.loads(str(z["meta"]))["controller_warnings"]
+    assert counted > 0  # these episodes do warn (seeds 10000, 10001: 2 and 4 times)
+    per_step = [r for r in caplog.records if r.name.startswith("adaptmpc.controllers")]
+    assert per_step == []  # none reaches the log one by one
+    summary = [r.getMessage() for r in caplog.records if r.name == "adaptmpc.experiments.collect"]
+    assert len(summary) == 1 and f"warned {counted} times" in summary[0]
 
 
 def test_a_folder_of_another_collection_policy_is_refused_before_any_work(tmp_path):

@@ -34,8 +34,11 @@ transitions, 13.3 simulated hours at 20 Hz) is the paper's scale.
 from __future__ import annotations
 
 import json
+import logging
 import multiprocessing
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -43,6 +46,8 @@ import numpy as np
 from adaptmpc.data import EPISODES_PER_TASK, FREE_MOTION_EPISODES, TransitionDataset
 from adaptmpc.envs import TASKS, TASKS_SPECS, arm, make
 from adaptmpc.envs.env import ArmTaskEnv
+
+log = logging.getLogger(__name__)
 
 FREE = "free"
 # PD gains of the free-motion waypoint tracking (N m / rad, N m s / rad).
@@ -95,15 +100,42 @@ def check_policy(out: Path) -> None:
     marker.write_text(json.dumps({"policy": POLICY}) + "\n")
 
 
+class _Counter(logging.Handler):
+    def __init__(self) -> None:
+        super().__init__(logging.WARNING)
+        self.count = 0
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.count += 1
+
+
+@contextmanager
+def _counted_controller_warnings() -> Iterator[_Counter]:
+    """The controllers' warnings during one episode, counted instead of
+    printed: the oracle's planner falls back (a step without a
+    positive-definite Quu applies its warm start) about a dozen times per
+    task episode, which would bury the progress bar; the count goes into the
+    shard's metadata."""
+    logger = logging.getLogger("adaptmpc.controllers")
+    counter, propagate = _Counter(), logger.propagate
+    logger.addHandler(counter)
+    logger.propagate = False
+    try:
+        yield counter
+    finally:
+        logger.removeHandler(counter)
+        logger.propagate = propagate
+
+
 def _log_uniform(rng: np.random.Generator, lo: float, hi: float) -> float:
     return float(np.exp(rng.uniform(np.log(lo), np.log(hi))))
 
 
-def _episode(job: tuple[str, int, str, int]) -> tuple[str, int]:
+def _episode(job: tuple[str, int, str, int]) -> tuple[str, int, int]:
     kind, seed, out, max_steps = job
     path = Path(out) / kind / f"ep-{seed}.npz"
     if path.exists():
-        return kind, 0
+        return kind, 0, 0
     env = collection_env(kind, seed, max_steps)
     x = env.state()
     rng = np.random.default_rng(seed)
@@ -126,29 +158,31 @@ def _episode(job: tuple[str, int, str, int]) -> tuple[str, int]:
         controller.reset(x)
     xs, us, xn = [], [], []
     truncated = False
-    while not truncated:
-        if controller is None:
-            if switch <= 0:
-                target, switch = rng.uniform(lo, hi), int(rng.integers(20, 41))
-            switch -= 1
-            u_noise = 0.8 * u_noise + 0.2 * rng.uniform(-0.3, 0.3, 7) * speed * env.torque_limits
-            u = kp * (target - x[:7]) - kd * x[7:14] + u_noise
-        else:
-            u = controller.act(x)
-        x_next, _, _, truncated, _ = env.step(u)
-        xs.append(x)
-        us.append(np.clip(u, -env.torque_limits, env.torque_limits))
-        xn.append(x_next)
-        x = x_next
+    with _counted_controller_warnings() as warnings:
+        while not truncated:
+            if controller is None:
+                if switch <= 0:
+                    target, switch = rng.uniform(lo, hi), int(rng.integers(20, 41))
+                switch -= 1
+                u_noise = 0.8 * u_noise + 0.2 * rng.uniform(-0.3, 0.3, 7) * speed * env.torque_limits
+                u = kp * (target - x[:7]) - kd * x[7:14] + u_noise
+            else:
+                u = controller.act(x)
+            x_next, _, _, truncated, _ = env.step(u)
+            xs.append(x)
+            us.append(np.clip(u, -env.torque_limits, env.torque_limits))
+            xn.append(x_next)
+            x = x_next
     n = len(xs)
     data = TransitionDataset(np.array(xs), np.array(us), np.array(xn), np.full(n, kind), np.full(n, seed))
-    meta: dict[str, object] = {"kind": kind, "seed": seed, "max_steps": max_steps, "policy": POLICY}
+    meta: dict[str, object] = {"kind": kind, "seed": seed, "max_steps": max_steps, "policy": POLICY,
+                               "controller_warnings": warnings.count}
     if kind == FREE:
         meta.update(speed=speed, spread=spread, contacts=False)
     else:
         meta.update(explore_scale=explore)
     data.save(path, meta=meta)
-    return kind, n
+    return kind, n, warnings.count
 
 
 def collect(out: Path, episodes_per_task: int, free_motion: int, workers: int = 1, seed: int = 10_000,
@@ -167,10 +201,12 @@ def collect(out: Path, episodes_per_task: int, free_motion: int, workers: int = 
 
         bar = tqdm(total=len(jobs), unit="episode", dynamic_ncols=True)
     pool = multiprocessing.get_context("fork").Pool(workers) if workers > 1 else None
+    fallbacks = 0
     try:
         results = pool.imap_unordered(_episode, jobs) if pool else map(_episode, jobs)
-        for kind, n in results:
+        for kind, n, w in results:
             counts[kind] += n
+            fallbacks += w
             if bar is not None:
                 bar.update(1)
     finally:
@@ -178,6 +214,10 @@ def collect(out: Path, episodes_per_task: int, free_motion: int, workers: int = 
             pool.terminate()
         if bar is not None:
             bar.close()
+    if fallbacks:
+        log.warning("the controllers warned %d times in the new episodes (the oracle's planner falling back to its "
+                    "warm start where no Quu was positive definite, about a dozen times per task episode); each "
+                    "shard's metadata counts its own (controller_warnings)", fallbacks)
     return counts
 
 
