@@ -155,6 +155,8 @@ METHODS: dict[str, Method] = {m.name: m for m in (
     Method("adapt-gp", "adaptation + GP prior (paper: robot only, 1/15)", prior="gp"),
     Method("adapt-gp-fixed", "ours: adaptation + GP prior, fixed forgetting rule, divergence guard", prior="gp",
            fixed_forgetting=True, guard=3.0),
+    Method("adapt-gp-tv", "ablation: adapt-gp-fixed's rule and guard, a model per plan step", prior="gp",
+           time_varying=True, fixed_forgetting=True, guard=3.0, in_table=False),
     Method("oracle", "oracle (simulator's own model; ours only)", build=_oracle),
     Method("zero", "zero torque", build=_zero, in_table=False),
 )}
