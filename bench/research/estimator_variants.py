@@ -23,6 +23,7 @@ from adaptmpc.core import (DegenerateCovarianceError, EstimatorStep, ForgettingO
                            condition_gaussian, niw_map)
 from adaptmpc.envs import TASKS, make
 from adaptmpc.experiments.episodes import run_episode
+from adaptmpc.experiments.evaluate import single_threaded
 from adaptmpc.experiments.methods import make_controller
 
 
@@ -103,6 +104,7 @@ def parse(spec: str) -> dict[str, str]:
 def job(args: tuple[str, str, str, int, str | None]) -> tuple[str, str, bool]:
     method, spec, task, seed, data = args
     logging.disable(logging.WARNING)
+    single_threaded(True)  # two workers with two torch threads each ran ~15x slower
     opts = parse(spec)
     env = make(task)
     ctl = make_controller(method, env, None if data is None else Path(data))

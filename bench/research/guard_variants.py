@@ -13,12 +13,14 @@ from pathlib import Path
 
 from adaptmpc.envs import TASKS, make
 from adaptmpc.experiments.episodes import run_episode
+from adaptmpc.experiments.evaluate import single_threaded
 from adaptmpc.experiments.methods import make_controller
 
 
 def job(args: tuple[str, float | None, str, int, str]) -> tuple[float | None, str, bool]:
     method, guard, task, seed, data = args
     logging.disable(logging.WARNING)
+    single_threaded(True)  # two workers with two torch threads each ran ~15x slower
     env = make(task)
     ctl = make_controller(method, env, Path(data))
     ctl.mpc.guard = guard
