@@ -2,12 +2,14 @@
 rule's order (the paper's, rho after p_t is absorbed, or rho from the
 predictions made before), the weight of the initial moments (the paper's
 exponential average, or an average normalised over the samples seen with
-the initial moments counting as INIT samples), and the prior strength alpha.
+the initial moments counting as INIT samples), the prior strength alpha and
+the divergence guard's ratio (guard=R, or guard=none for off).
 A NumPy estimator (a research copy of the reference twin) replaces the
 controller's.
 
     python bench/research/estimator_variants.py --method adapt-nn2 --seeds 100-115
         --variant paper --variant order=first --variant order=first,init=1 --variant alpha=1 ...
+    python bench/research/estimator_variants.py --method adapt-nn2-fixed --data data --variant guard=3 --variant guard=none
 """
 from __future__ import annotations
 
@@ -115,14 +117,16 @@ def job(args: tuple[str, str, str, int, str | None]) -> tuple[str, str, bool]:
     if "bmin" in opts or "bmax" in opts:
         kw["beta_bounds"] = (float(opts.get("bmin", 0.1)), float(opts.get("bmax", 0.99)))
         kw["beta_init"] = min(max(0.9, kw["beta_bounds"][0]), kw["beta_bounds"][1])
-    fo = ForgettingOptions(**kw)
+    fo = ForgettingOptions(**kw) if kw else mpc.forgetting  # the method's own rule unless an option changes it
     mpc.forgetting = fo
     if opts.get("order", "paper") != "paper" or "init" in opts or opts.get("numpy") == "1" or "rho" in opts \
-            or fo != ForgettingOptions():
+            or (bool(kw) and fo != ForgettingOptions()):
         mpc.estimator = Estimator(mpc.dx, mpc.du, fo, opts.get("order", "paper"),
                                   float(opts["init"]) if "init" in opts else None, opts.get("rho", "emp"))
     if "alpha" in opts:
         mpc.prior.alpha = float(opts["alpha"])
+    if "guard" in opts:  # the divergence guard's ratio ("none": off)
+        mpc.guard = None if opts["guard"] == "none" else float(opts["guard"])
     res = run_episode(env, ctl, seed, method=method)
     return spec, task, res.success
 

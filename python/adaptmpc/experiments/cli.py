@@ -309,12 +309,11 @@ def _prior_report(args: argparse.Namespace, parser: argparse.ArgumentParser) -> 
     require("prior-report", "sim", "learn")
     import json
 
-    from adaptmpc.data import TransitionDataset
-    from adaptmpc.experiments.prior_report import check_report_data, render, shipped_report
+    from adaptmpc.experiments.prior_report import load_report_data, render, shipped_report
 
-    for warning in check_report_data(args.data):
+    data, warnings = load_report_data(args.data)
+    for warning in warnings:
         print(f"warning: {warning}", file=sys.stderr)
-    data = TransitionDataset.load(args.data)
     say = None if args.quiet else (lambda text: print(f"  {text}", file=sys.stderr, flush=True))
     rows = shipped_report(data, archs=archs, priors=args.priors, max_tuples=args.tuples,
                           jacobian_tuples=args.jacobians, seed=args.seed, progress=say)

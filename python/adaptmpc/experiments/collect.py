@@ -80,15 +80,28 @@ def collection_env(kind: str, seed: int, max_steps: int = 200) -> ArmTaskEnv:
     return env
 
 
+POLICY_RECORD = "collection.json"
+
+
+def collection_policy(folder: Path) -> int | None:
+    """The collection policy recorded in ``folder`` (None: no record; a
+    ValueError for a record that cannot be read)."""
+    marker = Path(folder) / POLICY_RECORD
+    if not marker.is_file():
+        return None
+    try:
+        policy = json.loads(marker.read_text()).get("policy")
+    except (ValueError, AttributeError) as err:
+        raise ValueError(f"{marker} is not a collection record: {err}") from None
+    return policy if isinstance(policy, int) and not isinstance(policy, bool) else None
+
+
 def check_policy(out: Path) -> None:
     """Marks ``out`` as collected by this :data:`POLICY`, or raises a
     ValueError when it holds shards of another one."""
-    marker = out / "collection.json"
+    marker = out / POLICY_RECORD
     if marker.is_file():
-        try:
-            policy = json.loads(marker.read_text()).get("policy")
-        except (ValueError, AttributeError) as err:
-            raise ValueError(f"{marker} is not a collection record: {err}") from None
+        policy = collection_policy(out)
         if policy != POLICY:
             raise ValueError(f"{out} holds data of collection policy {policy}, this version collects policy "
                              f"{POLICY}: collect into a new folder (or delete {out})")

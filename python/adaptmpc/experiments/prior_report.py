@@ -160,23 +160,23 @@ def jacobian_errors(Fxu: np.ndarray, true: tuple[np.ndarray, np.ndarray, np.ndar
 
 
 def check_report_data(folder: Path) -> list[str]:
-    """Refuses (ValueError) a report folder not collected by this version's
-    collection policy (its scenes could not be rebuilt for the true
-    Jacobian: policy 1's free motion had contacts); returns warnings, such
-    as episodes whose seeds are those of the standard prior data (the
-    priors were trained on them)."""
-    import json
+    """The warnings of :func:`load_report_data` (which see)."""
+    return load_report_data(folder)[1]
 
+
+def load_report_data(folder: Path) -> tuple[TransitionDataset, list[str]]:
+    """The transitions of a report folder and warnings about them, such as
+    episodes whose seeds are those of the standard prior data (the priors
+    were trained on them). A folder not collected by this version's
+    collection policy is refused (ValueError) before it is read: its scenes
+    could not be rebuilt for the true Jacobian (policy 1's free motion had
+    contacts)."""
     from adaptmpc.data import EPISODES_PER_TASK, FREE_MOTION_EPISODES
-    from adaptmpc.experiments.collect import POLICY
+    from adaptmpc.experiments.collect import POLICY, POLICY_RECORD, collection_policy
 
-    marker = Path(folder) / "collection.json"
-    try:
-        policy = json.loads(marker.read_text()).get("policy") if marker.is_file() else None
-    except (ValueError, AttributeError):
-        policy = None
+    policy = collection_policy(Path(folder))
     if policy != POLICY:
-        raise ValueError(f"{folder} was not collected by collection policy {POLICY} (its {marker.name} says "
+        raise ValueError(f"{folder} was not collected by collection policy {POLICY} (its {POLICY_RECORD} says "
                          f"{policy!r}): collect the report set with this version, e.g. 'adaptmpc collect --out "
                          f"data-report --episodes-per-task 10 --free-motion 40 --seed 90000'")
     data = TransitionDataset.load(Path(folder))
@@ -187,7 +187,7 @@ def check_report_data(folder: Path) -> list[str]:
         warnings.append(f"{overlap} transitions of {folder} come from episodes with the seeds of the standard "
                         f"prior data ({standard[0]}..{standard[1] - 1}): the shipped priors were trained on them; "
                         f"collect the report set with another --seed")
-    return warnings
+    return data, warnings
 
 
 def arm_truth(data: TransitionDataset, scenes: dict[tuple[str, int], Any] | None = None) -> Truth:
@@ -271,4 +271,4 @@ def shipped_report(data: TransitionDataset, *, archs: Sequence[str] = ("nn1", "n
 
 
 __all__ = ["ARM_GROUPS", "PriorQuality", "Truth", "arm_truth", "assess", "group_errors", "jacobian_errors",
-           "check_report_data", "prior_model", "render", "scaled_jacobian_errors", "shipped_report"]
+           "check_report_data", "load_report_data", "prior_model", "render", "scaled_jacobian_errors", "shipped_report"]

@@ -87,9 +87,11 @@ class NetworkPrior(LinearisedPrior):
         batched over the rows (a few tensor operations on the module's
         weights, whatever T; equal to T calls of :meth:`linearize` to
         rounding). The arguments are checked first (shapes, finite values)."""
+        from adaptmpc.priors.networks import activate, activate_grad
+
         X_prev, U_prev, X, U = self._trajectory(X_prev, U_prev, X, U)
         torch = self._torch
-        mod = self.module
+        mod, act = self.module, self._activation
         with torch.inference_mode():
             x, u = torch.from_numpy(X), torch.from_numpy(U)
             if mod.context:
@@ -99,33 +101,15 @@ class NetworkPrior(LinearisedPrior):
             z = (inputs - mod.in_mean) / mod.in_std
             W1, W2, W3 = mod.l1.weight, mod.l2.weight, mod.l3.weight
             z1 = torch.addmm(mod.l1.bias, z, W1.t())
-            z2 = torch.addmm(mod.l2.bias, self._act(z1), W2.t())
-            a = torch.addmm(mod.l3.bias, self._act(z2), W3.t()) * mod.acc_std + mod.acc_mean
+            z2 = torch.addmm(mod.l2.bias, activate(z1, act), W2.t())
+            a = torch.addmm(mod.l3.bias, activate(z2, act), W3.t()) * mod.acc_std + mod.acc_mean
             off = int(mod.n_in) - (self.dx + self.du)
             w1 = W1[:, off:] / mod.in_std[off:]                       # (H1, dx + du)
             # From the output side (the 16 accelerations are fewer than the
             # 39 inputs): (T, n_acc, H2) -> (T, n_acc, H1) -> (T, n_acc, dx + du).
-            a3 = (mod.acc_std.unsqueeze(1) * W3).unsqueeze(0) * self._act_grad(z2).unsqueeze(1)
-            a2 = torch.matmul(a3, W2) * self._act_grad(z1).unsqueeze(1)
+            a3 = (mod.acc_std.unsqueeze(1) * W3).unsqueeze(0) * activate_grad(z2, act).unsqueeze(1)
+            a2 = torch.matmul(a3, W2) * activate_grad(z1, act).unsqueeze(1)
             da = torch.matmul(a2, w1)                                  # (T, n_acc, dx + du)
             f = mod.integrate(x, a)
             J = mod.base + torch.matmul(mod.gain, da)
         return f.numpy(), J.numpy()
-
-    def _act(self, z: Any) -> Any:
-        torch = self._torch
-        if self._activation == "silu":
-            return z * torch.sigmoid(z)
-        if self._activation == "tanh":
-            return torch.tanh(z)
-        return torch.relu(z)
-
-    def _act_grad(self, z: Any) -> Any:
-        torch = self._torch
-        if self._activation == "silu":
-            s = torch.sigmoid(z)
-            return s * (1.0 + z * (1.0 - s))
-        if self._activation == "tanh":
-            t = torch.tanh(z)
-            return 1.0 - t * t
-        return (z > 0).to(z.dtype)

@@ -48,6 +48,26 @@ HIDDEN = (60, 40)
 ACTIVATIONS = ("relu", "silu", "tanh")
 
 
+def activate(z: Tensor, name: str) -> Tensor:
+    """The activation ``name`` (one of :data:`ACTIVATIONS`) at z (TorchScript-compatible)."""
+    if name == "silu":
+        return z * torch.sigmoid(z)
+    if name == "tanh":
+        return torch.tanh(z)
+    return torch.relu(z)
+
+
+def activate_grad(z: Tensor, name: str) -> Tensor:
+    """Its derivative at z."""
+    if name == "silu":
+        s = torch.sigmoid(z)
+        return s * (1.0 + z * (1.0 - s))
+    if name == "tanh":
+        t = torch.tanh(z)
+        return 1.0 - t * t
+    return (z > 0).to(z.dtype)
+
+
 @dataclass(frozen=True)
 class ArchSpec:
     """A named network architecture: whether it reads the previous step
@@ -163,21 +183,11 @@ class DynamicsNet(nn.Module):
             self.acc_std.copy_(acc_std)
 
     def act(self, z: Tensor) -> Tensor:
-        if self.activation == "silu":
-            return z * torch.sigmoid(z)
-        if self.activation == "tanh":
-            return torch.tanh(z)
-        return torch.relu(z)
+        return activate(z, self.activation)
 
     def act_grad(self, z: Tensor) -> Tensor:
         """The activation's derivative at z."""
-        if self.activation == "silu":
-            s = torch.sigmoid(z)
-            return s * (1.0 + z * (1.0 - s))
-        if self.activation == "tanh":
-            t = torch.tanh(z)
-            return 1.0 - t * t
-        return (z > 0).to(z.dtype)
+        return activate_grad(z, self.activation)
 
     def accelerations(self, inputs: Tensor) -> Tensor:
         z = (inputs - self.in_mean) / self.in_std
@@ -368,4 +378,4 @@ def train_network(data: TransitionDataset, arch: str, *, pos_index: list[int] | 
                        n_train=int(tr.sum()), n_val=int(val.sum()))
 
 
-__all__ = ["ARCHS", "ARCH_SPECS", "ArchSpec", "DynamicsNet", "TrainResult", "arm_layout", "network_inputs", "train_network"]
+__all__ = ["ARCHS", "ARCH_SPECS", "ArchSpec", "DynamicsNet", "activate", "activate_grad", "TrainResult", "arm_layout", "network_inputs", "train_network"]
