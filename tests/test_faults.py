@@ -564,6 +564,10 @@ def test_an_impossible_joint_velocity_is_refused_and_simulator_warnings_are_repo
     (["collect", "--seed", "-5"], "--seed must be >= 0"),
     (["train-prior", "--arch", "nn1", "--exclude", "stack-square", "--data", ".", "--seed", "-1"],
      "--seed must be >= 0"),
+    (["train-prior", "--arch", "nn2s", "--exclude", "stack-square", "--data", ".", "--weight-decay", "-0.5"],
+     "--weight-decay must be a finite number >= 0"),
+    (["train-prior", "--arch", "nn2s", "--exclude", "stack-square", "--data", ".", "--weight-decay", "inf"],
+     "--weight-decay must be a finite number >= 0"),
 ])
 def test_bad_command_line_values_are_one_line_errors_and_write_nothing(tmp_path, capsys, argv, message):
     from adaptmpc.experiments.cli import main

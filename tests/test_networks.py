@@ -198,6 +198,33 @@ def test_the_smooth_network_is_network_two_with_silu_layers_and_its_manifest_is_
         NetworkPrior(path)
 
 
+def test_each_architecture_trains_with_its_own_weight_decay_unless_told_otherwise(tmp_path):
+    """nn2s is trained with AdamW's weight decay 1.0 by default, the paper's
+    networks without; an explicit weight_decay overrides the default, and the
+    manifest records the one used."""
+    rng = np.random.default_rng(4)
+    d = TransitionDataset.concatenate([synthetic_dataset(3, 20, rng, t) for t in ("a", "b")])
+    data = TransitionDataset(np.hstack([d.x, np.zeros((len(d), 28))]), np.hstack([d.u, np.zeros((len(d), 5))]),
+                             np.hstack([d.x_next, np.zeros((len(d), 28))]), d.task, d.episode)
+
+    def trained(arch: str, folder: str, **options):
+        path = train_prior(data, arch, "b", tmp_path / folder, max_epochs=2, progress=False, **options)
+        meta = json.loads(path.with_suffix(".json").read_text())
+        return NetworkPrior(path).module.l1.weight.detach().clone(), meta["weight_decay"]
+
+    default, wd_default = trained("nn2s", "default")
+    none, wd_none = trained("nn2s", "none", weight_decay=0.0)
+    strong, wd_strong = trained("nn2s", "strong", weight_decay=1.0)
+    assert (wd_default, wd_none, wd_strong) == (1.0, 0.0, 1.0)
+    assert torch.equal(default, strong) and not torch.equal(default, none)
+    assert trained("nn2", "paper")[1] == 0.0
+    for bad in (-1.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="weight_decay must be finite and >= 0"):
+            train_network(data, "nn2s", weight_decay=bad, max_epochs=1, progress=False)
+    with pytest.raises(ValueError, match="weight_decay must be finite and >= 0"):
+        train_network(data, "nn2s", weight_decay=True, max_epochs=1, progress=False)  # type: ignore[arg-type]
+
+
 @pytest.mark.parametrize("arch", ["nn1", "nn2", "nn2s"])
 @pytest.mark.parametrize("task", TASKS)
 def test_each_shipped_prior_was_trained_without_its_task(arch, task):

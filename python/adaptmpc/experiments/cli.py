@@ -222,8 +222,12 @@ def _train_prior(args: argparse.Namespace, parser: argparse.ArgumentParser) -> i
         parser.error(f"--epochs and --patience must be >= 1, got {args.epochs} and {args.patience}")
     if not (args.time_limit >= 0 and args.time_limit < float("inf")):
         parser.error(f"--time-limit must be a finite number of seconds >= 0, got {args.time_limit}")
+    if args.weight_decay is not None and not (0 <= args.weight_decay < float("inf")):
+        parser.error(f"--weight-decay must be a finite number >= 0, got {args.weight_decay}")
     options = {"max_epochs": args.epochs, "patience": args.patience, "schedule": args.schedule,
                "time_limit": args.time_limit or float("inf")}
+    if args.weight_decay is not None:
+        options["weight_decay"] = args.weight_decay
     tasks = list(TASKS) if args.exclude == "all" else [args.exclude]
     if any(t not in TASKS for t in tasks):
         parser.error(f"--exclude must be one of {', '.join(TASKS)}, all; got {args.exclude!r}")
@@ -381,7 +385,8 @@ def build_parser() -> argparse.ArgumentParser:
     co.add_argument("--seed", type=int, default=10_000)
     tp = sub.add_parser("train-prior", help="train a network prior without one task's data (hold-one-out)")
     tp.add_argument("--arch", required=True, choices=list(NETWORK_PRIORS),
-                    help="nn1, nn2: the paper's networks #1 and #2; nn2s: #2's inputs, two SiLU layers of 128")
+                    help="nn1, nn2: the paper's networks #1 and #2; nn2s: #2's inputs, two SiLU layers of 128, "
+                         "weight decay 1")
     tp.add_argument("--exclude", required=True, help="the held-out task, or 'all' for one network per task")
     tp.add_argument("--data", type=Path, required=True, help="prior data from 'adaptmpc collect'")
     tp.add_argument("--out", type=Path, required=True, help="folder for ARCH-without-TASK.{pt,json,png}")
@@ -392,6 +397,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="learning rate: constant, or cosine-annealed to 0 over --epochs")
     tp.add_argument("--time-limit", type=float, default=240.0,
                     help="seconds per network (0: none; a limit makes the result depend on the machine's speed)")
+    tp.add_argument("--weight-decay", type=float, default=None,
+                    help="AdamW's decoupled weight decay (default: the architecture's: 0 for nn1 and nn2, 1 for nn2s)")
     tp.add_argument("--quiet", action="store_true", help="no progress bar")
     tb = sub.add_parser("table", help="the paper's Table I: every method on every task, beside the paper")
     _add_trials(tb)

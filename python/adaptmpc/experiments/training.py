@@ -48,6 +48,7 @@ def train_prior(data: Path | TransitionDataset, arch: str, exclude: str, out: Pa
         "activation": result.model.activation,
         "n_train": result.n_train, "n_val": result.n_val, "epochs": len(result.val_loss),
         "best_epoch": result.best_epoch + 1, "val_rmse_normalised": result.val_rmse,
+        "weight_decay": result.weight_decay,
         "seconds": round(result.seconds, 1), "seed": seed, "torch": torch.__version__,
         "training": {k: (v if not isinstance(v, float) or math.isfinite(v) else None) for k, v in options.items()},
         "python": platform.python_version(),

@@ -71,23 +71,30 @@ def activate_grad(z: Tensor, name: str) -> Tensor:
 @dataclass(frozen=True)
 class ArchSpec:
     """A named network architecture: whether it reads the previous step
-    (x_{t-1}, u_{t-1}), its two hidden layers' widths and its activation."""
+    (x_{t-1}, u_{t-1}), its two hidden layers' widths, its activation, and
+    the decoupled weight decay it is trained with by default (AdamW; 0:
+    Adam without decay)."""
 
     context: bool
     hidden: tuple[int, int]
     activation: str
+    weight_decay: float = 0.0
 
 
 # nn1 and nn2 are the paper's networks #1 and #2 (two ReLU layers of 60 and
-# 40 units). nn2s is ours: network #2's inputs with two SiLU layers of 128,
-# whose Jacobian varies smoothly with the state (a ReLU network's jumps
-# between linear regions), which a model per plan step needs: on the
-# stack-square split of the standard data its free-motion Jacobian errors are
-# A 0.83 and B 0.25 against 1.33 and 0.41 for nn2 (docs/notebook.md).
+# 40 units, trained without weight decay). nn2s is ours: network #2's inputs
+# with two SiLU layers of 128, whose Jacobian varies smoothly with the state
+# (a ReLU network's jumps between linear regions), which a model per plan
+# step needs: on the stack-square split of the standard data its free-motion
+# Jacobian errors are A 0.83 and B 0.25 against 1.33 and 0.41 for nn2. It is
+# trained with weight decay 1.0: a smoother fit that predicts the held-out
+# task's transitions better in the closed loop although its validation error
+# on the training tasks is higher (chosen on development seeds from 0, 0.1
+# and 1; docs/notebook.md, 2026-12-14).
 ARCH_SPECS: dict[str, ArchSpec] = {
     "nn1": ArchSpec(False, HIDDEN, "relu"),
     "nn2": ArchSpec(True, HIDDEN, "relu"),
-    "nn2s": ArchSpec(True, (128, 128), "silu"),
+    "nn2s": ArchSpec(True, (128, 128), "silu", weight_decay=1.0),
 }
 ARCHS = tuple(ARCH_SPECS)
 
@@ -254,13 +261,14 @@ class TrainResult:
     n_train: int
     n_val: int
     extra: dict[str, float] = field(default_factory=dict)
+    weight_decay: float = 0.0  # the decoupled weight decay it was trained with
 
 
 def train_network(data: TransitionDataset, arch: str, *, pos_index: list[int] | None = None,
                   vel_index: list[int] | None = None, dt: float = 0.05, substeps: int = 5, seed: int = 0, max_epochs: int = 300,
                   patience: int = 15, batch_size: int = 512, lr: float = 2e-3, val_fraction: float = 0.1,
                   time_limit: float = 240.0, progress: bool = True, hidden: tuple[int, int] | None = None,
-                  activation: str | None = None, schedule: str = "constant", weight_decay: float = 0.0,
+                  activation: str | None = None, schedule: str = "constant", weight_decay: float | None = None,
                   log: Callable[[str], None] | None = None) -> TrainResult:
     """Trains network ``arch`` (one of :data:`ARCHS`) on ``data``.
 
@@ -270,7 +278,8 @@ def train_network(data: TransitionDataset, arch: str, *, pos_index: list[int] | 
     after ``max_epochs`` or after ``time_limit`` seconds, and keeps the best
     validation epoch's weights. ``hidden`` and ``activation`` override the
     architecture's (:data:`ARCH_SPECS`); ``schedule`` "cosine" anneals
-    the learning rate to 0 over ``max_epochs``; ``weight_decay`` > 0 uses AdamW.
+    the learning rate to 0 over ``max_epochs``; ``weight_decay`` (default:
+    the architecture's) > 0 uses AdamW, 0 Adam.
     """
     if arch not in ARCHS:
         raise ValueError(f"arch must be one of {ARCHS}, got {arch!r}")
@@ -281,11 +290,13 @@ def train_network(data: TransitionDataset, arch: str, *, pos_index: list[int] | 
     spec = ARCH_SPECS[arch]
     hidden = spec.hidden if hidden is None else hidden
     activation = spec.activation if activation is None else activation
+    weight_decay = spec.weight_decay if weight_decay is None else weight_decay
     if schedule not in ("constant", "cosine"):
         raise ValueError(f"schedule must be 'constant' or 'cosine', got {schedule!r}")
     if activation not in ACTIVATIONS:
         raise ValueError(f"activation must be one of {ACTIVATIONS}, got {activation!r}")
-    if not (math.isfinite(weight_decay) and weight_decay >= 0):
+    if isinstance(weight_decay, bool) or not isinstance(weight_decay, (int, float)) \
+            or not (math.isfinite(weight_decay) and weight_decay >= 0):
         raise ValueError(f"weight_decay must be finite and >= 0, got {weight_decay!r}")
     dx, du = data.x.shape[1], data.u.shape[1]
     if pos_index is None or vel_index is None:
@@ -375,7 +386,7 @@ def train_network(data: TransitionDataset, arch: str, *, pos_index: list[int] | 
     S = 0.5 * (S + S.T)
     return TrainResult(model=model, train_loss=train_curve, val_loss=val_curve, best_epoch=best[1],
                        val_rmse=float(math.sqrt(best[0])), residual_cov=S, seconds=time.perf_counter() - start,
-                       n_train=int(tr.sum()), n_val=int(val.sum()))
+                       n_train=int(tr.sum()), n_val=int(val.sum()), weight_decay=float(weight_decay))
 
 
 __all__ = ["ARCHS", "ARCH_SPECS", "ArchSpec", "DynamicsNet", "activate", "activate_grad", "TrainResult", "arm_layout", "network_inputs", "train_network"]
