@@ -199,8 +199,8 @@ def test_the_smooth_network_is_network_two_with_silu_layers_and_its_manifest_is_
 
 
 def test_each_architecture_trains_with_its_own_weight_decay_unless_told_otherwise(tmp_path):
-    """nn2s is trained with AdamW's weight decay 1.0 by default, the paper's
-    networks without; an explicit weight_decay overrides the default, and the
+    """Every architecture trains with AdamW's weight decay 1.0 by default; an
+    explicit weight_decay overrides it (0: Adam without decay), and the
     manifest records the one used."""
     rng = np.random.default_rng(4)
     d = TransitionDataset.concatenate([synthetic_dataset(3, 20, rng, t) for t in ("a", "b")])
@@ -217,7 +217,7 @@ def test_each_architecture_trains_with_its_own_weight_decay_unless_told_otherwis
     strong, wd_strong = trained("nn2s", "strong", weight_decay=1.0)
     assert (wd_default, wd_none, wd_strong) == (1.0, 0.0, 1.0)
     assert torch.equal(default, strong) and not torch.equal(default, none)
-    assert trained("nn2", "paper")[1] == 0.0
+    assert trained("nn2", "paper")[1] == 1.0 and trained("nn1", "paper-1", weight_decay=0.0)[1] == 0.0
     for bad in (-1.0, float("nan"), float("inf")):
         with pytest.raises(ValueError, match="weight_decay must be finite and >= 0"):
             train_network(data, "nn2s", weight_decay=bad, max_epochs=1, progress=False)

@@ -25,7 +25,7 @@ EXTRAS: dict[str, dict[str, str]] = {
     "learn": {"torch": "torch", "sklearn": "scikit-learn", "matplotlib": "matplotlib"},
     "ray": {"ray": "ray"},
 }
-ROBUSTNESS_METHODS = ("nn2-only", "adapt-nn2", "adapt-nn2-fixed", "nn2s-only", "adapt-nn2s-tv")
+ROBUSTNESS_METHODS = ("nn2-only", "adapt-nn2", "adapt-nn2-fixed", "adapt-nn2-tv", "nn2s-only", "adapt-nn2s-tv")
 
 
 def _installed(module: str) -> bool:
@@ -358,7 +358,7 @@ def _add_trials(p: argparse.ArgumentParser) -> None:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="adaptmpc", description="One-shot manipulation with online dynamics adaptation.")
     sub = parser.add_subparsers(dest="command", required=True)
-    demo = sub.add_parser("demo", help="one-shot insertion by adapt-nn2s-tv (or --core: the solver demo)")
+    demo = sub.add_parser("demo", help="one-shot insertion by adapt-nn2-tv (or --core: the solver demo)")
     demo.add_argument("--seed", type=int, default=0)
     demo.add_argument("--task", default="insert-cylinder")
     demo.add_argument("--out", type=Path, default=Path("runs/demo"), help="folder for the GIF and the plot")
@@ -385,8 +385,7 @@ def build_parser() -> argparse.ArgumentParser:
     co.add_argument("--seed", type=int, default=10_000)
     tp = sub.add_parser("train-prior", help="train a network prior without one task's data (hold-one-out)")
     tp.add_argument("--arch", required=True, choices=list(NETWORK_PRIORS),
-                    help="nn1, nn2: the paper's networks #1 and #2; nn2s: #2's inputs, two SiLU layers of 128, "
-                         "weight decay 1")
+                    help="nn1, nn2: the paper's networks #1 and #2; nn2s: #2's inputs, two SiLU layers of 128")
     tp.add_argument("--exclude", required=True, help="the held-out task, or 'all' for one network per task")
     tp.add_argument("--data", type=Path, required=True, help="prior data from 'adaptmpc collect'")
     tp.add_argument("--out", type=Path, required=True, help="folder for ARCH-without-TASK.{pt,json,png}")
@@ -398,7 +397,7 @@ def build_parser() -> argparse.ArgumentParser:
     tp.add_argument("--time-limit", type=float, default=240.0,
                     help="seconds per network (0: none; a limit makes the result depend on the machine's speed)")
     tp.add_argument("--weight-decay", type=float, default=None,
-                    help="AdamW's decoupled weight decay (default: the architecture's: 0 for nn1 and nn2, 1 for nn2s)")
+                    help="AdamW's decoupled weight decay (default: the architecture's, 1; 0: Adam without)")
     tp.add_argument("--quiet", action="store_true", help="no progress bar")
     tb = sub.add_parser("table", help="the paper's Table I: every method on every task, beside the paper")
     _add_trials(tb)
