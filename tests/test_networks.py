@@ -12,7 +12,7 @@ import pytest
 import torch
 
 from adaptmpc.data import TransitionDataset
-from adaptmpc.priors.networks import DynamicsNet, arm_layout, network_inputs, train_network
+from adaptmpc.priors.networks import ARCH_SPECS, DynamicsNet, arm_layout, network_inputs, train_network
 from adaptmpc.priors import NetworkPrior, PriorContext
 from adaptmpc.priors.serialization import SHIPPED, data_hash, load_network, save_network
 from adaptmpc.experiments.training import train_prior
@@ -217,7 +217,8 @@ def test_each_architecture_trains_with_its_own_weight_decay_unless_told_otherwis
     strong, wd_strong = trained("nn2s", "strong", weight_decay=1.0)
     assert (wd_default, wd_none, wd_strong) == (1.0, 0.0, 1.0)
     assert torch.equal(default, strong) and not torch.equal(default, none)
-    assert trained("nn2", "paper")[1] == 1.0 and trained("nn1", "paper-1", weight_decay=0.0)[1] == 0.0
+    assert trained("nn2", "paper")[1] == trained("nn1", "paper-1")[1] == 1.0
+    assert trained("nn1", "paper-0", weight_decay=0.0)[1] == 0.0
     for bad in (-1.0, float("nan"), float("inf")):
         with pytest.raises(ValueError, match="weight_decay must be finite and >= 0"):
             train_network(data, "nn2s", weight_decay=bad, max_epochs=1, progress=False)
@@ -236,6 +237,7 @@ def test_each_shipped_prior_was_trained_without_its_task(arch, task):
     # the standard data of collection policy 2 without one task's 120 000 transitions
     assert meta["n_train"] + meta["n_val"] == 840_000
     assert meta["training"] == {"max_epochs": 30, "patience": 100, "schedule": "cosine", "time_limit": None}
+    assert meta["weight_decay"] == ARCH_SPECS[arch].weight_decay == 1.0
 
 
 def test_network_prior_gives_a_symmetric_psd_phi_and_its_linearisation():

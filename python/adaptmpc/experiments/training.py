@@ -5,8 +5,8 @@ transition of ``data`` except those of task ``exclude`` and writes, in
 ``out``: ``ARCH-without-TASK.pt`` (TorchScript), ``ARCH-without-TASK.json``
 (manifest) and ``ARCH-without-TASK.png`` (the loss curves). The shipped
 priors (``adaptmpc/priors/shipped``) are made by ``make priors``: the
-standard data collection followed by this for both networks and all four
-tasks.
+standard data collection followed by this for the three networks (nn1, nn2,
+nn2s) and all four tasks.
 """
 
 from __future__ import annotations

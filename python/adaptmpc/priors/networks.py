@@ -1,7 +1,8 @@
 """Neural-network dynamics models for the network priors (SPEC section 4).
 
-Two architectures, both two ReLU hidden layers of 60 and 40 units whose
-output is the accelerations of the positions (the 7 joint angles and the 9
+Three architectures (``ARCH_SPECS``): the paper's two, with two ReLU hidden
+layers of 60 and 40 units, and ours, nn2s, with two SiLU layers of 128; each
+outputs the accelerations of the positions (the 7 joint angles and the 9
 point coordinates), integrated semi-implicitly over one control step of n
 simulator substeps, with the acceleration held over the step::
 
@@ -27,8 +28,9 @@ call costs three small matrix products and no autograd.
 Training (``train_network``) minimises the squared error of the whole next
 state, each coordinate divided by the standard deviation of its one-step
 change (so that positions, which move little per step, weigh as much as
-velocities), with Adam, a validation split by episode, early stopping and a
-fixed seed.
+velocities), with AdamW (the architecture's decoupled weight decay, 1 by
+default, ``ArchSpec.weight_decay``; Adam where it is 0), a validation split
+by episode, early stopping and a fixed seed.
 """
 
 from __future__ import annotations
@@ -78,7 +80,7 @@ class ArchSpec:
     context: bool
     hidden: tuple[int, int]
     activation: str
-    weight_decay: float = 0.0
+    weight_decay: float
 
 
 # nn1 and nn2 are the paper's networks #1 and #2 (two ReLU layers of 60 and
@@ -91,12 +93,12 @@ class ArchSpec:
 # whose validation error on the training tasks is higher but which predicts
 # the held-out task far better in the closed loop (development seeds
 # 100-131: adapt-nn2-tv 103/128 with it, 44 without; adapt-nn2s-tv 98
-# against 65; weight decay 0, 0.1, 1 and 3 compared; docs/notebook.md,
-# 2026-12-14).
+# against 65; 0 and 1 compared for every network, 0.1 and 3 also for the
+# smooth ones; docs/notebook.md, 2026-12-14).
 ARCH_SPECS: dict[str, ArchSpec] = {
-    "nn1": ArchSpec(False, HIDDEN, "relu", weight_decay=1.0),
-    "nn2": ArchSpec(True, HIDDEN, "relu", weight_decay=1.0),
-    "nn2s": ArchSpec(True, (128, 128), "silu", weight_decay=1.0),
+    "nn1": ArchSpec(False, HIDDEN, "relu", 1.0),
+    "nn2": ArchSpec(True, HIDDEN, "relu", 1.0),
+    "nn2s": ArchSpec(True, (128, 128), "silu", 1.0),
 }
 ARCHS = tuple(ARCH_SPECS)
 
@@ -263,7 +265,7 @@ class TrainResult:
     n_train: int
     n_val: int
     extra: dict[str, float] = field(default_factory=dict)
-    weight_decay: float = 0.0  # the decoupled weight decay it was trained with
+    weight_decay: float = 1.0  # the decoupled weight decay it was trained with
 
 
 def train_network(data: TransitionDataset, arch: str, *, pos_index: list[int] | None = None,
