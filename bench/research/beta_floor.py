@@ -14,6 +14,7 @@ import sys
 import numpy as np
 from adaptmpc.core import AdaptiveEstimator
 from adaptmpc.envs import make
+from adaptmpc.experiments.cli import _parse_seeds as parse_seeds
 from adaptmpc.experiments.episodes import run_episode
 from adaptmpc.experiments.evaluate import single_threaded
 from adaptmpc.experiments.methods import make_controller
@@ -26,8 +27,7 @@ def main() -> int:
     parser.add_argument("--tasks", default="insert-cylinder,insert-cross")
     parser.add_argument("--seeds", default="100-103")
     args = parser.parse_args()
-    lo, _, hi = args.seeds.partition("-")
-    seeds = range(int(lo), int(hi or lo) + 1)
+    seeds = parse_seeds(args.seeds)
     if min(seeds) < 100:
         parser.error("use development seeds (>= 100)")
     single_threaded(True)

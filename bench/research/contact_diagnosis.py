@@ -45,6 +45,7 @@ from adaptmpc.controllers.adaptive import AdaptiveMPC
 from adaptmpc.controllers.oracle import OracleMPC
 from adaptmpc.envs import TASKS, make
 from adaptmpc.envs.env import OBS_DIM, POINTS_SLICE, task_cost
+from adaptmpc.experiments.cli import _parse_seeds as parse_seeds
 from adaptmpc.experiments.episodes import controller_seed, run_episode
 from adaptmpc.experiments.evaluate import single_threaded
 from adaptmpc.experiments.methods import make_controller, method
@@ -204,11 +205,6 @@ def _init() -> None:
     logging.disable(logging.WARNING)
 
 
-def _seeds(text: str) -> list[int]:
-    lo, _, hi = text.partition("-")
-    return list(range(int(lo), int(hi or lo) + 1))
-
-
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("experiment", choices=("mouth", "oracle", "relin"))
@@ -223,7 +219,7 @@ def main() -> int:
     parser.add_argument("--passes", type=int, action="append")
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args()
-    seeds = _seeds(args.seeds)
+    seeds = parse_seeds(args.seeds)
     if min(seeds) < 100:
         parser.error("use development seeds (>= 100); the trial seeds 0-24 are for evaluations")
     tasks = list(TASKS) if args.task == "all" else [args.task]

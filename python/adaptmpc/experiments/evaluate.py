@@ -29,7 +29,7 @@ _ENVS: dict[tuple[str, float], ArmTaskEnv] = {}
 def single_threaded(torch_too: bool) -> None:
     """One thread for BLAS (and torch): a control step's linear algebra is
     small, so threads only contend, with each other and with other workers
-    (two 2-thread BLAS pools on two cores ran ~5x slower; the demo's
+    (two 2-thread BLAS pools on two cores ran ~5x slower; the
     adapt-nn2s-tv step (then the demo's method) took 28.6 ms on average with torch's two threads
     beside a running evaluation)."""
     from threadpoolctl import threadpool_limits
