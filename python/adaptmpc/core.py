@@ -667,7 +667,8 @@ class ForgettingOptions:
         beta = clip(1 - eta0 rho, *beta_bounds),   N = clip(nu0 / rho, *n_bounds)
 
     Attributes:
-        eta0, nu0: the paper's 8 and 1.
+        eta0, nu0: the paper's 8 and 1 (for the paper's order; see
+            :data:`FIXED_FORGETTING` for eta0 with honest predictions).
         beta_bounds: the paper gives none; [0.1, 0.99] keeps at least a tenth
             of the old statistics and forgets at least 1 % per step.
         n_bounds: N is the weight of the empirical moments against the
@@ -736,16 +737,35 @@ class ForgettingOptions:
             object.__setattr__(self, name, value)
 
 
-# The fixed rule of our variant (adapt-nn2-tv): the paper's Eq. 5 with its
-# eta0 = 8 and nu0 = 1, honest predictions (order "predict-first") and beta
-# at least 0.5. Predicting before p_t is absorbed, the moments of a short
-# window cannot predict out of sample (they need more tuples than the
-# dX + dU inputs), so they lose, beta falls and the window shrinks further:
-# with the floor at 0.1, beta sits there in 98 % of the arm's steps. A floor
-# of 0.5 breaks that trap. adapt-nn2 on development seeds 100-131 (128
-# episodes): 27 successes as published, 56 with this rule (52 with the floor
-# at 0.8; docs/notebook.md, 2026-12-14).
-FIXED_FORGETTING = ForgettingOptions(order="predict-first", beta_bounds=(0.5, 0.99))
+# The fixed rule of our variant (adapt-nn2-tv): the paper's Eq. 5 with
+# nu0 = 1, honest predictions (order "predict-first"), beta at least 0.5 and
+# eta0 = 0.25.
+# - Order: predicting before p_t is absorbed, the moments of a short window
+#   cannot predict out of sample (they need more tuples than the dX + dU
+#   inputs), so they lose, beta falls and the window shrinks further: with
+#   the floor at 0.1, beta sits there in 98 % of the arm's steps. A floor of
+#   0.5 breaks that trap. adapt-nn2 on development seeds 100-131 (128
+#   episodes): 27 successes as published, 56 with this order and floor.
+# - eta0: the paper's 8 was set for its in-sample rho (median 1e-3 on the
+#   arm, so 1 - 8 rho is about 0.99). The honest rho is a thousand times
+#   larger, 0.1-10 with a median near 1 (the moments of a short window
+#   predict about as well as the prior), and with eta0 = 8 every rho above
+#   1/16 gives the floor: beta sat at 0.5 in 96 % of the steps and did not
+#   respond to anything. With eta0 = 0.25, equal accuracy (rho = 1) gives
+#   beta = 0.75 (a window of about 7 tuples), an empirical model twice as bad
+#   as the prior the floor, one 25 times better the top. On development
+#   seeds beta then sits near 0.9 in free motion and once the part is
+#   seated, and falls to the floor during contact-rich sliding (at the
+#   first contact of an episode its median falls from 0.88 to 0.5); the
+#   successes do not depend on eta0 within the noise (adapt-nn2-tv, 128
+#   episodes: 103 / 96 / 96 / 90 with eta0 = 8 / 0.25 / 0.125 / 0.0625, and
+#   in the NumPy twin 102 / 101 with eta0 = 8 / 1; 64 episodes with beta
+#   held constant at 0.5 / 0.7 / 0.85: 55 / 49 / 56).
+#   On the toy switch of the tests the posterior then tracks the new
+#   dynamics in 17-32 steps (17-20 with eta0 = 8, 21-36 with the paper's
+#   rule; with eta0 = 0.125, up to 65). docs/notebook.md, 2026-12-14 and
+#   2026-12-15.
+FIXED_FORGETTING = ForgettingOptions(order="predict-first", beta_bounds=(0.5, 0.99), eta0=0.25)
 
 
 class ForgettingUpdate(NamedTuple):

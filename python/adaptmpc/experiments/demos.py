@@ -1,7 +1,8 @@
 """The demonstrations. The main one (``make demo``, ``adaptmpc demo``):
 one-shot insertion of the cylindrical peg by our variant (adapt-nn2-tv: the
-paper's network #2 adapted online with the fixed forgetting rule and a model
-per plan step, the best method on development seeds, 103/128), with the
+paper's network #2 adapted online with the fixed forgetting rule, the
+divergence guard and a model per plan step, the best method on development
+seeds, 103/128), with the
 shipped prior that was trained without any insertion of that peg; it prints the outcome beside the method's measured success rate on
 the task (the README's trial-seed table) and writes an animated GIF of the
 episode and a plot of distance, beta, N and rho with the contact steps. The

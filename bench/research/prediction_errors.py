@@ -1,0 +1,87 @@
+"""The forgetting rule's inputs, step by step, for a method on development
+seeds: the squared one-step errors of the prior, the empirical moments and
+the posterior planned under at the previous step, and their ratios to the
+prior's, in free motion, in contact and at contact onsets; then the medians
+of the errors around the first contact of each episode.
+
+    python bench/research/prediction_errors.py --method adapt-nn2-tv --seeds 100-103
+"""
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+
+import numpy as np
+from adaptmpc.envs import make
+from adaptmpc.experiments.cli import _parse_seeds as parse_seeds
+from adaptmpc.experiments.episodes import run_episode
+from adaptmpc.experiments.evaluate import single_threaded
+from adaptmpc.experiments.methods import make_controller
+
+
+def _episode(method: str, task: str, seed: int) -> dict[str, np.ndarray]:
+    env = make(task)
+    ctl = make_controller(method, env)
+    mpc = ctl.mpc  # type: ignore[attr-defined]
+    post: list[float] = []
+    act = mpc.act
+
+    def probed(x: np.ndarray) -> np.ndarray:  # the previous step's model predicts x before the step sees it
+        if mpc.model is not None and mpc.x_prev is not None:
+            xu = np.concatenate([mpc.x_prev, mpc.u_prev])
+            post.append(float(np.sum((mpc.model.Fxu @ xu + mpc.model.fc - x) ** 2)))
+        else:
+            post.append(np.nan)
+        return act(x)
+
+    mpc.act = probed
+    r = run_episode(env, ctl, seed)
+    contact = np.r_[False, np.array(r.contacts[:-1], dtype=bool)]  # the step that act t sees
+    return {"emp": np.array(r.diagnostics["err_emp"], float), "prior": np.array(r.diagnostics["err_prior"], float),
+            "post": np.array(post), "contact": contact, "success": np.array(r.success)}
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--method", default="adapt-nn2-tv")
+    parser.add_argument("--tasks", default="insert-cylinder,insert-cross,stack-cylinder,stack-square")
+    parser.add_argument("--seeds", default="100-103")
+    args = parser.parse_args()
+    seeds = parse_seeds(args.seeds)
+    if min(seeds) < 100:
+        parser.error("use development seeds (>= 100)")
+    single_threaded(True)
+    logging.disable(logging.WARNING)
+    windows = []
+    for task in args.tasks.split(","):
+        runs = [_episode(args.method, task, seed) for seed in seeds]
+        cat = {k: np.concatenate([r[k] for r in runs]) for k in ("emp", "prior", "post", "contact")}
+        contact = cat["contact"]
+        onset = np.concatenate([np.r_[False, r["contact"][1:] & ~r["contact"][:-1]] for r in runs])
+        ok = np.isfinite(cat["emp"]) & np.isfinite(cat["post"])
+        print(f"{args.method} on {task}: {sum(int(r['success']) for r in runs)}/{len(seeds)} successes")
+        for name, mask in (("free", ok & ~contact), ("contact", ok & contact), ("onsets", ok & onset)):
+            if not mask.any():
+                continue
+            q = {k: np.percentile((cat[k] / cat["prior"])[mask], [10, 50, 90]) for k in ("emp", "post")}
+            print(f"  {name:8s} {mask.sum():5d} steps; median error prior {np.median(cat['prior'][mask]):.3g}, "
+                  f"moments {np.median(cat['emp'][mask]):.3g}, posterior {np.median(cat['post'][mask]):.3g}; "
+                  f"ratio to the prior (10/50/90 %) moments {'/'.join(f'{v:.2g}' for v in q['emp'])}, "
+                  f"posterior {'/'.join(f'{v:.2g}' for v in q['post'])}")
+        for r in runs:
+            c = r["contact"]
+            if c[5:].any():
+                tc = 5 + int(np.argmax(c[5:]))
+                windows.append(np.array([[r[k][t] if 0 <= t < len(c) else np.nan for t in range(tc - 4, tc + 10)]
+                                         for k in ("prior", "post", "emp")]))
+    if windows:
+        W = np.array(windows)
+        print(f"around the first contact ({len(W)} episodes), median squared errors: step  prior  posterior  moments")
+        for i in range(W.shape[2]):
+            print(f"  {i - 4:+3d}  " + "  ".join(f"{np.nanmedian(W[:, k, i]):.3g}" for k in range(3)))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
