@@ -3,6 +3,8 @@ twin and the limits that pin its conventions down."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from hypothesis import given
@@ -423,6 +425,27 @@ def _switching_run(seed: int, options: ForgettingOptions, dx: int = 8, du: int =
     return np.array(err), np.array(beta), np.array(N)
 
 
+@pytest.mark.parametrize(("rho", "beta", "N"), [(1.0, 0.75, 1.0), (2.0, 0.5, 0.5), (4.0, 0.5, 0.25),
+                                                 (0.04, 0.99, 25.0), (0.01, 0.99, 100.0)])
+def test_the_fixed_rule_maps_the_honest_rho_into_betas_range(rho: float, beta: float, N: float) -> None:
+    """eta0 = 0.25: models equally accurate give beta = 0.75, a moments' model
+    twice as bad as the prior gives the floor, one 25 times better the top
+    (block-diagonal Gaussians predict their x' mean, so the squared errors
+    are those of the means)."""
+    from adaptmpc.core import FIXED_FORGETTING
+
+    dx, du = 3, 2
+    x = np.array([0.3, -0.2, 0.1])
+    d = np.array([1.0, 0.0, 0.0])
+    mu_hat = np.concatenate([np.zeros(dx + du), x + math.sqrt(rho) * 0.1 * d])
+    mu0 = np.concatenate([np.zeros(dx + du), x + 0.1 * d])
+    out = adapt_forgetting(mu_hat, np.eye(2 * dx + du), mu0, np.eye(2 * dx + du), 1.0, np.zeros(dx + du), x,
+                           FIXED_FORGETTING)
+    assert out.rho == pytest.approx(rho, rel=1e-6)
+    assert out.beta == pytest.approx(beta, rel=1e-6)
+    assert out.N == pytest.approx(N, rel=1e-6)
+
+
 def test_after_a_sudden_switch_the_fixed_rule_forgets_and_tracks_while_the_paper_rule_trusts_the_old_model():
     from adaptmpc.core import FIXED_FORGETTING
 
@@ -446,7 +469,8 @@ def test_after_a_sudden_switch_the_fixed_rule_forgets_and_tracks_while_the_paper
                 # and stays low while the model is wrong, N drops
                 assert beta[100:102].max() <= options.beta_bounds[0] + 1e-12
                 assert beta[100:105].mean() < 0.7
-                assert N[100:105].max() < 5.0
+                assert N[100:105].max() < 2.0
+                assert tracked[name][-1] < 40
                 assert beta[100 + tracked[name][-1]:].min() > 0.9  # and recover once it tracks
     assert max(tracked["fixed"]) <= 35  # 1.75 s at 20 Hz
     # forgetting at once, the fixed rule's model is nearer the new dynamics in

@@ -1,9 +1,10 @@
 """Where the forgetting factor beta and the weight N sit, for a method under
-the fixed forgetting rule with another eta0, on development seeds (the
-episode records' per-step diagnostics and contact flags): how often each
-sits at a bound, and how beta moves at the first contact of an episode.
+its forgetting rule with another eta0 (or guard, or nu0), on development
+seeds (the episode records' per-step diagnostics and contact flags): how
+often each sits at a bound, N's spread, and how beta moves at the first
+contact of an episode against its median over the episode.
 
-    python bench/research/beta_floor.py --method adapt-nn2-tv --eta0 8 --eta0 1 --seeds 100-103
+    python bench/research/beta_floor.py --method adapt-nn2-tv --eta0 8 --eta0 0.25 --seeds 100-103
 """
 from __future__ import annotations
 
@@ -21,12 +22,17 @@ from adaptmpc.experiments.evaluate import single_threaded
 from adaptmpc.experiments.methods import make_controller
 
 
+def _guard(text: str) -> float | None:
+    return None if text == "none" else float(text)
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--method", default="adapt-nn2-tv")
-    parser.add_argument("--eta0", type=float, action="append")
+    parser.add_argument("--eta0", type=float, action="append", help="eta0 of the rule (default: the method's)")
     parser.add_argument("--nu0", type=float, default=None, help="nu0 of the rule (default: the method's)")
-    parser.add_argument("--guard", type=float, default=None, help="a divergence guard (default: the method's)")
+    parser.add_argument("--guard", default="method",
+                        help="the divergence guard's ratio, or 'none' (default: the method's)")
     parser.add_argument("--tasks", default="insert-cylinder,insert-cross,stack-cylinder,stack-square")
     parser.add_argument("--seeds", default="100-103")
     args = parser.parse_args()
@@ -35,21 +41,22 @@ def main() -> int:
         parser.error("use development seeds (>= 100)")
     single_threaded(True)
     logging.disable(logging.WARNING)
-    for eta0 in args.eta0 or [8.0]:
-        label = f"{args.method}, eta0 {eta0:g}" + (f", nu0 {args.nu0:g}" if args.nu0 else "") \
-            + (f", guard {args.guard:g}" if args.guard is not None else "")
-        total = 0
+    for eta0 in args.eta0 or [None]:
+        total, label = 0, ""
         for task in args.tasks.split(","):
-            low, high, n_bound, in_contact, free, successes = [], [], [], [], [], 0
-            before, after = [], []
+            low, high, n_bound, n_all, in_contact, free, successes = [], [], [], [], [], [], 0
+            before, after, median = [], [], []
             for seed in seeds:
                 env = make(task)
                 ctl = make_controller(args.method, env)
                 mpc = ctl.mpc  # type: ignore[attr-defined]
-                options = dataclasses.replace(mpc.forgetting, eta0=eta0, nu0=args.nu0 or mpc.forgetting.nu0)
+                options = dataclasses.replace(
+                    mpc.forgetting, eta0=mpc.forgetting.eta0 if eta0 is None else eta0,
+                    nu0=mpc.forgetting.nu0 if args.nu0 is None else args.nu0)
                 mpc.forgetting, mpc.estimator = options, AdaptiveEstimator(mpc.dx, mpc.du, options)
-                if args.guard is not None:
-                    mpc.guard = args.guard
+                if args.guard != "method":
+                    mpc.guard = _guard(args.guard)
+                label = f"{args.method}, eta0 {options.eta0:g}, nu0 {options.nu0:g}, guard {mpc.guard}"
                 r = run_episode(env, ctl, seed)
                 successes += r.success
                 beta, N = np.array(r.diagnostics["beta"]), np.array(r.diagnostics["N"])
@@ -59,18 +66,21 @@ def main() -> int:
                 low.append(np.mean(beta <= lo + 1e-9))
                 high.append(np.mean(beta >= hi - 1e-9))
                 n_bound.append(np.mean((N <= options.n_bounds[0] * (1 + 1e-9)) | (N >= options.n_bounds[1] * (1 - 1e-9))))
+                n_all += list(N[1:])
                 in_contact += list(beta[contact])
                 free += list(beta[~contact])
                 if contact[3:].any():  # the first contact after the first steps
                     tc = 3 + int(np.argmax(contact[3:]))
                     before.append(np.mean(beta[max(1, tc - 3):tc]))
-                    after.append(np.min(beta[tc:tc + 3]))
+                    after.append(np.mean(beta[tc:tc + 3]))
+                    median.append(np.median(beta[1:]))
             total += successes
-            print(f"{label}, {task}: {successes}/{len(seeds)} successes; beta at its floor in "
-                  f"{np.mean(low):.0%} of the steps, at its top in {np.mean(high):.0%}; N at a bound in "
-                  f"{np.mean(n_bound):.0%}; median beta in contact {np.median(in_contact):.2f}, free "
-                  f"{np.median(free):.2f}; at the first contact beta {np.median(before):.2f} -> "
-                  f"{np.median(after):.2f} (median of the 3 steps before, of the minimum of the 3 from it)")
+            print(f"{label}, {task}: {successes}/{len(seeds)} successes; beta at its floor in {np.mean(low):.0%} of "
+                  f"the steps, at its top in {np.mean(high):.0%}; N at a bound in {np.mean(n_bound):.0%}, N 5/50/95 % "
+                  f"{'/'.join(f'{v:.2g}' for v in np.percentile(n_all, [5, 50, 95]))}; median beta in contact "
+                  f"{np.median(in_contact):.2f}, free {np.median(free):.2f}; at the first contact, medians over the "
+                  f"episodes of beta's mean over the 3 steps before {np.median(before):.2f}, over the 3 from it "
+                  f"{np.median(after):.2f}, of beta's median over the episode {np.median(median):.2f}")
         print(f"{label}: {total} successes in all")
     return 0
 

@@ -1,18 +1,23 @@
 """The forgetting rule's inputs, step by step, for a method on development
 seeds: the squared one-step errors of the prior, the empirical moments and
-the posterior planned under at the previous step, and their ratios to the
-prior's, in free motion, in contact and at contact onsets; then the medians
-of the errors around the first contact of each episode.
+the model planned under at the previous step (the posterior, or the prior's
+own model where the divergence guard acted), and their ratios to the
+prior's (with RHO_GUARD, as the rule forms rho), in free motion, in contact
+and at contact onsets; then the medians of the errors around the first
+contact of each episode.
 
     python bench/research/prediction_errors.py --method adapt-nn2-tv --seeds 100-103
+    python bench/research/prediction_errors.py --eta0 8 --guard none   # the rule before 2026-12-15
 """
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
 import sys
 
 import numpy as np
+from adaptmpc.core import RHO_GUARD, AdaptiveEstimator
 from adaptmpc.envs import make
 from adaptmpc.experiments.cli import _parse_seeds as parse_seeds
 from adaptmpc.experiments.episodes import run_episode
@@ -20,10 +25,15 @@ from adaptmpc.experiments.evaluate import single_threaded
 from adaptmpc.experiments.methods import make_controller
 
 
-def _episode(method: str, task: str, seed: int) -> dict[str, np.ndarray]:
+def _episode(method: str, task: str, seed: int, eta0: float | None, guard: str) -> dict[str, np.ndarray]:
     env = make(task)
     ctl = make_controller(method, env)
     mpc = ctl.mpc  # type: ignore[attr-defined]
+    if eta0 is not None:
+        options = dataclasses.replace(mpc.forgetting, eta0=eta0)
+        mpc.forgetting, mpc.estimator = options, AdaptiveEstimator(mpc.dx, mpc.du, options)
+    if guard != "method":
+        mpc.guard = None if guard == "none" else float(guard)
     post: list[float] = []
     act = mpc.act
 
@@ -47,6 +57,8 @@ def main() -> int:
     parser.add_argument("--method", default="adapt-nn2-tv")
     parser.add_argument("--tasks", default="insert-cylinder,insert-cross,stack-cylinder,stack-square")
     parser.add_argument("--seeds", default="100-103")
+    parser.add_argument("--eta0", type=float, default=None, help="eta0 of the rule (default: the method's)")
+    parser.add_argument("--guard", default="method", help="the divergence guard's ratio, 'none' or 'method'")
     args = parser.parse_args()
     seeds = parse_seeds(args.seeds)
     if min(seeds) < 100:
@@ -55,7 +67,7 @@ def main() -> int:
     logging.disable(logging.WARNING)
     windows = []
     for task in args.tasks.split(","):
-        runs = [_episode(args.method, task, seed) for seed in seeds]
+        runs = [_episode(args.method, task, seed, args.eta0, args.guard) for seed in seeds]
         cat = {k: np.concatenate([r[k] for r in runs]) for k in ("emp", "prior", "post", "contact")}
         contact = cat["contact"]
         onset = np.concatenate([np.r_[False, r["contact"][1:] & ~r["contact"][:-1]] for r in runs])
@@ -64,20 +76,21 @@ def main() -> int:
         for name, mask in (("free", ok & ~contact), ("contact", ok & contact), ("onsets", ok & onset)):
             if not mask.any():
                 continue
-            q = {k: np.percentile((cat[k] / cat["prior"])[mask], [10, 50, 90]) for k in ("emp", "post")}
+            q = {k: np.percentile(((cat[k] + RHO_GUARD) / (cat["prior"] + RHO_GUARD))[mask], [10, 50, 90])
+                 for k in ("emp", "post")}
             print(f"  {name:8s} {mask.sum():5d} steps; median error prior {np.median(cat['prior'][mask]):.3g}, "
-                  f"moments {np.median(cat['emp'][mask]):.3g}, posterior {np.median(cat['post'][mask]):.3g}; "
+                  f"moments {np.median(cat['emp'][mask]):.3g}, planned {np.median(cat['post'][mask]):.3g}; "
                   f"ratio to the prior (10/50/90 %) moments {'/'.join(f'{v:.2g}' for v in q['emp'])}, "
-                  f"posterior {'/'.join(f'{v:.2g}' for v in q['post'])}")
+                  f"planned {'/'.join(f'{v:.2g}' for v in q['post'])}")
         for r in runs:
             c = r["contact"]
-            if c[5:].any():
-                tc = 5 + int(np.argmax(c[5:]))
+            if c[3:].any():  # the first contact after the first steps, as in beta_floor.py
+                tc = 3 + int(np.argmax(c[3:]))
                 windows.append(np.array([[r[k][t] if 0 <= t < len(c) else np.nan for t in range(tc - 4, tc + 10)]
                                          for k in ("prior", "post", "emp")]))
     if windows:
         W = np.array(windows)
-        print(f"around the first contact ({len(W)} episodes), median squared errors: step  prior  posterior  moments")
+        print(f"around the first contact ({len(W)} episodes), median squared errors: step  prior  planned  moments")
         for i in range(W.shape[2]):
             print(f"  {i - 4:+3d}  " + "  ".join(f"{np.nanmedian(W[:, k, i]):.3g}" for k in range(3)))
     return 0

@@ -674,10 +674,13 @@ class ForgettingOptions:
         n_bounds: N is the weight of the empirical moments against the
             prior's Phi (with n0 = 1, one "sample" of the prior data's spread,
             far wider than the recent samples' spread), not a count of
-            samples: where the local data predict well rho is 1e-5..1e-3, and
-            the paper's N = nu0 / rho = 1e3..1e5 is what lets them outweigh
-            Phi. [0.1, 1e4] only guards rho -> 0 and rho -> inf (on the arm
-            tasks' development seeds, upper bounds of 200, 1e4 and 1e6 gave
+            samples. In the paper's order rho is 1e-5..1e-3 where the local
+            data predict well, and N = nu0 / rho = 1e3..1e5 lets them
+            outweigh Phi; with honest predictions ("predict-first") rho is of
+            order 1 and so is N (0.1-16 on the arm, median 0.4-1.1): the
+            moments mostly correct the prior's offset. [0.1, 1e4] only guards
+            rho -> 0 and rho -> inf (on the arm tasks' development seeds, in
+            the paper's order, upper bounds of 200, 1e4 and 1e6 gave
             adapt-linear 19, 23 and 27 successes of 128: within the noise).
         beta_init: beta of the first update of an episode (within beta_bounds;
             with order "predict-first" unused: every update, the first
@@ -737,34 +740,31 @@ class ForgettingOptions:
             object.__setattr__(self, name, value)
 
 
-# The fixed rule of our variant (adapt-nn2-tv): the paper's Eq. 5 with
-# nu0 = 1, honest predictions (order "predict-first"), beta at least 0.5 and
-# eta0 = 0.25.
+# The fixed rule of our variants (adapt-nn2-fixed, adapt-nn2-tv, ...): the
+# paper's Eq. 5 with nu0 = 1, honest predictions (order "predict-first"),
+# beta at least 0.5 and eta0 = 0.25.
 # - Order: predicting before p_t is absorbed, the moments of a short window
 #   cannot predict out of sample (they need more tuples than the dX + dU
 #   inputs), so they lose, beta falls and the window shrinks further: with
-#   the floor at 0.1, beta sits there in 98 % of the arm's steps. A floor of
-#   0.5 breaks that trap. adapt-nn2 on development seeds 100-131 (128
-#   episodes): 27 successes as published, 56 with this order and floor.
+#   the floor at 0.1, beta sits there in 98 % of the arm's steps. The floor
+#   of 0.5 bounds the window from below (about three tuples). adapt-nn2 on
+#   development seeds 100-131 (128 episodes): 27 successes as published, 56
+#   with this order and floor.
 # - eta0: the paper's 8 was set for its in-sample rho (median 1e-3 on the
-#   arm, so 1 - 8 rho is about 0.99). The honest rho is a thousand times
-#   larger, 0.1-10 with a median near 1 (the moments of a short window
-#   predict about as well as the prior), and with eta0 = 8 every rho above
-#   1/16 gives the floor: beta sat at 0.5 in 96 % of the steps and did not
-#   respond to anything. With eta0 = 0.25, equal accuracy (rho = 1) gives
-#   beta = 0.75 (a window of about 7 tuples), an empirical model twice as bad
-#   as the prior the floor, one 25 times better the top. On development
-#   seeds beta then sits near 0.9 in free motion and once the part is
-#   seated, and falls to the floor during contact-rich sliding (at the
-#   first contact of an episode its median falls from 0.88 to 0.5); the
-#   successes do not depend on eta0 within the noise (adapt-nn2-tv, 128
-#   episodes: 103 / 96 / 96 / 90 with eta0 = 8 / 0.25 / 0.125 / 0.0625, and
-#   in the NumPy twin 102 / 101 with eta0 = 8 / 1; 64 episodes with beta
-#   held constant at 0.5 / 0.7 / 0.85: 55 / 49 / 56).
-#   On the toy switch of the tests the posterior then tracks the new
-#   dynamics in 17-32 steps (17-20 with eta0 = 8, 21-36 with the paper's
-#   rule; with eta0 = 0.125, up to 65). docs/notebook.md, 2026-12-14 and
-#   2026-12-15.
+#   arm, so 1 - 8 rho is about 0.99). The honest rho is about a thousand
+#   times larger, of order 1 (per-task medians 0.8-2.4: the moments of a
+#   short window predict about as well as the prior), and with eta0 = 8
+#   every rho above 1/16 gives the floor: beta sat at 0.5 in 95-99 % of the
+#   steps whatever happened. With eta0 = 0.25, equal accuracy (rho = 1)
+#   gives beta = 0.75 (a window of about 7 tuples), a moments' model twice
+#   as bad as the prior the floor, one 25 times better the top. Measured
+#   with adapt-nn2-tv (bench/research/beta_floor.py, docs/notebook.md
+#   2026-12-15): on development seeds 100-131 it scores 103 of 128 with the
+#   divergence guard (95 without; 103 with eta0 = 8 and no guard), and on
+#   seeds 132-231 323 of 400 (315 with eta0 = 8 and no guard); with
+#   eta0 = 0.125 / 0.0625 and no guard 96 / 90 of 128. On the toy switch of
+#   the tests the posterior tracks the new dynamics in 17-32 steps (17-20
+#   with eta0 = 8, 21-36 with the paper's rule; up to 65 with eta0 = 0.125).
 FIXED_FORGETTING = ForgettingOptions(order="predict-first", beta_bounds=(0.5, 0.99), eta0=0.25)
 
 
