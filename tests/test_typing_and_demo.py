@@ -40,12 +40,12 @@ def test_one_shot_demo_prints_the_outcome_and_writes_a_video_and_a_plot(tmp_path
     result = subprocess.run([sys.executable, "-m", "adaptmpc", "demo", "--out", str(tmp_path)], capture_output=True,
                             text=True, check=False, env=env)
     assert result.returncode == 0, result.stderr
-    assert "adapt-nn2-tv on insert-cylinder, seed 0, first attempt:" in result.stdout
+    assert "adapt-nn2-tvk on insert-cylinder, seed 0, first attempt:" in result.stdout
     assert "never on insert-cylinder" in result.stdout and "final distance" in result.stdout
     # the method's measured rate on the task, from the shipped copy of the table's rates
     rates = json.loads((Path(adaptmpc.__file__).parent / "experiments" / "measured_rates.json").read_text())
-    k, n = rates["successes"]["adapt-nn2-tv"]["insert-cylinder"]
-    assert f"measured: adapt-nn2-tv succeeds on insert-cylinder in {k} of {n} first attempts" in result.stdout
-    gif = tmp_path / "insert-cylinder-adapt-nn2-tv-seed0.gif"
-    png = tmp_path / "insert-cylinder-adapt-nn2-tv-seed0.png"
+    k, n = rates["successes"]["adapt-nn2-tvk"]["insert-cylinder"]
+    assert f"measured: adapt-nn2-tvk succeeds on insert-cylinder in {k} of {n} first attempts" in result.stdout
+    gif = tmp_path / "insert-cylinder-adapt-nn2-tvk-seed0.gif"
+    png = tmp_path / "insert-cylinder-adapt-nn2-tvk-seed0.png"
     assert gif.read_bytes()[:6] == b"GIF89a" and png.read_bytes()[:4] == b"\x89PNG"

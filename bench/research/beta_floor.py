@@ -8,17 +8,14 @@ contact of an episode against its median over the episode.
 """
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import logging
 import sys
 
 import numpy as np
+from _common import dev_args, dev_parser
 from adaptmpc.core import AdaptiveEstimator
 from adaptmpc.envs import make
-from adaptmpc.experiments.cli import _parse_seeds as parse_seeds
 from adaptmpc.experiments.episodes import run_episode
-from adaptmpc.experiments.evaluate import single_threaded
 from adaptmpc.experiments.methods import make_controller
 
 
@@ -27,20 +24,12 @@ def _guard(text: str) -> float | None:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--method", default="adapt-nn2-tv")
+    parser = dev_parser(__doc__, seeds="100-103")
     parser.add_argument("--eta0", type=float, action="append", help="eta0 of the rule (default: the method's)")
     parser.add_argument("--nu0", type=float, default=None, help="nu0 of the rule (default: the method's)")
     parser.add_argument("--guard", default="method",
                         help="the divergence guard's ratio, or 'none' (default: the method's)")
-    parser.add_argument("--tasks", default="insert-cylinder,insert-cross,stack-cylinder,stack-square")
-    parser.add_argument("--seeds", default="100-103")
-    args = parser.parse_args()
-    seeds = parse_seeds(args.seeds)
-    if min(seeds) < 100:
-        parser.error("use development seeds (>= 100)")
-    single_threaded(True)
-    logging.disable(logging.WARNING)
+    args, seeds = dev_args(parser)
     for eta0 in args.eta0 or [None]:
         total, label = 0, ""
         for task in args.tasks.split(","):

@@ -11,18 +11,12 @@ rates only (slower than the shipped variant).
 """
 from __future__ import annotations
 
-import argparse
-import logging
 import sys
 from typing import Any
 
 import numpy as np
+from _common import dev_args, dev_parser, success_counts
 from adaptmpc import _reference as ref
-from adaptmpc.envs import make
-from adaptmpc.experiments.cli import _parse_seeds as parse_seeds
-from adaptmpc.experiments.episodes import run_episode
-from adaptmpc.experiments.evaluate import single_threaded
-from adaptmpc.experiments.methods import make_controller
 from adaptmpc.priors.base import niw_from_linearization
 
 
@@ -65,26 +59,8 @@ def per_step(mpc: Any) -> None:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--method", default="adapt-nn2-tv")
-    parser.add_argument("--tasks", default="insert-cylinder,insert-cross,stack-cylinder,stack-square")
-    parser.add_argument("--seeds", default="100-131")
-    args = parser.parse_args()
-    seeds = parse_seeds(args.seeds)
-    if min(seeds) < 100:
-        parser.error("use development seeds (>= 100)")
-    single_threaded(True)
-    logging.disable(logging.WARNING)
-    counts = []
-    for task in args.tasks.split(","):
-        successes = 0
-        for seed in seeds:
-            env = make(task)
-            ctl = make_controller(args.method, env)
-            per_step(ctl.mpc)  # type: ignore[attr-defined]
-            successes += run_episode(env, ctl, seed).success
-        counts.append(successes)
-        print(f"  {task}: {successes}/{len(seeds)}", flush=True)
+    args, seeds = dev_args(dev_parser(__doc__))
+    counts = success_counts(args.method, args.tasks, seeds, lambda ctl, env: per_step(ctl.mpc))
     print(f"{args.method} with per-step posteriors: {' / '.join(map(str, counts))} = {sum(counts)}")
     return 0
 

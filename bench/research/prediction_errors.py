@@ -11,17 +11,14 @@ contact of each episode.
 """
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import logging
 import sys
 
 import numpy as np
+from _common import dev_args, dev_parser
 from adaptmpc.core import RHO_GUARD, AdaptiveEstimator
 from adaptmpc.envs import make
-from adaptmpc.experiments.cli import _parse_seeds as parse_seeds
 from adaptmpc.experiments.episodes import run_episode
-from adaptmpc.experiments.evaluate import single_threaded
 from adaptmpc.experiments.methods import make_controller
 
 
@@ -53,18 +50,10 @@ def _episode(method: str, task: str, seed: int, eta0: float | None, guard: str) 
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--method", default="adapt-nn2-tv")
-    parser.add_argument("--tasks", default="insert-cylinder,insert-cross,stack-cylinder,stack-square")
-    parser.add_argument("--seeds", default="100-103")
+    parser = dev_parser(__doc__, seeds="100-103")
     parser.add_argument("--eta0", type=float, default=None, help="eta0 of the rule (default: the method's)")
     parser.add_argument("--guard", default="method", help="the divergence guard's ratio, 'none' or 'method'")
-    args = parser.parse_args()
-    seeds = parse_seeds(args.seeds)
-    if min(seeds) < 100:
-        parser.error("use development seeds (>= 100)")
-    single_threaded(True)
-    logging.disable(logging.WARNING)
+    args, seeds = dev_args(parser)
     windows = []
     for task in args.tasks.split(","):
         runs = [_episode(args.method, task, seed, args.eta0, args.guard) for seed in seeds]

@@ -10,22 +10,17 @@ estimator without changing it; compared with the same method on raw tuples.
 """
 from __future__ import annotations
 
-import argparse
-import logging
 import sys
+from typing import Any
 
 import numpy as np
+from _common import dev_args, dev_parser, success_counts
 from adaptmpc.core import (
     AdaptiveEstimator,
     EstimatorStep,
     LinearGaussianDynamics,
     condition_gaussian,
 )
-from adaptmpc.envs import make
-from adaptmpc.experiments.cli import _parse_seeds as parse_seeds
-from adaptmpc.experiments.episodes import run_episode
-from adaptmpc.experiments.evaluate import single_threaded
-from adaptmpc.experiments.methods import make_controller
 
 
 class ResidualEstimator:
@@ -82,30 +77,21 @@ class ResidualEstimator:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--method", default="adapt-nn2-tv")
-    parser.add_argument("--tasks", default="insert-cylinder,insert-cross,stack-cylinder,stack-square")
-    parser.add_argument("--seeds", default="100-131")
+    parser = dev_parser(__doc__)
     parser.add_argument("--raw", action="store_true", help="the method as it is (raw tuples), for comparison")
-    args = parser.parse_args()
-    seeds = parse_seeds(args.seeds)
-    if min(seeds) < 100:
-        parser.error("use development seeds (>= 100)")
-    single_threaded(True)
-    logging.disable(logging.WARNING)
-    counts, floor = [], []
-    for task in args.tasks.split(","):
-        successes = 0
-        for seed in seeds:
-            env = make(task)
-            ctl = make_controller(args.method, env)
-            mpc = ctl.mpc  # type: ignore[attr-defined]
-            if not args.raw:
-                mpc.estimator = ResidualEstimator(AdaptiveEstimator(mpc.dx, mpc.du, mpc.forgetting))
-            r = run_episode(env, ctl, seed)
-            successes += r.success
-            floor.append(np.mean(np.array(r.diagnostics["beta"]) <= mpc.forgetting.beta_bounds[0] + 1e-9))
-        counts.append(successes)
+    args, seeds = dev_args(parser)
+    floor: list[float] = []
+
+    def alter(ctl: Any, env: Any) -> None:
+        mpc = ctl.mpc
+        if not args.raw:
+            mpc.estimator = ResidualEstimator(AdaptiveEstimator(mpc.dx, mpc.du, mpc.forgetting))
+
+    def each(record: Any, ctl: Any) -> None:
+        bound = ctl.mpc.forgetting.beta_bounds[0]
+        floor.append(float(np.mean(np.array(record.diagnostics["beta"]) <= bound + 1e-9)))
+
+    counts = success_counts(args.method, args.tasks, seeds, alter, each)
     print(f"{args.method}, {'raw tuples' if args.raw else 'residual moments'}: "
           f"{' / '.join(map(str, counts))} = {sum(counts)}/{len(counts) * len(seeds)}; beta at its floor in "
           f"{np.mean(floor):.0%} of the steps")

@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from adaptmpc.controllers.kinematics import PointKinematics, StateLayout, kinematic_rows
 from adaptmpc.controllers.mpc import MPCOptions, RecedingHorizon, checked_seed
 from adaptmpc.core import (
     AdaptiveEstimator,
@@ -76,6 +77,8 @@ class StepRecord:
             Phi / n0 that overflows),
             "guard" (the divergence guard: planned under the prior's model),
             "single-model" (the time-varying variant fell back to one model),
+            "no-kinematics" (the nominal was not finite: the points' rows
+            stay the model's),
             "model-not-finite", "no-model" (nothing to plan under: the
             previous plan's next action, or zero torque), "planner-not-finite"
             (the plan overflowed: the same hold), "planner-indefinite" (iLQR
@@ -141,7 +144,8 @@ class AdaptiveMPC:
     def __init__(self, prior: DynamicsPrior, cost: EndEffectorCost, *, options: MPCOptions = MPCOptions(),
                  forgetting: ForgettingOptions = ForgettingOptions(), u_min: ArrayLike | None = None,
                  u_max: ArrayLike | None = None, seed: int | None = None, adapt: bool = True,
-                 time_varying: bool = False, guard: float | None = None) -> None:
+                 time_varying: bool = False, guard: float | None = None,
+                 kinematics: PointKinematics | None = None) -> None:
         if not isinstance(forgetting, ForgettingOptions):
             raise TypeError(f"forgetting must be ForgettingOptions, got {type(forgetting).__name__}")
         self.planner = RecedingHorizon(cost, options, u_min, u_max)
@@ -164,6 +168,13 @@ class AdaptiveMPC:
                 raise ValueError("guard needs adapt=True: without adaptation the plan is always under the prior's "
                                  "model")
         self.time_varying, self.guard = time_varying, guard
+        if kinematics is not None:
+            layout = getattr(kinematics, "layout", None)
+            if not callable(kinematics) or not isinstance(layout, StateLayout):
+                raise TypeError(f"kinematics must be None or a PointKinematics (callable, with a StateLayout "
+                                f"'layout'), got {type(kinematics).__name__}")
+            layout.check(self.dx)
+        self.kinematics = kinematics
         self.estimator = AdaptiveEstimator(self.dx, self.du, forgetting)
         self.reset(np.zeros(self.dx))
 
@@ -307,6 +318,10 @@ class AdaptiveMPC:
                 F, f, along = self._along_plan(x, model)
                 if along:
                     tags.append(along)
+            if self.kinematics is not None:
+                F, f, kin = self._kinematic(x, F, f)
+                if kin:
+                    tags.append(kin)
             plan, u, planned = self.planner.plan(x, F, f)
             status = plan.status.name
             if planned:
@@ -347,6 +362,27 @@ class AdaptiveMPC:
                 return F, f, ""
         log.warning("the nominal trajectory or the prior along it is not finite; one model for the horizon")
         return model.Fxu, model.fc, "single-model"
+
+
+    def _kinematic(self, x: FloatArray, F: FloatArray, f: FloatArray) -> tuple[FloatArray, FloatArray, str]:
+        """The plan's stacks with the points' rows from the kinematics, and
+        "" or the fallback taken ("no-kinematics": the nominal rolled out
+        under the plan's models is not finite, the rows stay the model's)."""
+        assert self.kinematics is not None
+        U = self.planner.U
+        H = U.shape[0]
+        if F.ndim == 2:  # one model for the horizon: its rows, made per step
+            F, f = np.broadcast_to(F, (H, *F.shape)), np.broadcast_to(f, (H, *f.shape))
+        X = np.empty((H + 1, self.dx))
+        X[0] = x
+        with np.errstate(all="ignore"):
+            for k in range(H):
+                X[k + 1] = F[k, :, :self.dx] @ X[k] + F[k, :, self.dx:] @ U[k] + f[k]
+        if not _finite(X):
+            log.warning("the nominal under the plan's models is not finite; the points' rows stay the model's")
+            return F, f, "no-kinematics"
+        F_out, f_out = kinematic_rows(F, f, X[1:], self.kinematics)
+        return F_out, f_out, ""
 
 
 def _finite(a: FloatArray) -> bool:

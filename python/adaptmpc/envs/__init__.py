@@ -19,11 +19,11 @@ from typing import TYPE_CHECKING, Any
 from adaptmpc.envs.specs import TASKS, TASKS_SPECS, TaskSpec
 
 if TYPE_CHECKING:
-    from adaptmpc.envs.env import ArmTaskEnv, make, solve_ik, task_cost
+    from adaptmpc.envs.env import ArmKinematics, ArmTaskEnv, make, solve_ik, task_cost
 
-__all__ = ["TASKS", "TASKS_SPECS", "ArmTaskEnv", "TaskSpec", "make", "solve_ik", "task_cost"]
+__all__ = ["TASKS", "TASKS_SPECS", "ArmKinematics", "ArmTaskEnv", "TaskSpec", "make", "solve_ik", "task_cost"]
 
-_ENV_NAMES = ("ArmTaskEnv", "make", "solve_ik", "task_cost")
+_ENV_NAMES = ("ArmKinematics", "ArmTaskEnv", "make", "solve_ik", "task_cost")
 
 
 def __getattr__(name: str) -> Any:

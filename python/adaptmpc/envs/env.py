@@ -286,6 +286,36 @@ def _joint_vector(name: str, value: object) -> np.ndarray:
     return np.asarray(arr, dtype=float)
 
 
+class ArmKinematics:
+    """The arm's kinematics for the controller's points' rows
+    (:class:`~adaptmpc.controllers.kinematics.PointKinematics`): at joint
+    angles q the three points' positions and their Jacobian (9, 7), from
+    the task's MuJoCo model (the arm and its held object), as
+    :meth:`ArmTaskEnv.state` defines them. Its own MjData: the
+    environment's simulation is not touched."""
+
+    def __init__(self, env: ArmTaskEnv) -> None:
+        from adaptmpc.controllers.kinematics import StateLayout
+
+        base = getattr(env, "unwrapped", env)
+        self.model, self.built = base.model, base.built
+        self.data = mujoco.MjData(self.model)
+        self._jac = np.zeros((3, self.model.nv))
+        self.layout = StateLayout(q=slice(0, 7), dq=slice(7, 14), points=POINTS_SLICE,
+                                  point_velocities=POINT_VEL_SLICE)
+
+    def __call__(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        d = self.data
+        d.qpos[self.built.joint_qpos] = q
+        mujoco.mj_kinematics(self.model, d)
+        mujoco.mj_comPos(self.model, d)
+        J = np.empty((9, 7))
+        for k, site in enumerate(self.built.point_sites):
+            mujoco.mj_jacSite(self.model, d, self._jac, None, site)
+            J[3 * k:3 * k + 3] = self._jac[:, self.built.joint_dof]
+        return d.site_xpos[self.built.point_sites].ravel().copy(), J
+
+
 def make(name_or_spec: str | TaskSpec, seed: int | None = None, target_error: float = 0.0, **kwargs: Any) -> ArmTaskEnv:
     """An environment for a task name (see ``TASKS``) or a :class:`TaskSpec`;
     with ``seed`` it is reset once with that seed."""

@@ -25,7 +25,8 @@ EXTRAS: dict[str, dict[str, str]] = {
     "learn": {"torch": "torch", "sklearn": "scikit-learn", "matplotlib": "matplotlib"},
     "ray": {"ray": "ray"},
 }
-ROBUSTNESS_METHODS = ("nn2-only", "adapt-nn2", "adapt-nn2-fixed", "adapt-nn2-tv", "nn2s-only", "adapt-nn2s-tv")
+ROBUSTNESS_METHODS = ("nn2-only", "adapt-nn2", "adapt-nn2-fixed", "adapt-nn2-tv", "adapt-nn2-tvk", "nn2-tvk-only",
+                      "nn2s-only", "adapt-nn2s-tv")
 
 
 def _installed(module: str) -> bool:

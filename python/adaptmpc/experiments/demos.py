@@ -1,8 +1,8 @@
 """The demonstrations. The main one (``make demo``, ``adaptmpc demo``):
-one-shot insertion of the cylindrical peg by our variant (adapt-nn2-tv: the
+one-shot insertion of the cylindrical peg by our variant (adapt-nn2-tvk: the
 paper's network #2 adapted online with the fixed forgetting rule, the
-divergence guard and a model per plan step, the best method on development
-seeds, 103/128), with the
+divergence guard, a model per plan step and the points' rows from the arm's
+kinematics; 121/128 on development seeds, the best adaptive method), with the
 shipped prior that was trained without any insertion of that peg; it prints the outcome beside the method's measured success rate on
 the task (the README's trial-seed table) and writes an animated GIF of the
 episode and a plot of distance, beta, N and rho with the contact steps. The
@@ -22,7 +22,7 @@ import numpy as np
 from adaptmpc.core import ILQR, EndEffectorCost
 
 
-DEMO_METHOD = "adapt-nn2-tv"
+DEMO_METHOD = "adapt-nn2-tvk"
 
 
 def run_one_shot_demo(task: str = "insert-cylinder", seed: int = 0, out: Path = Path("runs/demo"),

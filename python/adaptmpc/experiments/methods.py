@@ -42,16 +42,17 @@ class TaskAdaptiveMPC:
     targets the environment gives for the new episode."""
 
     def __init__(self, env: ArmTaskEnv, prior: DynamicsPrior, *, adapt: bool = True, time_varying: bool = False,
-                 fixed_forgetting: bool = False, guard: float | None = None) -> None:
+                 fixed_forgetting: bool = False, guard: float | None = None, kinematics: bool = False) -> None:
         from adaptmpc.controllers.adaptive import AdaptiveMPC
         from adaptmpc.core import FIXED_FORGETTING, ForgettingOptions
-        from adaptmpc.envs.env import task_cost
+        from adaptmpc.envs.env import ArmKinematics, task_cost
 
         self.env = env
         forgetting = FIXED_FORGETTING if fixed_forgetting else ForgettingOptions()
         self.mpc: AdaptiveMPC = AdaptiveMPC(prior, task_cost(env), u_min=-env.torque_limits,
                                             u_max=env.torque_limits, adapt=adapt, forgetting=forgetting,
-                                            time_varying=time_varying, guard=guard)
+                                            time_varying=time_varying, guard=guard,
+                                            kinematics=ArmKinematics(env) if kinematics else None)
 
     def reset(self, x0: FloatArray, *, seed: int | None = None) -> None:
         self.mpc.reset(x0, seed=seed, targets=self.env.targets_given)
@@ -68,7 +69,8 @@ def _adaptive(method: Method, env: ArmTaskEnv, sources: PriorSources) -> Control
     assert method.prior is not None
     prior = load_prior(method.prior, env.task.name, sources.data, sources.priors)
     return TaskAdaptiveMPC(env, prior, adapt=method.adapt, time_varying=method.time_varying,
-                           fixed_forgetting=method.fixed_forgetting, guard=method.guard)
+                           fixed_forgetting=method.fixed_forgetting, guard=method.guard,
+                           kinematics=method.kinematics)
 
 
 def _oracle(method: Method, env: ArmTaskEnv, sources: PriorSources) -> Controller:
@@ -96,10 +98,12 @@ class Method:
             cross insertion, cylinder stacking, square stacking), if any.
         in_table: part of ``adaptmpc table`` by default.
         build: makes the controller for a task environment.
-        time_varying, fixed_forgetting, guard: our variant's parts (see
-            :class:`~adaptmpc.controllers.AdaptiveMPC`): a model per horizon
-            step, the fixed forgetting rule (:data:`~adaptmpc.core.FIXED_FORGETTING`)
-            and the divergence guard's ratio (None: off).
+        time_varying, fixed_forgetting, guard, kinematics: our variants'
+            parts (see :class:`~adaptmpc.controllers.AdaptiveMPC`): a model
+            per horizon step, the fixed forgetting rule
+            (:data:`~adaptmpc.core.FIXED_FORGETTING`), the divergence guard's
+            ratio (None: off) and the points' rows from the arm's kinematics
+            (:class:`~adaptmpc.envs.ArmKinematics`).
     """
 
     name: str
@@ -112,6 +116,7 @@ class Method:
     time_varying: bool = False
     fixed_forgetting: bool = False
     guard: float | None = None
+    kinematics: bool = False
 
     def __post_init__(self) -> None:
         if self.prior is not None and self.prior not in PRIOR_KINDS:
@@ -135,6 +140,10 @@ METHODS: dict[str, Method] = {m.name: m for m in (
            fixed_forgetting=True, guard=3.0),
     Method("adapt-nn2-tv", "ours: adapt-nn2-fixed with a model per plan step", prior="nn2",
            time_varying=True, fixed_forgetting=True, guard=3.0),
+    Method("adapt-nn2-tvk", "ours: adapt-nn2-tv, the points' rows from the arm's kinematics", prior="nn2",
+           time_varying=True, fixed_forgetting=True, guard=3.0, kinematics=True),
+    Method("nn2-tvk-only", "ours: adapt-nn2-tvk's twin: network #2 without adaptation", prior="nn2", adapt=False,
+           time_varying=True, kinematics=True),
     Method("nn2s-only", "ours: network nn2s (SiLU 128-128) without adaptation", prior="nn2s", adapt=False),
     Method("adapt-nn2s-tv", "ours: network nn2s, fixed forgetting and guard, a model per plan step", prior="nn2s",
            time_varying=True, fixed_forgetting=True, guard=3.0),

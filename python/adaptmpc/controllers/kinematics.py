@@ -1,0 +1,104 @@
+"""The points' rows of a plan's models from the arm's known kinematics.
+
+A state of the form [q; dq; points; point velocities], where the points are
+the forward kinematics of q and their velocities J(q) dq (J the points'
+Jacobian), has rows that a learned model need not learn: given its rows for
+q' and dq', the points follow. At every plan step k, with q_n the joint
+configuration of the nominal's next state and J = J(q_n),
+
+    p' = FK(q_n) + J (q' - q_n),    v' = J dq',
+
+both linear in [x; u] through the model's rows for q' and dq'; the learned
+rows for the points are dropped (exact to first order in q' - q_n, and for
+v' up to the change of J over one step). The arm's kinematics are known for
+any real robot (its kinematic model and the held object's tip points); the
+dynamics of the joints, contact included, stay learned and adapted.
+
+Measured (docs/notebook.md, 2026-12-15): the network prior's torque
+response of the points' velocities is 72-97 % wrong in the closed loop
+(its joints' 35-41 %), and these rows lift adapt-nn2-tv from 103 to 121 of
+128 development episodes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from adaptmpc.core import FloatArray
+
+
+@dataclass(frozen=True)
+class StateLayout:
+    """Where the joints, the points and their velocities sit in the state:
+    four slices of nq, nq, 3P and 3P entries."""
+
+    q: slice
+    dq: slice
+    points: slice
+    point_velocities: slice
+
+    def check(self, dx: int) -> tuple[int, int]:
+        """(nq, 3P) for a state of dx entries; ValueError when the slices do
+        not fit it (each a contiguous range within [0, dx), q and dq of one
+        length, points and their velocities of one length, a multiple of 3)."""
+        lengths = []
+        for s in (self.q, self.dq, self.points, self.point_velocities):
+            if not (isinstance(s, slice) and isinstance(s.start, int) and isinstance(s.stop, int)
+                    and s.step in (None, 1) and 0 <= s.start < s.stop <= dx):
+                raise ValueError(f"the layout's slices must be contiguous ranges within a state of {dx}; got {s!r}")
+            lengths.append(s.stop - s.start)
+        nq, _, npt, _ = lengths
+        if lengths[1] != nq or lengths[3] != npt or npt % 3:
+            raise ValueError(f"the layout's slices must give q and dq of one length and points and their "
+                             f"velocities of one length, a multiple of 3; got lengths {lengths}")
+        return nq, npt
+
+
+class PointKinematics(Protocol):
+    """The arm's kinematics: ``kinematics(q)`` gives the points' positions
+    (3P,) and their Jacobian (3P, nq) at configuration q; ``layout`` says
+    where they sit in the state."""
+
+    layout: StateLayout
+
+    def __call__(self, q: FloatArray) -> tuple[FloatArray, FloatArray]: ...
+
+
+def kinematic_rows(F: FloatArray, f: FloatArray, X_next: FloatArray,
+                   kinematics: PointKinematics) -> tuple[FloatArray, FloatArray]:
+    """The stacks (F (T, dX, dX + dU), f (T, dX)) with the points' rows
+    replaced (see the module docstring); X_next (T, dX) holds the nominal's
+    next state of every step (its q is where J is taken). New arrays; the
+    inputs are not changed. ValueError for shapes that do not fit or a
+    kinematics that returns the wrong shapes or values that are not finite."""
+    F, f, X_next = np.asarray(F, dtype=float), np.asarray(f, dtype=float), np.asarray(X_next, dtype=float)
+    if F.ndim != 3 or f.shape != F.shape[:2] or X_next.shape != F.shape[:2]:
+        raise ValueError(f"F must be (T, dX, dX + dU) with f and X_next (T, dX); got {F.shape}, {f.shape}, "
+                         f"{X_next.shape}")
+    layout = kinematics.layout
+    nq, npt = layout.check(F.shape[1])
+    T = F.shape[0]
+    P, J = np.empty((T, npt)), np.empty((T, npt, nq))
+    for k in range(T):
+        q_n = X_next[k, layout.q]
+        p, Jk = kinematics(q_n)
+        p, Jk = np.asarray(p, dtype=float), np.asarray(Jk, dtype=float)
+        if p.shape != (npt,) or Jk.shape != (npt, nq):
+            raise ValueError(f"the kinematics must return positions ({npt},) and a Jacobian ({npt}, {nq}); got "
+                             f"{p.shape} and {Jk.shape}")
+        P[k], J[k] = p, Jk
+    if not (np.isfinite(P).all() and np.isfinite(J).all()):
+        raise ValueError("the kinematics returned values that are not finite")
+    out_F, out_f = F.copy(), f.copy()
+    q_n = X_next[:, layout.q]
+    out_F[:, layout.points] = np.einsum("tpq,tqz->tpz", J, F[:, layout.q])
+    out_f[:, layout.points] = P - np.einsum("tpq,tq->tp", J, q_n) + np.einsum("tpq,tq->tp", J, f[:, layout.q])
+    out_F[:, layout.point_velocities] = np.einsum("tpq,tqz->tpz", J, F[:, layout.dq])
+    out_f[:, layout.point_velocities] = np.einsum("tpq,tq->tp", J, f[:, layout.dq])
+    return out_F, out_f
+
+
+__all__ = ["PointKinematics", "StateLayout", "kinematic_rows"]

@@ -1,0 +1,121 @@
+"""The points' rows from the arm's kinematics: the arm's kinematics agree
+with the environment's state, the rows are exact where the kinematics are
+linear, and bad input is refused."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from adaptmpc.controllers.kinematics import StateLayout, kinematic_rows
+
+LAYOUT = StateLayout(q=slice(0, 2), dq=slice(2, 4), points=slice(4, 7), point_velocities=slice(7, 10))
+
+
+class LinearKinematics:
+    """p = A q + b, so J = A everywhere."""
+
+    layout = LAYOUT
+
+    def __init__(self, A: np.ndarray, b: np.ndarray) -> None:
+        self.A, self.b = A, b
+
+    def __call__(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return self.A @ q + self.b, self.A.copy()
+
+
+def test_the_arm_kinematics_give_the_states_points_and_their_velocities() -> None:
+    from adaptmpc.envs import ArmKinematics, make
+
+    env = make("insert-cross")
+    x, _ = env.reset(seed=3)
+    rng = np.random.default_rng(0)
+    kin = ArmKinematics(env)
+    for _ in range(5):
+        x, *_ = env.step(rng.uniform(-1, 1, 7) * env.torque_limits)
+        p, J = kin(x[0:7])
+        np.testing.assert_allclose(p, x[14:23], atol=1e-12)
+        np.testing.assert_allclose(J @ x[7:14], x[23:32], atol=1e-12)
+    before = env.state()
+    kin(np.zeros(7))  # its own MjData: the simulation is untouched
+    np.testing.assert_array_equal(env.state(), before)
+
+
+def test_with_linear_kinematics_the_rows_predict_the_points_of_the_predicted_joints() -> None:
+    rng = np.random.default_rng(1)
+    T, dx, du = 4, 10, 2
+    kin = LinearKinematics(rng.normal(size=(3, 2)), rng.normal(size=3))
+    F, f = rng.normal(size=(T, dx, dx + du)), rng.normal(size=(T, dx))
+    X_next = rng.normal(size=(T, dx))
+    F2, f2 = kinematic_rows(F, f, X_next, kin)
+    for k in range(T):
+        z = rng.normal(size=dx + du)
+        y, y2 = F[k] @ z + f[k], F2[k] @ z + f2[k]
+        np.testing.assert_allclose(y2[:4], y[:4])  # the joints' rows are the model's
+        np.testing.assert_allclose(y2[4:7], kin.A @ y[0:2] + kin.b)
+        np.testing.assert_allclose(y2[7:10], kin.A @ y[2:4])
+    assert not np.allclose(F2, F)  # and the points' rows changed
+    np.testing.assert_array_equal(kinematic_rows(F, f, X_next, kin)[0], F2)  # the inputs are not changed
+
+
+def test_the_rows_use_the_jacobian_at_the_nominals_next_configuration() -> None:
+    calls: list[np.ndarray] = []
+
+    class Recording(LinearKinematics):
+        def __call__(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            calls.append(q.copy())
+            return super().__call__(q)
+
+    rng = np.random.default_rng(2)
+    X_next = rng.normal(size=(3, 10))
+    kinematic_rows(rng.normal(size=(3, 10, 12)), rng.normal(size=(3, 10)), X_next,
+                   Recording(np.eye(3, 2), np.zeros(3)))
+    np.testing.assert_array_equal(np.array(calls), X_next[:, 0:2])
+
+
+def test_bad_input_is_refused() -> None:
+    rng = np.random.default_rng(3)
+    kin = LinearKinematics(np.eye(3, 2), np.zeros(3))
+    F, f, X = rng.normal(size=(3, 10, 12)), rng.normal(size=(3, 10)), rng.normal(size=(3, 10))
+    with pytest.raises(ValueError, match=r"F must be \(T, dX, dX \+ dU\)"):
+        kinematic_rows(F[0], f, X, kin)
+    with pytest.raises(ValueError, match="layout's slices"):
+        kinematic_rows(rng.normal(size=(3, 9, 11)), rng.normal(size=(3, 9)), rng.normal(size=(3, 9)), kin)
+
+    class Wrong(LinearKinematics):
+        def __call__(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            return np.zeros(2), np.zeros((3, 2))
+
+    with pytest.raises(ValueError, match=r"positions \(3,\) and a Jacobian \(3, 2\)"):
+        kinematic_rows(F, f, X, Wrong(np.eye(3, 2), np.zeros(3)))
+    with pytest.raises(ValueError, match="not finite"):
+        kinematic_rows(F, f, X, LinearKinematics(np.full((3, 2), np.nan), np.zeros(3)))
+    with pytest.raises(ValueError, match="layout's slices"):
+        StateLayout(q=slice(0, 2), dq=slice(2, 5), points=slice(5, 8), point_velocities=slice(8, 11)).check(11)
+
+
+def test_the_controller_takes_kinematics_and_refuses_what_is_not() -> None:
+    from adaptmpc import AdaptiveMPC, LinearPrior
+    from adaptmpc.core import EndEffectorCost
+
+    rng = np.random.default_rng(4)
+    dx, du = 10, 2
+    P = rng.normal(size=(500, 2 * dx + du))
+    prior = LinearPrior(P.mean(0), np.cov(P.T))
+    cost = EndEffectorCost(dx, du, point_index=[4], targets=np.array([[0.1, 0.0, 0.2]]), R=1e-3 * np.eye(du))
+    with pytest.raises(TypeError, match="kinematics must be None or a PointKinematics"):
+        AdaptiveMPC(prior, cost, kinematics=object())  # type: ignore[arg-type]
+
+    class Short(LinearKinematics):
+        layout = StateLayout(q=slice(0, 2), dq=slice(2, 4), points=slice(4, 7), point_velocities=slice(7, 12))
+
+    with pytest.raises(ValueError, match="layout's slices"):
+        AdaptiveMPC(prior, cost, kinematics=Short(np.eye(3, 2), np.zeros(3)))
+    mpc = AdaptiveMPC(prior, cost, kinematics=LinearKinematics(np.eye(3, 2), np.zeros(3)), u_min=-np.ones(du),
+                      u_max=np.ones(du))
+    mpc.reset(np.zeros(dx), seed=0)
+    x = np.zeros(dx)
+    for _ in range(3):
+        u = mpc.act(x)
+        assert np.all(np.isfinite(u)) and np.all(np.abs(u) <= 1.0)
+        x = x + 0.01 * rng.normal(size=dx)
+    assert all(r.fallback == "" for r in mpc.records)
