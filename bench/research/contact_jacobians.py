@@ -16,7 +16,7 @@ from _common import dev_args, dev_parser
 from adaptmpc.controllers.oracle import OracleMPC
 from adaptmpc.envs import make
 from adaptmpc.experiments.episodes import controller_seed
-from adaptmpc.experiments.methods import make_controller
+from adaptmpc.experiments.methods import METHODS, make_controller
 from adaptmpc.priors.base import PriorContext
 
 # rows of the 32-dim state: q 0-6, dq 7-13, the three points 14-22, their velocities 23-31
@@ -34,6 +34,8 @@ def main() -> int:
     args, seeds = dev_args(dev_parser(__doc__, tasks="insert-cross", seeds="132-135"))
     if "," in args.tasks:
         raise SystemExit("one task at a time")
+    if METHODS[args.method].kinematics:
+        raise SystemExit("the planned model is read before the kinematic rows; use a method without them")
     args.task = args.tasks
     rows: dict[tuple[str, str], list[tuple[float, float, float]]] = {
         (phase, group): [] for phase in ("contact", "free") for group in ROWS}

@@ -11,14 +11,14 @@ from typing import TYPE_CHECKING, Any
 
 from adaptmpc.controllers.adaptive import AdaptiveMPC, StepRecord
 from adaptmpc.controllers.base import Controller, ZeroController
-from adaptmpc.controllers.kinematics import PointKinematics, StateLayout, kinematic_rows
+from adaptmpc.controllers.kinematics import KinematicsNotFinite, PointKinematics, StateLayout, kinematic_rows
 from adaptmpc.controllers.mpc import DEFAULT_EXPLORE_SCALE, MPCOptions, RecedingHorizon
 
 if TYPE_CHECKING:
     from adaptmpc.controllers.oracle import OracleMPC
 
-__all__ = ["DEFAULT_EXPLORE_SCALE", "AdaptiveMPC", "Controller", "MPCOptions", "OracleMPC", "PointKinematics",
-           "RecedingHorizon", "StateLayout", "StepRecord", "ZeroController", "kinematic_rows"]
+__all__ = ["DEFAULT_EXPLORE_SCALE", "AdaptiveMPC", "Controller", "KinematicsNotFinite", "MPCOptions", "OracleMPC",
+           "PointKinematics", "RecedingHorizon", "StateLayout", "StepRecord", "ZeroController", "kinematic_rows"]
 
 
 def __getattr__(name: str) -> Any:

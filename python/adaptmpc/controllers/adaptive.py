@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from adaptmpc.controllers.kinematics import PointKinematics, StateLayout, kinematic_rows
+from adaptmpc.controllers.kinematics import KinematicsNotFinite, PointKinematics, StateLayout, kinematic_rows
 from adaptmpc.controllers.mpc import MPCOptions, RecedingHorizon, checked_seed
 from adaptmpc.core import (
     AdaptiveEstimator,
@@ -77,8 +77,9 @@ class StepRecord:
             Phi / n0 that overflows),
             "guard" (the divergence guard: planned under the prior's model),
             "single-model" (the time-varying variant fell back to one model),
-            "no-kinematics" (the nominal was not finite: the points' rows
-            stay the model's),
+            "no-kinematics" (the nominal, the kinematics along it or the
+            derived rows were not finite: the points' rows stay the
+            model's),
             "model-not-finite", "no-model" (nothing to plan under: the
             previous plan's next action, or zero torque), "planner-not-finite"
             (the plan overflowed: the same hold), "planner-indefinite" (iLQR
@@ -139,6 +140,13 @@ class AdaptiveMPC:
             is added to the prior's error, so an exact prior does not make
             every rounding error a divergence; the guard does not act at a
             step whose forgetting rule fell back, which has no prior error).
+        kinematics: None (as published) or the arm's kinematics
+            (:class:`~adaptmpc.controllers.kinematics.PointKinematics`, its
+            ``layout`` fitting the state): the points' rows of every plan
+            step's model are then derived from its joints' rows
+            (:func:`~adaptmpc.controllers.kinematics.kinematic_rows`, along
+            the nominal rolled out under the plan's models); called once at
+            construction (at q = 0) to check what it returns.
     """
 
     def __init__(self, prior: DynamicsPrior, cost: EndEffectorCost, *, options: MPCOptions = MPCOptions(),
@@ -173,7 +181,14 @@ class AdaptiveMPC:
             if not callable(kinematics) or not isinstance(layout, StateLayout):
                 raise TypeError(f"kinematics must be None or a PointKinematics (callable, with a StateLayout "
                                 f"'layout'), got {type(kinematics).__name__}")
-            layout.check(self.dx)
+            try:
+                nq, npt = layout.check(self.dx)
+                p, J = kinematics(np.zeros(nq))
+            except ValueError as err:
+                raise ValueError(f"kinematics: {err}") from err
+            if np.shape(p) != (npt,) or np.shape(J) != (npt, nq):
+                raise ValueError(f"kinematics must return positions ({npt},) and a Jacobian ({npt}, {nq}); got "
+                                 f"{np.shape(p)} and {np.shape(J)} at q = 0")
         self.kinematics = kinematics
         self.estimator = AdaptiveEstimator(self.dx, self.du, forgetting)
         self.reset(np.zeros(self.dx))
@@ -367,10 +382,12 @@ class AdaptiveMPC:
     def _kinematic(self, x: FloatArray, F: FloatArray, f: FloatArray) -> tuple[FloatArray, FloatArray, str]:
         """The plan's stacks with the points' rows from the kinematics, and
         "" or the fallback taken ("no-kinematics": the nominal rolled out
-        under the plan's models is not finite, the rows stay the model's)."""
+        under the plan's models, the kinematics along it or the rows derived
+        are not finite; the plan keeps the model's own rows)."""
         assert self.kinematics is not None
         U = self.planner.U
         H = U.shape[0]
+        F_in, f_in = F, f
         if F.ndim == 2:  # one model for the horizon: its rows, made per step
             F, f = np.broadcast_to(F, (H, *F.shape)), np.broadcast_to(f, (H, *f.shape))
         X = np.empty((H + 1, self.dx))
@@ -378,11 +395,16 @@ class AdaptiveMPC:
         with np.errstate(all="ignore"):
             for k in range(H):
                 X[k + 1] = F[k, :, :self.dx] @ X[k] + F[k, :, self.dx:] @ U[k] + f[k]
-        if not _finite(X):
-            log.warning("the nominal under the plan's models is not finite; the points' rows stay the model's")
-            return F, f, "no-kinematics"
-        F_out, f_out = kinematic_rows(F, f, X[1:], self.kinematics)
-        return F_out, f_out, ""
+            if _finite(X):
+                try:
+                    F_out, f_out = kinematic_rows(F, f, X[1:], self.kinematics)
+                    if _finite(F_out) and _finite(f_out):
+                        return F_out, f_out, ""
+                except KinematicsNotFinite:
+                    pass
+        log.warning("the nominal, the kinematics along it or the rows derived are not finite; the points' rows "
+                    "stay the model's")
+        return F_in, f_in, "no-kinematics"
 
 
 def _finite(a: FloatArray) -> bool:

@@ -9,15 +9,16 @@ configuration of the nominal's next state and J = J(q_n),
     p' = FK(q_n) + J (q' - q_n),    v' = J dq',
 
 both linear in [x; u] through the model's rows for q' and dq'; the learned
-rows for the points are dropped (exact to first order in q' - q_n, and for
-v' up to the change of J over one step). The arm's kinematics are known for
+rows for the points are dropped (exact to first order in q' - q_n; v'
+leaves out the change of J between q_n and q', (dJ/dq)(q' - q_n) dq'). The arm's kinematics are known for
 any real robot (its kinematic model and the held object's tip points); the
 dynamics of the joints, contact included, stay learned and adapted.
 
 Measured (docs/notebook.md, 2026-12-15): the network prior's torque
-response of the points' velocities is 72-97 % wrong in the closed loop
-(its joints' 35-41 %), and these rows lift adapt-nn2-tv from 103 to 121 of
-128 development episodes.
+response of the points' velocities is 72-91 % wrong in the closed loop
+(the model planned under 73-97 %; the joints' velocities 37-41 %), and
+these rows lift adapt-nn2-tv from 103 to 119 of 128 development episodes
+(adapt-nn2-tvk).
 """
 
 from __future__ import annotations
@@ -44,17 +45,26 @@ class StateLayout:
         """(nq, 3P) for a state of dx entries; ValueError when the slices do
         not fit it (each a contiguous range within [0, dx), q and dq of one
         length, points and their velocities of one length, a multiple of 3)."""
-        lengths = []
+        lengths: list[int] = []
+        taken: set[int] = set()
         for s in (self.q, self.dq, self.points, self.point_velocities):
             if not (isinstance(s, slice) and isinstance(s.start, int) and isinstance(s.stop, int)
                     and s.step in (None, 1) and 0 <= s.start < s.stop <= dx):
                 raise ValueError(f"the layout's slices must be contiguous ranges within a state of {dx}; got {s!r}")
             lengths.append(s.stop - s.start)
+            if taken & set(range(s.start, s.stop)):
+                raise ValueError(f"the layout's slices must not overlap; got {self!r}")
+            taken |= set(range(s.start, s.stop))
         nq, _, npt, _ = lengths
         if lengths[1] != nq or lengths[3] != npt or npt % 3:
             raise ValueError(f"the layout's slices must give q and dq of one length and points and their "
                              f"velocities of one length, a multiple of 3; got lengths {lengths}")
         return nq, npt
+
+
+class KinematicsNotFinite(ValueError):
+    """The kinematics returned NaN or inf (a numerical failure: the
+    controller falls back to the model's own rows)."""
 
 
 class PointKinematics(Protocol):
@@ -73,7 +83,8 @@ def kinematic_rows(F: FloatArray, f: FloatArray, X_next: FloatArray,
     replaced (see the module docstring); X_next (T, dX) holds the nominal's
     next state of every step (its q is where J is taken). New arrays; the
     inputs are not changed. ValueError for shapes that do not fit or a
-    kinematics that returns the wrong shapes or values that are not finite."""
+    kinematics that returns the wrong shapes; :class:`KinematicsNotFinite`
+    (a ValueError) for values that are not finite."""
     F, f, X_next = np.asarray(F, dtype=float), np.asarray(f, dtype=float), np.asarray(X_next, dtype=float)
     if F.ndim != 3 or f.shape != F.shape[:2] or X_next.shape != F.shape[:2]:
         raise ValueError(f"F must be (T, dX, dX + dU) with f and X_next (T, dX); got {F.shape}, {f.shape}, "
@@ -91,7 +102,7 @@ def kinematic_rows(F: FloatArray, f: FloatArray, X_next: FloatArray,
                              f"{p.shape} and {Jk.shape}")
         P[k], J[k] = p, Jk
     if not (np.isfinite(P).all() and np.isfinite(J).all()):
-        raise ValueError("the kinematics returned values that are not finite")
+        raise KinematicsNotFinite("the kinematics returned values that are not finite")
     out_F, out_f = F.copy(), f.copy()
     q_n = X_next[:, layout.q]
     out_F[:, layout.points] = np.einsum("tpq,tqz->tpz", J, F[:, layout.q])
@@ -101,4 +112,4 @@ def kinematic_rows(F: FloatArray, f: FloatArray, X_next: FloatArray,
     return out_F, out_f
 
 
-__all__ = ["PointKinematics", "StateLayout", "kinematic_rows"]
+__all__ = ["KinematicsNotFinite", "PointKinematics", "StateLayout", "kinematic_rows"]

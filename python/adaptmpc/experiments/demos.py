@@ -2,7 +2,7 @@
 one-shot insertion of the cylindrical peg by our variant (adapt-nn2-tvk: the
 paper's network #2 adapted online with the fixed forgetting rule, the
 divergence guard, a model per plan step and the points' rows from the arm's
-kinematics; 121/128 on development seeds, the best adaptive method), with the
+kinematics; 119/128 on development seeds, the best adaptive method), with the
 shipped prior that was trained without any insertion of that peg; it prints the outcome beside the method's measured success rate on
 the task (the README's trial-seed table) and writes an animated GIF of the
 episode and a plot of distance, beta, N and rho with the contact steps. The
