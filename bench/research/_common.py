@@ -4,10 +4,13 @@ script alters."""
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
 from collections.abc import Callable
 from typing import Any
 
+import numpy as np
+from adaptmpc.core import AdaptiveEstimator, ForgettingOptions
 from adaptmpc.envs import make
 from adaptmpc.experiments.cli import _parse_seeds as parse_seeds
 from adaptmpc.experiments.episodes import run_episode
@@ -58,3 +61,22 @@ def success_counts(method: str, tasks: str, seeds: list[int], alter: Callable[[A
         counts.append(successes)
         print(f"  {task}: {successes}/{len(seeds)}", flush=True)
     return counts
+
+
+def override_rule(mpc: Any, eta0: float | None = None, nu0: float | None = None,
+                  guard: str = "method") -> ForgettingOptions:
+    """Gives an AdaptiveMPC another eta0 or nu0 (None: its own) and guard
+    ("method": its own, "none": off, or a ratio), with a fresh estimator;
+    returns the forgetting options in force."""
+    options = dataclasses.replace(mpc.forgetting, eta0=mpc.forgetting.eta0 if eta0 is None else eta0,
+                                  nu0=mpc.forgetting.nu0 if nu0 is None else nu0)
+    mpc.forgetting, mpc.estimator = options, AdaptiveEstimator(mpc.dx, mpc.du, options)
+    if guard != "method":
+        mpc.guard = None if guard == "none" else float(guard)
+    return options
+
+
+def seen_contacts(record: Any) -> np.ndarray:
+    """Per control step, whether the step the forgetting rule sees there was
+    in contact (contacts[t] follows action t; act t + 1 sees that step)."""
+    return np.r_[False, np.array(record.contacts[:-1], dtype=bool)]

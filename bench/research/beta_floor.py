@@ -8,19 +8,13 @@ contact of an episode against its median over the episode.
 """
 from __future__ import annotations
 
-import dataclasses
 import sys
 
 import numpy as np
-from _common import dev_args, dev_parser
-from adaptmpc.core import AdaptiveEstimator
+from _common import dev_args, dev_parser, override_rule, seen_contacts
 from adaptmpc.envs import make
 from adaptmpc.experiments.episodes import run_episode
 from adaptmpc.experiments.methods import make_controller
-
-
-def _guard(text: str) -> float | None:
-    return None if text == "none" else float(text)
 
 
 def main() -> int:
@@ -39,18 +33,12 @@ def main() -> int:
                 env = make(task)
                 ctl = make_controller(args.method, env)
                 mpc = ctl.mpc  # type: ignore[attr-defined]
-                options = dataclasses.replace(
-                    mpc.forgetting, eta0=mpc.forgetting.eta0 if eta0 is None else eta0,
-                    nu0=mpc.forgetting.nu0 if args.nu0 is None else args.nu0)
-                mpc.forgetting, mpc.estimator = options, AdaptiveEstimator(mpc.dx, mpc.du, options)
-                if args.guard != "method":
-                    mpc.guard = _guard(args.guard)
+                options = override_rule(mpc, eta0, args.nu0, args.guard)
                 label = f"{args.method}, eta0 {options.eta0:g}, nu0 {options.nu0:g}, guard {mpc.guard}"
                 r = run_episode(env, ctl, seed)
                 successes += r.success
                 beta, N = np.array(r.diagnostics["beta"]), np.array(r.diagnostics["N"])
-                # contacts[t] follows action t; the rule sees that step at act t + 1
-                contact = np.r_[False, np.array(r.contacts[:-1], dtype=bool)]
+                contact = seen_contacts(r)
                 lo, hi = options.beta_bounds
                 low.append(np.mean(beta <= lo + 1e-9))
                 high.append(np.mean(beta >= hi - 1e-9))

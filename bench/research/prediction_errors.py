@@ -11,12 +11,11 @@ contact of each episode.
 """
 from __future__ import annotations
 
-import dataclasses
 import sys
 
 import numpy as np
-from _common import dev_args, dev_parser
-from adaptmpc.core import RHO_GUARD, AdaptiveEstimator
+from _common import dev_args, dev_parser, override_rule, seen_contacts
+from adaptmpc.core import RHO_GUARD
 from adaptmpc.envs import make
 from adaptmpc.experiments.episodes import run_episode
 from adaptmpc.experiments.methods import make_controller
@@ -26,11 +25,8 @@ def _episode(method: str, task: str, seed: int, eta0: float | None, guard: str) 
     env = make(task)
     ctl = make_controller(method, env)
     mpc = ctl.mpc  # type: ignore[attr-defined]
-    if eta0 is not None:
-        options = dataclasses.replace(mpc.forgetting, eta0=eta0)
-        mpc.forgetting, mpc.estimator = options, AdaptiveEstimator(mpc.dx, mpc.du, options)
-    if guard != "method":
-        mpc.guard = None if guard == "none" else float(guard)
+    if eta0 is not None or guard != "method":
+        override_rule(mpc, eta0, None, guard)
     post: list[float] = []
     act = mpc.act
 
@@ -44,7 +40,7 @@ def _episode(method: str, task: str, seed: int, eta0: float | None, guard: str) 
 
     mpc.act = probed
     r = run_episode(env, ctl, seed)
-    contact = np.r_[False, np.array(r.contacts[:-1], dtype=bool)]  # the step that act t sees
+    contact = seen_contacts(r)
     return {"emp": np.array(r.diagnostics["err_emp"], float), "prior": np.array(r.diagnostics["err_prior"], float),
             "post": np.array(post), "contact": contact, "success": np.array(r.success)}
 

@@ -45,16 +45,15 @@ class StateLayout:
         """(nq, 3P) for a state of dx entries; ValueError when the slices do
         not fit it (each a contiguous range within [0, dx), q and dq of one
         length, points and their velocities of one length, a multiple of 3)."""
-        lengths: list[int] = []
-        taken: set[int] = set()
-        for s in (self.q, self.dq, self.points, self.point_velocities):
+        slices = (self.q, self.dq, self.points, self.point_velocities)
+        for s in slices:
             if not (isinstance(s, slice) and isinstance(s.start, int) and isinstance(s.stop, int)
                     and s.step in (None, 1) and 0 <= s.start < s.stop <= dx):
                 raise ValueError(f"the layout's slices must be contiguous ranges within a state of {dx}; got {s!r}")
-            lengths.append(s.stop - s.start)
-            if taken & set(range(s.start, s.stop)):
-                raise ValueError(f"the layout's slices must not overlap; got {self!r}")
-            taken |= set(range(s.start, s.stop))
+        ranges = sorted((s.start, s.stop) for s in slices)
+        if any(b[0] < a[1] for a, b in zip(ranges, ranges[1:])):
+            raise ValueError(f"the layout's slices must not overlap; got {self!r}")
+        lengths = [s.stop - s.start for s in slices]
         nq, _, npt, _ = lengths
         if lengths[1] != nq or lengths[3] != npt or npt % 3:
             raise ValueError(f"the layout's slices must give q and dq of one length and points and their "

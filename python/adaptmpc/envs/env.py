@@ -46,30 +46,50 @@ POINT_VEL_SLICE = slice(23, 32)
 POINT_INDEX = (14, 17, 20)
 
 
+class ArmKinematics:
+    """The arm's kinematics (:class:`~adaptmpc.controllers.kinematics.PointKinematics`,
+    for the controller's points' rows, and the inverse kinematics): at joint
+    angles q the three points' positions (9,) and their Jacobian (9, 7), from
+    the task's MuJoCo model (the arm and its held object), as
+    :meth:`ArmTaskEnv.state` defines them. Built from an environment or its
+    built model; its own MjData, so no simulation is touched."""
+
+    def __init__(self, source: ArmTaskEnv | arm.BuiltModel) -> None:
+        from adaptmpc.controllers.kinematics import StateLayout
+
+        built = source if isinstance(source, arm.BuiltModel) else getattr(source, "unwrapped", source).built
+        self.model, self.built = built.model, built
+        self.data = mujoco.MjData(self.model)
+        self._jac = np.zeros((3, self.model.nv))
+        self.layout = StateLayout(q=slice(0, 7), dq=slice(7, 14), points=POINTS_SLICE,
+                                  point_velocities=POINT_VEL_SLICE)
+
+    def __call__(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        d = self.data
+        d.qpos[self.built.joint_qpos] = q
+        mujoco.mj_kinematics(self.model, d)
+        mujoco.mj_comPos(self.model, d)
+        J = np.empty((9, 7))
+        for k, site in enumerate(self.built.point_sites):
+            mujoco.mj_jacSite(self.model, d, self._jac, None, site)
+            J[3 * k:3 * k + 3] = self._jac[:, self.built.joint_dof]
+        return d.site_xpos[self.built.point_sites].ravel().copy(), J
+
+
 def solve_ik(built: arm.BuiltModel, targets: np.ndarray, q0: np.ndarray, iterations: int = 300) -> tuple[np.ndarray, float]:
     """Joint angles that put the three points at ``targets`` (3, 3), by damped
     least squares from ``q0`` within the joint ranges; returns (q, residual)."""
-    model = built.model
-    data = mujoco.MjData(model)
+    kinematics = ArmKinematics(built)
     q = np.array(q0, dtype=float)
-    jac = np.zeros((3, model.nv))
     damping = 1e-3
     for _ in range(iterations):
-        data.qpos[built.joint_qpos] = q
-        mujoco.mj_kinematics(model, data)
-        mujoco.mj_comPos(model, data)
-        err = (targets - data.site_xpos[built.point_sites]).ravel()
+        points, J = kinematics(q)
+        err = targets.ravel() - points
         if np.linalg.norm(err) < 1e-7:
             break
-        J = np.zeros((9, 7))
-        for k, site in enumerate(built.point_sites):
-            mujoco.mj_jacSite(model, data, jac, None, site)
-            J[3 * k : 3 * k + 3] = jac[:, built.joint_dof]
         step = np.linalg.solve(J.T @ J + damping * np.eye(7), J.T @ err)
         q = np.clip(q + step, arm.JOINT_LOWER, arm.JOINT_UPPER)
-    data.qpos[built.joint_qpos] = q
-    mujoco.mj_kinematics(model, data)
-    return q, float(np.linalg.norm(targets - data.site_xpos[built.point_sites]))
+    return q, float(np.linalg.norm(targets.ravel() - kinematics(q)[0]))
 
 
 # Seeds for the inverse kinematics of the seated pose; the solution kept is
@@ -284,36 +304,6 @@ def _joint_vector(name: str, value: object) -> np.ndarray:
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} contains NaN or inf")
     return np.asarray(arr, dtype=float)
-
-
-class ArmKinematics:
-    """The arm's kinematics for the controller's points' rows
-    (:class:`~adaptmpc.controllers.kinematics.PointKinematics`): at joint
-    angles q the three points' positions and their Jacobian (9, 7), from
-    the task's MuJoCo model (the arm and its held object), as
-    :meth:`ArmTaskEnv.state` defines them. Its own MjData: the
-    environment's simulation is not touched."""
-
-    def __init__(self, env: ArmTaskEnv) -> None:
-        from adaptmpc.controllers.kinematics import StateLayout
-
-        base = getattr(env, "unwrapped", env)
-        self.model, self.built = base.model, base.built
-        self.data = mujoco.MjData(self.model)
-        self._jac = np.zeros((3, self.model.nv))
-        self.layout = StateLayout(q=slice(0, 7), dq=slice(7, 14), points=POINTS_SLICE,
-                                  point_velocities=POINT_VEL_SLICE)
-
-    def __call__(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        d = self.data
-        d.qpos[self.built.joint_qpos] = q
-        mujoco.mj_kinematics(self.model, d)
-        mujoco.mj_comPos(self.model, d)
-        J = np.empty((9, 7))
-        for k, site in enumerate(self.built.point_sites):
-            mujoco.mj_jacSite(self.model, d, self._jac, None, site)
-            J[3 * k:3 * k + 3] = self._jac[:, self.built.joint_dof]
-        return d.site_xpos[self.built.point_sites].ravel().copy(), J
 
 
 def make(name_or_spec: str | TaskSpec, seed: int | None = None, target_error: float = 0.0, **kwargs: Any) -> ArmTaskEnv:

@@ -15,6 +15,7 @@ from typing import Sequence
 
 from adaptmpc.data import EPISODES_PER_TASK, FREE_MOTION_EPISODES
 from adaptmpc.envs.specs import TASKS
+from adaptmpc.experiments.demos import DEMO_METHOD
 from adaptmpc.experiments.methods import METHODS, TABLE_METHODS, method
 from adaptmpc.experiments.prior_cache import NETWORK_PRIORS, PRIOR_EXTRAS
 
@@ -359,7 +360,7 @@ def _add_trials(p: argparse.ArgumentParser) -> None:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="adaptmpc", description="One-shot manipulation with online dynamics adaptation.")
     sub = parser.add_subparsers(dest="command", required=True)
-    demo = sub.add_parser("demo", help="one-shot insertion by adapt-nn2-tv (or --core: the solver demo)")
+    demo = sub.add_parser("demo", help=f"one-shot insertion by {DEMO_METHOD} (or --core: the solver demo)")
     demo.add_argument("--seed", type=int, default=0)
     demo.add_argument("--task", default="insert-cylinder")
     demo.add_argument("--out", type=Path, default=Path("runs/demo"), help="folder for the GIF and the plot")
