@@ -30,13 +30,18 @@ bench: setup
 # prior data (collection policy 2, 960 000 transitions: about 17 minutes on 2
 # cores), then the three networks for each of the four hold-one-out splits
 # (30 epochs, cosine schedule, no early stop or time limit, so the result does
-# not depend on the machine's speed; 2-3 minutes per network). Deterministic
-# for a seed on one machine and thread count.
+# not depend on the machine's speed; 2-3 minutes per network), and nn1 and nn2
+# on every task (nn1-all, nn2-all: the priors for tasks no hold-one-out prior
+# lists). Deterministic for a seed on one machine and thread count.
 TRAIN := --epochs 30 --schedule cosine --patience 100 --time-limit 0 --quiet
 priors: setup
 	$(PY) -m adaptmpc collect --out data --workers 2
 	for arch in nn1 nn2 nn2s; do \
 	  OMP_NUM_THREADS=1 $(PY) -m adaptmpc train-prior --arch $$arch --exclude all --data data \
+	    --out python/adaptmpc/priors/shipped $(TRAIN) || exit 1; \
+	done
+	for arch in nn1 nn2; do \
+	  OMP_NUM_THREADS=1 $(PY) -m adaptmpc train-prior --arch $$arch --exclude none --data data \
 	    --out python/adaptmpc/priors/shipped $(TRAIN) || exit 1; \
 	done
 

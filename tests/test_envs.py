@@ -9,19 +9,22 @@ import numpy as np
 import pytest
 
 from adaptmpc import envs
-from adaptmpc.envs import TASKS, make, solve_ik, task_cost
+from adaptmpc.envs import NEW_TASKS, TASKS, TASKS_SPECS, make, solve_ik, task_cost
 from adaptmpc.envs.env import POINT_INDEX
 
 
-@pytest.fixture(scope="module", params=TASKS)
+@pytest.fixture(scope="module", params=TASKS + NEW_TASKS)
 def env(request):
     e = make(request.param)
     yield e
     e.close()
 
 
-def test_four_tasks_are_registered():
+def test_the_tasks_are_registered():
     assert TASKS == ("insert-cylinder", "insert-cross", "stack-cylinder", "stack-square")
+    assert NEW_TASKS == ("nail-bench", "nail-bench-friction", "ring-peg", "block-stack", "gear-shaft", "two-pin-part")
+    assert set(TASKS_SPECS) == set(TASKS + NEW_TASKS)
+    assert all(f"adaptmpc/{name}-v0" in gymnasium.registry for name in TASKS_SPECS)
     e = gymnasium.make("adaptmpc/insert-cross-v0")
     x, info = e.reset(seed=0)
     assert x.shape == (32,) and "distance" in info
@@ -85,7 +88,10 @@ def test_success_when_seated_and_not_two_centimetres_above(env):
     x = env.set_joint_state(q)
     info = env._info(x)
     assert info["success"] and info["distance"] < 1e-5
-    assert env.data.ncon == 0  # the clearance leaves room: seated without contact
+    if env.task.name == "block-stack":  # the block rests on the lower one, without penetrating it
+        assert env.data.ncon > 0 and min(env.data.contact[i].dist for i in range(env.data.ncon)) > -1e-6
+    else:
+        assert env.data.ncon == 0  # the clearance leaves room: seated without contact
     q_up, _ = solve_ik(env.built, env.targets_true + np.array([0, 0, 0.02]), q)
     info = env._info(env.set_joint_state(q_up))
     assert not info["success"] and info["distance"] == pytest.approx(0.02, abs=1e-4)

@@ -72,8 +72,9 @@ def test_eval_command_prints_the_success_count_and_writes_a_video(tmp_path):
     )
     assert result.returncode == 0, result.stderr
     assert "zero on stack-square: 0/2 successes" in result.stdout
-    gif = tmp_path / "videos" / "stack-square-zero-seed0.gif"
-    assert gif.is_file() and gif.stat().st_size > 10_000
+    mp4 = tmp_path / "videos" / "stack-square-zero-seed0.mp4"  # the video extra is part of the test set-up
+    assert mp4.is_file() and mp4.stat().st_size > 1_000 and mp4.read_bytes()[4:8] == b"ftyp"
+    assert f"wrote {mp4}" in result.stdout
     assert len((tmp_path / "episodes.jsonl").read_text().splitlines()) == 2
 
 

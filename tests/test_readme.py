@@ -47,3 +47,23 @@ def test_the_readme_trial_table_is_the_shipped_measured_rates():
     table = render_markdown(counts, list(counts))
     assert table.split("\n\n")[0].strip() in README.read_text()
     assert set(counts) == {m for m, spec in METHODS.items() if spec.in_table}
+
+
+def test_the_readme_new_task_table_is_the_shipped_measured_rates():
+    """The README's table of the six new tasks and the rates the demo prints
+    on them come from the same run (runs/table-new/rates-new.json)."""
+    import json
+
+    from adaptmpc.envs.specs import NEW_TASKS
+    from adaptmpc.experiments.table import (
+        MEASURED_RATES_NEW,
+        NEW_SUITE_METHODS,
+        render_robot_markdown,
+    )
+
+    rates = json.loads(MEASURED_RATES_NEW.read_text())
+    assert rates["seeds"] == list(range(25))
+    assert set(rates["successes"]) == set(NEW_SUITE_METHODS)
+    assert all(set(row) == set(NEW_TASKS) for row in rates["successes"].values())
+    table = render_robot_markdown(rates["successes"], list(NEW_SUITE_METHODS))
+    assert table.strip() in README.read_text()

@@ -46,6 +46,19 @@ def test_one_shot_demo_prints_the_outcome_and_writes_a_video_and_a_plot(tmp_path
     rates = json.loads((Path(adaptmpc.__file__).parent / "experiments" / "measured_rates.json").read_text())
     k, n = rates["successes"]["adapt-nn2-tvk"]["insert-cylinder"]
     assert f"measured: adapt-nn2-tvk succeeds on insert-cylinder in {k} of {n} first attempts" in result.stdout
-    gif = tmp_path / "insert-cylinder-adapt-nn2-tvk-seed0.gif"
+    mp4 = tmp_path / "insert-cylinder-adapt-nn2-tvk-seed0.mp4"
     png = tmp_path / "insert-cylinder-adapt-nn2-tvk-seed0.png"
-    assert gif.read_bytes()[:6] == b"GIF89a" and png.read_bytes()[:4] == b"\x89PNG"
+    assert mp4.read_bytes()[4:8] == b"ftyp" and png.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_the_demo_on_a_task_file_uses_the_all_task_prior_and_the_new_task_rates(tmp_path):
+    task = Path(__file__).resolve().parents[1] / "examples" / "tasks" / "gear-shaft.toml"
+    result = subprocess.run([sys.executable, "-m", "adaptmpc", "demo", "--task", str(task), "--no-video", "--out",
+                             str(tmp_path)], capture_output=True, text=True, check=False)
+    assert result.returncode == 0, result.stderr
+    assert "prior: nn2-all.pt" in result.stdout and "never on gear-shaft" in result.stdout
+    rates = json.loads((Path(adaptmpc.__file__).parent / "experiments" / "measured_rates_new.json").read_text())
+    k, n = rates["successes"]["adapt-nn2-tvk"]["gear-shaft"]
+    assert f"succeeds on gear-shaft in {k} of {n} first attempts" in result.stdout
+    assert "the README's new-task table" in result.stdout
+    assert not list(tmp_path.glob("*.mp4")) and (tmp_path / "gear-shaft-adapt-nn2-tvk-seed0.png").is_file()

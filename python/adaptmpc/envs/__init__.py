@@ -1,8 +1,11 @@
-"""The simulated task suite: a PR2-like 7-DoF arm in MuJoCo with four
-contact-rich manipulation tasks, as Gymnasium environments.
+"""The simulated task suite: a PR2-like 7-DoF arm in MuJoCo with the four
+contact-rich manipulation tasks of the paper's simulation (``TASKS``) and six
+modelled on its physical robot's (``NEW_TASKS``), as Gymnasium environments.
 
-``TaskSpec``, ``TASKS_SPECS`` and ``TASKS`` (:mod:`adaptmpc.envs.specs`) need
-NumPy only. The environment (``make``, ``ArmTaskEnv``, ``task_cost``,
+``TaskSpec``, ``TASKS_SPECS``, ``TASKS`` and ``NEW_TASKS``
+(:mod:`adaptmpc.envs.specs`) need NumPy only; task files
+(:mod:`adaptmpc.envs.taskfile`) need it and, to check that the arm reaches
+the task, MuJoCo. The environment (``make``, ``ArmTaskEnv``, ``task_cost``,
 ``solve_ik``; :mod:`adaptmpc.envs.env`) needs MuJoCo and Gymnasium (the
 ``sim`` extra) and is imported on first use. Importing this package
 registers the tasks with Gymnasium as ``adaptmpc/<task>-v0`` when Gymnasium
@@ -16,12 +19,12 @@ import importlib
 import importlib.util
 from typing import TYPE_CHECKING, Any
 
-from adaptmpc.envs.specs import TASKS, TASKS_SPECS, TaskSpec
+from adaptmpc.envs.specs import NEW_TASKS, TASKS, TASKS_SPECS, TaskSpec
 
 if TYPE_CHECKING:
     from adaptmpc.envs.env import ArmKinematics, ArmTaskEnv, make, solve_ik, task_cost
 
-__all__ = ["TASKS", "TASKS_SPECS", "ArmKinematics", "ArmTaskEnv", "TaskSpec", "make", "solve_ik", "task_cost"]
+__all__ = ["NEW_TASKS", "TASKS", "TASKS_SPECS", "ArmKinematics", "ArmTaskEnv", "TaskSpec", "make", "solve_ik", "task_cost"]
 
 _ENV_NAMES = ("ArmKinematics", "ArmTaskEnv", "make", "solve_ik", "task_cost")
 
@@ -37,7 +40,7 @@ def _register_with_gymnasium() -> None:
         return
     import gymnasium
 
-    for name in TASKS:
+    for name in TASKS_SPECS:
         env_id = f"adaptmpc/{name}-v0"
         if env_id not in gymnasium.registry:
             gymnasium.register(id=env_id, entry_point="adaptmpc.envs.env:make", kwargs={"name_or_spec": name},

@@ -15,7 +15,8 @@ with 5 steps per 20 Hz control step. Our own choices, documented here:
 * Only the held object and the fixture collide (the arm links are visual);
   contacts use MuJoCo's soft constraints with condim 3, sliding friction 0.2
   (smooth machined parts; at 0.5 the peg sticks on the rim it lands on and
-  the oracle fails on half of the cross insertions), and
+  the oracle fails on half of the cross insertions; a task may set its own,
+  ``TaskSpec.friction``), and
   ``solref = (0.02, 1)`` (the stiffest time constant that is stable at the
   0.01 s step). Pressing the object into the fixture at the torque limits
   then penetrates it by at most about 4 mm (tested).
@@ -69,7 +70,8 @@ POINT_SITES = ("ee_tip", "ee_axis", "ee_side")
 _OBJECT_BITS = dict(contype=1, conaffinity=2)
 _FIXTURE_BITS = dict(contype=2, conaffinity=1)
 _VISUAL_BITS = dict(contype=0, conaffinity=0)
-_CONTACT = dict(condim=3, friction=[0.2, 0.005, 0.0001], solref=[0.02, 1.0])
+_FRICTION = (0.2, 0.005, 0.0001)  # sliding, torsional, rolling
+_CONTACT = dict(condim=3, friction=list(_FRICTION), solref=[0.02, 1.0])
 
 
 @dataclass(frozen=True)
@@ -126,14 +128,28 @@ def new_spec() -> mujoco.MjSpec:
     return spec
 
 
-def object_geom(body: mujoco.MjsBody, **kwargs: Any) -> None:
-    """A geom of the held object (collides with the fixture only)."""
-    body.add_geom(rgba=[0.85, 0.45, 0.1, 1], mass=0, **_OBJECT_BITS, **_CONTACT, **kwargs)
+def _contact(friction: float | None) -> dict[str, Any]:
+    """The contact parameters, with the sliding friction replaced if given."""
+    if friction is None:
+        return _CONTACT
+    return {**_CONTACT, "friction": [friction, *_FRICTION[1:]]}
 
 
-def fixture_geom(body: mujoco.MjsBody, **kwargs: Any) -> None:
-    """A geom of the fixture (collides with the object only)."""
-    body.add_geom(rgba=[0.3, 0.5, 0.8, 1], **_FIXTURE_BITS, **_CONTACT, **kwargs)
+def object_geom(body: mujoco.MjsBody, friction: float | None = None, **kwargs: Any) -> None:
+    """A geom of the held object (collides with the fixture only; sliding
+    friction 0.2 unless given)."""
+    body.add_geom(rgba=[0.85, 0.45, 0.1, 1], mass=0, **_OBJECT_BITS, **_contact(friction), **kwargs)
+
+
+def fixture_geom(body: mujoco.MjsBody, friction: float | None = None, **kwargs: Any) -> None:
+    """A geom of the fixture (collides with the object only; sliding
+    friction 0.2 unless given)."""
+    body.add_geom(rgba=[0.3, 0.5, 0.8, 1], **_FIXTURE_BITS, **_contact(friction), **kwargs)
+
+
+def visual_geom(body: mujoco.MjsBody, **kwargs: Any) -> None:
+    """A geom that is only drawn (no mass, no collision)."""
+    body.add_geom(rgba=[0.85, 0.45, 0.1, 1], mass=0, **_VISUAL_BITS, **kwargs)
 
 
 def compile_model(spec: mujoco.MjSpec) -> BuiltModel:

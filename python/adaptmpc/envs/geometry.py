@@ -15,29 +15,131 @@ from adaptmpc.envs import arm
 from adaptmpc.envs.specs import TaskSpec
 
 
+def _axis_quat(angle: float) -> list[float]:
+    """Rotation by ``angle`` about the object's axis (the gripper's x)."""
+    return [math.cos(angle / 2), math.sin(angle / 2), 0.0, 0.0]
+
+
+def _vertical_quat(angle: float) -> list[float]:
+    """Rotation by ``angle`` about the world's z (a fixture's axis)."""
+    return [math.cos(angle / 2), 0.0, 0.0, math.sin(angle / 2)]
+
+
+def _rod(gripper: mujoco.MjsBody, task: TaskSpec, length: float) -> None:
+    """The 2 cm square rod from the grip point that carries a piece."""
+    arm.object_geom(gripper, friction=task.friction, type=mujoco.mjtGeom.mjGEOM_BOX, size=[length / 2, 0.01, 0.01],
+                    pos=[arm.GRIPPER_LENGTH + length / 2, 0, 0])
+
+
+def _ring(gripper: mujoco.MjsBody, task: TaskSpec, x: float, half_length: float, inner: float, width: float,
+          segments: int, skip: float = 0.0) -> None:
+    """A polygonal annulus about the object's axis centred at ``x``: flat
+    segments whose inner faces are tangent to the circle of radius
+    ``inner``; the segments within ``skip`` rad of the lateral +y direction
+    are left out (a keyway)."""
+    tangential = inner * math.tan(math.pi / segments) * 1.2 + width * math.tan(math.pi / segments)
+    for k in range(segments):
+        angle = 2 * math.pi * k / segments
+        if min(angle, 2 * math.pi - angle) < skip:
+            continue
+        d = inner + width / 2
+        arm.object_geom(gripper, friction=task.friction, type=mujoco.mjtGeom.mjGEOM_BOX,
+                        size=[half_length, width / 2, tangential], pos=[x, d * math.cos(angle), d * math.sin(angle)],
+                        quat=_axis_quat(angle))
+
+
+def _cage(gripper: mujoco.MjsBody, task: TaskSpec, ring_length: float, radius: float, outer: float) -> None:
+    """What holds a ring-like piece at the object's tip: a rod, a cap 0.15
+    from the tip and four struts at ``radius`` (at 45 degrees from the
+    lateral direction) down to the piece, leaving the bore free for the post."""
+    tip = arm.GRIPPER_LENGTH + task.object_length
+    cage = 0.15
+    _rod(gripper, task, task.object_length - cage)
+    arm.object_geom(gripper, friction=task.friction, type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.005, outer, outer],
+                    pos=[tip - cage + 0.005, 0, 0])
+    strut = (cage - 0.01 - ring_length) / 2
+    for k in range(4):
+        angle = math.pi / 4 + k * math.pi / 2
+        arm.object_geom(gripper, friction=task.friction, type=mujoco.mjtGeom.mjGEOM_BOX, size=[strut, 0.004, 0.004],
+                        pos=[tip - ring_length - strut, radius * math.cos(angle), radius * math.sin(angle)],
+                        quat=_axis_quat(angle))
+
+
 def _add_object(gripper: mujoco.MjsBody, task: TaskSpec) -> None:
     """The held object, its axis along the gripper's +x from the grip point."""
     g0 = arm.GRIPPER_LENGTH
     L = task.object_length
+    tip = g0 + L
+    f = task.friction
+    box = mujoco.mjtGeom.mjGEOM_BOX
     if task.object_shape == "cylinder":
-        arm.object_geom(gripper, type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[task.half_width, L / 2, 0],
+        arm.object_geom(gripper, friction=f, type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[task.half_width, L / 2, 0],
                         pos=[g0 + L / 2, 0, 0], quat=[math.cos(math.pi / 4), 0, math.sin(math.pi / 4), 0])
     elif task.object_shape == "cross":
         a, b = task.half_width, task.thickness
-        arm.object_geom(gripper, type=mujoco.mjtGeom.mjGEOM_BOX, size=[L / 2, a, b], pos=[g0 + L / 2, 0, 0])
-        arm.object_geom(gripper, type=mujoco.mjtGeom.mjGEOM_BOX, size=[L / 2, b, a], pos=[g0 + L / 2, 0, 0])
-    else:  # square tube on a rod: opening half-size = post half-width + clearance
+        arm.object_geom(gripper, friction=f, type=box, size=[L / 2, a, b], pos=[g0 + L / 2, 0, 0])
+        arm.object_geom(gripper, friction=f, type=box, size=[L / 2, b, a], pos=[g0 + L / 2, 0, 0])
+    elif task.object_shape == "square":  # a square-section nail
+        a = task.half_width
+        arm.object_geom(gripper, friction=f, type=box, size=[L / 2, a, a], pos=[g0 + L / 2, 0, 0])
+    elif task.object_shape == "square_tube":  # on a rod: opening half-size = post half-width + clearance
         rod = L - 0.15
         h = task.half_width + task.clearance
         wall = 0.01
-        arm.object_geom(gripper, type=mujoco.mjtGeom.mjGEOM_BOX, size=[rod / 2, 0.01, 0.01], pos=[g0 + rod / 2, 0, 0])
+        arm.object_geom(gripper, friction=f, type=box, size=[rod / 2, 0.01, 0.01], pos=[g0 + rod / 2, 0, 0])
         cx = g0 + rod + 0.075
-        arm.object_geom(gripper, type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.005, h + wall, h + wall], pos=[g0 + rod + 0.005, 0, 0])
+        arm.object_geom(gripper, friction=f, type=box, size=[0.005, h + wall, h + wall], pos=[g0 + rod + 0.005, 0, 0])
         for sy, sz in ((1, 0), (-1, 0), (0, 1), (0, -1)):
             size = [0.075, wall / 2 if sy else h + wall, wall / 2 if sz else h + wall]
-            arm.object_geom(gripper, type=mujoco.mjtGeom.mjGEOM_BOX, size=size,
+            arm.object_geom(gripper, friction=f, type=box, size=size,
                             pos=[cx, sy * (h + wall / 2), sz * (h + wall / 2)])
-    tip = g0 + L
+    elif task.object_shape == "ring":
+        inner, width, length = task.half_width + task.clearance, 0.012, 0.03
+        _ring(gripper, task, tip - length / 2, length / 2, inner, width, 16)
+        _cage(gripper, task, length, inner + width / 2, inner + width)
+    elif task.object_shape == "keyed_gear":
+        inner, width, length = task.half_width + task.clearance, 0.015, 0.03
+        key_proud = 0.006
+        slot = task.thickness + task.clearance  # the keyway's half-width
+        _ring(gripper, task, tip - length / 2, length / 2, inner, width, 24, skip=math.radians(25))
+        x = tip - length / 2
+        outer = inner + width
+        reach = outer * math.tan(math.radians(25))  # to the first segment kept on each side
+        for side in (1, -1):  # the keyway's side walls, then its back wall
+            arm.object_geom(gripper, friction=f, type=box, size=[length / 2, width / 2, (reach - slot) / 2],
+                            pos=[x, inner + width / 2, side * (slot + reach) / 2])
+        back = task.half_width + key_proud + task.clearance
+        arm.object_geom(gripper, friction=f, type=box, size=[length / 2, (outer - back) / 2, slot],
+                        pos=[x, (outer + back) / 2, 0])
+        for k in range(24):  # the teeth, drawn only
+            angle = 2 * math.pi * (k + 0.5) / 24
+            arm.visual_geom(gripper, type=box, size=[length / 2, 0.004, 0.003],
+                            pos=[x, (outer + 0.003) * math.cos(angle), (outer + 0.003) * math.sin(angle)],
+                            quat=_axis_quat(angle))
+        _cage(gripper, task, length, inner + width / 2, outer)
+    elif task.object_shape == "recess_block":
+        outer = task.half_width + task.clearance + 0.027
+        length, recess = 0.06, task.depth + 0.005
+        h = task.half_width + task.clearance
+        wall = outer - h
+        _rod(gripper, task, L - length)
+        solid = length - recess
+        arm.object_geom(gripper, friction=f, type=box, size=[solid / 2, outer, outer], pos=[tip - length + solid / 2, 0, 0])
+        x = tip - recess / 2
+        for sy, sz in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+            size = [recess / 2, wall / 2 if sy else h, wall / 2 if sz else h]
+            if sy:
+                size[2] = outer
+            arm.object_geom(gripper, friction=f, type=box, size=size, pos=[x, sy * (h + wall / 2), sz * (h + wall / 2)])
+    else:  # two_pin_plate: two pins 1 cm longer than the holes are deep, on a plate
+        r, off = task.half_width, task.pin_offset
+        pin = task.depth + 0.01
+        for side in (1, -1):
+            arm.object_geom(gripper, friction=f, type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[r, pin / 2, 0],
+                            pos=[tip - pin / 2, side * off, 0], quat=[math.cos(math.pi / 4), 0, math.sin(math.pi / 4), 0])
+        arm.object_geom(gripper, friction=f, type=box, size=[0.005, off + r + 0.015, r + 0.02],
+                        pos=[tip - pin - 0.005, 0, 0])
+        _rod(gripper, task, L - pin - 0.01)
     gripper.add_site(name="ee_tip", pos=[tip, 0, 0], size=[0.006, 0, 0], rgba=[1, 0, 0, 1])
     gripper.add_site(name="ee_axis", pos=[tip - 0.15, 0, 0], size=[0.006, 0, 0], rgba=[0, 1, 0, 1])
     gripper.add_site(name="ee_side", pos=[tip - 0.15, 0.05, 0], size=[0.006, 0, 0], rgba=[0, 0, 1, 1])
@@ -53,49 +155,106 @@ def _add_point_sensors(spec: mujoco.MjSpec) -> None:
             sensor.name = f"{name}_{'pos' if kind == mujoco.mjtSensor.mjSENS_FRAMEPOS else 'vel'}"
 
 
+def _round_wall(body: mujoco.MjsBody, task: TaskSpec, centre: tuple[float, float], radius: float, wall: float,
+                floor: float, segments: int = 24) -> None:
+    """The wall of a round hole of ``radius`` about ``centre`` (x, y in the
+    fixture's frame) from ``floor`` up ``task.depth``: flat segments whose
+    inner faces are tangent to the circle, overlapping so they leave no gaps."""
+    K = segments
+    width = 2 * radius * math.tan(math.pi / K) * 1.2
+    for k in range(K):
+        ang = 2 * math.pi * k / K
+        d = radius + wall / 2
+        arm.fixture_geom(body, friction=task.friction, type=mujoco.mjtGeom.mjGEOM_BOX,
+                         size=[wall / 2, width / 2 + wall * math.tan(math.pi / K), task.depth / 2],
+                         pos=[centre[0] + d * math.cos(ang), centre[1] + d * math.sin(ang), floor + task.depth / 2],
+                         quat=_vertical_quat(ang))
+
+
 def _add_fixture(spec: mujoco.MjSpec, task: TaskSpec) -> None:
     """The fixture as one static body whose origin is the centre of its base."""
     body = spec.worldbody.add_body(name="fixture", pos=[task.target_xy[0], task.target_xy[1], task.table_z])
     H = task.fixture_height
     c = task.clearance
+    f = task.friction
     base = 0.12
-    spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.4, 0.4, 0.01],
+    box = mujoco.mjtGeom.mjGEOM_BOX
+    spec.worldbody.add_geom(type=box, size=[0.4, 0.4, 0.01],
                             pos=[task.target_xy[0], task.target_xy[1], task.table_z - 0.01], rgba=[0.5, 0.4, 0.3, 1],
                             contype=2, conaffinity=1)
+    floor = H - task.depth
+    zc = floor + task.depth / 2
     if task.fixture_shape == "round_hole":
-        r = task.half_width + c
-        K, wall = 24, 0.03
-        width = 2 * r * math.tan(math.pi / K) * 1.2  # overlapping segments leave no gaps
-        floor = H - task.depth
-        arm.fixture_geom(body, type=mujoco.mjtGeom.mjGEOM_BOX, size=[base, base, floor / 2], pos=[0, 0, floor / 2])
-        for k in range(K):
-            ang = 2 * math.pi * k / K
-            d = r + wall / 2
-            arm.fixture_geom(body, type=mujoco.mjtGeom.mjGEOM_BOX, size=[wall / 2, width / 2 + wall * math.tan(math.pi / K), task.depth / 2],
-                             pos=[d * math.cos(ang), d * math.sin(ang), floor + task.depth / 2],
-                             quat=[math.cos(ang / 2), 0, 0, math.sin(ang / 2)])
+        arm.fixture_geom(body, friction=f, type=box, size=[base, base, floor / 2], pos=[0, 0, floor / 2])
+        _round_wall(body, task, (0.0, 0.0), task.half_width + c, 0.03, floor)
     elif task.fixture_shape == "cross_hole":
         a, b = task.half_width + c, task.thickness + c
         Hh = a + 0.04
-        floor = H - task.depth
-        zc = floor + task.depth / 2
-        arm.fixture_geom(body, type=mujoco.mjtGeom.mjGEOM_BOX, size=[Hh, Hh, floor / 2], pos=[0, 0, floor / 2])
+        arm.fixture_geom(body, friction=f, type=box, size=[Hh, Hh, floor / 2], pos=[0, 0, floor / 2])
         q = (Hh - b) / 2
         for sx in (1, -1):
             for sy in (1, -1):  # the four corner blocks between the arms
-                arm.fixture_geom(body, type=mujoco.mjtGeom.mjGEOM_BOX, size=[q, q, task.depth / 2],
-                                 pos=[sx * (b + q), sy * (b + q), zc])
+                arm.fixture_geom(body, friction=f, type=box, size=[q, q, task.depth / 2], pos=[sx * (b + q), sy * (b + q), zc])
         e = (Hh - a) / 2
         for sx, sy in ((1, 0), (-1, 0), (0, 1), (0, -1)):  # caps beyond the arm tips
             size = [e if sx else b, e if sy else b, task.depth / 2]
-            arm.fixture_geom(body, type=mujoco.mjtGeom.mjGEOM_BOX, size=size, pos=[sx * (a + e), sy * (a + e), zc])
+            arm.fixture_geom(body, friction=f, type=box, size=size, pos=[sx * (a + e), sy * (a + e), zc])
+    elif task.fixture_shape == "square_hole":  # a bench with a square hole, its rim chamfered at 45 degrees
+        a = task.half_width + c
+        Hh = a + 0.04
+        ch = task.chamfer
+        arm.fixture_geom(body, friction=f, type=box, size=[Hh, Hh, floor / 2], pos=[0, 0, floor / 2])
+        e = (Hh - a) / 2
+        wall = (task.depth - ch) / 2  # the walls stop where the chamfer begins
+        for side in (1, -1):
+            arm.fixture_geom(body, friction=f, type=box, size=[e, Hh, wall], pos=[side * (a + e), 0, floor + wall])
+            arm.fixture_geom(body, friction=f, type=box, size=[a, e, wall], pos=[0, side * (a + e), floor + wall])
+            if ch > 0:  # above them: the rim beyond the chamfer, and the chamfer as a box turned 45 degrees
+                r = (Hh - a - ch) / 2
+                arm.fixture_geom(body, friction=f, type=box, size=[r, Hh, ch / 2], pos=[side * (Hh - r), 0, H - ch / 2])
+                arm.fixture_geom(body, friction=f, type=box, size=[a + ch, r, ch / 2], pos=[0, side * (Hh - r), H - ch / 2])
+                h = ch / math.sqrt(2)
+                turn = math.cos(math.pi / 8), math.sin(math.pi / 8)
+                arm.fixture_geom(body, friction=f, type=box, size=[h, a + ch, h], pos=[side * (a + ch), 0, H - ch],
+                                 quat=[turn[0], 0, turn[1], 0])
+                arm.fixture_geom(body, friction=f, type=box, size=[a + ch, h, h], pos=[0, side * (a + ch), H - ch],
+                                 quat=[turn[0], turn[1], 0, 0])
+    elif task.fixture_shape == "two_hole_block":
+        r, off, wall = task.half_width + c, task.pin_offset, 0.02
+        hs = r + wall  # the square about each hole that its round wall fills
+        X, Y = hs + 0.02, off + hs + 0.02
+        arm.fixture_geom(body, friction=f, type=box, size=[X, Y, floor / 2], pos=[0, 0, floor / 2])
+        for side in (1, -1):
+            arm.fixture_geom(body, friction=f, type=box, size=[(X - hs) / 2, Y, task.depth / 2], pos=[side * (hs + X) / 2, 0, zc])
+            arm.fixture_geom(body, friction=f, type=box, size=[hs, (Y - off - hs) / 2, task.depth / 2],
+                             pos=[0, side * (off + hs + Y) / 2, zc])
+            _round_wall(body, task, (0.0, side * off), r, wall, floor, 16)
+        if off > hs:
+            arm.fixture_geom(body, friction=f, type=box, size=[hs, off - hs, task.depth / 2], pos=[0, 0, zc])
     elif task.fixture_shape == "cylinder_post":
-        arm.fixture_geom(body, type=mujoco.mjtGeom.mjGEOM_BOX, size=[base, base, 0.005], pos=[0, 0, 0.005])
-        arm.fixture_geom(body, type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[task.half_width, H / 2, 0], pos=[0, 0, H / 2])
-    else:
-        arm.fixture_geom(body, type=mujoco.mjtGeom.mjGEOM_BOX, size=[base, base, 0.005], pos=[0, 0, 0.005])
+        arm.fixture_geom(body, friction=f, type=box, size=[base, base, 0.005], pos=[0, 0, 0.005])
+        arm.fixture_geom(body, friction=f, type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[task.half_width, H / 2, 0],
+                         pos=[0, 0, H / 2])
+    elif task.fixture_shape == "square_post":
+        arm.fixture_geom(body, friction=f, type=box, size=[base, base, 0.005], pos=[0, 0, 0.005])
         s = task.half_width
-        arm.fixture_geom(body, type=mujoco.mjtGeom.mjGEOM_BOX, size=[s, s, H / 2], pos=[0, 0, H / 2])
+        arm.fixture_geom(body, friction=f, type=box, size=[s, s, H / 2], pos=[0, 0, H / 2])
+    elif task.fixture_shape == "rounded_peg":  # a cylinder with a hemispherical top
+        r = task.half_width
+        arm.fixture_geom(body, friction=f, type=box, size=[base, base, 0.005], pos=[0, 0, 0.005])
+        arm.fixture_geom(body, friction=f, type=mujoco.mjtGeom.mjGEOM_CAPSULE, size=[r, (H - 2 * r) / 2, 0],
+                         pos=[0, 0, H / 2])
+    elif task.fixture_shape == "keyed_shaft":  # the key along the shaft at +y, 6 mm proud
+        r, key = task.half_width, task.thickness
+        arm.fixture_geom(body, friction=f, type=box, size=[base, base, 0.005], pos=[0, 0, 0.005])
+        arm.fixture_geom(body, friction=f, type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[r, H / 2, 0], pos=[0, 0, H / 2])
+        arm.fixture_geom(body, friction=f, type=box, size=[key, (0.006 + 0.003) / 2, H / 2],
+                         pos=[0, r + (0.006 - 0.003) / 2, H / 2])
+    else:  # stud_block: a block with a square stud, as tall as depth, on top
+        s = task.half_width
+        outer = s + c + 0.027
+        arm.fixture_geom(body, friction=f, type=box, size=[outer, outer, floor / 2], pos=[0, 0, floor / 2])
+        arm.fixture_geom(body, friction=f, type=box, size=[s, s, task.depth / 2], pos=[0, 0, zc])
 
 
 def build(task: TaskSpec) -> arm.BuiltModel:

@@ -1,10 +1,12 @@
 """What defines a task, without the simulator: :class:`TaskSpec`, the four
-contact-rich tasks of the paper (``TASKS_SPECS``, ``TASKS``) and where the
-end-effector points sit when the object is seated. Importing this module
-imports NumPy only; :mod:`adaptmpc.envs.geometry` turns a spec into a MuJoCo
-model.
+contact-rich tasks of the paper's simulated suite (``TASKS``), six more
+modelled on its physical robot's tasks (``NEW_TASKS``), all of them in
+``TASKS_SPECS``, and where the end-effector points sit when the object is
+seated. Importing this module imports NumPy only;
+:mod:`adaptmpc.envs.geometry` turns a spec into a MuJoCo model.
 
-Geometry (metres). Every task has at most 3 mm clearance per side:
+Geometry (metres). Every task has at most 3 mm clearance per side. The
+paper's simulated suite:
 
 * ``insert-cylinder``: peg radius 0.028, length 0.30, into a round hole of
   radius 0.031 and depth 0.10 (the hole wall is 24 flat segments whose inner
@@ -16,25 +18,64 @@ Geometry (metres). Every task has at most 3 mm clearance per side:
   post of radius 0.028 and height 0.20;
 * ``stack-square``: the same piece over a square post of half-size 0.028.
 
-A new task is a new ``TaskSpec`` (see the README): choose ``kind``,
-``object_shape`` and ``fixture_shape`` from the shapes below, the dimensions,
-and where the fixture stands.
+Modelled on the paper's physical tasks (its Tables II and III):
+
+* ``nail-bench``: a square-section nail (half-size 0.015, length 0.25) into
+  a square hole of a bench (half-size 0.018, depth 0.08, bench 0.10 high,
+  a 1 cm lead-in chamfer at 45 degrees on the rim);
+  ``nail-bench-friction``: the same with sliding friction 0.6 instead of 0.2
+  (without the chamfer the oracle's nail sticks on the rim it lands on: 2 of
+  8 development episodes at 0.6, 5 of 8 at 0.4; with it 8 of 8).
+* ``ring-peg``: a ring (16 flat segments, inner radius 0.028, 0.012 wide,
+  0.03 along its axis, held by four struts of a 0.15 m cage) lowered 0.08
+  over a peg of radius 0.025 and height 0.16 with a hemispherical top.
+* ``block-stack``: a block (half-size 0.05, 0.06 along the axis) with a
+  square recess (half-size 0.023, 0.03 deep) placed onto a block with a
+  matching stud (half-size 0.02, 0.025 high) on a 0.10 m block.
+* ``gear-shaft``: a gear (bore radius 0.023 of 24 segments, 0.015 wide,
+  0.03 along its axis, with a keyway 0.014 wide and 0.009 deep; visual teeth)
+  slid 0.08 down a shaft of radius 0.02 and height 0.15 that carries a key
+  0.008 wide standing 0.006 proud: the gear goes on only within about 7
+  degrees of the key's orientation about the axis.
+* ``two-pin-part``: a plate with two pins (radius 0.012, 0.06 long, 0.08
+  apart) into two round holes (radius 0.015, depth 0.05) of a block: the
+  pose is fully constrained.
+
+A new task is a new ``TaskSpec`` (see the README), in Python or in a TOML
+file (:mod:`adaptmpc.envs.taskfile`): choose ``kind``, ``object_shape`` and
+``fixture_shape`` from the shapes below (an object that goes into a hole for
+``insert``, over a post for ``stack``), the dimensions, the friction, and
+where the fixture stands.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
+import re
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-OBJECT_SHAPES = ("cylinder", "cross", "square_tube")
+OBJECT_SHAPES = ("cylinder", "cross", "square_tube", "square", "ring", "recess_block", "keyed_gear", "two_pin_plate")
 _POSITIVE = ("half_width", "object_length", "depth", "fixture_height", "thickness", "start_height",
              "success_threshold")
 MAX_LENGTH = 1.0
-FIXTURE_SHAPES = ("round_hole", "cross_hole", "cylinder_post", "square_post")
+# Task names go into file names and records; these words mean something else
+# where a task name is expected (the free-motion data, the command line's
+# task sets, the prior trained on every task).
+_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")
+RESERVED_NAMES = ("all", "free", "new", "none")
+# Which objects and fixtures each kind pairs: into a hole, or over a post.
+KIND_SHAPES: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
+    "insert": (("cylinder", "cross", "square", "two_pin_plate"),
+               ("round_hole", "cross_hole", "square_hole", "two_hole_block")),
+    "stack": (("square_tube", "ring", "recess_block", "keyed_gear"),
+              ("cylinder_post", "square_post", "rounded_peg", "stud_block", "keyed_shaft")),
+}
+FIXTURE_SHAPES = ("round_hole", "cross_hole", "cylinder_post", "square_post", "square_hole", "rounded_peg",
+                  "stud_block", "keyed_shaft", "two_hole_block")
 
 
 def _real(name: str, value: object) -> float:
@@ -55,7 +96,8 @@ class TaskSpec:
         kind: "insert" (object into a hole) or "stack" (piece over a post).
         object_shape, fixture_shape: one of OBJECT_SHAPES, FIXTURE_SHAPES.
         half_width: peg radius / cross arm half-length / post radius or half-size.
-        thickness: half-thickness of the cross arms (cross shapes only).
+        thickness: half-thickness of the cross arms (cross shapes), the
+            key's half-width (keyed gear and shaft).
         object_length: length of the held object along the gripper axis.
         clearance: gap per side between object and fixture.
         depth: hole depth, or how far the post must enter the piece.
@@ -66,6 +108,13 @@ class TaskSpec:
         joint_noise: half-width of the uniform random offset of each initial joint angle (rad).
         start_height: how far above the seated pose the object starts (m).
         success_threshold: every point within this distance of its target counts as seated.
+        friction: sliding friction coefficient of the object-fixture contact
+            (the arm's other contact parameters are fixed, see
+            :mod:`adaptmpc.envs.arm`).
+        pin_offset: the two pins' (and holes') distance from the axis, along
+            the object's lateral direction (two-pin shapes only).
+        chamfer: width of a 45-degree lead-in at the hole's rim (square
+            holes only; 0: a sharp edge).
     """
 
     name: str
@@ -84,16 +133,26 @@ class TaskSpec:
     joint_noise: float = 0.1
     start_height: float = 0.25
     success_threshold: float = 0.015
+    friction: float = 0.2
+    pin_offset: float = 0.04
+    chamfer: float = 0.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
             raise TypeError(f"name must be a non-empty string, got {self.name!r}")
+        if not _NAME.fullmatch(self.name) or self.name in RESERVED_NAMES:
+            raise ValueError(f"name must be letters, digits, '-', '_' or '.' (starting with a letter or digit) and "
+                             f"none of {', '.join(RESERVED_NAMES)}, got {self.name!r}")
         if self.kind not in ("insert", "stack"):
             raise ValueError(f"kind must be 'insert' or 'stack', got {self.kind!r}")
         if self.object_shape not in OBJECT_SHAPES:
             raise ValueError(f"object_shape must be one of {OBJECT_SHAPES}, got {self.object_shape!r}")
         if self.fixture_shape not in FIXTURE_SHAPES:
             raise ValueError(f"fixture_shape must be one of {FIXTURE_SHAPES}, got {self.fixture_shape!r}")
+        objects, fixtures = KIND_SHAPES[self.kind]
+        if self.object_shape not in objects or self.fixture_shape not in fixtures:
+            raise ValueError(f"kind {self.kind!r} pairs object_shape in {objects} with fixture_shape in {fixtures}, "
+                             f"got {self.object_shape!r} and {self.fixture_shape!r}")
         # Lengths in metres, at most MAX_LENGTH (the arm reaches about a metre:
         # a larger value is most likely millimetres).
         for name in _POSITIVE:
@@ -106,6 +165,17 @@ class TaskSpec:
         if abs(_real("table_z", self.table_z)) > 2.0:
             raise ValueError(f"table_z must be within 2 m of the shoulder, got {self.table_z!r}")
         _real("clearance", self.clearance)
+        if not 0 < _real("friction", self.friction) <= 2.0:
+            raise ValueError(f"friction must be in (0, 2], got {self.friction!r}")
+        if not 0 < _real("pin_offset", self.pin_offset) <= 0.2:
+            raise ValueError(f"pin_offset must be in (0, 0.2] m, got {self.pin_offset!r}")
+        if not 0 <= _real("chamfer", self.chamfer) <= min(0.02, self.depth / 2):
+            raise ValueError(f"chamfer must be in [0, min(0.02, depth / 2)] m, got {self.chamfer!r}")
+        if self.chamfer > 0 and self.fixture_shape != "square_hole":
+            raise ValueError(f"chamfer is for fixture_shape 'square_hole' only, got {self.fixture_shape!r}")
+        if self.object_shape == "two_pin_plate" and self.pin_offset < self.half_width + self.clearance + 0.012:
+            raise ValueError(f"pin_offset ({self.pin_offset}) must leave at least 12 mm of wall between the two "
+                             f"holes of radius half_width + clearance = {self.half_width + self.clearance:g}")
         xy = self.target_xy
         if not isinstance(xy, (tuple, list)) or len(xy) != 2:
             raise TypeError(f"target_xy must be a pair (x, y) of metres, got {xy!r}")
@@ -153,8 +223,37 @@ TASKS_SPECS = {
         half_width=0.028, object_length=0.25, clearance=0.003, depth=0.10, fixture_height=0.20,
     ),
 }
-# The task names in the suite's order (the order of every table).
+# The paper's simulated suite, in the order of every table.
 TASKS: tuple[str, ...] = tuple(TASKS_SPECS)
+
+_NAIL = TaskSpec(
+    name="nail-bench", kind="insert", object_shape="square", fixture_shape="square_hole",
+    half_width=0.015, object_length=0.25, clearance=0.003, depth=0.08, fixture_height=0.10, chamfer=0.01,
+)
+TASKS_SPECS.update({
+    "nail-bench": _NAIL,
+    # the paper's harder variant: the same bench, three times the friction
+    "nail-bench-friction": _NAIL.replace(name="nail-bench-friction", friction=0.6),
+    "ring-peg": TaskSpec(
+        name="ring-peg", kind="stack", object_shape="ring", fixture_shape="rounded_peg",
+        half_width=0.025, object_length=0.25, clearance=0.003, depth=0.08, fixture_height=0.16,
+    ),
+    "block-stack": TaskSpec(
+        name="block-stack", kind="stack", object_shape="recess_block", fixture_shape="stud_block",
+        half_width=0.02, object_length=0.25, clearance=0.003, depth=0.025, fixture_height=0.125,
+    ),
+    "gear-shaft": TaskSpec(
+        name="gear-shaft", kind="stack", object_shape="keyed_gear", fixture_shape="keyed_shaft",
+        half_width=0.02, thickness=0.004, object_length=0.25, clearance=0.003, depth=0.08, fixture_height=0.15,
+    ),
+    "two-pin-part": TaskSpec(
+        name="two-pin-part", kind="insert", object_shape="two_pin_plate", fixture_shape="two_hole_block",
+        half_width=0.012, object_length=0.25, clearance=0.003, depth=0.05, fixture_height=0.10, pin_offset=0.04,
+    ),
+})
+# The tasks modelled on the paper's physical robot (Tables II and III), in
+# the order of their table; no shipped prior was trained on them.
+NEW_TASKS: tuple[str, ...] = tuple(name for name in TASKS_SPECS if name not in TASKS)
 
 
 def seated_points(task: TaskSpec, fixture_xy: np.ndarray) -> np.ndarray:

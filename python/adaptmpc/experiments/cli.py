@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Sequence
 
 from adaptmpc.data import EPISODES_PER_TASK, FREE_MOTION_EPISODES
-from adaptmpc.envs.specs import TASKS
+from adaptmpc.envs.specs import NEW_TASKS, TASKS, TaskSpec
 from adaptmpc.experiments.demos import DEMO_METHOD
 from adaptmpc.experiments.methods import METHODS, TABLE_METHODS, method
 from adaptmpc.experiments.prior_cache import NETWORK_PRIORS, PRIOR_EXTRAS
@@ -57,12 +57,30 @@ def _extras_of(methods: Sequence[str], backend: str = "local") -> list[str]:
     return extras
 
 
-def _tasks(text: str, parser: argparse.ArgumentParser) -> list[str]:
-    tasks = list(TASKS) if text == "all" else [text]
-    for t in tasks:
-        if t not in TASKS:
-            parser.error(f"unknown task {t!r}; known: {', '.join(TASKS)}, all")
-    return tasks
+def _tasks(text: str, parser: argparse.ArgumentParser) -> list[TaskSpec]:
+    """--task: 'all' (the paper's four), 'new' (the six modelled on its
+    robot's), or a comma-separated list of task names and TOML task files."""
+    from adaptmpc.envs.taskfile import resolve_task
+
+    names = {"all": list(TASKS), "new": list(NEW_TASKS)}.get(text, [t.strip() for t in text.split(",") if t.strip()])
+    if not names:
+        parser.error("--task: give a task name, a task file (.toml), 'all' or 'new'")
+    try:
+        return [resolve_task(t) for t in names]
+    except (OSError, TypeError, ValueError) as err:
+        parser.error(f"--task: {err}")
+
+
+def _say_priors(methods: Sequence[str], tasks: Sequence[TaskSpec], priors: Path | None) -> None:
+    """Prints which network prior a method uses on a task that no hold-one-out
+    prior lists (the one trained on every task)."""
+    from adaptmpc.experiments.prior_cache import prior_note
+
+    kinds = dict.fromkeys(p for m in methods if (p := method(m).prior) is not None)
+    for kind in kinds:
+        note = prior_note(kind, [t.name for t in tasks], priors)
+        if note:
+            print(note)
 
 
 PLOT_FORMATS = (".png", ".pdf", ".svg")
@@ -113,7 +131,6 @@ def _data_folder(args: argparse.Namespace, parser: argparse.ArgumentParser, need
 
 
 def _eval(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
-    tasks = _tasks(args.task, parser)
     seeds = _trial_seeds(args, parser)
     needs_data = method(args.method).needs_data
     if needs_data and args.data is None:
@@ -122,66 +139,89 @@ def _eval(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     require("eval", *_extras_of([args.method], args.backend))
     if args.video:
         os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen; must precede the first mujoco import
+    tasks = _tasks(args.task, parser)
     from adaptmpc.experiments.evaluate import evaluate
     from adaptmpc.experiments.records import summarise
 
+    _say_priors([args.method], tasks, args.priors)
     for _ in evaluate(tasks, [args.method], seeds, args.out, workers=args.workers, progress=not args.quiet,
                       data=args.data, priors=args.priors, backend=args.backend, address=args.address):
         pass
     table = summarise(args.out / "episodes.jsonl")
     for t in tasks:
-        k, n = table.get((t, args.method), (0, 0))
-        print(f"{args.method} on {t}: {k}/{n} successes")
+        k, n = table.get((t.name, args.method), (0, 0))
+        print(f"{args.method} on {t.name}: {k}/{n} successes")
     if args.video:
-        _write_videos(tasks, args.method, seeds[0], args.out, args.data, args.priors)
+        _write_videos(tasks, [args.method], seeds[0], args.out, args.data, args.priors)
     return 0
 
 
-def _write_videos(tasks: list[str], name: str, seed: int, out: Path, data: Path | None, priors: Path | None) -> None:
-    """Replays the first trial of each task with rendering (episodes are
-    deterministic, so it is the recorded one) and writes an animated GIF."""
+def _write_videos(tasks: Sequence[TaskSpec], methods: Sequence[str], seed: int, out: Path, data: Path | None,
+                  priors: Path | None) -> None:
+    """Replays the first trial of each task and method with rendering
+    (episodes are deterministic, so it is the recorded one) and writes it as
+    OUT/videos/TASK-METHOD-seedS.mp4 (or .gif without the video extra)."""
     from typing import Any
 
     from adaptmpc.envs import make
     from adaptmpc.experiments.episodes import run_episode
-    from adaptmpc.experiments.media import write_gif
+    from adaptmpc.experiments.media import write_video
     from adaptmpc.experiments.methods import make_controller
 
     (out / "videos").mkdir(parents=True, exist_ok=True)
     for task in tasks:
-        env = make(task, render_mode="rgb_array")
-        frames: list[Any] = []
-        run_episode(env, make_controller(name, env, data, priors), seed, method=name, on_frame=frames.append)
-        path = write_gif(frames, out / "videos" / f"{task}-{name}-seed{seed}.gif")
-        env.close()
-        print(f"wrote {path}")
+        for name in methods:
+            env = make(task, render_mode="rgb_array")
+            frames: list[Any] = []
+            run_episode(env, make_controller(name, env, data, priors), seed, method=name, on_frame=frames.append)
+            path = write_video(frames, out / "videos" / f"{task.name}-{name}-seed{seed}")
+            env.close()
+            print(f"wrote {path}")
 
 
 def _table(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
-    methods = list(TABLE_METHODS) if args.methods is None else list(dict.fromkeys(
+    from adaptmpc.experiments.table import NEW_SUITE_METHODS, SUITES
+
+    default = TABLE_METHODS if args.suite == "paper" else NEW_SUITE_METHODS
+    methods = list(default) if args.methods is None else list(dict.fromkeys(
         m.strip() for m in args.methods.split(",") if m.strip()))
     bad = [m for m in methods if m not in METHODS]
     if bad:
         parser.error(f"unknown methods {bad}; known: {', '.join(METHODS)}")
     seeds = _trial_seeds(args, parser)
     require("table", *_extras_of(methods, args.backend), "learn")  # learn: the table's plot
+    if args.video:
+        os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen; must precede the first mujoco import
     workers = args.workers or os.cpu_count() or 1
+    from adaptmpc.envs.specs import TASKS_SPECS
     from adaptmpc.experiments.evaluate import evaluate
     from adaptmpc.experiments.table import write_table
+
+    tasks = [TASKS_SPECS[t] for t in SUITES[args.suite]]
+    _say_priors(methods, tasks, args.priors)
 
     if any(method(m).needs_data for m in methods) and not any(Path(args.data).rglob("*.npz")):
         from adaptmpc.experiments.collect import main_collect
 
         print(f"no prior data in {args.data}: collecting the standard set first")
         main_collect(Path(args.data), EPISODES_PER_TASK, FREE_MOTION_EPISODES, workers, 10_000)
-    for _ in evaluate(TASKS, methods, seeds, args.out, workers=workers, progress=not args.quiet, data=args.data,
+    for _ in evaluate(tasks, methods, seeds, args.out, workers=workers, progress=not args.quiet, data=args.data,
                       priors=args.priors, backend=args.backend, address=args.address):
         pass
-    note = (f"{len(seeds)} trials per task (seeds {seeds[0]}..{seeds[-1]}), from {args.out / 'episodes.jsonl'}; "
-            "paper: Fu, Levine & Abbeel 2016, Table I (simulated, of 25 per task).")
-    write_table(args.out, methods, seeds, note)
-    print((args.out / "table.md").read_text())
-    print(f"wrote {args.out / 'table.md'} and {args.out / 'table.png'}")
+    source = f"{len(seeds)} trials per task (seeds {seeds[0]}..{seeds[-1]}), from {args.out / 'episodes.jsonl'}; "
+    if args.suite == "paper":
+        note = source + "paper: Fu, Levine & Abbeel 2016, Table I (simulated, of 25 per task)."
+        written = [args.out / "table.md", args.out / "table.png"]
+    else:
+        note = source + ("paper: Fu, Levine & Abbeel 2016, Tables II and III (the physical robot, of 5 per task); "
+                         "the network priors on these tasks are the ones trained on every task of the prior data "
+                         "(the paper's four and free motion), never on these.")
+        written = [args.out / "table-new.md"]
+    write_table(args.out, methods, seeds, note, suite=args.suite)
+    print(written[0].read_text())
+    print(f"wrote {' and '.join(map(str, written))}")
+    if args.video:
+        _write_videos(tasks, methods, seeds[0], args.out, args.data, args.priors)
     return 0
 
 
@@ -231,8 +271,8 @@ def _train_prior(args: argparse.Namespace, parser: argparse.ArgumentParser) -> i
     if args.weight_decay is not None:
         options["weight_decay"] = args.weight_decay
     tasks = list(TASKS) if args.exclude == "all" else [args.exclude]
-    if any(t not in TASKS for t in tasks):
-        parser.error(f"--exclude must be one of {', '.join(TASKS)}, all; got {args.exclude!r}")
+    if any(t not in (*TASKS, "none") for t in tasks):
+        parser.error(f"--exclude must be one of {', '.join(TASKS)}, all, none; got {args.exclude!r}")
     require("train-prior", "learn")
     from adaptmpc.data import TransitionDataset
     from adaptmpc.experiments.training import train_prior
@@ -240,7 +280,7 @@ def _train_prior(args: argparse.Namespace, parser: argparse.ArgumentParser) -> i
 
     _data_folder(args, parser, True)
     data = TransitionDataset.load(args.data)
-    missing = [t for t in tasks if t not in data.tasks]
+    missing = [t for t in tasks if t not in data.tasks and t != "none"]
     if missing:
         parser.error(f"--exclude {args.exclude}: the data in {args.data} have no transitions of {', '.join(missing)} "
                      f"(they have {', '.join(data.tasks)})")
@@ -273,12 +313,15 @@ def _demo(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
 
         run_core_demo(steps=args.steps, seed=args.seed)
         return 0
-    if args.task not in TASKS:
-        parser.error(f"--task must be one of {', '.join(TASKS)}; got {args.task!r}")
     require("demo", "sim", "learn")
+    if args.video:
+        os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen; must precede the first mujoco import
+    tasks = _tasks(args.task, parser)
+    if len(tasks) != 1:
+        parser.error(f"--task: the demo runs one task, got {len(tasks)}")
     from adaptmpc.experiments.demos import run_one_shot_demo
 
-    run_one_shot_demo(args.task, args.seed, args.out, video=not args.no_video)
+    run_one_shot_demo(tasks[0], args.seed, args.out, video=args.video)
     return 0
 
 
@@ -290,6 +333,13 @@ def _plot_episode(args: argparse.Namespace, parser: argparse.ArgumentParser) -> 
     jsonl = records_path(args.run)
     if not jsonl.is_file():
         parser.error(f"--run {args.run}: no episodes.jsonl there (an 'adaptmpc eval' or 'table' output folder)")
+    if args.task.endswith(".toml"):  # the records name a task from a file by its name
+        from adaptmpc.envs.taskfile import load_task
+
+        try:
+            args.task = load_task(args.task, check_reach=False).name
+        except (OSError, TypeError, ValueError) as err:
+            parser.error(f"--task: {err}")
     name = f"{args.task}-{args.method}-seed{args.seed}.png"
     out = args.out or jsonl.parent / "plots" / name
     if out.is_dir():
@@ -362,9 +412,10 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     demo = sub.add_parser("demo", help=f"one-shot insertion by {DEMO_METHOD} (or --core: the solver demo)")
     demo.add_argument("--seed", type=int, default=0)
-    demo.add_argument("--task", default="insert-cylinder")
-    demo.add_argument("--out", type=Path, default=Path("runs/demo"), help="folder for the GIF and the plot")
-    demo.add_argument("--no-video", action="store_true")
+    demo.add_argument("--task", default="insert-cylinder", help="a task name or a task file (.toml)")
+    demo.add_argument("--out", type=Path, default=Path("runs/demo"), help="folder for the video and the plot")
+    demo.add_argument("--video", action=argparse.BooleanOptionalAction, default=True,
+                      help="write the episode's video (MP4, or GIF without the video extra; default: yes)")
     demo.add_argument("--core", action="store_true", help="the core demo: iLQR MPC of a point mass")
     demo.add_argument("--steps", type=int, default=60, help="steps of the core demo")
     ev = sub.add_parser("eval", help="evaluate a method on a task; one JSON line per episode in OUT/episodes.jsonl")
@@ -374,10 +425,12 @@ def build_parser() -> argparse.ArgumentParser:
                          + ", ".join(m for m in METHODS if method(m).needs_data))
     ev.add_argument("--priors", type=Path, default=None,
                     help="folder of network priors (default: the shipped ones)")
-    ev.add_argument("--task", required=True, help="a task name or 'all'")
+    ev.add_argument("--task", required=True,
+                    help="task names or task files (.toml), comma-separated; 'all' (the paper's four) or 'new'")
     _add_trials(ev)
     ev.add_argument("--out", type=Path, required=True)
-    ev.add_argument("--video", action="store_true", help="also write a GIF of the first trial of each task")
+    ev.add_argument("--video", action="store_true",
+                    help="also write a video (MP4, or GIF without the video extra) of the first trial of each task")
     _add_executor(ev, 1, "parallel processes")
     co = sub.add_parser("collect", help="collect prior data: the oracle on every task plus free-space motion")
     co.add_argument("--out", type=Path, required=True)
@@ -388,7 +441,8 @@ def build_parser() -> argparse.ArgumentParser:
     tp = sub.add_parser("train-prior", help="train a network prior without one task's data (hold-one-out)")
     tp.add_argument("--arch", required=True, choices=list(NETWORK_PRIORS),
                     help="nn1, nn2: the paper's networks #1 and #2; nn2s: #2's inputs, two SiLU layers of 128")
-    tp.add_argument("--exclude", required=True, help="the held-out task, or 'all' for one network per task")
+    tp.add_argument("--exclude", required=True,
+                    help="the held-out task, 'all' for one network per task, or 'none' for one trained on every task")
     tp.add_argument("--data", type=Path, required=True, help="prior data from 'adaptmpc collect'")
     tp.add_argument("--out", type=Path, required=True, help="folder for ARCH-without-TASK.{pt,json,png}")
     tp.add_argument("--seed", type=int, default=0)
@@ -401,12 +455,20 @@ def build_parser() -> argparse.ArgumentParser:
     tp.add_argument("--weight-decay", type=float, default=None,
                     help="AdamW's decoupled weight decay (default: the architecture's, 1; 0: Adam without)")
     tp.add_argument("--quiet", action="store_true", help="no progress bar")
-    tb = sub.add_parser("table", help="the paper's Table I: every method on every task, beside the paper")
+    tb = sub.add_parser("table", help="the paper's Table I (or, --suite new, II and III): every method on every task, "
+                                      "beside the paper")
     _add_trials(tb)
     tb.add_argument("--methods", default=None, help="comma-separated methods (default: all of the table)")
     tb.add_argument("--out", type=Path, required=True)
     tb.add_argument("--data", type=Path, default=Path("data"), help="prior data (collected first if empty)")
     tb.add_argument("--priors", type=Path, default=None, help="network priors (default: the shipped ones)")
+    tb.add_argument("--suite", choices=["paper", "new"], default="paper",
+                    help="'paper': the four simulated tasks (Table I); 'new': the six modelled on the paper's robot "
+                         "tasks (Tables II and III), by default with our best adaptive method and its twin, the "
+                         "paper's and the oracle")
+    tb.add_argument("--video", action="store_true",
+                    help="also write a video (MP4, or GIF without the video extra) of the first trial of each task "
+                         "and method")
     _add_executor(tb, 0, "processes (default: all cores)")
     rb = sub.add_parser("robustness", help="targets offset by a fixed error: the networks with and without adaptation")
     rb.add_argument("--offsets", default="0.005,0.01,0.015", help="target errors in metres, comma-separated")

@@ -3,9 +3,12 @@ one-shot insertion of the cylindrical peg by our variant (adapt-nn2-tvk: the
 paper's network #2 adapted online with the fixed forgetting rule, the
 divergence guard, a model per plan step and the points' rows from the arm's
 kinematics; 119/128 on development seeds, the best adaptive method), with the
-shipped prior that was trained without any insertion of that peg; it prints the outcome beside the method's measured success rate on
-the task (the README's trial-seed table) and writes an animated GIF of the
-episode and a plot of distance, beta, N and rho with the contact steps. The
+shipped prior that was trained without any insertion of that peg (on a task
+that no hold-one-out prior lists, the prior trained on every task); it prints
+the outcome beside the method's measured success rate on the task (the
+README's trial-seed tables) and writes a video of the episode (MP4, or an
+animated GIF without the video extra) and a plot of distance, beta, N and
+rho with the contact steps. The
 core one (``adaptmpc demo --core``): iLQR MPC of a 3-D point mass with
 torque limits, the solver alone.
 """
@@ -15,39 +18,52 @@ from __future__ import annotations
 import os
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from adaptmpc.core import ILQR, EndEffectorCost
 
+if TYPE_CHECKING:
+    from adaptmpc.envs.specs import TaskSpec
 
 DEMO_METHOD = "adapt-nn2-tvk"
 
 
-def run_one_shot_demo(task: str = "insert-cylinder", seed: int = 0, out: Path = Path("runs/demo"),
+def run_one_shot_demo(task: str | TaskSpec = "insert-cylinder", seed: int = 0, out: Path = Path("runs/demo"),
                       method: str = DEMO_METHOD, video: bool = True) -> dict[str, Any]:
-    """Runs one episode of ``method`` on ``task`` from scratch and returns its record."""
+    """Runs one episode of ``method`` on ``task`` (a task's name, a
+    :class:`~adaptmpc.envs.TaskSpec` or a task file) from scratch and
+    returns its record."""
     if video:
         os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen; before mujoco is imported
     from adaptmpc.envs import make
+    from adaptmpc.envs.taskfile import resolve_task
     from adaptmpc.experiments.episodes import run_episode
     from adaptmpc.experiments.evaluate import single_threaded
-    from adaptmpc.experiments.media import plot_episode, write_gif
+    from adaptmpc.experiments.media import plot_episode, write_video
     from adaptmpc.experiments.methods import make_controller
     from adaptmpc.experiments.methods import method as method_spec
     from adaptmpc.experiments.prior_cache import NETWORK_PRIORS, network_prior
-    from adaptmpc.experiments.table import measured_rate
+    from adaptmpc.experiments.table import (
+        MEASURED_RATES,
+        MEASURED_RATES_NEW,
+        measured_rate,
+    )
 
     start = time.perf_counter()
+    spec = resolve_task(task)
+    task = spec.name
     single_threaded(method_spec(method).prior in NETWORK_PRIORS)
-    env = make(task, render_mode="rgb_array" if video else None)
+    env = make(spec, render_mode="rgb_array" if video else None)
     controller = make_controller(method, env)
     arch = method_spec(method).prior
     if arch in NETWORK_PRIORS:
         prior = network_prior(arch, task)  # the controller's own (loaded once per process)
+        every = "" if prior.excluded_task is not None else " (no prior was trained without this task: the one "
+        every = every and every + "trained on every task of the prior data)"
         print(f"prior: {Path(prior.path).name}, trained on {', '.join(prior.manifest['trained_on'])} "
-              f"(never on {task})")
+              f"(never on {task}){every}")
     frames: list[Any] = []
     result = run_episode(env, controller, seed, method=method, on_frame=frames.append if video else None)
     record = result.to_json()
@@ -56,18 +72,19 @@ def run_one_shot_demo(task: str = "insert-cylinder", seed: int = 0, out: Path = 
     print(f"{method} on {task}, seed {seed}, first attempt: {outcome}; final distance "
           f"{100 * result.final_distance:.2f} cm{first}; control step {1e3 * result.step_time_mean:.2f} ms mean, "
           f"{1e3 * result.step_time_max:.2f} ms max")
-    rate = measured_rate(method, task)
+    rate = measured_rate(method, task) or measured_rate(method, task, MEASURED_RATES_NEW)
     if rate is None:
         print(f"(no measured success rate of {method} on {task} is shipped)")
     else:
         k, n, seeds = rate
+        which = "the README's table" if measured_rate(method, task, MEASURED_RATES) else "the README's new-task table"
         print(f"measured: {method} succeeds on {task} in {k} of {n} first attempts ({100 * k / n:.0f} %; trial "
-              f"seeds {seeds}, the README's table), so one episode's outcome says little on its own")
+              f"seeds {seeds}, {which}), so one episode's outcome says little on its own")
     out = Path(out)
     plot = plot_episode(record, out / f"{task}-{method}-seed{seed}.png")
     print(f"wrote {plot}")
     if video and frames:
-        print(f"wrote {write_gif(frames, out / f'{task}-{method}-seed{seed}.gif')}")
+        print(f"wrote {write_video(frames, out / f'{task}-{method}-seed{seed}')}")
     env.close()
     print(f"done in {time.perf_counter() - start:.0f} s")
     return record

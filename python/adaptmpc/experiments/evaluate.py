@@ -20,10 +20,11 @@ from adaptmpc.experiments.prior_cache import NETWORK_PRIORS, hold_one_out_prior
 
 if TYPE_CHECKING:
     from adaptmpc.envs.env import ArmTaskEnv
+    from adaptmpc.envs.specs import TaskSpec
 
-Job = tuple[str, str, int, str | None, str | None, float]  # task, method, seed, data, priors, target error
+Job = tuple["TaskSpec", str, int, str | None, str | None, float]  # task, method, seed, data, priors, target error
 
-_ENVS: dict[tuple[str, float], ArmTaskEnv] = {}
+_ENVS: dict[tuple[TaskSpec, float], ArmTaskEnv] = {}
 
 
 def single_threaded(torch_too: bool) -> None:
@@ -73,12 +74,15 @@ def _ray_results(jobs: list[Job]) -> Iterator[records.Record]:
             ray.cancel(ref, force=True)
 
 
-def evaluate(tasks: Iterable[str], methods: Iterable[str], seeds: Iterable[int], out: Path,
+def evaluate(tasks: Iterable[str | TaskSpec], methods: Iterable[str], seeds: Iterable[int], out: Path,
              workers: int = 1, progress: bool = True, data: Path | None = None,
              priors: Path | None = None, target_error: float = 0.0, backend: str = "local",
              address: str | None = None) -> Iterator[records.Record]:
     """Runs every (task, method, seed) not yet in ``out/episodes.jsonl``,
-    appending each record as it finishes; yields the new records. With
+    appending each record as it finishes; yields the new records. A task is
+    a registered task's name, a :class:`~adaptmpc.envs.TaskSpec` or a TOML
+    task file's path (:func:`~adaptmpc.envs.taskfile.resolve_task`); the
+    records name it by its ``name``. With
     ``target_error`` the controllers are given targets shifted by that much
     (the robustness protocol); keep one ``out`` per target error.
 
@@ -113,11 +117,13 @@ def evaluate(tasks: Iterable[str], methods: Iterable[str], seeds: Iterable[int],
     for seed in seeds:
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
             raise ValueError(f"seeds must be non-negative integers, got {seed!r}")
-    from adaptmpc.envs.specs import TASKS
+    from adaptmpc.envs.taskfile import resolve_task
 
+    resolved: dict[str, TaskSpec] = {}
     for task in tasks:
-        if task not in TASKS:
-            raise ValueError(f"unknown task {task!r}; known: {', '.join(TASKS)}")
+        task_spec = resolve_task(task)
+        if resolved.setdefault(task_spec.name, task_spec) != task_spec:
+            raise ValueError(f"tasks: two different tasks are named {task_spec.name!r}")
     specs = {name: method(name) for name in methods}
     for name, spec in specs.items():
         if spec.needs_data and data is None:
@@ -125,11 +131,11 @@ def evaluate(tasks: Iterable[str], methods: Iterable[str], seeds: Iterable[int],
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise NotADirectoryError(f"out must be a folder for {records.RECORDS_FILE}, but {out} is a file")
-    return _evaluate(out, tasks, methods, specs, [int(seed) for seed in seeds], int(workers), progress, data, priors,
+    return _evaluate(out, list(resolved.values()), methods, specs, [int(seed) for seed in seeds], int(workers), progress, data, priors,
                      float(target_error), backend, address)
 
 
-def _evaluate(out: Path, tasks: list[str], methods: list[str], specs: dict[str, Method], seeds: list[int],
+def _evaluate(out: Path, tasks: list[TaskSpec], methods: list[str], specs: dict[str, Method], seeds: list[int],
               workers: int, progress: bool, data: Path | None, priors: Path | None, target_error: float,
               backend: str, address: str | None) -> Iterator[records.Record]:
     out.mkdir(parents=True, exist_ok=True)
@@ -138,17 +144,17 @@ def _evaluate(out: Path, tasks: list[str], methods: list[str], specs: dict[str, 
                         backend, address)
 
 
-def _run(record_log: records.RecordLog, tasks: list[str], methods: list[str], specs: dict[str, Method],
+def _run(record_log: records.RecordLog, tasks: list[TaskSpec], methods: list[str], specs: dict[str, Method],
          seeds: list[int], workers: int, progress: bool, data: Path | None, priors: Path | None,
          target_error: float, backend: str, address: str | None) -> Iterator[records.Record]:
     done = set(record_log.completed)
     data_arg = None if data is None else str(data)
     priors_arg = None if priors is None else str(priors)
     jobs: list[Job] = [(t, m, s, data_arg, priors_arg, float(target_error)) for t in tasks for m in methods
-                       for s in seeds if (t, m, s) not in done]
+                       for s in seeds if (t.name, m, s) not in done]
     # Fit (or load) every prior once here: forked workers inherit them
     # instead of each fitting the same prior.
-    for t, m in sorted({(j[0], j[1]) for j in jobs}):
+    for t, m in sorted({(j[0].name, j[1]) for j in jobs}):
         spec = specs[m]
         if spec.needs_data:
             assert spec.prior is not None and data is not None  # checked by evaluate

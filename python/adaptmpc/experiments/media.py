@@ -1,11 +1,14 @@
-"""Media written by the experiments: animated GIFs of episodes, and PNG plots
-(matplotlib, Agg backend) of an episode's record, of training losses and of
-success counts beside the paper's. Pillow and matplotlib are imported when a
-file is written.
+"""Media written by the experiments: videos of episodes (MP4, H.264, through
+imageio's ffmpeg plugin, the ``video`` extra; animated GIF without it), the
+task suite's stills, and PNG plots (matplotlib, Agg backend) of an episode's
+record, of training losses and of success counts beside the paper's. Pillow,
+imageio and matplotlib are imported when a file is written.
 """
 
 from __future__ import annotations
 
+import importlib.util
+import logging
 from pathlib import Path
 from typing import Any
 
@@ -32,6 +35,45 @@ def write_gif(frames: list[Any], path: Path, frame_ms: int = 100) -> Path:
     images = [Image.fromarray(f) for f in frames]
     images[0].save(path, save_all=True, append_images=images[1:], duration=frame_ms, loop=0, optimize=True)
     return path
+
+
+log = logging.getLogger(__name__)
+
+
+def video_format() -> str:
+    """"mp4" when the video extra (imageio and its ffmpeg plugin) is
+    installed, else "gif"."""
+    have = all(importlib.util.find_spec(m) is not None for m in ("imageio", "imageio_ffmpeg"))
+    return "mp4" if have else "gif"
+
+
+def write_mp4(frames: list[Any], path: Path, fps: float = 10.0) -> Path:
+    """Frames (H, W, 3 uint8 arrays) as an H.264 MP4 (yuv420p, which every
+    player reads; the frames' sides must be even)."""
+    import imageio.v2 as imageio
+
+    if not frames:
+        raise ValueError("no frames to write")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    writer: Any = imageio.get_writer(path, format="FFMPEG", mode="I", fps=fps, codec="libx264", pixelformat="yuv420p",
+                                     quality=7, macro_block_size=2, ffmpeg_log_level="error")
+    with writer:
+        for frame in frames:
+            writer.append_data(np.asarray(frame, dtype=np.uint8))
+    return path
+
+
+def write_video(frames: list[Any], stem: Path, fps: float = 10.0) -> Path:
+    """The frames as ``stem.mp4`` (:func:`write_mp4`) when the video extra
+    is installed and the encoder runs, else as ``stem.gif``; returns the
+    file written."""
+    stem = Path(stem)
+    if video_format() == "mp4":
+        try:
+            return write_mp4(frames, stem.with_suffix(".mp4"), fps)
+        except (OSError, RuntimeError) as err:  # an encoder that cannot run: fall back, never lose the episode
+            log.warning("could not write %s (%s); writing a GIF instead", stem.with_suffix(".mp4"), err)
+    return write_gif(frames, stem.with_suffix(".gif"), frame_ms=round(1000 / fps))
 
 
 def plot_episode(record: dict[str, Any], out: Path) -> Path:
@@ -104,4 +146,42 @@ def plot_successes(methods: list[str], ours: list[float], paper: list[float | No
     return path
 
 
-__all__ = ["plot_episode", "plot_losses", "plot_successes", "write_gif"]
+def task_stills(tasks: list[str], path: Path, *, above: float = 0.06, columns: int = 5) -> Path:
+    """One PNG of the tasks, ``columns`` to a row, each at its nominal
+    fixture position with the object ``above`` metres over its seated pose
+    (close up, labelled with the task's name)."""
+    import mujoco
+    from PIL import Image, ImageDraw
+
+    from adaptmpc.envs import make, solve_ik
+    from adaptmpc.envs.specs import seated_points
+
+    if not tasks:
+        raise ValueError("no tasks to render")
+    tiles = []
+    for name in tasks:
+        env = make(name)
+        targets = seated_points(env.task, np.asarray(env.task.target_xy, dtype=float)) + np.array([0.0, 0.0, above])
+        q, _ = solve_ik(env.built, targets, env.q_seated)
+        env.set_joint_state(q)
+        cam = mujoco.MjvCamera()
+        cam.lookat[:] = [*env.task.target_xy, env.task.fixture_top]
+        cam.distance, cam.azimuth, cam.elevation = 0.6, 150, -25
+        with mujoco.Renderer(env.model, 300, 300) as renderer:
+            renderer.update_scene(env.data, cam)
+            tile = Image.fromarray(renderer.render())
+        ImageDraw.Draw(tile).text((8, 8), name, fill=(255, 255, 255))
+        tiles.append(tile)
+    rows = -(-len(tiles) // columns)
+    width = min(columns, len(tiles))
+    sheet = Image.new("RGB", (300 * width, 300 * rows))
+    for k, tile in enumerate(tiles):
+        sheet.paste(tile, (300 * (k % columns), 300 * (k // columns)))
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    sheet.save(path)
+    return path
+
+
+__all__ = ["plot_episode", "plot_losses", "plot_successes", "task_stills", "video_format", "write_gif", "write_mp4",
+           "write_video"]

@@ -24,7 +24,7 @@ import json
 import logging
 import os
 import zipfile
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -233,25 +233,56 @@ def hold_one_out_prior(kind: str, task: str, data: Path) -> DynamicsPrior:
 
 
 def network_prior(arch: str, task: str, priors: Path | None = None) -> NetworkPrior:
-    """The network prior ``arch`` trained without ``task`` (from ``priors``,
-    default the priors shipped with the package); refuses a file whose
-    manifest shows that it saw the task."""
-    from adaptmpc.priors.serialization import shipped_prior
+    """The network prior ``arch`` for ``task``, from ``priors`` (default the
+    priors shipped with the package): the one trained without ``task``
+    (hold-one-out) when there is one or when ``task`` is one of the suite's
+    four, else the one trained on every task (``ARCH-all``, see
+    :func:`prior_note`). Refuses a file whose manifest shows that it saw
+    ``task`` (so a new task named like a task the prior was trained on is
+    refused too)."""
+    from adaptmpc.envs.specs import TASKS
+    from adaptmpc.priors.serialization import (
+        EVERY_TASK,
+        SHIPPED,
+        prior_name,
+        shipped_prior,
+    )
 
     if arch not in NETWORK_PRIORS:
         raise ValueError(f"arch must be one of {', '.join(NETWORK_PRIORS)}, got {arch!r}")
-    path = shipped_prior(arch, task, priors)
+    folder = SHIPPED if priors is None else Path(priors)
+    held_out = task in TASKS or (folder / f"{prior_name(arch, task)}.pt").is_file()
+    path = shipped_prior(arch, task if held_out else EVERY_TASK, priors)
     key = (arch, task, str(path.resolve()))
     if key not in _LOADED:
         prior = NetworkPrior(path)
         trained_on = prior.manifest.get("trained_on", [])
-        if prior.excluded_task != task or task in trained_on:
+        expected = task if held_out else None
+        if prior.excluded_task != expected or task in trained_on:
             raise ValueError(f"{path} was not trained without {task} (manifest: excluded {prior.excluded_task!r}, "
                              f"trained on {trained_on})")
         _LOADED[key] = prior
     loaded = _LOADED[key]
     assert isinstance(loaded, NetworkPrior)
     return loaded
+
+
+def prior_note(kind: str, tasks: str | Sequence[str], priors: Path | None = None) -> str | None:
+    """A line to show when, for some of ``tasks``, the network prior ``kind``
+    is not a hold-one-out prior but the one trained on every task (no prior
+    lists those tasks); None when every task has its hold-one-out prior or
+    ``kind`` is not a network."""
+    if kind not in NETWORK_PRIORS:
+        return None
+    names = [tasks] if isinstance(tasks, str) else list(dict.fromkeys(tasks))
+    unlisted = [t for t in names if network_prior(kind, t, priors).excluded_task is None]
+    if not unlisted:
+        return None
+    prior = network_prior(kind, unlisted[0], priors)
+    them = "it" if len(unlisted) == 1 else "them"
+    return (f"{', '.join(unlisted)}: no {kind} prior was trained without {them}, so the one trained on every task "
+            f"is used: {Path(prior.path).name} (trained on {', '.join(prior.manifest.get('trained_on', []))}; "
+            f"never on {them})")
 
 
 def load_prior(kind: str, task: str, data: Path | None = None, priors: Path | None = None) -> DynamicsPrior:
@@ -267,4 +298,4 @@ def load_prior(kind: str, task: str, data: Path | None = None, priors: Path | No
 
 
 __all__ = ["FITTED_PRIORS", "NETWORK_PRIORS", "PRIOR_EXTRAS", "PRIOR_KINDS", "cache_file", "clear_loaded", "hold_one_out_prior",
-           "load_prior", "network_prior"]
+           "load_prior", "network_prior", "prior_note"]

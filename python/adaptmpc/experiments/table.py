@@ -1,5 +1,7 @@
 """The paper's simulated table (Table I): every method on every task, k/25
-successes, beside the paper's numbers; ``adaptmpc table``.
+successes, beside the paper's numbers; ``adaptmpc table``. With ``--suite
+new``, its physical-robot tables (II and III) simulated: the tasks modelled
+on the robot's (``NEW_TASKS``), beside the robot's k/5.
 
 The episodes are ``evaluate``'s: one JSON line per finished episode in
 ``OUT/episodes.jsonl`` (so a rerun resumes where it stopped), and the table
@@ -10,11 +12,10 @@ is always rendered from those lines: ``OUT/table.md`` in the paper's layout
 from __future__ import annotations
 
 import json
-
 from collections.abc import Iterable
 from pathlib import Path
 
-from adaptmpc.envs.specs import TASKS
+from adaptmpc.envs.specs import NEW_TASKS, TASKS
 from adaptmpc.experiments.media import plot_successes
 from adaptmpc.experiments.methods import METHODS
 from adaptmpc.experiments.records import Tally, read_records, tally
@@ -40,6 +41,39 @@ def format_successes(counts: Tally, methods: Iterable[str], width: int = 12) -> 
     return "\n".join(lines)
 
 
+# The paper's physical-robot results (Fu, Levine & Abbeel 2016, Tables II and
+# III; successes of 5 trials) for the simulated tasks modelled on them: the
+# full method (adaptation + network #2) and network #2 alone. Table III has
+# only the full method; its airplane and car assemblies are both modelled by
+# two-pin-part.
+ROBOT_PAPER: dict[str, dict[str, str]] = {
+    "adaptation + network #2 (full method)": {
+        "nail-bench": "5/5", "nail-bench-friction": "4/5", "ring-peg": "4/5", "block-stack": "4/5",
+        "gear-shaft": "4/5", "two-pin-part": "3/5 (airplane), 3/5 (car)"},
+    "network #2 alone": {"nail-bench": "3/5", "nail-bench-friction": "3/5", "ring-peg": "4/5"},
+}
+# The methods of ``adaptmpc table --suite new``: our best adaptive method and
+# its non-adaptive twin, the paper's full method and its twin, the oracle.
+NEW_SUITE_METHODS = ("adapt-nn2-tvk", "nn2-tvk-only", "adapt-nn2", "nn2-only", "oracle")
+
+
+def render_robot_markdown(counts: Tally, methods: Iterable[str], note: str = "",
+                          tasks: tuple[str, ...] = NEW_TASKS) -> str:
+    """The new suite's table: ours as k/n per task, then the paper's robot
+    rows (k/5, "—" where the paper has no such figure)."""
+    head = "| method | " + " | ".join(tasks) + " | total |"
+    lines = [head, "|" + "---|" * (len(tasks) + 2)]
+    for m in methods:
+        row = counts.get(m, {})
+        per = [row.get(t, [0, 0]) for t in tasks]
+        lines.append(f"| {_label(m)} | " + " | ".join(f"{k}/{n}" for k, n in per)
+                     + f" | {sum(c[0] for c in per)}/{sum(c[1] for c in per)} |")
+    for label, figures in ROBOT_PAPER.items():
+        lines.append(f"| paper, physical robot: {label} | " + " | ".join(figures.get(t, "—") for t in tasks) + " | |")
+    text = "\n".join(lines) + "\n"
+    return text + (f"\n{note}\n" if note else "")
+
+
 def render_markdown(counts: Tally, methods: Iterable[str], note: str = "") -> str:
     """The table in the paper's layout: ours as k/n, the paper's beside it."""
     tasks = TASKS
@@ -59,23 +93,39 @@ def render_markdown(counts: Tally, methods: Iterable[str], note: str = "") -> st
     return text + (f"\n{note}\n" if note else "")
 
 
-def write_table(out: Path, methods: list[str], seeds: list[int], note: str = "") -> Tally:
-    """Renders OUT/table.md and OUT/table.png from OUT/episodes.jsonl."""
+def write_table(out: Path, methods: list[str], seeds: list[int], note: str = "", suite: str = "paper") -> Tally:
+    """Renders, from OUT/episodes.jsonl, the table of ``suite``: "paper"
+    (the four tasks: OUT/table.md, OUT/table.png, OUT/rates.json) or "new"
+    (``NEW_TASKS``: OUT/table-new.md and OUT/rates-new.json)."""
+    if suite not in SUITES:
+        raise ValueError(f"suite must be one of {', '.join(SUITES)}, got {suite!r}")
+    tasks = SUITES[suite]
     counts = tally(read_records(out / "episodes.jsonl"), seeds)
-    (out / "table.md").write_text(render_markdown(counts, methods, note))
-    ours = [100.0 * sum(c[0] for c in counts.get(m, {}).values()) / max(1, sum(c[1] for c in counts.get(m, {}).values()))
-            for m in methods]
-    paper = [None if (p := METHODS[m].paper if m in METHODS else None) is None else float(sum(p)) for m in methods]
-    plot_successes(methods, ours, paper, out / "table.png")
+    counts = {m: {t: c for t, c in row.items() if t in tasks} for m, row in counts.items()}
+    suffix = "" if suite == "paper" else f"-{suite}"
+    if suite == "paper":
+        (out / "table.md").write_text(render_markdown(counts, methods, note))
+        ours = [100.0 * sum(c[0] for c in counts.get(m, {}).values())
+                / max(1, sum(c[1] for c in counts.get(m, {}).values())) for m in methods]
+        paper = [None if (p := METHODS[m].paper if m in METHODS else None) is None else float(sum(p)) for m in methods]
+        plot_successes(methods, ours, paper, out / "table.png")
+    else:
+        (out / f"table{suffix}.md").write_text(render_robot_markdown(counts, methods, note, tasks))
     rates = {"seeds": list(seeds),
              "successes": {m: {t: list(counts[m][t]) for t in counts.get(m, {})} for m in methods if m in counts}}
-    (out / "rates.json").write_text(json.dumps(rates, indent=1) + "\n")
+    (out / f"rates{suffix}.json").write_text(json.dumps(rates, indent=1) + "\n")
     return counts
 
 
+# The task sets of ``adaptmpc table --suite``.
+SUITES: dict[str, tuple[str, ...]] = {"paper": TASKS, "new": NEW_TASKS}
+
+
 # The success rates the demo prints beside its outcome: a copy of the
-# rates.json of the README's trial-seed table (``adaptmpc table --seeds 0-24``).
+# rates.json of the README's trial-seed table (``adaptmpc table --seeds 0-24``)
+# and of the rates-new.json of its new-task table (``--suite new``).
 MEASURED_RATES = Path(__file__).with_name("measured_rates.json")
+MEASURED_RATES_NEW = Path(__file__).with_name("measured_rates_new.json")
 
 
 def measured_rate(method: str, task: str, path: Path = MEASURED_RATES) -> tuple[int, int, str] | None:
@@ -130,4 +180,5 @@ def render_robustness(counts_by_offset: dict[float, Tally], methods: Iterable[st
     return "\n".join(lines) + "\n" + (f"\n{note}\n" if note else "")
 
 
-__all__ = ["MEASURED_RATES", "format_successes", "measured_rate", "render_markdown", "render_methods", "render_robustness", "write_table"]
+__all__ = ["MEASURED_RATES", "MEASURED_RATES_NEW", "NEW_SUITE_METHODS", "ROBOT_PAPER", "SUITES", "format_successes", "measured_rate",
+           "render_markdown", "render_methods", "render_robot_markdown", "render_robustness", "write_table"]

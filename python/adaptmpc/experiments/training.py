@@ -3,10 +3,12 @@
 ``train_prior(data, arch, exclude, out)`` trains network ``arch`` on every
 transition of ``data`` except those of task ``exclude`` and writes, in
 ``out``: ``ARCH-without-TASK.pt`` (TorchScript), ``ARCH-without-TASK.json``
-(manifest) and ``ARCH-without-TASK.png`` (the loss curves). The shipped
-priors (``adaptmpc/priors/shipped``) are made by ``make priors``: the
-standard data collection followed by this for the three networks (nn1, nn2,
-nn2s) and all four tasks.
+(manifest) and ``ARCH-without-TASK.png`` (the loss curves). With
+``exclude = "none"`` it trains on every transition and writes ``ARCH-all.*``
+(the prior for tasks that no hold-one-out prior lists). The shipped priors
+(``adaptmpc/priors/shipped``) are made by ``make priors``: the standard data
+collection followed by this for the three networks (nn1, nn2, nn2s) and all
+four tasks, and nn1 and nn2 on every task.
 """
 
 from __future__ import annotations
@@ -18,12 +20,13 @@ from typing import Any
 
 from adaptmpc.data import TransitionDataset
 from adaptmpc.priors.base import tuple_gaussian
-from adaptmpc.priors.serialization import prior_name
+from adaptmpc.priors.serialization import EVERY_TASK, prior_name
 
 
 def train_prior(data: Path | TransitionDataset, arch: str, exclude: str, out: Path, *, seed: int = 0,
                 progress: bool = True, **options: Any) -> Path:
-    """Trains, checks the split and writes the three files; returns the .pt path."""
+    """Trains, checks the split and writes the three files; returns the .pt
+    path. ``exclude`` is one of the data's tasks, or ``"none"``."""
     import torch
 
     from adaptmpc.experiments.media import plot_losses
@@ -31,17 +34,18 @@ def train_prior(data: Path | TransitionDataset, arch: str, exclude: str, out: Pa
     from adaptmpc.priors.serialization import data_hash, save_network
 
     full = data if isinstance(data, TransitionDataset) else TransitionDataset.load(Path(data))
-    if exclude not in full.tasks:
-        raise ValueError(f"exclude must be one of the data's tasks {full.tasks}, got {exclude!r}")
-    split = full.excluding(exclude)
-    if exclude in set(split.task.tolist()):
+    every = exclude == EVERY_TASK
+    if exclude not in full.tasks and not every:
+        raise ValueError(f"exclude must be one of the data's tasks {full.tasks} or {EVERY_TASK!r}, got {exclude!r}")
+    split = full if every else full.excluding(exclude)
+    if not every and exclude in set(split.task.tolist()):
         raise AssertionError("the hold-one-out split contains the held-out task")
     result = train_network(split, arch, seed=seed, progress=progress, **options)
     mean, cov = tuple_gaussian(split.tuples())
     out = Path(out)
     name = prior_name(arch, exclude)
     manifest = {
-        "arch": arch, "excluded_task": exclude, "trained_on": split.tasks,
+        "arch": arch, "excluded_task": None if every else exclude, "trained_on": split.tasks,
         "data_hash": data_hash(split.x, split.u, split.x_next, split.task),
         "dx": int(split.x.shape[1]), "du": int(split.u.shape[1]), "dt": result.model.dt,
         "hidden": [int(result.model.l1.out_features), int(result.model.l2.out_features)],
@@ -55,7 +59,7 @@ def train_prior(data: Path | TransitionDataset, arch: str, exclude: str, out: Pa
     }
     path = save_network(result.model, out / f"{name}.pt", manifest, mean, cov, result.residual_cov)
     plot_losses(result.train_loss, result.val_loss, result.best_epoch,
-                f"{arch} without {exclude}: validation RMSE {result.val_rmse:.3f}", out / f"{name}.png")
+                f"{arch} {'on every task' if every else f'without {exclude}'}: validation RMSE {result.val_rmse:.3f}", out / f"{name}.png")
     return path
 
 

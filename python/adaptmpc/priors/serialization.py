@@ -101,9 +101,14 @@ def save_network(model: Any, path: Path, manifest: dict[str, Any], tuple_mean: n
     return path
 
 
+# The ``exclude`` of a network trained on every task of its data.
+EVERY_TASK = "none"
+
+
 def prior_name(arch: str, exclude: str) -> str:
-    """The file stem of network ``arch`` trained without task ``exclude``."""
-    return f"{arch}-without-{exclude}"
+    """The file stem of network ``arch`` trained without task ``exclude``
+    (``ARCH-all`` for ``exclude`` = ``EVERY_TASK``: trained on every task)."""
+    return f"{arch}-all" if exclude == EVERY_TASK else f"{arch}-without-{exclude}"
 
 
 def shipped_prior(arch: str, task: str, folder: Path | None = None) -> Path:

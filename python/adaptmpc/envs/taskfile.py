@@ -1,0 +1,148 @@
+"""Tasks from TOML files: ``load_task(path)`` reads one :class:`TaskSpec`,
+``dump_task(spec)`` writes one, and ``resolve_task(text)`` is what every
+``--task`` option accepts (a registered task's name or a ``.toml`` path).
+
+A task file holds the fields of :class:`TaskSpec` as top-level keys (see
+``examples/tasks/``); the fields with defaults may be left out, and ``name``
+defaults to the file's stem::
+
+    name = "my-peg"
+    kind = "insert"
+    object_shape = "cylinder"
+    fixture_shape = "round_hole"
+    half_width = 0.02
+    object_length = 0.25
+    clearance = 0.002
+    depth = 0.08
+    fixture_height = 0.10
+    target_xy = [0.5, -0.2]
+
+Reading a file refuses, before any simulation, an unknown key (naming it and
+the keys known), a missing required field, a value of the wrong type
+(``TypeError`` naming the field) or an impossible one (``ValueError``, from
+:class:`TaskSpec`'s checks), and a name that a registered task already has
+with other values (the records and the priors' hold-one-out lists go by
+name). With ``check_reach`` (the default) the arm's model is built and a
+seated or start pose the arm cannot reach is refused too.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+from adaptmpc.envs.specs import TASKS_SPECS, TaskSpec
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - Python 3.10
+    import tomli as tomllib
+
+_FIELDS = {f.name: f for f in dataclasses.fields(TaskSpec)}
+_REQUIRED = [name for name, f in _FIELDS.items()
+             if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING and name != "name"]
+
+
+def task_from_dict(values: dict[str, Any], *, source: str = "the task", default_name: str | None = None) -> TaskSpec:
+    """A :class:`TaskSpec` from the keys of a task file (see the module
+    docstring); errors name ``source`` and the field."""
+    if not isinstance(values, dict):
+        raise TypeError(f"{source}: a task is a table of fields, got {type(values).__name__}")
+    unknown = sorted(set(values) - set(_FIELDS))
+    if unknown:
+        raise ValueError(f"{source}: unknown key{'s' if len(unknown) > 1 else ''} {', '.join(map(repr, unknown))}; "
+                         f"a task has {', '.join(_FIELDS)}")
+    missing = [name for name in _REQUIRED if name not in values]
+    if "name" not in values and default_name is None:
+        missing.insert(0, "name")
+    if missing:
+        raise ValueError(f"{source}: missing field{'s' if len(missing) > 1 else ''} {', '.join(missing)}")
+    fields = dict(values)
+    fields.setdefault("name", default_name)
+    if "target_xy" in fields:
+        xy = fields["target_xy"]
+        if not isinstance(xy, list) or len(xy) != 2:
+            raise TypeError(f"{source}: target_xy must be an array of two numbers [x, y] (metres), got {xy!r}")
+        fields["target_xy"] = tuple(xy)
+    for name in ("name", "kind", "object_shape", "fixture_shape"):
+        if not isinstance(fields[name], str):
+            raise TypeError(f"{source}: {name} must be a string, got {type(fields[name]).__name__} {fields[name]!r}")
+    try:
+        spec = TaskSpec(**fields)
+    except (TypeError, ValueError) as err:
+        raise type(err)(f"{source}: {err}") from None
+    registered = TASKS_SPECS.get(spec.name)
+    if registered is not None and registered != spec:
+        raise ValueError(f"{source}: name {spec.name!r} is a registered task with other values; give the task a "
+                         "name of its own (records and the priors' hold-one-out lists go by name)")
+    return spec
+
+
+def load_task(path: str | Path, *, check_reach: bool = True) -> TaskSpec:
+    """The :class:`TaskSpec` in TOML file ``path`` (see the module docstring);
+    with ``check_reach`` also refuses a task whose poses the arm cannot reach
+    (this builds the MuJoCo model)."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise FileNotFoundError(f"no task file {path}") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise ValueError(f"{path}: cannot read the task file ({err})") from None
+    try:
+        values = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise ValueError(f"{path}: not a TOML file ({err})") from None
+    spec = task_from_dict(values, source=str(path), default_name=path.stem)
+    if check_reach:
+        check_reachable(spec, source=str(path))
+    return spec
+
+
+def check_reachable(spec: TaskSpec, *, source: str = "the task") -> None:
+    """Refuses (ValueError naming ``source``) a task whose seated or start
+    pose the arm cannot reach anywhere within its target range."""
+    from adaptmpc.envs.env import task_configurations
+    from adaptmpc.envs.geometry import build
+
+    try:
+        task_configurations(build(spec), spec)
+    except ValueError as err:
+        raise ValueError(f"{source}: {err}") from None
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, (tuple, list)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    number = float(value)
+    if not math.isfinite(number):
+        raise ValueError(f"cannot write {value!r} to a task file")
+    return repr(number)
+
+
+def dump_task(spec: TaskSpec) -> str:
+    """``spec`` as the text of a task file (every field; reading it back
+    gives an equal spec)."""
+    if not isinstance(spec, TaskSpec):
+        raise TypeError(f"spec must be a TaskSpec, got {type(spec).__name__}")
+    return "".join(f"{name} = {_toml_value(getattr(spec, name))}\n" for name in _FIELDS)
+
+
+def resolve_task(text: str | Path | TaskSpec) -> TaskSpec:
+    """What a ``--task`` option names: a registered task, or a TOML task file
+    (a path ending in ``.toml``); a ValueError lists the registered tasks."""
+    if isinstance(text, TaskSpec):
+        return text
+    if isinstance(text, Path) or str(text).endswith(".toml"):
+        return load_task(text)
+    if text not in TASKS_SPECS:
+        raise ValueError(f"unknown task {text!r}; known: {', '.join(TASKS_SPECS)}, or a task file ending in .toml")
+    return TASKS_SPECS[str(text)]
+
+
+__all__ = ["check_reachable", "dump_task", "load_task", "resolve_task", "task_from_dict"]

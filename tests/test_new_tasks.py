@@ -1,0 +1,294 @@
+"""The tasks modelled on the paper's physical robot, task files, the prior
+trained on every task, the new-task table and MP4 videos."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+from adaptmpc.envs import NEW_TASKS, TASKS, TASKS_SPECS, TaskSpec, make, solve_ik
+from adaptmpc.envs.specs import seated_points
+from adaptmpc.envs.taskfile import dump_task, load_task, resolve_task, task_from_dict
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "tasks"
+
+
+def _penetration(env) -> float:
+    """The deepest object-fixture penetration now (0 without contact)."""
+    return min([env.data.contact[i].dist for i in range(env.data.ncon)] or [0.0])
+
+
+@pytest.mark.parametrize("name", NEW_TASKS)
+def test_the_start_pose_is_not_a_success_and_zero_torque_never_succeeds(name):
+    env = make(name)
+    _, info = env.reset(seed=3)
+    assert not info["success"] and info["distance"] > 0.2
+    for _ in range(200):
+        _, _, _, truncated, info = env.step(np.zeros(7))
+        assert not info["success"]
+    assert truncated
+
+
+def _rotated_seat(env, angle: float, lift: float = 0.0) -> np.ndarray:
+    """Joint angles with the object seated (raised by ``lift``) but turned
+    by ``angle`` about its vertical axis."""
+    targets = seated_points(env.task, np.asarray(env.task.target_xy, dtype=float))
+    c, s = np.cos(angle), np.sin(angle)
+    turn = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    centre = targets[0]
+    turned = (targets - centre) @ turn.T + centre + np.array([0.0, 0.0, lift])
+    q, residual = solve_ik(env.built, turned, env.q_seated)
+    assert residual < 1e-6
+    return q
+
+
+@pytest.mark.parametrize("name", ["gear-shaft", "two-pin-part", "nail-bench"])
+def test_the_fit_constrains_the_orientation_about_the_axis(name):
+    """Seated as designed the object is clear of the fixture; turned by 20
+    degrees about its axis it would cut into it (the key, the second pin,
+    the square's corners)."""
+    env = make(name)
+    env.set_joint_state(_rotated_seat(env, 0.0))
+    assert _penetration(env) > -1e-6
+    env.set_joint_state(_rotated_seat(env, np.radians(20)))
+    assert _penetration(env) < -0.001
+
+
+def test_the_gear_turned_within_the_keyway_clearance_fits():
+    env = make("gear-shaft")
+    env.set_joint_state(_rotated_seat(env, np.radians(3)))  # 1.2 mm at the key, within the 3 mm clearance
+    assert _penetration(env) > -1e-6
+
+
+def test_the_friction_variant_differs_only_in_friction():
+    plain, rough = TASKS_SPECS["nail-bench"], TASKS_SPECS["nail-bench-friction"]
+    assert dataclasses.replace(rough, name=plain.name, friction=plain.friction) == plain
+    m_plain, m_rough = make(plain).model, make(rough).model
+    colliding = m_rough.geom_contype > 0
+    np.testing.assert_array_equal(m_plain.geom_size, m_rough.geom_size)
+    # the object's and the fixture's geoms (not the table's) carry the task's friction
+    body = m_rough.geom_bodyid
+    fixture = body == m_rough.body("fixture").id
+    assert np.all(m_rough.geom_friction[fixture, 0] == 0.6) and np.all(m_plain.geom_friction[fixture, 0] == 0.2)
+    held = colliding & (m_rough.geom_contype == 1)
+    assert held.any() and np.all(m_rough.geom_friction[held, 0] == 0.6)
+
+
+def test_the_chamfer_guides_a_nail_that_lands_off_the_hole():
+    """The nail 8 mm off the hole's axis, 4 mm above the rim: without the
+    chamfer it sits on the rim's flat top, with it on the 45-degree face
+    (lower, and pushed sideways towards the hole)."""
+    def tip_height_after_pressing(chamfer: float) -> float:
+        spec = TASKS_SPECS["nail-bench"].replace(name="nail-test", chamfer=chamfer)
+        env = make(spec)
+        targets = seated_points(spec, np.asarray(spec.target_xy, dtype=float))
+        start = targets + np.array([0.008, 0.0, spec.depth - 0.005 + 0.004])
+        q, _ = solve_ik(env.built, start, env.q_seated)
+        env.set_joint_state(q)
+        jac = np.zeros((3, env.model.nv))
+        for _ in range(20):
+            mujoco.mj_jacSite(env.model, env.data, jac, None, env.model.site("ee_tip").id)
+            tau = jac.T @ np.array([0.0, 0.0, -20.0])
+            x, *_ = env.step(np.clip(tau, -env.torque_limits, env.torque_limits))
+        return float(x[16] - targets[0, 2])
+
+    assert tip_height_after_pressing(0.01) < tip_height_after_pressing(0.0) - 0.003
+
+
+def test_shapes_must_suit_the_kind():
+    spec = TASKS_SPECS["nail-bench"]
+    with pytest.raises(ValueError, match="pairs object_shape"):
+        spec.replace(object_shape="ring")
+    with pytest.raises(ValueError, match="chamfer is for fixture_shape 'square_hole'"):
+        TASKS_SPECS["insert-cylinder"].replace(chamfer=0.005)
+    with pytest.raises(ValueError, match="friction must be in"):
+        spec.replace(friction=0.0)
+    with pytest.raises(ValueError, match="pin_offset"):
+        TASKS_SPECS["two-pin-part"].replace(pin_offset=0.02)
+    for name in ("all", "new", "none", "free", "../x", "a b"):
+        with pytest.raises(ValueError, match="name must be"):
+            spec.replace(name=name)
+
+
+# ---------------------------------------------------------------- task files
+
+@pytest.mark.parametrize("name", TASKS + NEW_TASKS)
+def test_a_task_file_round_trips(tmp_path, name):
+    path = tmp_path / "t.toml"
+    path.write_text(dump_task(TASKS_SPECS[name]))
+    assert load_task(path, check_reach=False) == TASKS_SPECS[name]
+
+
+@pytest.mark.parametrize("name", NEW_TASKS)
+def test_the_example_task_files_are_the_new_tasks(name):
+    path = EXAMPLES / f"{name}.toml"
+    assert load_task(path) == TASKS_SPECS[name]
+    assert resolve_task(str(path)) == TASKS_SPECS[name]
+
+
+def test_a_minimal_task_file_takes_the_defaults_and_its_stem(tmp_path):
+    path = tmp_path / "my-peg.toml"
+    path.write_text('kind = "insert"\nobject_shape = "cylinder"\nfixture_shape = "round_hole"\nhalf_width = 0.02\n'
+                    "object_length = 0.25\nclearance = 0.002\ndepth = 0.08\nfixture_height = 0.1\n")
+    spec = load_task(path)
+    assert spec.name == "my-peg" and spec.friction == 0.2 and spec.target_xy == (0.5, -0.2)
+    env = make(spec, seed=0)
+    assert env.task is spec
+
+
+BASE = dump_task(TASKS_SPECS["nail-bench"]).replace('name = "nail-bench"', 'name = "my-nail"')
+
+
+@pytest.mark.parametrize("text, error, match", [
+    (BASE + "colour = 3\n", ValueError, "unknown key 'colour'; a task has name, kind"),
+    (BASE.replace("depth = 0.08", 'depth = "8 cm"'), TypeError, "depth must be a real number, got str"),
+    (BASE.replace("half_width = 0.015", "half_width = -0.015"), ValueError, r"half_width must be in \(0, 1\]"),
+    (BASE.replace("clearance = 0.003", "clearance = 0.01"), ValueError, "clearance must be in"),
+    (BASE.replace('kind = "insert"', 'kind = "screw"'), ValueError, "kind must be 'insert' or 'stack'"),
+    (BASE.replace('kind = "insert"', "kind = 3"), TypeError, "kind must be a string"),
+    (BASE.replace("target_xy = [0.5, -0.2]", "target_xy = [0.5]"), TypeError, "target_xy must be an array of two"),
+    (BASE.replace("target_xy = [0.5, -0.2]", "target_xy = [1.9, 1.9]"), ValueError, "the arm cannot reach"),
+    (BASE.replace("depth = 0.08\n", ""), ValueError, "missing field depth"),
+    (BASE.replace('name = "my-nail"', 'name = "nail-bench"').replace("depth = 0.08", "depth = 0.07"), ValueError,
+     "'nail-bench' is a registered task with other values"),
+    (BASE.replace('name = "my-nail"', 'name = "all"'), ValueError, "name must be"),
+    ("kind = \n", ValueError, "not a TOML file"),
+])
+def test_bad_task_files_are_refused_with_the_field_named(tmp_path, text, error, match):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(error, match=match) as err:
+        load_task(path)
+    assert str(path) in str(err.value)
+
+
+def test_resolve_task_names_the_known_tasks():
+    assert resolve_task("gear-shaft") is TASKS_SPECS["gear-shaft"]
+    with pytest.raises(ValueError, match="known: insert-cylinder, .*two-pin-part, or a task file"):
+        resolve_task("gears")
+    with pytest.raises(FileNotFoundError, match="no task file"):
+        resolve_task("missing.toml")
+    with pytest.raises(TypeError, match="a task is a table"):
+        task_from_dict([1, 2])  # type: ignore[arg-type]
+
+
+# ---------------------------------------------------------------- the prior trained on every task
+
+def test_the_all_task_priors_list_every_task():
+    from adaptmpc.priors.serialization import SHIPPED, load_manifest
+
+    for arch in ("nn1", "nn2"):
+        path = SHIPPED / f"{arch}-all.pt"
+        meta = load_manifest(path)
+        assert meta["excluded_task"] is None
+        assert sorted(meta["trained_on"]) == sorted(["free", *TASKS])
+        assert path.stat().st_size <= 1_000_000
+
+
+def test_a_new_task_gets_the_all_task_prior_and_a_listed_one_its_hold_one_out_prior():
+    from adaptmpc.experiments.prior_cache import network_prior, prior_note
+
+    assert network_prior("nn2", "gear-shaft").excluded_task is None
+    assert prior_note("nn2", ["insert-cross", "gear-shaft", "ring-peg"]) == (
+        "gear-shaft, ring-peg: no nn2 prior was trained without them, so the one trained on every task is used: "
+        "nn2-all.pt (trained on free, insert-cross, insert-cylinder, stack-cylinder, stack-square; never on them)")
+    for task in TASKS:
+        assert network_prior("nn2", task).excluded_task == task
+        assert prior_note("nn2", task) is None
+    assert prior_note("linear", "gear-shaft") is None
+
+
+def test_an_unlisted_task_named_like_a_task_the_prior_saw_is_refused(tmp_path):
+    from adaptmpc.experiments.prior_cache import clear_loaded, network_prior
+    from adaptmpc.priors.serialization import SHIPPED
+
+    for suffix in (".pt", ".json"):
+        shutil.copy(SHIPPED / f"nn2-all{suffix}", tmp_path / f"nn2-all{suffix}")
+    meta = json.loads((tmp_path / "nn2-all.json").read_text())
+    meta["trained_on"].append("my-task")
+    (tmp_path / "nn2-all.json").write_text(json.dumps(meta))
+    clear_loaded()
+    with pytest.raises(ValueError, match="was not trained without my-task"):
+        network_prior("nn2", "my-task", tmp_path)
+    assert network_prior("nn2", "other-task", tmp_path).excluded_task is None
+    with pytest.raises(FileNotFoundError, match="--exclude insert-cross"):
+        network_prior("nn2", "insert-cross", tmp_path)  # a listed task never falls back to the all-task prior
+    clear_loaded()
+
+
+# ---------------------------------------------------------------- command line, table, video
+
+def _cli(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "adaptmpc", *args], capture_output=True, text=True, cwd=cwd,
+                          timeout=300, check=False)
+
+
+def test_eval_runs_a_task_file_and_says_which_prior(tmp_path):
+    task = tmp_path / "my-gear.toml"
+    task.write_text(dump_task(TASKS_SPECS["gear-shaft"]).replace('name = "gear-shaft"', 'name = "my-gear"'))
+    done = _cli("eval", "--method", "nn2-tvk-only", "--task", f"{task},nail-bench", "--seeds", "0", "--out",
+                str(tmp_path / "run"), "--quiet", cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    assert "my-gear, nail-bench: no nn2 prior was trained without them" in done.stdout
+    assert "nn2-tvk-only on my-gear: " in done.stdout and "nn2-tvk-only on nail-bench: " in done.stdout
+    names = {json.loads(line)["task"] for line in (tmp_path / "run" / "episodes.jsonl").read_text().splitlines()}
+    assert names == {"my-gear", "nail-bench"}
+    bad = _cli("eval", "--method", "zero", "--task", "gears", "--seeds", "0", "--out", str(tmp_path / "x"),
+               cwd=tmp_path)
+    assert bad.returncode == 2 and "unknown task 'gears'" in bad.stderr
+
+
+def test_the_new_task_table_renders_ours_beside_the_robot():
+    from adaptmpc.experiments.table import render_robot_markdown
+
+    counts = {"adapt-nn2-tvk": {t: [k, 25] for k, t in enumerate(NEW_TASKS, start=20)}}
+    text = render_robot_markdown(counts, ["adapt-nn2-tvk", "oracle"])
+    lines = text.splitlines()
+    assert lines[0] == "| method | " + " | ".join(NEW_TASKS) + " | total |"
+    assert lines[2].endswith("| 20/25 | 21/25 | 22/25 | 23/25 | 24/25 | 25/25 | 135/150 |")
+    assert lines[3].endswith("| 0/0 | 0/0 | 0/0 | 0/0 | 0/0 | 0/0 | 0/0 |")
+    assert "| paper, physical robot: adaptation + network #2 (full method) | 5/5 | 4/5 | 4/5 | 4/5 | 4/5 |" in text
+    assert "| paper, physical robot: network #2 alone | 3/5 | 3/5 | 4/5 | — | — | — | |" in text
+
+
+def test_videos_are_h264_mp4_and_gif_without_the_encoder(tmp_path, monkeypatch):
+    from adaptmpc.experiments import media
+
+    frames = [np.full((36, 48, 3), 10 * i, np.uint8) for i in range(12)]
+    mp4 = media.write_video(frames, tmp_path / "clip")
+    assert mp4.suffix == ".mp4" and mp4.read_bytes()[4:8] == b"ftyp"
+    import imageio_ffmpeg
+
+    probe = subprocess.run([imageio_ffmpeg.get_ffmpeg_exe(), "-i", str(mp4)], capture_output=True, text=True,
+                           check=False)
+    assert "Video: h264" in probe.stderr and "48x36" in probe.stderr
+    monkeypatch.setattr(media, "video_format", lambda: "gif")
+    gif = media.write_video(frames, tmp_path / "clip")
+    assert gif.suffix == ".gif" and gif.read_bytes()[:6] == b"GIF89a"
+    with pytest.raises(ValueError, match="no frames"):
+        media.write_mp4([], tmp_path / "empty.mp4")
+
+
+def test_task_stills_show_every_task(tmp_path):
+    from adaptmpc.experiments.media import task_stills
+    from PIL import Image
+
+    path = task_stills(["nail-bench", "gear-shaft", "two-pin-part"], tmp_path / "s.png", columns=2)
+    image = np.asarray(Image.open(path))
+    assert image.shape == (600, 600, 3)
+    assert image[:300, :300].std() > 10 and image[300:, :300].std() > 10  # rendered, not blank
+    assert image[300:, 300:].max() == 0  # the empty fourth tile
+
+
+def test_task_spec_is_a_frozen_dataclass_with_every_field_in_the_file():
+    spec = TASKS_SPECS["two-pin-part"]
+    assert isinstance(spec, TaskSpec)
+    keys = [line.split(" = ")[0] for line in dump_task(spec).splitlines()]
+    assert keys == [f.name for f in dataclasses.fields(TaskSpec)]
