@@ -36,14 +36,14 @@ def test_the_start_pose_is_not_a_success_and_zero_torque_never_succeeds(name):
     assert truncated
 
 
-def _rotated_seat(env, angle: float, lift: float = 0.0) -> np.ndarray:
-    """Joint angles with the object seated (raised by ``lift``) but turned
-    by ``angle`` about its vertical axis."""
+def _rotated_seat(env, angle: float, lift: float = 0.0, shift: float = 0.0) -> np.ndarray:
+    """Joint angles with the object seated (raised by ``lift``, moved by
+    ``shift`` along +y) but turned by ``angle`` about its vertical axis."""
     targets = seated_points(env.task, np.asarray(env.task.target_xy, dtype=float))
     c, s = np.cos(angle), np.sin(angle)
     turn = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
     centre = targets[0]
-    turned = (targets - centre) @ turn.T + centre + np.array([0.0, 0.0, lift])
+    turned = (targets - centre) @ turn.T + centre + np.array([0.0, shift, lift])
     q, residual = solve_ik(env.built, turned, env.q_seated)
     assert residual < 1e-6
     return q
@@ -59,6 +59,35 @@ def test_the_fit_constrains_the_orientation_about_the_axis(name):
     assert _penetration(env) > -1e-6
     env.set_joint_state(_rotated_seat(env, np.radians(20)))
     assert _penetration(env) < -0.001
+
+
+def test_the_gear_cannot_turn_over_the_key_wherever_the_clearance_lets_it_shift():
+    env = make("gear-shaft")
+    for shift in (0.0, 0.003):  # up to the clearance towards the key (+y)
+        for degrees in (12, 30, 90, 180):
+            q = _rotated_seat(env, np.radians(degrees), shift=shift)
+            env.set_joint_state(q)
+            assert _penetration(env) < -0.002, (shift, degrees)
+
+
+def test_the_two_hole_block_is_closed_around_its_holes():
+    """Rays from above hit the block's top everywhere outside the two holes,
+    and the floor inside them."""
+    env = make("two-pin-part")
+    m, d = env.model, env.data
+    mujoco.mj_forward(m, d)
+    centre = m.body_pos[env.built.fixture_body]
+    top = centre[2] + env.task.fixture_height
+    r, off = env.task.half_width + env.task.clearance, env.task.pin_offset
+    geom = np.array([-1], dtype=np.int32)
+    for x in np.linspace(-0.054, 0.054, 37) + 1.3e-4:
+        for y in np.linspace(-0.094, 0.094, 63) + 0.7e-4:
+            hole = min(np.hypot(x, y - off), np.hypot(x, y + off))
+            if abs(hole - r) < 0.001:
+                continue
+            depth = mujoco.mj_ray(m, d, centre + np.array([x, y, top - centre[2] + 0.05]),
+                                  np.array([0.0, 0.0, -1.0]), None, 1, -1, geom) - 0.05
+            assert depth == pytest.approx(env.task.depth if hole < r else 0.0, abs=1e-6), (x, y)
 
 
 def test_the_gear_turned_within_the_keyway_clearance_fits():
@@ -112,9 +141,37 @@ def test_shapes_must_suit_the_kind():
         spec.replace(friction=0.0)
     with pytest.raises(ValueError, match="pin_offset"):
         TASKS_SPECS["two-pin-part"].replace(pin_offset=0.02)
-    for name in ("all", "new", "none", "free", "../x", "a b"):
+    for name in ("all", "new", "none", "free", "ALL", "None", "../x", "a b", "x.toml", "n" * 65):
         with pytest.raises(ValueError, match="name must be"):
             spec.replace(name=name)
+    listed = spec.replace(target_xy=[0.5, -0.2])  # type: ignore[arg-type]
+    assert listed.target_xy == (0.5, -0.2) and listed == spec and hash(listed) == hash(spec)
+
+
+@pytest.mark.parametrize("task, changes, match", [
+    ("block-stack", {"depth": 0.06}, "depth .* must be below 0.05 m"),
+    ("block-stack", {"object_length": 0.05}, "object_length .* must exceed 0.07 m"),
+    ("ring-peg", {"object_length": 0.15}, "object_length .* must exceed 0.16 m"),
+    ("ring-peg", {"depth": 0.15}, "depth .* must be below 0.14 m, the ring's open length"),
+    ("stack-cylinder", {"depth": 0.2}, "the square_tube's open length"),
+    ("ring-peg", {"half_width": 0.05, "fixture_height": 0.09}, "fixture_height .* must exceed twice half_width"),
+    ("gear-shaft", {"thickness": 0.02}, "thickness .the key's half-width"),
+    ("two-pin-part", {"object_length": 0.05}, "object_length .* must exceed depth"),
+    ("nail-bench", {"depth": 0.10}, "needs a floor"),
+    ("insert-cross", {"thickness": 0.03}, "thickness .* must be below half_width"),
+])
+def test_shapes_whose_parts_would_not_fit_are_refused(task, changes, match):
+    with pytest.raises(ValueError, match=match):
+        TASKS_SPECS[task].replace(**changes)
+
+
+def test_a_geometry_mujoco_refuses_names_the_task():
+    from adaptmpc.envs.geometry import build
+
+    spec = TASKS_SPECS["ring-peg"].replace(name="thin-ring")
+    object.__setattr__(spec, "object_length", 0.15)  # past the checks, as a future shape might slip through
+    with pytest.raises(ValueError, match="task thin-ring: MuJoCo cannot build its geometry"):
+        build(spec)
 
 
 # ---------------------------------------------------------------- task files
@@ -169,6 +226,23 @@ def test_bad_task_files_are_refused_with_the_field_named(tmp_path, text, error, 
     assert str(path) in str(err.value)
 
 
+def test_a_task_file_must_be_a_small_regular_file(tmp_path):
+    import os
+
+    fifo = tmp_path / "pipe.toml"
+    os.mkfifo(fifo)
+    with pytest.raises(ValueError, match="must be a regular file"):
+        load_task(fifo)
+    big = tmp_path / "big.toml"
+    big.write_text("# " + "x" * 200_000)
+    with pytest.raises(ValueError, match="a task file is a few hundred"):
+        load_task(big)
+    stem = tmp_path / "all.toml"
+    stem.write_text(BASE.replace('name = "my-nail"\n', ""))
+    with pytest.raises(ValueError, match="named by its stem 'all'"):
+        load_task(stem)
+
+
 def test_resolve_task_names_the_known_tasks():
     assert resolve_task("gear-shaft") is TASKS_SPECS["gear-shaft"]
     with pytest.raises(ValueError, match="known: insert-cylinder, .*two-pin-part, or a task file"):
@@ -177,6 +251,21 @@ def test_resolve_task_names_the_known_tasks():
         resolve_task("missing.toml")
     with pytest.raises(TypeError, match="a task is a table"):
         task_from_dict([1, 2])  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="'nail-bench' is a registered task's name, with other values"):
+        resolve_task(TASKS_SPECS["nail-bench"].replace(friction=0.9))
+
+
+def test_the_command_line_task_lists():
+    import argparse
+
+    from adaptmpc.experiments.cli import _tasks
+
+    parser = argparse.ArgumentParser()
+    assert [t.name for t in _tasks("nail-bench,new, all", parser)] == list(NEW_TASKS + TASKS)
+    same = str(EXAMPLES / "nail-bench.toml")
+    assert [t.name for t in _tasks(f"nail-bench,{same}", parser)] == ["nail-bench"]
+    with pytest.raises(SystemExit):
+        _tasks("gears", parser)
 
 
 # ---------------------------------------------------------------- the prior trained on every task
@@ -223,6 +312,26 @@ def test_an_unlisted_task_named_like_a_task_the_prior_saw_is_refused(tmp_path):
     clear_loaded()
 
 
+def test_a_renamed_copy_of_a_task_gets_that_task_s_hold_one_out_priors():
+    from adaptmpc.experiments.methods import make_controller
+    from adaptmpc.experiments.prior_cache import prior_task
+
+    copy = TASKS_SPECS["insert-cylinder"].replace(name="cyl-copy")
+    assert prior_task(copy) == "insert-cylinder" and prior_task(copy.replace(clearance=0.002)) == "cyl-copy"
+    controller = make_controller("nn2-only", make(copy))
+    assert controller.mpc.prior.excluded_task == "insert-cylinder"
+
+
+def test_records_of_another_task_under_the_same_name_are_not_resumed(tmp_path):
+    from adaptmpc.experiments.evaluate import evaluate
+
+    first = TASKS_SPECS["nail-bench"].replace(name="dup")
+    list(evaluate([first], ["zero"], [0], tmp_path, progress=False))
+    assert len(list(evaluate([first], ["zero"], [0], tmp_path, progress=False))) == 0  # resumed: done
+    with pytest.raises(ValueError, match="holds episodes of another task named 'dup'"):
+        list(evaluate([first.replace(friction=0.3)], ["zero"], [0], tmp_path, progress=False))
+
+
 # ---------------------------------------------------------------- command line, table, video
 
 def _cli(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
@@ -232,7 +341,7 @@ def _cli(*args: str, cwd: Path) -> subprocess.CompletedProcess[str]:
 
 def test_eval_runs_a_task_file_and_says_which_prior(tmp_path):
     task = tmp_path / "my-gear.toml"
-    task.write_text(dump_task(TASKS_SPECS["gear-shaft"]).replace('name = "gear-shaft"', 'name = "my-gear"'))
+    task.write_text(dump_task(TASKS_SPECS["gear-shaft"].replace(name="my-gear", clearance=0.002)))
     done = _cli("eval", "--method", "nn2-tvk-only", "--task", f"{task},nail-bench", "--seeds", "0", "--out",
                 str(tmp_path / "run"), "--quiet", cwd=tmp_path)
     assert done.returncode == 0, done.stderr
@@ -274,17 +383,26 @@ def test_videos_are_h264_mp4_and_gif_without_the_encoder(tmp_path, monkeypatch):
     assert gif.suffix == ".gif" and gif.read_bytes()[:6] == b"GIF89a"
     with pytest.raises(ValueError, match="no frames"):
         media.write_mp4([], tmp_path / "empty.mp4")
+    with pytest.raises(TypeError, match="uint8"):
+        media.write_video([np.zeros((36, 48, 3))], tmp_path / "floats")
+    monkeypatch.undo()
+    dotted = media.write_video(frames, tmp_path / "my.task-zero-seed0")
+    assert dotted.name == "my.task-zero-seed0.mp4"
 
 
-def test_task_stills_show_every_task(tmp_path):
-    from adaptmpc.experiments.media import task_stills
+def test_the_suite_picture_shows_every_task(tmp_path):
+    import os
+
     from PIL import Image
 
-    path = task_stills(["nail-bench", "gear-shaft", "two-pin-part"], tmp_path / "s.png", columns=2)
-    image = np.asarray(Image.open(path))
-    assert image.shape == (600, 600, 3)
-    assert image[:300, :300].std() > 10 and image[300:, :300].std() > 10  # rendered, not blank
-    assert image[300:, 300:].max() == 0  # the empty fourth tile
+    script = Path(__file__).resolve().parents[1] / "bench" / "render_tasks.py"
+    done = subprocess.run([sys.executable, str(script), "--out", str(tmp_path / "s.png")], capture_output=True,
+                          text=True, check=False, env=dict(os.environ, MUJOCO_GL="egl"), timeout=300)
+    assert done.returncode == 0, done.stderr
+    image = np.asarray(Image.open(tmp_path / "s.png"))
+    assert image.shape == (600, 1500, 3)  # ten tiles of 300 x 300, five to a row
+    tiles = [image[300 * (k // 5):300 * (k // 5 + 1), 300 * (k % 5):300 * (k % 5 + 1)] for k in range(10)]
+    assert all(tile.std() > 10 for tile in tiles)  # every tile rendered, none blank
 
 
 def test_task_spec_is_a_frozen_dataclass_with_every_field_in_the_file():
@@ -292,3 +410,26 @@ def test_task_spec_is_a_frozen_dataclass_with_every_field_in_the_file():
     assert isinstance(spec, TaskSpec)
     keys = [line.split(" = ")[0] for line in dump_task(spec).splitlines()]
     assert keys == [f.name for f in dataclasses.fields(TaskSpec)]
+
+
+def test_a_payload_s_weight_is_the_only_gravity_on_the_arm():
+    """With object_mass the payload's weight acts (J^T m g at rest), the
+    counterbalanced links feel none; without it gravity is off and the
+    model has no payload."""
+    spec = TASKS_SPECS["insert-cylinder"].replace(object_mass=1.5)
+    env = make(spec, seed=0)
+    m, d = env.model, env.data
+    mujoco.mj_forward(m, d)
+    jac = np.zeros((3, m.nv))
+    mujoco.mj_jacBodyCom(m, d, jac, None, m.body("payload").id)
+    np.testing.assert_allclose(-d.qfrc_bias + d.qfrc_gravcomp, jac.T @ np.array([0.0, 0.0, -9.81 * 1.5]), atol=1e-9)
+    assert m.body("payload").mass[0] == 1.5
+    x0 = env.state()
+    for _ in range(10):
+        x, *_ = env.step(np.zeros(7))
+    assert x0[16] - x[16] > 0.05  # unheld, the weight pulls the object down
+    plain = make("insert-cylinder")
+    assert np.all(plain.model.opt.gravity == 0) and "payload" not in [plain.model.body(i).name
+                                                                     for i in range(plain.model.nbody)]
+    with pytest.raises(ValueError, match="object_mass must be in"):
+        spec.replace(object_mass=-1.0)

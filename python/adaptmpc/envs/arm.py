@@ -8,7 +8,10 @@ with 5 steps per 20 Hz control step. Our own choices, documented here:
 
 * Link masses (kg): shoulder pan 5.0, shoulder lift 2.0, upper arm 3.0,
   elbow 1.5, forearm 1.5, wrist 0.5, gripper with object 0.5 (about the
-  PR2's arm without its counterweights).
+  PR2's arm without its counterweights). Gravity is off, as the PR2's
+  counterbalance cancels it on the arm; a task whose object has a mass of
+  its own (``TaskSpec.object_mass``) turns gravity on, with the links
+  compensated (``gravcomp``), so that only the payload's weight acts.
 * Torque limits (N m): 30, 30, 30, 30, 10, 10, 10 for the seven joints, after
   the PR2's effort limits; the actuators are motors with ``ctrlrange`` at
   these limits, so MuJoCo itself clips the torques.
@@ -61,6 +64,7 @@ UPPER_ARM = 0.4
 FOREARM = 0.321
 SHOULDER_OFFSET = 0.1
 GRIPPER_LENGTH = 0.12  # wrist joint to the object's grip point
+GRAVITY = 9.81
 TIMESTEP = 0.01
 SUBSTEPS = 5
 CONTROL_DT = TIMESTEP * SUBSTEPS
@@ -92,6 +96,7 @@ def add_arm(spec: mujoco.MjSpec) -> mujoco.MjsBody:
     for i, name in enumerate(JOINTS):
         body = parent.add_body(name=f"{name}_link", pos=list(offsets[i]))
         body.mass = LINK_MASSES[i]
+        body.gravcomp = 1.0  # counterbalanced: gravity (on only for a payload) never acts on the links
         body.explicitinertial = True
         body.inertia = [0.01 * LINK_MASSES[i]] * 3
         joint = body.add_joint(name=name, type=mujoco.mjtJoint.mjJNT_HINGE, axis=list(_AXES[i]))

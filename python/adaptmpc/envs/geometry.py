@@ -12,7 +12,13 @@ import math
 import mujoco
 
 from adaptmpc.envs import arm
-from adaptmpc.envs.specs import TaskSpec
+from adaptmpc.envs.specs import (
+    BLOCK_LENGTH,
+    KEY_PROUD,
+    KEY_SHORT,
+    PIECE_LENGTH,
+    TaskSpec,
+)
 
 
 def _axis_quat(angle: float) -> list[float]:
@@ -53,7 +59,7 @@ def _cage(gripper: mujoco.MjsBody, task: TaskSpec, ring_length: float, radius: f
     from the tip and four struts at ``radius`` (at 45 degrees from the
     lateral direction) down to the piece, leaving the bore free for the post."""
     tip = arm.GRIPPER_LENGTH + task.object_length
-    cage = 0.15
+    cage = PIECE_LENGTH
     _rod(gripper, task, task.object_length - cage)
     arm.object_geom(gripper, friction=task.friction, type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.005, outer, outer],
                     pos=[tip - cage + 0.005, 0, 0])
@@ -83,7 +89,7 @@ def _add_object(gripper: mujoco.MjsBody, task: TaskSpec) -> None:
         a = task.half_width
         arm.object_geom(gripper, friction=f, type=box, size=[L / 2, a, a], pos=[g0 + L / 2, 0, 0])
     elif task.object_shape == "square_tube":  # on a rod: opening half-size = post half-width + clearance
-        rod = L - 0.15
+        rod = L - PIECE_LENGTH
         h = task.half_width + task.clearance
         wall = 0.01
         arm.object_geom(gripper, friction=f, type=box, size=[rod / 2, 0.01, 0.01], pos=[g0 + rod / 2, 0, 0])
@@ -99,7 +105,6 @@ def _add_object(gripper: mujoco.MjsBody, task: TaskSpec) -> None:
         _cage(gripper, task, length, inner + width / 2, inner + width)
     elif task.object_shape == "keyed_gear":
         inner, width, length = task.half_width + task.clearance, 0.015, 0.03
-        key_proud = 0.006
         slot = task.thickness + task.clearance  # the keyway's half-width
         _ring(gripper, task, tip - length / 2, length / 2, inner, width, 24, skip=math.radians(25))
         x = tip - length / 2
@@ -108,7 +113,7 @@ def _add_object(gripper: mujoco.MjsBody, task: TaskSpec) -> None:
         for side in (1, -1):  # the keyway's side walls, then its back wall
             arm.object_geom(gripper, friction=f, type=box, size=[length / 2, width / 2, (reach - slot) / 2],
                             pos=[x, inner + width / 2, side * (slot + reach) / 2])
-        back = task.half_width + key_proud + task.clearance
+        back = task.half_width + KEY_PROUD + task.clearance
         arm.object_geom(gripper, friction=f, type=box, size=[length / 2, (outer - back) / 2, slot],
                         pos=[x, (outer + back) / 2, 0])
         for k in range(24):  # the teeth, drawn only
@@ -119,7 +124,7 @@ def _add_object(gripper: mujoco.MjsBody, task: TaskSpec) -> None:
         _cage(gripper, task, length, inner + width / 2, outer)
     elif task.object_shape == "recess_block":
         outer = task.half_width + task.clearance + 0.027
-        length, recess = 0.06, task.depth + 0.005
+        length, recess = BLOCK_LENGTH, task.depth + 0.005
         h = task.half_width + task.clearance
         wall = outer - h
         _rod(gripper, task, L - length)
@@ -221,16 +226,21 @@ def _add_fixture(spec: mujoco.MjSpec, task: TaskSpec) -> None:
                                  quat=[turn[0], turn[1], 0, 0])
     elif task.fixture_shape == "two_hole_block":
         r, off, wall = task.half_width + c, task.pin_offset, 0.02
-        hs = r + wall  # the square about each hole that its round wall fills
-        X, Y = hs + 0.02, off + hs + 0.02
+        inner = r + wall / 2  # the top's slabs reach in to the middle of each hole's round wall
+        X, Y = r + wall + 0.02, off + r + wall + 0.02
         arm.fixture_geom(body, friction=f, type=box, size=[X, Y, floor / 2], pos=[0, 0, floor / 2])
+        q = (inner - r) / 2  # boxes in the corners between a round wall and its slabs, from |x|, |y| >= r
         for side in (1, -1):
-            arm.fixture_geom(body, friction=f, type=box, size=[(X - hs) / 2, Y, task.depth / 2], pos=[side * (hs + X) / 2, 0, zc])
-            arm.fixture_geom(body, friction=f, type=box, size=[hs, (Y - off - hs) / 2, task.depth / 2],
-                             pos=[0, side * (off + hs + Y) / 2, zc])
+            arm.fixture_geom(body, friction=f, type=box, size=[(X - inner) / 2, Y, task.depth / 2],
+                             pos=[side * (inner + X) / 2, 0, zc])
+            arm.fixture_geom(body, friction=f, type=box, size=[inner, (Y - off - inner) / 2, task.depth / 2],
+                             pos=[0, side * (off + inner + Y) / 2, zc])
             _round_wall(body, task, (0.0, side * off), r, wall, floor, 16)
-        if off > hs:
-            arm.fixture_geom(body, friction=f, type=box, size=[hs, off - hs, task.depth / 2], pos=[0, 0, zc])
+            for cx, cy in ((1, 1), (1, -1), (-1, 1), (-1, -1)):
+                arm.fixture_geom(body, friction=f, type=box, size=[q, q, task.depth / 2],
+                                 pos=[cx * (r + q), side * off + cy * (r + q), zc])
+        if off > inner:
+            arm.fixture_geom(body, friction=f, type=box, size=[inner, off - inner, task.depth / 2], pos=[0, 0, zc])
     elif task.fixture_shape == "cylinder_post":
         arm.fixture_geom(body, friction=f, type=box, size=[base, base, 0.005], pos=[0, 0, 0.005])
         arm.fixture_geom(body, friction=f, type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[task.half_width, H / 2, 0],
@@ -244,12 +254,18 @@ def _add_fixture(spec: mujoco.MjSpec, task: TaskSpec) -> None:
         arm.fixture_geom(body, friction=f, type=box, size=[base, base, 0.005], pos=[0, 0, 0.005])
         arm.fixture_geom(body, friction=f, type=mujoco.mjtGeom.mjGEOM_CAPSULE, size=[r, (H - 2 * r) / 2, 0],
                          pos=[0, 0, H / 2])
-    elif task.fixture_shape == "keyed_shaft":  # the key along the shaft at +y, 6 mm proud
+    elif task.fixture_shape == "keyed_shaft":
+        # A shaft with a rounded end (a hemisphere) and the key along it at
+        # +y, KEY_PROUD proud and 3 mm sunk in, ending KEY_SHORT below the
+        # top: the bore centres on the round shaft before its keyway must
+        # meet the key.
         r, key = task.half_width, task.thickness
         arm.fixture_geom(body, friction=f, type=box, size=[base, base, 0.005], pos=[0, 0, 0.005])
-        arm.fixture_geom(body, friction=f, type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[r, H / 2, 0], pos=[0, 0, H / 2])
-        arm.fixture_geom(body, friction=f, type=box, size=[key, (0.006 + 0.003) / 2, H / 2],
-                         pos=[0, r + (0.006 - 0.003) / 2, H / 2])
+        arm.fixture_geom(body, friction=f, type=mujoco.mjtGeom.mjGEOM_CAPSULE, size=[r, (H - 2 * r) / 2, 0],
+                         pos=[0, 0, H / 2])
+        length = H - KEY_SHORT
+        arm.fixture_geom(body, friction=f, type=box, size=[key, (KEY_PROUD + 0.003) / 2, length / 2],
+                         pos=[0, r + (KEY_PROUD - 0.003) / 2, length / 2])
     else:  # stud_block: a block with a square stud, as tall as depth, on top
         s = task.half_width
         outer = s + c + 0.027
@@ -257,11 +273,30 @@ def _add_fixture(spec: mujoco.MjSpec, task: TaskSpec) -> None:
         arm.fixture_geom(body, friction=f, type=box, size=[s, s, task.depth / 2], pos=[0, 0, zc])
 
 
+def _add_payload(gripper: mujoco.MjsBody, task: TaskSpec) -> None:
+    """The object's own mass, rigidly fixed to the gripper at the middle of
+    the object (a uniform rod of its length), and gravity on: the links are
+    compensated, so only the payload's weight acts."""
+    m, L = task.object_mass, task.object_length
+    body = gripper.add_body(name="payload", pos=[arm.GRIPPER_LENGTH + L / 2, 0, 0])
+    body.mass = m
+    body.explicitinertial = True
+    across = m * (L * L / 12 + task.half_width ** 2 / 4)
+    body.inertia = [m * task.half_width ** 2 / 2, across, across]
+
+
 def build(task: TaskSpec) -> arm.BuiltModel:
     """Compiles the arm holding ``task``'s object above its fixture."""
     spec = arm.new_spec()
     gripper = arm.add_arm(spec)
     _add_object(gripper, task)
+    if task.object_mass > 0:
+        _add_payload(gripper, task)
+        spec.option.gravity = [0.0, 0.0, -arm.GRAVITY]
     _add_fixture(spec, task)
     _add_point_sensors(spec)
-    return arm.compile_model(spec)
+    try:
+        return arm.compile_model(spec)
+    except ValueError as err:  # a geometry the spec's checks let through: name the task, not a geom id
+        raise ValueError(f"task {task.name}: MuJoCo cannot build its geometry ({str(err).splitlines()[0]}); check "
+                         "the shape's dimensions") from None

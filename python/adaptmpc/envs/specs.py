@@ -33,13 +33,16 @@ Modelled on the paper's physical tasks (its Tables II and III):
   square recess (half-size 0.023, 0.03 deep) placed onto a block with a
   matching stud (half-size 0.02, 0.025 high) on a 0.10 m block.
 * ``gear-shaft``: a gear (bore radius 0.023 of 24 segments, 0.015 wide,
-  0.03 along its axis, with a keyway 0.014 wide and 0.009 deep; visual teeth)
-  slid 0.08 down a shaft of radius 0.02 and height 0.15 that carries a key
-  0.008 wide standing 0.006 proud: the gear goes on only within about 7
-  degrees of the key's orientation about the axis.
+  0.03 along its axis, with a keyway 0.014 wide reaching 0.032 from the
+  axis; visual teeth) slid 0.08 down a shaft of radius 0.02 and height 0.15
+  with a rounded end that carries a key 0.008 wide standing 0.009 proud and
+  ending 0.03 below the top (the bore centres on the round shaft first): the
+  gear goes on only within about 7 degrees of the key's orientation about
+  the axis, wherever the clearance lets it shift.
 * ``two-pin-part``: a plate with two pins (radius 0.012, 0.06 long, 0.08
-  apart) into two round holes (radius 0.015, depth 0.05) of a block: the
-  pose is fully constrained.
+  apart) into two round holes (radius 0.015, depth 0.05; 16 segments each,
+  the block's top filled around them) of a block: the pose is fully
+  constrained.
 
 A new task is a new ``TaskSpec`` (see the README), in Python or in a TOML
 file (:mod:`adaptmpc.envs.taskfile`): choose ``kind``, ``object_shape`` and
@@ -62,6 +65,16 @@ OBJECT_SHAPES = ("cylinder", "cross", "square_tube", "square", "ring", "recess_b
 _POSITIVE = ("half_width", "object_length", "depth", "fixture_height", "thickness", "start_height",
              "success_threshold")
 MAX_LENGTH = 1.0
+# The length along the axis of a piece that goes over a post (the square
+# tube, the ring or gear with its cage), and of the block with a recess.
+PIECE_LENGTH = 0.15
+BLOCK_LENGTH = 0.06
+# How far a keyed shaft's key stands proud: three times the largest
+# clearance, so that a gear shifted sideways by its clearance still meets the
+# key when turned (at twice the clearance it could turn over it).
+KEY_PROUD = 0.009
+# How far below the shaft's top the key ends.
+KEY_SHORT = 0.03
 # Task names go into file names and records; these words mean something else
 # where a task name is expected (the free-motion data, the command line's
 # task sets, the prior trained on every task).
@@ -115,6 +128,11 @@ class TaskSpec:
             the object's lateral direction (two-pin shapes only).
         chamfer: width of a 45-degree lead-in at the hole's rim (square
             holes only; 0: a sharp edge).
+        object_mass: the held object's own mass (kg; 0: massless, as in
+            the paper's four tasks). Its weight then acts on the arm, whose
+            links stay gravity-compensated (the PR2's counterbalance): an
+            unknown payload, which no prior trained on massless objects
+            knows.
     """
 
     name: str
@@ -136,13 +154,15 @@ class TaskSpec:
     friction: float = 0.2
     pin_offset: float = 0.04
     chamfer: float = 0.0
+    object_mass: float = 0.0
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
             raise TypeError(f"name must be a non-empty string, got {self.name!r}")
-        if not _NAME.fullmatch(self.name) or self.name in RESERVED_NAMES:
-            raise ValueError(f"name must be letters, digits, '-', '_' or '.' (starting with a letter or digit) and "
-                             f"none of {', '.join(RESERVED_NAMES)}, got {self.name!r}")
+        if (not _NAME.fullmatch(self.name) or len(self.name) > 64 or self.name.lower() in RESERVED_NAMES
+                or self.name.lower().endswith(".toml")):
+            raise ValueError(f"name must be up to 64 letters, digits, '-', '_' or '.' (starting with a letter or "
+                             f"digit, not ending in .toml) and none of {', '.join(RESERVED_NAMES)}, got {self.name!r}")
         if self.kind not in ("insert", "stack"):
             raise ValueError(f"kind must be 'insert' or 'stack', got {self.kind!r}")
         if self.object_shape not in OBJECT_SHAPES:
@@ -171,6 +191,8 @@ class TaskSpec:
             raise ValueError(f"pin_offset must be in (0, 0.2] m, got {self.pin_offset!r}")
         if not 0 <= _real("chamfer", self.chamfer) <= min(0.02, self.depth / 2):
             raise ValueError(f"chamfer must be in [0, min(0.02, depth / 2)] m, got {self.chamfer!r}")
+        if not 0 <= _real("object_mass", self.object_mass) <= 5.0:
+            raise ValueError(f"object_mass must be in [0, 5] kg, got {self.object_mass!r}")
         if self.chamfer > 0 and self.fixture_shape != "square_hole":
             raise ValueError(f"chamfer is for fixture_shape 'square_hole' only, got {self.fixture_shape!r}")
         if self.object_shape == "two_pin_plate" and self.pin_offset < self.half_width + self.clearance + 0.012:
@@ -182,13 +204,54 @@ class TaskSpec:
         for v in xy:
             if abs(_real("target_xy", v)) > 2.0:
                 raise ValueError(f"target_xy must be within 2 m of the shoulder, got {xy!r}")
+        object.__setattr__(self, "target_xy", (float(xy[0]), float(xy[1])))  # one form: hashable, comparable
         if not 0 < self.clearance <= 0.003:
             raise ValueError(f"clearance must be in (0, 0.003] m, got {self.clearance}")
         if self.depth > self.fixture_height:
             raise ValueError("depth must not exceed fixture_height")
+        self._check_shape_sizes()
         if self.success_threshold >= self.start_height:
             raise ValueError(f"success_threshold ({self.success_threshold}) must be below start_height "
                              f"({self.start_height}): the start pose would count as seated")
+
+    def _check_shape_sizes(self) -> None:
+        """The sizes each shape's parts derive from the fields must be
+        positive, and a post must fit the piece's open length (see
+        :mod:`adaptmpc.envs.geometry`); a ValueError names the fields."""
+        floor = self.fixture_shape in ("round_hole", "cross_hole", "square_hole", "two_hole_block", "stud_block")
+        if floor and self.depth >= self.fixture_height:
+            raise ValueError(f"depth ({self.depth}) must be below fixture_height ({self.fixture_height}): the "
+                             f"{self.fixture_shape} needs a floor")
+        if self.object_shape in ("cross",) and self.thickness >= self.half_width:
+            raise ValueError(f"thickness ({self.thickness}) must be below half_width ({self.half_width}) for a cross")
+        if self.object_shape in ("square_tube", "ring", "keyed_gear"):
+            if self.object_length <= PIECE_LENGTH + 0.01:
+                raise ValueError(f"object_length ({self.object_length}) must exceed {PIECE_LENGTH + 0.01:g} m: the "
+                                 f"{self.object_shape} and what holds it take {PIECE_LENGTH:g} m, and a rod leads to it")
+            if self.depth >= PIECE_LENGTH - 0.01:
+                raise ValueError(f"depth ({self.depth}) must be below {PIECE_LENGTH - 0.01:g} m, the "
+                                 f"{self.object_shape}'s open length")
+        if self.object_shape == "recess_block":
+            if self.depth >= BLOCK_LENGTH - 0.005 - 0.005:
+                raise ValueError(f"depth ({self.depth}) must be below {BLOCK_LENGTH - 0.01:g} m: the block is "
+                                 f"{BLOCK_LENGTH:g} m long and its recess 5 mm deeper than depth")
+            if self.object_length <= BLOCK_LENGTH + 0.01:
+                raise ValueError(f"object_length ({self.object_length}) must exceed {BLOCK_LENGTH + 0.01:g} m: the "
+                                 f"block is {BLOCK_LENGTH:g} m long, and a rod leads to it")
+        if self.object_shape == "two_pin_plate" and self.object_length <= self.depth + 0.03:
+            raise ValueError(f"object_length ({self.object_length}) must exceed depth + 0.03 m: the pins are "
+                             "1 cm longer than depth, on a 1 cm plate, on a rod")
+        if self.fixture_shape == "keyed_shaft" and self.depth <= KEY_SHORT:
+            raise ValueError(f"depth ({self.depth}) must exceed {KEY_SHORT:g} m: the key ends {KEY_SHORT:g} m below "
+                             "the shaft's top")
+        if self.fixture_shape in ("rounded_peg", "keyed_shaft") and self.fixture_height <= 2 * self.half_width:
+            raise ValueError(f"fixture_height ({self.fixture_height}) must exceed twice half_width "
+                             f"({self.half_width}): the {self.fixture_shape}'s rounded top is a hemisphere")
+        if self.object_shape == "keyed_gear" or self.fixture_shape == "keyed_shaft":
+            reach = (self.half_width + self.clearance + 0.015) * math.tan(math.radians(25))
+            if not 0 < self.thickness < min(self.half_width, reach - self.clearance):
+                raise ValueError(f"thickness (the key's half-width, {self.thickness}) must be in (0, "
+                                 f"{min(self.half_width, reach - self.clearance):.4f}) m for this bore")
 
     def replace(self, **changes: Any) -> TaskSpec:
         """A copy with the given fields changed (validated like a new spec)."""

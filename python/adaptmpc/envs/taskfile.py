@@ -29,6 +29,7 @@ seated or start pose the arm cannot reach is refused too.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import math
 import sys
 from pathlib import Path
@@ -81,22 +82,30 @@ def task_from_dict(values: dict[str, Any], *, source: str = "the task", default_
     return spec
 
 
+MAX_FILE_BYTES = 100_000
+
+
 def load_task(path: str | Path, *, check_reach: bool = True) -> TaskSpec:
     """The :class:`TaskSpec` in TOML file ``path`` (see the module docstring);
     with ``check_reach`` also refuses a task whose poses the arm cannot reach
     (this builds the MuJoCo model)."""
     path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"no task file {path}")
+    if not path.is_file():
+        raise ValueError(f"{path}: a task file must be a regular file")
+    if path.stat().st_size > MAX_FILE_BYTES:
+        raise ValueError(f"{path}: {path.stat().st_size} bytes; a task file is a few hundred")
     try:
         text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise FileNotFoundError(f"no task file {path}") from None
     except (OSError, UnicodeDecodeError) as err:
         raise ValueError(f"{path}: cannot read the task file ({err})") from None
     try:
         values = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise ValueError(f"{path}: not a TOML file ({err})") from None
-    spec = task_from_dict(values, source=str(path), default_name=path.stem)
+    source = str(path) if "name" in values else f"{path} (named by its stem {path.stem!r})"
+    spec = task_from_dict(values, source=source, default_name=path.stem)
     if check_reach:
         check_reachable(spec, source=str(path))
     return spec
@@ -135,8 +144,14 @@ def dump_task(spec: TaskSpec) -> str:
 
 def resolve_task(text: str | Path | TaskSpec) -> TaskSpec:
     """What a ``--task`` option names: a registered task, or a TOML task file
-    (a path ending in ``.toml``); a ValueError lists the registered tasks."""
+    (a path ending in ``.toml``); a ValueError lists the registered tasks. A
+    :class:`TaskSpec` is returned as it is, unless it has a registered
+    task's name with other values (refused: records go by name)."""
     if isinstance(text, TaskSpec):
+        registered = TASKS_SPECS.get(text.name)
+        if registered is not None and registered != text:
+            raise ValueError(f"task {text.name!r} is a registered task's name, with other values; give the task a "
+                             "name of its own")
         return text
     if isinstance(text, Path) or str(text).endswith(".toml"):
         return load_task(text)
@@ -145,4 +160,21 @@ def resolve_task(text: str | Path | TaskSpec) -> TaskSpec:
     return TASKS_SPECS[str(text)]
 
 
-__all__ = ["check_reachable", "dump_task", "load_task", "resolve_task", "task_from_dict"]
+def task_digest(spec: TaskSpec) -> str:
+    """A short fingerprint of every field of ``spec`` (records carry it, so
+    that two tasks under one name are never mixed)."""
+    return hashlib.sha256(dump_task(spec).encode()).hexdigest()[:16]
+
+
+def same_as_registered(spec: TaskSpec) -> str | None:
+    """The name of the registered task that ``spec`` equals in everything but
+    its name, if any (a copy under another name is that task: its priors
+    must hold it out)."""
+    for name, registered in TASKS_SPECS.items():
+        if dataclasses.replace(spec, name=name) == registered:
+            return name
+    return None
+
+
+__all__ = ["check_reachable", "dump_task", "load_task", "resolve_task", "same_as_registered", "task_digest",
+           "task_from_dict"]

@@ -58,27 +58,39 @@ def _extras_of(methods: Sequence[str], backend: str = "local") -> list[str]:
 
 
 def _tasks(text: str, parser: argparse.ArgumentParser) -> list[TaskSpec]:
-    """--task: 'all' (the paper's four), 'new' (the six modelled on its
-    robot's), or a comma-separated list of task names and TOML task files."""
+    """--task: a comma-separated list of task names, TOML task files, 'all'
+    (the paper's four) and 'new' (the six modelled on its robot's); each task
+    once, and two different tasks under one name refused."""
     from adaptmpc.envs.taskfile import resolve_task
 
-    names = {"all": list(TASKS), "new": list(NEW_TASKS)}.get(text, [t.strip() for t in text.split(",") if t.strip()])
+    names: list[str] = []
+    for item in (t.strip() for t in text.split(",")):
+        names += {"all": list(TASKS), "new": list(NEW_TASKS)}.get(item, [item] if item else [])
     if not names:
-        parser.error("--task: give a task name, a task file (.toml), 'all' or 'new'")
-    try:
-        return [resolve_task(t) for t in names]
-    except (OSError, TypeError, ValueError) as err:
-        parser.error(f"--task: {err}")
+        parser.error("--task: give task names, task files (.toml), 'all' or 'new'")
+    tasks: dict[str, TaskSpec] = {}
+    for name in names:
+        try:
+            spec = resolve_task(name)
+        except (OSError, TypeError, ValueError) as err:
+            parser.error(f"--task: {err}{'' if name.endswith('.toml') else '; or all, new'}")
+        if tasks.setdefault(spec.name, spec) != spec:
+            parser.error(f"--task: two different tasks are named {spec.name!r}")
+    return list(tasks.values())
 
 
 def _say_priors(methods: Sequence[str], tasks: Sequence[TaskSpec], priors: Path | None) -> None:
-    """Prints which network prior a method uses on a task that no hold-one-out
-    prior lists (the one trained on every task)."""
-    from adaptmpc.experiments.prior_cache import prior_note
+    """Prints which priors a task from a file gets: those of the registered
+    task it copies under another name, or, for a network method on a task no
+    hold-one-out prior lists, the one trained on every task."""
+    from adaptmpc.experiments.prior_cache import prior_note, prior_task
 
+    for t in tasks:
+        if prior_task(t) != t.name:
+            print(f"{t.name} is {prior_task(t)} under another name: the priors that never saw {prior_task(t)} are used")
     kinds = dict.fromkeys(p for m in methods if (p := method(m).prior) is not None)
     for kind in kinds:
-        note = prior_note(kind, [t.name for t in tasks], priors)
+        note = prior_note(kind, [prior_task(t) for t in tasks], priors)
         if note:
             print(note)
 

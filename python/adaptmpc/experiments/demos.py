@@ -44,7 +44,7 @@ def run_one_shot_demo(task: str | TaskSpec = "insert-cylinder", seed: int = 0, o
     from adaptmpc.experiments.media import plot_episode, write_video
     from adaptmpc.experiments.methods import make_controller
     from adaptmpc.experiments.methods import method as method_spec
-    from adaptmpc.experiments.prior_cache import NETWORK_PRIORS, network_prior
+    from adaptmpc.experiments.prior_cache import NETWORK_PRIORS, network_prior, prior_task
     from adaptmpc.experiments.table import (
         MEASURED_RATES,
         MEASURED_RATES_NEW,
@@ -59,7 +59,7 @@ def run_one_shot_demo(task: str | TaskSpec = "insert-cylinder", seed: int = 0, o
     controller = make_controller(method, env)
     arch = method_spec(method).prior
     if arch in NETWORK_PRIORS:
-        prior = network_prior(arch, task)  # the controller's own (loaded once per process)
+        prior = network_prior(arch, prior_task(spec))  # the controller's own (loaded once per process)
         every = "" if prior.excluded_task is not None else " (no prior was trained without this task: the one "
         every = every and every + "trained on every task of the prior data)"
         print(f"prior: {Path(prior.path).name}, trained on {', '.join(prior.manifest['trained_on'])} "

@@ -16,7 +16,7 @@ import numpy as np
 
 from adaptmpc.experiments import records
 from adaptmpc.experiments.methods import Method, make_controller, method
-from adaptmpc.experiments.prior_cache import NETWORK_PRIORS, hold_one_out_prior
+from adaptmpc.experiments.prior_cache import NETWORK_PRIORS, hold_one_out_prior, prior_task
 
 if TYPE_CHECKING:
     from adaptmpc.envs.env import ArmTaskEnv
@@ -44,6 +44,7 @@ def single_threaded(torch_too: bool) -> None:
 
 def _run_job(job: Job) -> records.Record:
     from adaptmpc.envs import make
+    from adaptmpc.envs.taskfile import task_digest
     from adaptmpc.experiments.episodes import package_versions, run_episode
 
     task, name, seed, data, priors, target_error = job
@@ -56,6 +57,7 @@ def _run_job(job: Job) -> records.Record:
     rec = run_episode(env, controller, seed, method=name).to_json()
     rec["versions"] = package_versions()
     rec["target_error"] = target_error
+    rec["task_spec"] = task_digest(task)
     return rec
 
 
@@ -138,8 +140,12 @@ def evaluate(tasks: Iterable[str | TaskSpec], methods: Iterable[str], seeds: Ite
 def _evaluate(out: Path, tasks: list[TaskSpec], methods: list[str], specs: dict[str, Method], seeds: list[int],
               workers: int, progress: bool, data: Path | None, priors: Path | None, target_error: float,
               backend: str, address: str | None) -> Iterator[records.Record]:
+    from adaptmpc.envs.taskfile import task_digest
+
     out.mkdir(parents=True, exist_ok=True)
-    with records.RecordLog(out / records.RECORDS_FILE, expect={"target_error": target_error}) as record_log:
+    by_task = {t.name: {"task_spec": task_digest(t)} for t in tasks}
+    with records.RecordLog(out / records.RECORDS_FILE, expect={"target_error": target_error},
+                           expect_by_task=by_task) as record_log:
         yield from _run(record_log, tasks, methods, specs, seeds, workers, progress, data, priors, target_error,
                         backend, address)
 
@@ -154,7 +160,7 @@ def _run(record_log: records.RecordLog, tasks: list[TaskSpec], methods: list[str
                        for s in seeds if (t.name, m, s) not in done]
     # Fit (or load) every prior once here: forked workers inherit them
     # instead of each fitting the same prior.
-    for t, m in sorted({(j[0].name, j[1]) for j in jobs}):
+    for t, m in sorted({(prior_task(j[0]), j[1]) for j in jobs}):
         spec = specs[m]
         if spec.needs_data:
             assert spec.prior is not None and data is not None  # checked by evaluate

@@ -29,8 +29,7 @@ def write_gif(frames: list[Any], path: Path, frame_ms: int = 100) -> Path:
     """Frames (H, W, 3 uint8 arrays) as an animated GIF."""
     from PIL import Image
 
-    if not frames:
-        raise ValueError("no frames to write")
+    _check_frames(frames)
     path.parent.mkdir(parents=True, exist_ok=True)
     images = [Image.fromarray(f) for f in frames]
     images[0].save(path, save_all=True, append_images=images[1:], duration=frame_ms, loop=0, optimize=True)
@@ -52,8 +51,7 @@ def write_mp4(frames: list[Any], path: Path, fps: float = 10.0) -> Path:
     player reads; the frames' sides must be even)."""
     import imageio.v2 as imageio
 
-    if not frames:
-        raise ValueError("no frames to write")
+    _check_frames(frames)
     path.parent.mkdir(parents=True, exist_ok=True)
     writer: Any = imageio.get_writer(path, format="FFMPEG", mode="I", fps=fps, codec="libx264", pixelformat="yuv420p",
                                      quality=7, macro_block_size=2, ffmpeg_log_level="error")
@@ -63,17 +61,27 @@ def write_mp4(frames: list[Any], path: Path, fps: float = 10.0) -> Path:
     return path
 
 
+def _check_frames(frames: list[Any]) -> None:
+    if not frames:
+        raise ValueError("no frames to write")
+    first = np.asarray(frames[0])
+    if first.dtype != np.uint8 or first.ndim != 3 or first.shape[2] != 3:
+        raise TypeError(f"frames must be (H, W, 3) uint8 images, got {first.dtype} of shape {first.shape}")
+
+
 def write_video(frames: list[Any], stem: Path, fps: float = 10.0) -> Path:
     """The frames as ``stem.mp4`` (:func:`write_mp4`) when the video extra
     is installed and the encoder runs, else as ``stem.gif``; returns the
-    file written."""
+    file written (the suffix is appended: a stem may contain dots)."""
     stem = Path(stem)
+    _check_frames(frames)
     if video_format() == "mp4":
+        mp4 = stem.with_name(stem.name + ".mp4")
         try:
-            return write_mp4(frames, stem.with_suffix(".mp4"), fps)
+            return write_mp4(frames, mp4, fps)
         except (OSError, RuntimeError) as err:  # an encoder that cannot run: fall back, never lose the episode
-            log.warning("could not write %s (%s); writing a GIF instead", stem.with_suffix(".mp4"), err)
-    return write_gif(frames, stem.with_suffix(".gif"), frame_ms=round(1000 / fps))
+            log.warning("could not write %s (%s); writing a GIF instead", mp4, err)
+    return write_gif(frames, stem.with_name(stem.name + ".gif"), frame_ms=round(1000 / fps))
 
 
 def plot_episode(record: dict[str, Any], out: Path) -> Path:

@@ -18,7 +18,7 @@ from numpy.typing import ArrayLike
 
 from adaptmpc.controllers.base import Controller, ZeroController
 from adaptmpc.core import FloatArray
-from adaptmpc.experiments.prior_cache import FITTED_PRIORS, PRIOR_KINDS, load_prior
+from adaptmpc.experiments.prior_cache import FITTED_PRIORS, PRIOR_KINDS, load_prior, prior_task
 
 if TYPE_CHECKING:
     from adaptmpc.controllers.adaptive import AdaptiveMPC
@@ -67,7 +67,7 @@ class TaskAdaptiveMPC:
 
 def _adaptive(method: Method, env: ArmTaskEnv, sources: PriorSources) -> Controller:
     assert method.prior is not None
-    prior = load_prior(method.prior, env.task.name, sources.data, sources.priors)
+    prior = load_prior(method.prior, prior_task(env.task), sources.data, sources.priors)
     return TaskAdaptiveMPC(env, prior, adapt=method.adapt, time_varying=method.time_varying,
                            fixed_forgetting=method.fixed_forgetting, guard=method.guard,
                            kinematics=method.kinematics)
@@ -182,7 +182,10 @@ def method(name: str) -> Method:
 def make_controller(name: str, env: ArmTaskEnv, data: Path | None = None, priors: Path | None = None) -> Controller:
     """The controller of method ``name`` for ``env``: a fitted prior is
     fitted to the prior data in ``data`` without ``env``'s task, a network
-    prior is the one trained without it, from ``priors`` (default: shipped)."""
+    prior is the one trained without it, from ``priors`` (default: shipped;
+    for a task that no network lists, the one trained on every task; a copy
+    of a registered task under another name counts as that task, see
+    :func:`~adaptmpc.experiments.prior_cache.prior_task`)."""
     spec = method(name)
     return spec.build(spec, env, PriorSources(None if data is None else Path(data),
                                               None if priors is None else Path(priors)))

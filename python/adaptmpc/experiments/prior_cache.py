@@ -30,9 +30,14 @@ from typing import Any
 
 import numpy as np
 
+from typing import TYPE_CHECKING
+
 from adaptmpc.data import TransitionDataset
 from adaptmpc.priors.base import FIT_VERSION, DynamicsPrior, FittedPrior
 from adaptmpc.priors.network import NetworkPrior
+
+if TYPE_CHECKING:
+    from adaptmpc.envs.specs import TaskSpec
 
 log = logging.getLogger(__name__)
 CACHE_FORMAT = 1
@@ -285,6 +290,19 @@ def prior_note(kind: str, tasks: str | Sequence[str], priors: Path | None = None
             f"never on {them})")
 
 
+def prior_task(task: str | TaskSpec) -> str:
+    """The name the priors know ``task`` by: a registered task's own, or,
+    for a task that equals a registered one in everything but its name, that
+    task's (so that a renamed copy of a task still gets the priors that
+    never saw it)."""
+    from adaptmpc.envs.specs import TaskSpec
+    from adaptmpc.envs.taskfile import same_as_registered
+
+    if isinstance(task, TaskSpec):
+        return same_as_registered(task) or task.name
+    return task
+
+
 def load_prior(kind: str, task: str, data: Path | None = None, priors: Path | None = None) -> DynamicsPrior:
     """The prior ``kind`` for ``task``: fitted to ``data`` without it, or the
     network trained without it (from ``priors``, default the shipped ones)."""
@@ -298,4 +316,4 @@ def load_prior(kind: str, task: str, data: Path | None = None, priors: Path | No
 
 
 __all__ = ["FITTED_PRIORS", "NETWORK_PRIORS", "PRIOR_EXTRAS", "PRIOR_KINDS", "cache_file", "clear_loaded", "hold_one_out_prior",
-           "load_prior", "network_prior", "prior_note"]
+           "load_prior", "network_prior", "prior_note", "prior_task"]

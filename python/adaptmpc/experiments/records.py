@@ -91,12 +91,17 @@ class RecordLog:
     :attr:`completed` are the episodes recorded; :meth:`append` adds one,
     flushed before it returns. With ``expect`` (e.g. ``{"target_error":
     0.01}``), a file whose records were made with other settings is refused
-    (ValueError) rather than resumed as if they were this run's.
+    (ValueError) rather than resumed as if they were this run's; with
+    ``expect_by_task`` (task name -> fields, e.g. ``{"my-peg": {"task_spec":
+    digest}}``) the same for the records of one task (another task under the
+    same name). A record without an expected field is taken as matching.
     """
 
-    def __init__(self, path: Path, expect: dict[str, Any] | None = None) -> None:
+    def __init__(self, path: Path, expect: dict[str, Any] | None = None,
+                 expect_by_task: dict[str, dict[str, Any]] | None = None) -> None:
         self.path = Path(path)
         self.expect = dict(expect or {})
+        self.expect_by_task = {task: dict(fields) for task, fields in (expect_by_task or {}).items()}
         self.completed: set[EpisodeKey] = set()
         self.rejected = 0
         self._lock: TextIO | None = None
@@ -136,6 +141,11 @@ class RecordLog:
                 if rec.get(name, value) != value:
                     raise ValueError(f"{self.path} holds episodes made with {name} = {rec.get(name)!r}, this run's "
                                      f"is {value!r}: give another --out")
+            for name, value in self.expect_by_task.get(str(rec.get("task")), {}).items():
+                if rec.get(name, value) != value:
+                    raise ValueError(f"{self.path} holds episodes of another task named {rec.get('task')!r} (its "
+                                     f"{name} is {rec.get(name)!r}, this run's {value!r}): give another --out or "
+                                     "another task name")
             self.completed.add(episode_key(rec))
             good.append(line)
         self.rejected = len(bad)
