@@ -131,10 +131,17 @@ def test_the_chamfer_guides_a_nail_that_lands_off_the_hole():
     assert tip_height_after_pressing(0.01) < tip_height_after_pressing(0.0) - 0.003
 
 
-def test_shapes_must_suit_the_kind():
+def test_shapes_must_suit_the_kind_and_fit_each_other():
     spec = TASKS_SPECS["nail-bench"]
     with pytest.raises(ValueError, match="pairs object_shape"):
         spec.replace(object_shape="ring")
+    for task, changes in (("ring-peg", {"fixture_shape": "keyed_shaft"}), ("nail-bench", {"fixture_shape": "round_hole"}),
+                          ("two-pin-part", {"fixture_shape": "round_hole"}),
+                          ("insert-cylinder", {"fixture_shape": "cross_hole", "thickness": 0.08})):
+        with pytest.raises(ValueError, match="fits fixture_shape in"):
+            TASKS_SPECS[task].replace(**changes)
+    with pytest.raises(ValueError, match="at most 0.025 m for the two-hole block"):
+        TASKS_SPECS["two-pin-part"].replace(half_width=0.03, pin_offset=0.07)
     with pytest.raises(ValueError, match="chamfer is for fixture_shape 'square_hole'"):
         TASKS_SPECS["insert-cylinder"].replace(chamfer=0.005)
     with pytest.raises(ValueError, match="friction must be in"):
@@ -312,14 +319,34 @@ def test_an_unlisted_task_named_like_a_task_the_prior_saw_is_refused(tmp_path):
     clear_loaded()
 
 
-def test_a_renamed_copy_of_a_task_gets_that_task_s_hold_one_out_priors():
+def test_a_variant_of_a_paper_task_gets_that_task_s_hold_one_out_priors():
+    """A renamed copy, or the same parts with another clearance, threshold
+    or payload: a prior trained on the paper's task has seen those parts."""
     from adaptmpc.experiments.methods import make_controller
     from adaptmpc.experiments.prior_cache import prior_task
 
     copy = TASKS_SPECS["insert-cylinder"].replace(name="cyl-copy")
-    assert prior_task(copy) == "insert-cylinder" and prior_task(copy.replace(clearance=0.002)) == "cyl-copy"
-    controller = make_controller("nn2-only", make(copy))
+    for variant in (copy, copy.replace(clearance=0.002), copy.replace(success_threshold=0.0101),
+                    copy.replace(object_mass=1.0, target_xy=(0.45, -0.2))):
+        assert prior_task(variant) == "insert-cylinder"
+    assert prior_task(TASKS_SPECS["stack-square"].replace(name="sq", fixture_shape="rounded_peg")) == "sq"
+    assert prior_task(TASKS_SPECS["gear-shaft"].replace(name="my-gear", clearance=0.002)) == "my-gear"
+    assert prior_task("insert-cross") == "insert-cross" and prior_task(TASKS_SPECS["ring-peg"]) == "ring-peg"
+    controller = make_controller("nn2-only", make(copy.replace(clearance=0.002)))
     assert controller.mpc.prior.excluded_task == "insert-cylinder"
+
+
+def test_task_fingerprints_ignore_defaults_and_follow_corrected_shapes(monkeypatch):
+    from adaptmpc.envs import specs
+    from adaptmpc.envs.taskfile import task_digest
+
+    # pinned: a field added later with a default must not change a task's fingerprint (resume)
+    assert task_digest(TASKS_SPECS["insert-cylinder"]) == "51632691f704e128"
+    gear = TASKS_SPECS["gear-shaft"]
+    before = task_digest(gear)
+    assert task_digest(gear.replace(friction=0.3)) != before
+    monkeypatch.setitem(specs.SHAPE_VERSIONS, "keyed_shaft", 3)
+    assert task_digest(gear) != before
 
 
 def test_records_of_another_task_under_the_same_name_are_not_resumed(tmp_path):
@@ -330,6 +357,16 @@ def test_records_of_another_task_under_the_same_name_are_not_resumed(tmp_path):
     assert len(list(evaluate([first], ["zero"], [0], tmp_path, progress=False))) == 0  # resumed: done
     with pytest.raises(ValueError, match="holds episodes of another task named 'dup'"):
         list(evaluate([first.replace(friction=0.3)], ["zero"], [0], tmp_path, progress=False))
+    from adaptmpc.experiments.cli import main
+
+    other = tmp_path / "dup.toml"
+    other.write_text(dump_task(first.replace(friction=0.3)))
+    with pytest.raises(SystemExit):  # its plot would show the first task's episode
+        main(["plot-episode", "--run", str(tmp_path), "--task", str(other), "--method", "zero", "--seed", "0"])
+    same = tmp_path / "dup-same.toml"
+    same.write_text(dump_task(first))
+    assert main(["plot-episode", "--run", str(tmp_path), "--task", str(same), "--method", "zero", "--seed", "0",
+                 "--out", str(tmp_path / "p.png")]) == 0
 
 
 # ---------------------------------------------------------------- command line, table, video

@@ -65,6 +65,10 @@ OBJECT_SHAPES = ("cylinder", "cross", "square_tube", "square", "ring", "recess_b
 _POSITIVE = ("half_width", "object_length", "depth", "fixture_height", "thickness", "start_height",
              "success_threshold")
 MAX_LENGTH = 1.0
+# The geometry's version of each shape whose MuJoCo model was corrected after
+# its first release (1 when absent); task fingerprints include it, so that
+# records of the old geometry are not resumed as the new one's.
+SHAPE_VERSIONS: dict[str, int] = {"keyed_gear": 2, "keyed_shaft": 2, "two_hole_block": 2}
 # The length along the axis of a piece that goes over a post (the square
 # tube, the ring or gear with its cage), and of the block with a recess.
 PIECE_LENGTH = 0.15
@@ -86,6 +90,16 @@ KIND_SHAPES: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
                ("round_hole", "cross_hole", "square_hole", "two_hole_block")),
     "stack": (("square_tube", "ring", "recess_block", "keyed_gear"),
               ("cylinder_post", "square_post", "rounded_peg", "stud_block", "keyed_shaft")),
+}
+# The fixtures each object fits (its half_width sized for that fixture, at a
+# clearance of at most 3 mm): a round peg over a square opening's post is
+# fine, a square nail in a round hole is not.
+FITS: dict[str, tuple[str, ...]] = {
+    "cylinder": ("round_hole",), "cross": ("cross_hole",), "square": ("square_hole",),
+    "two_pin_plate": ("two_hole_block",),
+    "square_tube": ("cylinder_post", "square_post", "rounded_peg"),
+    "ring": ("cylinder_post", "rounded_peg"), "keyed_gear": ("keyed_shaft", "cylinder_post", "rounded_peg"),
+    "recess_block": ("stud_block",),
 }
 FIXTURE_SHAPES = ("round_hole", "cross_hole", "cylinder_post", "square_post", "square_hole", "rounded_peg",
                   "stud_block", "keyed_shaft", "two_hole_block")
@@ -173,6 +187,9 @@ class TaskSpec:
         if self.object_shape not in objects or self.fixture_shape not in fixtures:
             raise ValueError(f"kind {self.kind!r} pairs object_shape in {objects} with fixture_shape in {fixtures}, "
                              f"got {self.object_shape!r} and {self.fixture_shape!r}")
+        if self.fixture_shape not in FITS[self.object_shape]:
+            raise ValueError(f"object_shape {self.object_shape!r} fits fixture_shape in {FITS[self.object_shape]}, "
+                             f"got {self.fixture_shape!r}")
         # Lengths in metres, at most MAX_LENGTH (the arm reaches about a metre:
         # a larger value is most likely millimetres).
         for name in _POSITIVE:
@@ -222,8 +239,11 @@ class TaskSpec:
         if floor and self.depth >= self.fixture_height:
             raise ValueError(f"depth ({self.depth}) must be below fixture_height ({self.fixture_height}): the "
                              f"{self.fixture_shape} needs a floor")
-        if self.object_shape in ("cross",) and self.thickness >= self.half_width:
+        if "cross" in (self.object_shape, self.fixture_shape.split("_")[0]) and self.thickness >= self.half_width:
             raise ValueError(f"thickness ({self.thickness}) must be below half_width ({self.half_width}) for a cross")
+        if self.fixture_shape == "two_hole_block" and self.half_width + self.clearance > 0.025:
+            raise ValueError(f"half_width + clearance ({self.half_width + self.clearance:g}) must be at most 0.025 m "
+                             "for the two-hole block (its top is filled around holes up to that radius)")
         if self.object_shape in ("square_tube", "ring", "keyed_gear"):
             if self.object_length <= PIECE_LENGTH + 0.01:
                 raise ValueError(f"object_length ({self.object_length}) must exceed {PIECE_LENGTH + 0.01:g} m: the "

@@ -161,20 +161,19 @@ def resolve_task(text: str | Path | TaskSpec) -> TaskSpec:
 
 
 def task_digest(spec: TaskSpec) -> str:
-    """A short fingerprint of every field of ``spec`` (records carry it, so
-    that two tasks under one name are never mixed)."""
-    return hashlib.sha256(dump_task(spec).encode()).hexdigest()[:16]
+    """A short fingerprint of ``spec`` (records carry it, so that two tasks
+    under one name are never mixed): its required fields, the fields that
+    differ from their defaults (so a field added later, with a default, does
+    not change it) and the geometry versions of its shapes
+    (:data:`~adaptmpc.envs.specs.SHAPE_VERSIONS`, so a corrected shape
+    does too)."""
+    from adaptmpc.envs.specs import SHAPE_VERSIONS
+
+    lines = [f"{name} = {_toml_value(getattr(spec, name))}" for name, f in _FIELDS.items()
+             if f.default is dataclasses.MISSING or getattr(spec, name) != f.default]
+    versions = {shape: SHAPE_VERSIONS.get(shape, 1) for shape in (spec.object_shape, spec.fixture_shape)}
+    lines += [f"# {shape} version {v}" for shape, v in versions.items() if v != 1]
+    return hashlib.sha256("\n".join(lines).encode()).hexdigest()[:16]
 
 
-def same_as_registered(spec: TaskSpec) -> str | None:
-    """The name of the registered task that ``spec`` equals in everything but
-    its name, if any (a copy under another name is that task: its priors
-    must hold it out)."""
-    for name, registered in TASKS_SPECS.items():
-        if dataclasses.replace(spec, name=name) == registered:
-            return name
-    return None
-
-
-__all__ = ["check_reachable", "dump_task", "load_task", "resolve_task", "same_as_registered", "task_digest",
-           "task_from_dict"]
+__all__ = ["check_reachable", "dump_task", "load_task", "resolve_task", "task_digest", "task_from_dict"]

@@ -80,15 +80,17 @@ def _tasks(text: str, parser: argparse.ArgumentParser) -> list[TaskSpec]:
 
 
 def _say_priors(methods: Sequence[str], tasks: Sequence[TaskSpec], priors: Path | None) -> None:
-    """Prints which priors a task from a file gets: those of the registered
-    task it copies under another name, or, for a network method on a task no
-    hold-one-out prior lists, the one trained on every task."""
+    """Prints which priors a task from a file gets: those of the paper's task
+    it varies (:func:`~adaptmpc.experiments.prior_cache.prior_task`), or, for
+    a network method on a task no hold-one-out prior lists, the one trained on
+    every task."""
     from adaptmpc.experiments.prior_cache import prior_note, prior_task
 
-    for t in tasks:
-        if prior_task(t) != t.name:
-            print(f"{t.name} is {prior_task(t)} under another name: the priors that never saw {prior_task(t)} are used")
     kinds = dict.fromkeys(p for m in methods if (p := method(m).prior) is not None)
+    for t in tasks if kinds else ():
+        if prior_task(t) != t.name:
+            print(f"{t.name} has the shapes of {prior_task(t)} (a variant of it): the priors that never saw "
+                  f"{prior_task(t)} are used")
     for kind in kinds:
         note = prior_note(kind, [prior_task(t) for t in tasks], priors)
         if note:
@@ -345,13 +347,15 @@ def _plot_episode(args: argparse.Namespace, parser: argparse.ArgumentParser) -> 
     jsonl = records_path(args.run)
     if not jsonl.is_file():
         parser.error(f"--run {args.run}: no episodes.jsonl there (an 'adaptmpc eval' or 'table' output folder)")
+    digest = None
     if args.task.endswith(".toml"):  # the records name a task from a file by its name
-        from adaptmpc.envs.taskfile import load_task
+        from adaptmpc.envs.taskfile import load_task, task_digest
 
         try:
-            args.task = load_task(args.task, check_reach=False).name
+            spec = load_task(args.task, check_reach=False)
         except (OSError, TypeError, ValueError) as err:
             parser.error(f"--task: {err}")
+        args.task, digest = spec.name, task_digest(spec)
     name = f"{args.task}-{args.method}-seed{args.seed}.png"
     out = args.out or jsonl.parent / "plots" / name
     if out.is_dir():
@@ -362,6 +366,8 @@ def _plot_episode(args: argparse.Namespace, parser: argparse.ArgumentParser) -> 
         record = find_episode(jsonl, args.task, args.method, args.seed)
     except KeyError as err:
         parser.error(str(err.args[0]))
+    if digest is not None and record.get("task_spec", digest) != digest:
+        parser.error(f"--task: the episode in {jsonl} is of another task named {args.task!r} (other values)")
     print(f"wrote {plot_episode(record, out)}")
     return 0
 

@@ -16,13 +16,18 @@ import numpy as np
 
 from adaptmpc.experiments import records
 from adaptmpc.experiments.methods import Method, make_controller, method
-from adaptmpc.experiments.prior_cache import NETWORK_PRIORS, hold_one_out_prior, prior_task
+from adaptmpc.experiments.prior_cache import (
+    NETWORK_PRIORS,
+    hold_one_out_prior,
+    prior_task,
+)
 
 if TYPE_CHECKING:
     from adaptmpc.envs.env import ArmTaskEnv
     from adaptmpc.envs.specs import TaskSpec
 
-Job = tuple["TaskSpec", str, int, str | None, str | None, float]  # task, method, seed, data, priors, target error
+# task, its fingerprint, method, seed, data, priors, target error
+Job = tuple["TaskSpec", str, str, int, str | None, str | None, float]
 
 _ENVS: dict[tuple[TaskSpec, float], ArmTaskEnv] = {}
 
@@ -44,10 +49,9 @@ def single_threaded(torch_too: bool) -> None:
 
 def _run_job(job: Job) -> records.Record:
     from adaptmpc.envs import make
-    from adaptmpc.envs.taskfile import task_digest
     from adaptmpc.experiments.episodes import package_versions, run_episode
 
-    task, name, seed, data, priors, target_error = job
+    task, digest, name, seed, data, priors, target_error = job
     single_threaded(method(name).prior in NETWORK_PRIORS)
     env = _ENVS.get((task, target_error))
     if env is None:
@@ -57,7 +61,7 @@ def _run_job(job: Job) -> records.Record:
     rec = run_episode(env, controller, seed, method=name).to_json()
     rec["versions"] = package_versions()
     rec["target_error"] = target_error
-    rec["task_spec"] = task_digest(task)
+    rec["task_spec"] = digest  # computed by the driver: a worker of another version writes the same
     return rec
 
 
@@ -156,11 +160,13 @@ def _run(record_log: records.RecordLog, tasks: list[TaskSpec], methods: list[str
     done = set(record_log.completed)
     data_arg = None if data is None else str(data)
     priors_arg = None if priors is None else str(priors)
-    jobs: list[Job] = [(t, m, s, data_arg, priors_arg, float(target_error)) for t in tasks for m in methods
-                       for s in seeds if (t.name, m, s) not in done]
+    from adaptmpc.envs.taskfile import task_digest
+
+    jobs: list[Job] = [(t, task_digest(t), m, s, data_arg, priors_arg, float(target_error)) for t in tasks
+                       for m in methods for s in seeds if (t.name, m, s) not in done]
     # Fit (or load) every prior once here: forked workers inherit them
     # instead of each fitting the same prior.
-    for t, m in sorted({(prior_task(j[0]), j[1]) for j in jobs}):
+    for t, m in sorted({(prior_task(j[0]), j[2]) for j in jobs}):
         spec = specs[m]
         if spec.needs_data:
             assert spec.prior is not None and data is not None  # checked by evaluate

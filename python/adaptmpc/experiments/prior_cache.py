@@ -26,11 +26,9 @@ import os
 import zipfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-
-from typing import TYPE_CHECKING
 
 from adaptmpc.data import TransitionDataset
 from adaptmpc.priors.base import FIT_VERSION, DynamicsPrior, FittedPrior
@@ -291,16 +289,21 @@ def prior_note(kind: str, tasks: str | Sequence[str], priors: Path | None = None
 
 
 def prior_task(task: str | TaskSpec) -> str:
-    """The name the priors know ``task`` by: a registered task's own, or,
-    for a task that equals a registered one in everything but its name, that
-    task's (so that a renamed copy of a task still gets the priors that
-    never saw it)."""
-    from adaptmpc.envs.specs import TaskSpec
-    from adaptmpc.envs.taskfile import same_as_registered
+    """The task whose hold-one-out priors serve ``task``: a registered
+    task's own name; for any other task with the object and fixture shapes
+    of one of the paper's four (a variant of it: a renamed copy, another
+    clearance, threshold or payload), that task's, since a prior trained on
+    it has seen the same parts; else the task's own name (a task of its own,
+    served by the priors trained on every task)."""
+    from adaptmpc.envs.specs import TASKS, TASKS_SPECS, TaskSpec
 
-    if isinstance(task, TaskSpec):
-        return same_as_registered(task) or task.name
-    return task
+    if not isinstance(task, TaskSpec) or TASKS_SPECS.get(task.name) == task:
+        return task if isinstance(task, str) else task.name
+    for name in TASKS:
+        listed = TASKS_SPECS[name]
+        if (listed.object_shape, listed.fixture_shape) == (task.object_shape, task.fixture_shape):
+            return name
+    return task.name
 
 
 def load_prior(kind: str, task: str, data: Path | None = None, priors: Path | None = None) -> DynamicsPrior:

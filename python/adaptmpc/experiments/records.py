@@ -144,8 +144,8 @@ class RecordLog:
             for name, value in self.expect_by_task.get(str(rec.get("task")), {}).items():
                 if rec.get(name, value) != value:
                     raise ValueError(f"{self.path} holds episodes of another task named {rec.get('task')!r} (its "
-                                     f"{name} is {rec.get(name)!r}, this run's {value!r}): give another --out or "
-                                     "another task name")
+                                     f"{name} is {rec.get(name)!r}, this run's {value!r}: other values, or a "
+                                     "corrected geometry): give another --out")
             self.completed.add(episode_key(rec))
             good.append(line)
         self.rejected = len(bad)
