@@ -86,7 +86,7 @@ def test_the_command_reports_every_shipped_network_on_its_held_out_task_and_free
                  "--out", str(out), "--quiet"]) == 0
     rows = [json.loads(line) for line in (out / "prior-report.jsonl").read_text().splitlines()]
     assert [(r["prior"], r["data"]) for r in rows] == [(f"nn2 without {t}", d) for t in TASKS
-                                                       for d in ("held-out", "free")]
+                                                       for d in ("held-out", "free")] + [("nn2 on every task", "free")]
     for r in rows:
         assert set(r["errors"]) == {"q", "dq", "points", "point vel."}
         assert all(0 < v < 10 for v in r["errors"].values())

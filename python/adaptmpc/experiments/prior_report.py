@@ -242,13 +242,15 @@ def shipped_report(data: TransitionDataset, *, archs: Sequence[str] = ("nn1", "n
     """The report of every network prior (``archs`` x the tasks of ``data``;
     ``priors`` a folder of them, default the shipped ones): each on the task
     it was trained without ("held-out") and on the free motion of ``data``
-    ("free"). ``data`` should be collected apart from the priors' training
-    data (another ``--seed``): the free motion of the training data was
-    trained on."""
+    ("free"), and the one trained on every task (``ARCH-all``, where there is
+    one) on the free motion (it has no held-out task among the four).
+    ``data`` should be collected apart from the priors' training data
+    (another ``--seed``): the free motion of the training data was trained
+    on."""
     from adaptmpc.envs import TASKS
     from adaptmpc.experiments.collect import FREE
     from adaptmpc.priors.network import NetworkPrior
-    from adaptmpc.priors.serialization import shipped_prior
+    from adaptmpc.priors.serialization import EVERY_TASK, shipped_prior
 
     tasks = [t for t in TASKS if t in data.tasks]
     if not tasks:
@@ -267,6 +269,17 @@ def shipped_report(data: TransitionDataset, *, archs: Sequence[str] = ("nn1", "n
                 truth = arm_truth(part, scenes) if jacobian_tuples > 0 else None
                 rows.append((name, where, assess(prior, part, truth=truth, jacobian_tuples=jacobian_tuples,
                                                  max_tuples=max_tuples, seed=seed)))
+        try:
+            every = NetworkPrior(shipped_prior(arch, EVERY_TASK, priors))
+        except FileNotFoundError:
+            continue
+        if free is not None:
+            name = f"{arch} on every task"
+            if progress is not None:
+                progress(f"{name} on free")
+            truth = arm_truth(free, scenes) if jacobian_tuples > 0 else None
+            rows.append((name, "free", assess(every, free, truth=truth, jacobian_tuples=jacobian_tuples,
+                                              max_tuples=max_tuples, seed=seed)))
     return rows
 
 
