@@ -197,6 +197,15 @@ def test_the_example_task_files_are_the_new_tasks(name):
     assert resolve_task(str(path)) == TASKS_SPECS[name]
 
 
+@pytest.mark.parametrize("name", TASKS)
+def test_the_payload_examples_are_the_paper_tasks_with_a_heavy_object(name):
+    from adaptmpc.experiments.prior_cache import prior_task
+
+    spec = load_task(EXAMPLES / "payload" / f"{name}-1.5kg.toml")
+    assert spec == TASKS_SPECS[name].replace(name=f"{name}-1.5kg", object_mass=1.5)
+    assert prior_task(spec) == name  # its hold-one-out priors, which never saw the task (nor a payload)
+
+
 def test_a_minimal_task_file_takes_the_defaults_and_its_stem(tmp_path):
     path = tmp_path / "my-peg.toml"
     path.write_text('kind = "insert"\nobject_shape = "cylinder"\nfixture_shape = "round_hole"\nhalf_width = 0.02\n'
