@@ -20,7 +20,8 @@ def test_the_readme_has_examples():
 
 
 @pytest.mark.parametrize("index", range(len(python_blocks())))
-def test_readme_example_runs(index, capsys):
+def test_readme_example_runs(index, capsys, monkeypatch):
+    monkeypatch.chdir(README.parent)  # the examples name files relative to the repository root
     exec(compile(python_blocks()[index], f"README.md example {index + 1}", "exec"), {"__name__": "readme"})
 
 
