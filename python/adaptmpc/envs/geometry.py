@@ -20,6 +20,11 @@ from adaptmpc.envs.specs import (
     TaskSpec,
 )
 
+# A cylinder's axis (its z) turned onto the object's axis (the gripper's x).
+_ALONG_AXIS = [math.cos(math.pi / 4), 0, math.sin(math.pi / 4), 0]
+# The fixtures that stand on a thin base plate: posts the piece goes over.
+_POSTS = ("cylinder_post", "square_post", "rounded_peg", "keyed_shaft")
+
 
 def _axis_quat(angle: float) -> list[float]:
     """Rotation by ``angle`` about the object's axis (the gripper's x)."""
@@ -44,11 +49,11 @@ def _ring(gripper: mujoco.MjsBody, task: TaskSpec, x: float, half_length: float,
     ``inner``; the segments within ``skip`` rad of the lateral +y direction
     are left out (a keyway)."""
     tangential = inner * math.tan(math.pi / segments) * 1.2 + width * math.tan(math.pi / segments)
+    d = inner + width / 2
     for k in range(segments):
         angle = 2 * math.pi * k / segments
         if min(angle, 2 * math.pi - angle) < skip:
             continue
-        d = inner + width / 2
         arm.object_geom(gripper, friction=task.friction, type=mujoco.mjtGeom.mjGEOM_BOX,
                         size=[half_length, width / 2, tangential], pos=[x, d * math.cos(angle), d * math.sin(angle)],
                         quat=_axis_quat(angle))
@@ -80,7 +85,7 @@ def _add_object(gripper: mujoco.MjsBody, task: TaskSpec) -> None:
     box = mujoco.mjtGeom.mjGEOM_BOX
     if task.object_shape == "cylinder":
         arm.object_geom(gripper, friction=f, type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[task.half_width, L / 2, 0],
-                        pos=[g0 + L / 2, 0, 0], quat=[math.cos(math.pi / 4), 0, math.sin(math.pi / 4), 0])
+                        pos=[g0 + L / 2, 0, 0], quat=_ALONG_AXIS)
     elif task.object_shape == "cross":
         a, b = task.half_width, task.thickness
         arm.object_geom(gripper, friction=f, type=box, size=[L / 2, a, b], pos=[g0 + L / 2, 0, 0])
@@ -92,7 +97,7 @@ def _add_object(gripper: mujoco.MjsBody, task: TaskSpec) -> None:
         rod = L - PIECE_LENGTH
         h = task.half_width + task.clearance
         wall = 0.01
-        arm.object_geom(gripper, friction=f, type=box, size=[rod / 2, 0.01, 0.01], pos=[g0 + rod / 2, 0, 0])
+        _rod(gripper, task, rod)
         cx = g0 + rod + 0.075
         arm.object_geom(gripper, friction=f, type=box, size=[0.005, h + wall, h + wall], pos=[g0 + rod + 0.005, 0, 0])
         for sy, sz in ((1, 0), (-1, 0), (0, 1), (0, -1)):
@@ -141,7 +146,7 @@ def _add_object(gripper: mujoco.MjsBody, task: TaskSpec) -> None:
         pin = task.depth + 0.01
         for side in (1, -1):
             arm.object_geom(gripper, friction=f, type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[r, pin / 2, 0],
-                            pos=[tip - pin / 2, side * off, 0], quat=[math.cos(math.pi / 4), 0, math.sin(math.pi / 4), 0])
+                            pos=[tip - pin / 2, side * off, 0], quat=_ALONG_AXIS)
         arm.object_geom(gripper, friction=f, type=box, size=[0.005, off + r + 0.015, r + 0.02],
                         pos=[tip - pin - 0.005, 0, 0])
         _rod(gripper, task, L - pin - 0.01)
@@ -189,6 +194,8 @@ def _add_fixture(spec: mujoco.MjSpec, task: TaskSpec) -> None:
                             contype=2, conaffinity=1)
     floor = H - task.depth
     zc = floor + task.depth / 2
+    if task.fixture_shape in _POSTS:
+        arm.fixture_geom(body, friction=f, type=box, size=[base, base, 0.005], pos=[0, 0, 0.005])
     if task.fixture_shape == "round_hole":
         arm.fixture_geom(body, friction=f, type=box, size=[base, base, floor / 2], pos=[0, 0, floor / 2])
         _round_wall(body, task, (0.0, 0.0), task.half_width + c, 0.03, floor)
@@ -242,30 +249,22 @@ def _add_fixture(spec: mujoco.MjSpec, task: TaskSpec) -> None:
         if off > inner:
             arm.fixture_geom(body, friction=f, type=box, size=[inner, off - inner, task.depth / 2], pos=[0, 0, zc])
     elif task.fixture_shape == "cylinder_post":
-        arm.fixture_geom(body, friction=f, type=box, size=[base, base, 0.005], pos=[0, 0, 0.005])
         arm.fixture_geom(body, friction=f, type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[task.half_width, H / 2, 0],
                          pos=[0, 0, H / 2])
     elif task.fixture_shape == "square_post":
-        arm.fixture_geom(body, friction=f, type=box, size=[base, base, 0.005], pos=[0, 0, 0.005])
         s = task.half_width
         arm.fixture_geom(body, friction=f, type=box, size=[s, s, H / 2], pos=[0, 0, H / 2])
-    elif task.fixture_shape == "rounded_peg":  # a cylinder with a hemispherical top
+    elif task.fixture_shape in ("rounded_peg", "keyed_shaft"):  # a cylinder with a hemispherical top
         r = task.half_width
-        arm.fixture_geom(body, friction=f, type=box, size=[base, base, 0.005], pos=[0, 0, 0.005])
         arm.fixture_geom(body, friction=f, type=mujoco.mjtGeom.mjGEOM_CAPSULE, size=[r, (H - 2 * r) / 2, 0],
                          pos=[0, 0, H / 2])
-    elif task.fixture_shape == "keyed_shaft":
-        # A shaft with a rounded end (a hemisphere) and the key along it at
-        # +y, KEY_PROUD proud and 3 mm sunk in, ending KEY_SHORT below the
-        # top: the bore centres on the round shaft before its keyway must
-        # meet the key.
-        r, key = task.half_width, task.thickness
-        arm.fixture_geom(body, friction=f, type=box, size=[base, base, 0.005], pos=[0, 0, 0.005])
-        arm.fixture_geom(body, friction=f, type=mujoco.mjtGeom.mjGEOM_CAPSULE, size=[r, (H - 2 * r) / 2, 0],
-                         pos=[0, 0, H / 2])
-        length = H - KEY_SHORT
-        arm.fixture_geom(body, friction=f, type=box, size=[key, (KEY_PROUD + 0.003) / 2, length / 2],
-                         pos=[0, r + (KEY_PROUD - 0.003) / 2, length / 2])
+        if task.fixture_shape == "keyed_shaft":
+            # The key along the shaft at +y, KEY_PROUD proud and 3 mm sunk
+            # in, ending KEY_SHORT below the top: the bore centres on the
+            # round shaft before its keyway must meet the key.
+            length = H - KEY_SHORT
+            arm.fixture_geom(body, friction=f, type=box, size=[task.thickness, (KEY_PROUD + 0.003) / 2, length / 2],
+                             pos=[0, r + (KEY_PROUD - 0.003) / 2, length / 2])
     else:  # stud_block: a block with a square stud, as tall as depth, on top
         s = task.half_width
         outer = s + c + 0.027

@@ -32,6 +32,7 @@ import dataclasses
 import hashlib
 import math
 import sys
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -160,6 +161,17 @@ def resolve_task(text: str | Path | TaskSpec) -> TaskSpec:
     return TASKS_SPECS[str(text)]
 
 
+def resolve_tasks(items: Iterable[str | Path | TaskSpec]) -> list[TaskSpec]:
+    """:func:`resolve_task` of each item, each task once (in the order
+    given); a ValueError when two different tasks have one name."""
+    tasks: dict[str, TaskSpec] = {}
+    for item in items:
+        spec = resolve_task(item)
+        if tasks.setdefault(spec.name, spec) != spec:
+            raise ValueError(f"two different tasks are named {spec.name!r}")
+    return list(tasks.values())
+
+
 def task_digest(spec: TaskSpec) -> str:
     """A short fingerprint of ``spec`` (records carry it, so that two tasks
     under one name are never mixed): its required fields, the fields that
@@ -176,4 +188,5 @@ def task_digest(spec: TaskSpec) -> str:
     return hashlib.sha256("\n".join(lines).encode()).hexdigest()[:16]
 
 
-__all__ = ["check_reachable", "dump_task", "load_task", "resolve_task", "task_digest", "task_from_dict"]
+__all__ = ["check_reachable", "dump_task", "load_task", "resolve_task", "resolve_tasks", "task_digest",
+           "task_from_dict"]

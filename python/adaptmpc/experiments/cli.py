@@ -61,22 +61,18 @@ def _tasks(text: str, parser: argparse.ArgumentParser) -> list[TaskSpec]:
     """--task: a comma-separated list of task names, TOML task files, 'all'
     (the paper's four) and 'new' (the six modelled on its robot's); each task
     once, and two different tasks under one name refused."""
-    from adaptmpc.envs.taskfile import resolve_task
+    from adaptmpc.envs.taskfile import resolve_tasks
 
     names: list[str] = []
     for item in (t.strip() for t in text.split(",")):
         names += {"all": list(TASKS), "new": list(NEW_TASKS)}.get(item, [item] if item else [])
     if not names:
         parser.error("--task: give task names, task files (.toml), 'all' or 'new'")
-    tasks: dict[str, TaskSpec] = {}
-    for name in names:
-        try:
-            spec = resolve_task(name)
-        except (OSError, TypeError, ValueError) as err:
-            parser.error(f"--task: {err}{'' if name.endswith('.toml') else '; or all, new'}")
-        if tasks.setdefault(spec.name, spec) != spec:
-            parser.error(f"--task: two different tasks are named {spec.name!r}")
-    return list(tasks.values())
+    try:
+        return resolve_tasks(names)
+    except (OSError, TypeError, ValueError) as err:
+        unknown = str(err).startswith("unknown task")
+        parser.error(f"--task: {err}{'; or all, new' if unknown else ''}")
 
 
 def _say_priors(methods: Sequence[str], tasks: Sequence[TaskSpec], priors: Path | None) -> None:
@@ -87,12 +83,14 @@ def _say_priors(methods: Sequence[str], tasks: Sequence[TaskSpec], priors: Path 
     from adaptmpc.experiments.prior_cache import prior_note, prior_task
 
     kinds = dict.fromkeys(p for m in methods if (p := method(m).prior) is not None)
-    for t in tasks if kinds else ():
-        if prior_task(t) != t.name:
-            print(f"{t.name} has the shapes of {prior_task(t)} (a variant of it): the priors that never saw "
-                  f"{prior_task(t)} are used")
+    if not kinds:
+        return
+    served_as = [prior_task(t) for t in tasks]
+    for t, name in zip(tasks, served_as):
+        if name != t.name:
+            print(f"{t.name} has the shapes of {name} (a variant of it): the priors that never saw {name} are used")
     for kind in kinds:
-        note = prior_note(kind, [prior_task(t) for t in tasks], priors)
+        note = prior_note(kind, served_as, priors)
         if note:
             print(note)
 
@@ -383,7 +381,11 @@ def _prior_report(args: argparse.Namespace, parser: argparse.ArgumentParser) -> 
     require("prior-report", "sim", "learn")
     import json
 
-    from adaptmpc.experiments.prior_report import load_report_data, render, shipped_report
+    from adaptmpc.experiments.prior_report import (
+        load_report_data,
+        render,
+        shipped_report,
+    )
 
     data, warnings = load_report_data(args.data)
     for warning in warnings:

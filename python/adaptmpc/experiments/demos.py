@@ -44,7 +44,11 @@ def run_one_shot_demo(task: str | TaskSpec = "insert-cylinder", seed: int = 0, o
     from adaptmpc.experiments.media import plot_episode, write_video
     from adaptmpc.experiments.methods import make_controller
     from adaptmpc.experiments.methods import method as method_spec
-    from adaptmpc.experiments.prior_cache import NETWORK_PRIORS, network_prior, prior_task
+    from adaptmpc.experiments.prior_cache import (
+        NETWORK_PRIORS,
+        network_prior,
+        prior_task,
+    )
     from adaptmpc.experiments.table import (
         MEASURED_RATES,
         MEASURED_RATES_NEW,
@@ -60,8 +64,8 @@ def run_one_shot_demo(task: str | TaskSpec = "insert-cylinder", seed: int = 0, o
     arch = method_spec(method).prior
     if arch in NETWORK_PRIORS:
         prior = network_prior(arch, prior_task(spec))  # the controller's own (loaded once per process)
-        every = "" if prior.excluded_task is not None else " (no prior was trained without this task: the one "
-        every = every and every + "trained on every task of the prior data)"
+        every = ("" if prior.excluded_task is not None else
+                 " (no prior was trained without this task: the one trained on every task of the prior data)")
         print(f"prior: {Path(prior.path).name}, trained on {', '.join(prior.manifest['trained_on'])} "
               f"(never on {task}){every}")
     frames: list[Any] = []
@@ -72,12 +76,13 @@ def run_one_shot_demo(task: str | TaskSpec = "insert-cylinder", seed: int = 0, o
     print(f"{method} on {task}, seed {seed}, first attempt: {outcome}; final distance "
           f"{100 * result.final_distance:.2f} cm{first}; control step {1e3 * result.step_time_mean:.2f} ms mean, "
           f"{1e3 * result.step_time_max:.2f} ms max")
-    rate = measured_rate(method, task) or measured_rate(method, task, MEASURED_RATES_NEW)
-    if rate is None:
+    found = [(rate, which) for path, which in ((MEASURED_RATES, "the README's table"),
+                                               (MEASURED_RATES_NEW, "the README's new-task table"))
+             if (rate := measured_rate(method, task, path)) is not None]
+    if not found:
         print(f"(no measured success rate of {method} on {task} is shipped)")
     else:
-        k, n, seeds = rate
-        which = "the README's table" if measured_rate(method, task, MEASURED_RATES) else "the README's new-task table"
+        (k, n, seeds), which = found[0]
         print(f"measured: {method} succeeds on {task} in {k} of {n} first attempts ({100 * k / n:.0f} %; trial "
               f"seeds {seeds}, {which}), so one episode's outcome says little on its own")
     out = Path(out)

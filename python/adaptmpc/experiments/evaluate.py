@@ -118,18 +118,17 @@ def evaluate(tasks: Iterable[str | TaskSpec], methods: Iterable[str], seeds: Ite
         if isinstance(given, (str, bytes)) or not isinstance(given, Iterable):
             raise TypeError(f"{name} must be a list, got {type(given).__name__} {given!r}")
     # Each task, method and seed once, in the order given.
-    tasks, methods = list(dict.fromkeys(tasks)), list(dict.fromkeys(methods))
+    methods = list(dict.fromkeys(methods))  # the tasks: once each by resolve_tasks
     seeds = list(dict.fromkeys(seeds))
     for seed in seeds:
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
             raise ValueError(f"seeds must be non-negative integers, got {seed!r}")
-    from adaptmpc.envs.taskfile import resolve_task
+    from adaptmpc.envs.taskfile import resolve_tasks
 
-    resolved: dict[str, TaskSpec] = {}
-    for task in tasks:
-        task_spec = resolve_task(task)
-        if resolved.setdefault(task_spec.name, task_spec) != task_spec:
-            raise ValueError(f"tasks: two different tasks are named {task_spec.name!r}")
+    try:
+        resolved = resolve_tasks(tasks)
+    except ValueError as err:
+        raise ValueError(f"tasks: {err}") from None
     specs = {name: method(name) for name in methods}
     for name, spec in specs.items():
         if spec.needs_data and data is None:
@@ -137,7 +136,7 @@ def evaluate(tasks: Iterable[str | TaskSpec], methods: Iterable[str], seeds: Ite
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise NotADirectoryError(f"out must be a folder for {records.RECORDS_FILE}, but {out} is a file")
-    return _evaluate(out, list(resolved.values()), methods, specs, [int(seed) for seed in seeds], int(workers), progress, data, priors,
+    return _evaluate(out, resolved, methods, specs, [int(seed) for seed in seeds], int(workers), progress, data, priors,
                      float(target_error), backend, address)
 
 
@@ -147,22 +146,20 @@ def _evaluate(out: Path, tasks: list[TaskSpec], methods: list[str], specs: dict[
     from adaptmpc.envs.taskfile import task_digest
 
     out.mkdir(parents=True, exist_ok=True)
-    by_task = {t.name: {"task_spec": task_digest(t)} for t in tasks}
+    digests = {t.name: task_digest(t) for t in tasks}
     with records.RecordLog(out / records.RECORDS_FILE, expect={"target_error": target_error},
-                           expect_by_task=by_task) as record_log:
-        yield from _run(record_log, tasks, methods, specs, seeds, workers, progress, data, priors, target_error,
-                        backend, address)
+                           expect_by_task={name: {"task_spec": d} for name, d in digests.items()}) as record_log:
+        yield from _run(record_log, tasks, digests, methods, specs, seeds, workers, progress, data, priors,
+                        target_error, backend, address)
 
 
-def _run(record_log: records.RecordLog, tasks: list[TaskSpec], methods: list[str], specs: dict[str, Method],
-         seeds: list[int], workers: int, progress: bool, data: Path | None, priors: Path | None,
+def _run(record_log: records.RecordLog, tasks: list[TaskSpec], digests: dict[str, str], methods: list[str],
+         specs: dict[str, Method], seeds: list[int], workers: int, progress: bool, data: Path | None, priors: Path | None,
          target_error: float, backend: str, address: str | None) -> Iterator[records.Record]:
     done = set(record_log.completed)
     data_arg = None if data is None else str(data)
     priors_arg = None if priors is None else str(priors)
-    from adaptmpc.envs.taskfile import task_digest
-
-    jobs: list[Job] = [(t, task_digest(t), m, s, data_arg, priors_arg, float(target_error)) for t in tasks
+    jobs: list[Job] = [(t, digests[t.name], m, s, data_arg, priors_arg, float(target_error)) for t in tasks
                        for m in methods for s in seeds if (t.name, m, s) not in done]
     # Fit (or load) every prior once here: forked workers inherit them
     # instead of each fitting the same prior.

@@ -74,7 +74,6 @@ def write_video(frames: list[Any], stem: Path, fps: float = 10.0) -> Path:
     is installed and the encoder runs, else as ``stem.gif``; returns the
     file written (the suffix is appended: a stem may contain dots)."""
     stem = Path(stem)
-    _check_frames(frames)
     if video_format() == "mp4":
         mp4 = stem.with_name(stem.name + ".mp4")
         try:

@@ -198,13 +198,21 @@ def arm_truth(data: TransitionDataset, scenes: dict[tuple[str, int], Any] | None
     differences of the observation. ``scenes`` caches the simulators by
     (task, episode) and may be shared between calls. The oracle's torque
     differences are one-sided, so at a torque limit the true column is
-    clipped: tuples with saturated torques overstate the B error a little."""
+    clipped: tuples with saturated torques overstate the B error a little.
+    Each tuple's linearisation is computed once, however many priors are
+    assessed against the returned function."""
     from adaptmpc.controllers.oracle import OracleMPC
     from adaptmpc.experiments.collect import collection_env
 
     cache: dict[tuple[str, int], Any] = {} if scenes is None else scenes
+    known: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
     def truth(i: int, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        if i not in known:
+            known[i] = linearise(i, x, u)
+        return known[i]
+
+    def linearise(i: int, x: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         key = (str(data.task[i]), int(data.episode[i]))
         if key not in cache:
             env = collection_env(*key)
@@ -258,28 +266,31 @@ def shipped_report(data: TransitionDataset, *, archs: Sequence[str] = ("nn1", "n
     scenes: dict[tuple[str, int], Any] = {}  # one simulator per episode, shared by every prior
     free = data.select(data.task == FREE) if FREE in data.tasks else None
     rows = []
+
+    # Each part and its simulator linearisations once, shared by every prior.
+    parts = {task: data.select(data.task == task) for task in tasks}
+    if free is not None:
+        parts[FREE] = free
+    truths = {key: arm_truth(part, scenes) if jacobian_tuples > 0 else None for key, part in parts.items()}
+
+    def add(name: str, where: str, prior: NetworkPrior, key: str) -> None:
+        if progress is not None:
+            progress(f"{name} on {where}")
+        rows.append((name, where, assess(prior, parts[key], truth=truths[key], jacobian_tuples=jacobian_tuples,
+                                         max_tuples=max_tuples, seed=seed)))
+
     for arch in archs:
         for task in tasks:
             prior = NetworkPrior(shipped_prior(arch, task, priors))
-            name = f"{arch} without {task}"
-            parts = [("held-out", data.select(data.task == task))] + ([("free", free)] if free is not None else [])
-            for where, part in parts:
-                if progress is not None:
-                    progress(f"{name} on {where}")
-                truth = arm_truth(part, scenes) if jacobian_tuples > 0 else None
-                rows.append((name, where, assess(prior, part, truth=truth, jacobian_tuples=jacobian_tuples,
-                                                 max_tuples=max_tuples, seed=seed)))
+            add(f"{arch} without {task}", "held-out", prior, task)
+            if free is not None:
+                add(f"{arch} without {task}", "free", prior, FREE)
         try:
             every = NetworkPrior(shipped_prior(arch, EVERY_TASK, priors))
         except FileNotFoundError:
             continue
         if free is not None:
-            name = f"{arch} on every task"
-            if progress is not None:
-                progress(f"{name} on free")
-            truth = arm_truth(free, scenes) if jacobian_tuples > 0 else None
-            rows.append((name, "free", assess(every, free, truth=truth, jacobian_tuples=jacobian_tuples,
-                                              max_tuples=max_tuples, seed=seed)))
+            add(f"{arch} on every task", "free", every, FREE)
     return rows
 
 
