@@ -78,13 +78,59 @@ $(STAMPS)/build: $(STAMPS)/deps $(CPP_SOURCES)
 	$(PIP) install -q --no-build-isolation --no-deps -e .
 	@touch $@
 
-.PHONY: cpp-tests
+# The C++ tests (allocation-free calls, the solvers against their formulas,
+# the kernels against Eigen at every vector width), each built for the
+# native target and for the portable wheel's x86-64 variants that this CPU
+# runs: the baseline x86-64 and x86-64-v3 (AVX2). The AVX-512 variant needs
+# an AVX-512 CPU; make test-arm runs them for aarch64.
+CPP_TESTS := test_no_alloc test_solvers test_kernels test_kernels_lanes2 test_kernels_lanes4 test_kernels_lanes8
+CMAKE := PATH="$(abspath $(VENV))/bin:$$PATH" cmake
+# $(1): build folder, $(2): CMake arguments, $(3): a runner (qemu) or nothing
+define cpp_tests_in
+	$(CMAKE) -S . -B $(1) -G Ninja -DCMAKE_BUILD_TYPE=Release -DADAPTMPC_BUILD_CPP_TESTS=ON $(2) > /dev/null
+	$(CMAKE) --build $(1) --target $(CPP_TESTS) > /dev/null
+	@for t in $(CPP_TESTS); do $(3) ./$(1)/$$t | tail -n 1 || exit 1; done
+endef
+
+.PHONY: cpp-tests test-arm wheel
 cpp-tests: $(STAMPS)/deps
-	PATH="$(abspath $(VENV))/bin:$$PATH" cmake -S . -B build/cpp-tests -G Ninja \
-	  -DCMAKE_BUILD_TYPE=Release -DADAPTMPC_BUILD_CPP_TESTS=ON > /dev/null
-	PATH="$(abspath $(VENV))/bin:$$PATH" cmake --build build/cpp-tests --target test_no_alloc test_kernels
-	./build/cpp-tests/test_no_alloc
-	./build/cpp-tests/test_kernels
+	@echo "C++ tests, native build:"
+	$(call cpp_tests_in,build/cpp-tests,-DADAPTMPC_NATIVE=ON)
+	@if [ "$$(uname -m)" = x86_64 ]; then \
+	  echo "C++ tests, baseline x86-64 build:"; \
+	  $(MAKE) --no-print-directory cpp-tests-variant VARIANT=x86_64; \
+	  if grep -qw avx2 /proc/cpuinfo && grep -qw fma /proc/cpuinfo; then \
+	    echo "C++ tests, x86-64-v3 (AVX2) build:"; \
+	    $(MAKE) --no-print-directory cpp-tests-variant VARIANT=x86_64_v3; \
+	  else echo "C++ tests of the x86-64-v3 build not run: this CPU lacks AVX2 or FMA"; fi; \
+	fi
+
+.PHONY: cpp-tests-variant
+cpp-tests-variant: $(STAMPS)/deps
+	$(call cpp_tests_in,build/cpp-tests-$(VARIANT),-DADAPTMPC_VARIANTS=$(VARIANT))
+
+# The C++ tests cross-compiled for aarch64 (Debian's g++-aarch64-linux-gnu)
+# and run under qemu-user; installs both if missing (needs root or sudo).
+$(STAMPS)/arm-tools: $(STAMPS)/system
+	@missing=""; \
+	command -v aarch64-linux-gnu-g++ >/dev/null || missing="$$missing g++-aarch64-linux-gnu"; \
+	command -v qemu-aarch64 >/dev/null || missing="$$missing qemu-user"; \
+	if [ -n "$$missing" ]; then \
+	  echo "installing system packages:$$missing"; \
+	  SUDO=$$([ "$$(id -u)" = 0 ] || echo sudo); \
+	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq $$missing; \
+	fi
+	@mkdir -p $(STAMPS) && touch $@
+
+test-arm: $(STAMPS)/deps $(STAMPS)/arm-tools
+	@echo "C++ tests, aarch64 build under qemu-user:"
+	$(call cpp_tests_in,build/cpp-tests-arm,-DCMAKE_TOOLCHAIN_FILE=cmake/aarch64-linux-gnu.cmake -DADAPTMPC_NATIVE=OFF,qemu-aarch64 -L /usr/aarch64-linux-gnu)
+
+# A wheel that runs on other machines (dist/): the portable build, which on
+# x86-64 holds the baseline, AVX2 and AVX-512 variants of the core and loads
+# the best one the CPU has.
+wheel: $(STAMPS)/deps
+	$(PIP) wheel --no-build-isolation --no-deps . -w dist -C cmake.define.ADAPTMPC_NATIVE=OFF -C build-dir=build/portable
 
 clean:
-	rm -rf build $(VENV) .pytest_cache .hypothesis .mypy_cache
+	rm -rf build dist $(VENV) .pytest_cache .hypothesis .mypy_cache

@@ -1,13 +1,23 @@
 """Benchmarks of the C++ core at the paper's sizes (T = 15, dX = 32, dU = 7),
 each beside its NumPy reference twin measured in the same run on the same
-inputs. Prints a table of medians and writes JSON to bench/results/.
+inputs, and the core's dense kernels beside Eigen's own routines for the
+same operations. Prints the CPU, the core variant loaded and the
+instruction sets it was built for and uses, a table of medians, and writes
+JSON to bench/results/.
 
-    python bench/bench_core.py [--runs 300] [--ref-runs 200]
+    python bench/bench_core.py [--runs 500] [--ref-runs 200]
+
+A portable install holds several variants; ADAPTMPC_CORE picks one, so that
+each is measured on one machine (ADAPTMPC_CORE=x86_64 python bench/bench_core.py).
+The targets are those of a control step at 20 Hz with room to spare on an
+AVX2 CPU: lqr_backward 120 us, ILQR.solve (5 iterations) 600 us, the
+estimator step 30 us.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import platform
@@ -21,7 +31,8 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
-from adaptmpc import __version__, _reference as ref  # noqa: E402
+from adaptmpc import __version__, _core, _reference as ref  # noqa: E402
+from adaptmpc.build import build_info  # noqa: E402
 from adaptmpc.core import (  # noqa: E402
     ILQR,
     AdaptiveEstimator,
@@ -150,7 +161,7 @@ def main() -> int:
         "lqr_backward",
         timings_us(lambda: lqr_backward(F, f, C, c, gamma=0.95), args.runs),
         timings_us(lambda: ref.lqr_backward(F, f, C, c, 0.95), args.ref_runs),
-        100.0,
+        120.0,
     ))
 
     x1, Fd, fd, cost, twin, warm, limits = mpc_case(rng)
@@ -162,14 +173,14 @@ def main() -> int:
         f"ILQR.solve, warm start ({res.iterations} it.)",
         timings_us(lambda: solver.solve(x1, Fd, fd, cost, warm), args.runs),
         timings_us(lambda: ref.ilqr(x1, Fd, fd, twin, warm, gamma=0.95, max_iter=5, **limits), max(20, args.ref_runs // 10)),
-        500.0,
+        600.0,
     ))
     one = ILQR(T, DX, DU, gamma=0.95, max_iter=1, **limits)
     rows.append((
         "  one iteration of the same",
         timings_us(lambda: one.solve(x1, Fd, fd, cost, warm), args.runs),
         timings_us(lambda: ref.ilqr(x1, Fd, fd, twin, warm, gamma=0.95, max_iter=1, **limits), max(20, args.ref_runs // 10)),
-        100.0,
+        None,
     ))
 
     d, S, mean, Phi, mu0, p = estimator_case(rng)
@@ -207,7 +218,7 @@ def main() -> int:
         "AdaptiveEstimator.step (one call)",
         timings_us(lambda: fused.step(p, Phi, mu0, 1.0, 1.0), args.runs),
         timings_us(estimator_step_ref, args.ref_runs),
-        20.0,
+        30.0,
     ))
     # A prior whose [x; u] block changes at every step (a mixture) gets no
     # reuse of its factor in the forgetting rule.
@@ -217,10 +228,14 @@ def main() -> int:
         "  same, prior changing every step",
         timings_us(lambda: fused.step(p, Phis[next(count) % 8], mu0, 1.0, 1.0), args.runs),
         timings_us(estimator_step_ref, args.ref_runs),
-        20.0,
+        30.0,
     ))
 
+    info = build_info()
     print(f"adaptmpc {__version__} ({git_commit()}), {cpu_name()}, one core, T={T} dX={DX} dU={DU}")
+    print(info.summary())
+    print(f"built for: {', '.join(info.target_features) or 'the baseline'}; this CPU has: "
+          f"{', '.join(info.cpu_features) or 'none of the x86 extensions checked'}")
     print("medians (10th percentiles in brackets: the shared machine is noisy)")
     print(f"{'routine':40s} {'C++':>18s} {'NumPy twin':>20s} {'ratio':>7s} {'target':>9s}")
     summary = []
@@ -234,17 +249,27 @@ def main() -> int:
                         "numpy_p10_us": n_p10, "ratio": n_med / c_med, "target_us": target,
                         "runs_cpp": int(cpp.size), "runs_numpy": int(npy.size)})
 
+    kernels = _core._kernel_timings(max(200, args.runs * 4))
+    print("\nthe core's dense kernels against Eigen's routine for the same operation (medians)")
+    print(f"{'operation':42s} {'ours':>9s} {'Eigen':>9s} {'Eigen/ours':>10s}  where")
+    kernel_rows = []
+    for name, where, ours, eigen in kernels:
+        print(f"{name:42s} {ours / 1e3:6.2f} us {eigen / 1e3:6.2f} us {eigen / ours:9.2f}x  {where}")
+        kernel_rows.append({"operation": name, "where": where, "ours_ns": ours, "eigen_ns": eigen})
+
     args.out.mkdir(parents=True, exist_ok=True)
     stamp = time.strftime("%Y%m%d-%H%M%S")
-    path = args.out / f"core-{stamp}.json"
+    path = args.out / f"core-{info.variant}-{stamp}.json"
     path.write_text(json.dumps({
         "version": __version__,
         "commit": git_commit(),
         "cpu": cpu_name(),
         "python": sys.version.split()[0],
         "numpy": np.__version__,
+        "build": dataclasses.asdict(info),
         "sizes": {"T": T, "dX": DX, "dU": DU},
         "rows": summary,
+        "kernels": kernel_rows,
     }, indent=2))
     print(f"wrote {path}")
     return 0

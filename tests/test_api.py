@@ -68,7 +68,9 @@ def public(obj):
 def test_stub_names_match_the_module():
     _, classes, names = stub_signatures()
     module_names = {n for n in public(_core)} | {"__version__"}
-    assert names == module_names
+    private = {n for n in names if n.startswith("_") and n != "__version__"}  # for the benchmarks
+    assert names - private == module_names
+    assert all(hasattr(_core, n) for n in private), private
     for cls, members in classes.items():
         compiled = getattr(_core, cls)
         if issubclass(compiled, BaseException):

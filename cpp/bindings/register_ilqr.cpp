@@ -114,7 +114,7 @@ void register_ilqr(py::module_& m) {
       py::arg("H"), py::arg("g"), py::arg("lower"), py::arg("upper"), py::arg("x0"),
       "Projected-Newton box-QP; returns (x, status, free).");
 
-  py::class_<EndEffectorCost>(m, "EndEffectorCost")
+  py::class_<EndEffectorCost>(m, "EndEffectorCost", py::module_local())
       .def(py::init(&make_cost), py::arg("dx"), py::arg("du"), py::arg("point_index"),
            py::arg("targets"), py::arg("R"), py::arg("w") = 1.0, py::arg("v") = 0.01,
            py::arg("alpha") = 1e-5, py::arg("Q") = py::none(), py::arg("x_ref") = py::none(),
@@ -175,7 +175,7 @@ void register_ilqr(py::module_& m) {
            },
            py::arg("x"));
 
-  py::class_<ILQRHolder>(m, "ILQR")
+  py::class_<ILQRHolder>(m, "ILQR", py::module_local())
       .def(py::init([](int T, int dx, int du, std::optional<Array> u_min,
                        std::optional<Array> u_max, double gamma, int max_iter, double tol,
                        double reg_init, int line_search_steps, double armijo) {

@@ -116,7 +116,7 @@ py::tuple estimator_result(EstimatorStatus status, const AdaptiveEstimator& est,
 void register_niw(py::module_& m) {
   m.attr("RHO_GUARD") = kRhoGuard;
   m.attr("MAX_TUPLE_MAGNITUDE") = kMaxTupleMagnitude;
-  py::class_<OnlineNIWHolder>(m, "OnlineNIW")
+  py::class_<OnlineNIWHolder>(m, "OnlineNIW", py::module_local())
       .def(py::init([](int dim) {
              if (dim < 2) throw py::value_error("dim must be >= 2, got " + std::to_string(dim));
              return std::make_unique<OnlineNIWHolder>(dim);
@@ -153,7 +153,7 @@ void register_niw(py::module_& m) {
         return a;
       });
 
-  py::class_<EstimatorHolder>(m, "AdaptiveEstimator")
+  py::class_<EstimatorHolder>(m, "AdaptiveEstimator", py::module_local())
       .def(py::init([](int dx, int du, double eta0, double nu0, std::pair<double, double> beta_bounds,
                        std::pair<double, double> n_bounds, double ridge, double beta_init,
                        double n_init, bool predict_first) {

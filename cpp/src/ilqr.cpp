@@ -78,7 +78,8 @@ bool ILQR::backward(const ILQRDynamics& dyn, const Cost& cost) {
     const auto qx = stage_.q().head(dx_);
     const auto qu = stage_.q().tail(du_);
 
-    QuuF_ = 0.5 * (Q.bottomRightCorner(du_, du_) + Q.bottomRightCorner(du_, du_).transpose());
+    for (int j = 0; j < du_; ++j)  // Quu from Q's upper triangle
+      for (int i = 0; i < du_; ++i) QuuF_(i, j) = Q(dx_ + std::min(i, j), dx_ + std::max(i, j));
     Quu_reg_ = QuuF_;
     Quu_reg_.diagonal().array() += reg_;
     RowMat& K = K_[t];
@@ -105,10 +106,13 @@ bool ILQR::backward(const ILQRDynamics& dyn, const Cost& cost) {
     Vx_ = qx;
     Vx_.noalias() += K.transpose() * Qk_;
     Vx_.noalias() += Q.topRightCorner(dx_, du_) * kt_;
-    auto Vxx = Q.topLeftCorner(dx_, dx_);  // Qxx + Cxx, becoming Vxx_t
-    small_product(dx_, dx_, du_, 1.0, Q.data() + static_cast<std::ptrdiff_t>(dx_) * n, n, K.data(), dx_, 1, true,
-                  Q.data(), n);  // += Qxu K
-    if (reg_ > 0.0) Vxx.noalias() -= reg_ * (K.transpose() * K);
+    // Qxx + Cxx becomes Vxx_t in place: its upper triangle, then mirrored,
+    // since the next (earlier) stage reads it whole.
+    small_product_upper(dx_, du_, 1.0, Q.data() + static_cast<std::ptrdiff_t>(dx_) * n, n, K.data(), dx_, 1, true,
+                        Q.data(), n);  // += Qxu K
+    if (reg_ > 0.0)  // -= reg K^T K; column k of K^T is row k of K
+      small_product_upper(dx_, du_, -reg_, K.data(), dx_, K.data(), dx_, 1, true, Q.data(), n);
+    mirror_upper(Q.data(), dx_, n);
     V = Q.data();  // the next (earlier) stage reads it before rewriting Q
     ldv = Q.rows();
 

@@ -12,18 +12,14 @@ QStage::QStage(int dx, int du)
 
 void QStage::form_hessian(const CRowMap& F, const Eigen::Ref<const Mat>& Vxx_next,
                           double gamma) {
-  // Only the blocks Qxx, Qxu and Quu are formed: Qux = Qxu^T is never read,
-  // which saves a fifth of the F^T Vxx F product. The products are the
-  // core's small_product (register-blocked, about twice Eigen's speed here).
+  // Q = F^T (gamma Vxx' F) is symmetric: only its upper triangle is formed
+  // (Qxx's upper part, Qxu, Quu's upper part), which saves a third of the
+  // arithmetic of the two products. F is row-major: F(k, j) = F[k n + j],
+  // and column k of F^T is row k of F.
   const Eigen::Index n = dx_ + du_;
-  // VF = gamma Vxx' F  (F row-major: F(k, j) = F[k n + j])
   small_product(dx_, n, dx_, gamma, Vxx_next.data(), Vxx_next.outerStride(), F.data(), n, 1, false,
-                VF_.data(), dx_);
-  // [Qxx Qxu] = A^T VF with A = F[:, :dx]: (A^T)(i, k) = F[k n + i], column k of A^T is row k of F
-  small_product(dx_, n, dx_, 1.0, F.data(), n, VF_.data(), 1, dx_, false, Q_.data(), n);
-  // Quu = B^T VF[:, dx:] with B = F[:, dx:]
-  small_product(du_, du_, dx_, 1.0, F.data() + dx_, n, VF_.data() + static_cast<std::ptrdiff_t>(dx_) * dx_, 1,
-                dx_, false, Q_.data() + dx_ + static_cast<std::ptrdiff_t>(dx_) * n, n);
+                VF_.data(), dx_);  // VF = gamma Vxx' F
+  small_product_upper(n, dx_, 1.0, F.data(), n, VF_.data(), 1, dx_, false, Q_.data(), n);  // Q = F^T VF
 }
 
 void QStage::form_gradient(const CRowMap& F, const double* f, const Eigen::Ref<const Vec>& c,
@@ -39,15 +35,15 @@ void QStage::form_gradient(const CRowMap& F, const double* f, const Eigen::Ref<c
 UnconstrainedGains::UnconstrainedGains(int dx, int du)
     : dx_(dx), du_(du), Quu_(du, du), L_(du, du), Linv_(du, du), Qinv_(du, du) {}
 
-// dU is small (7 for the arm), where Eigen's dynamic-size kernels spend more
-// time in set-up than in arithmetic; these loops are plain and vectorise
-// along the contiguous dX-long columns of the column-major Q.
+// dU is small (7 for the arm): the factorisation and the inverse are plain
+// loops; K = -Quu^{-1} Qux is one small product, K^T = -Qxu Quu^{-1}, down
+// the contiguous dX-long columns of Qxu in the column-major Q.
 bool UnconstrainedGains::compute(const Mat& Q, const Eigen::Ref<const Vec>& qu, double reg,
                                  Eigen::Ref<RowMat> K, Eigen::Ref<Vec> k) {
   const int dx = dx_, du = du_;
   for (int j = 0; j < du; ++j)
-    for (int i = 0; i < du; ++i)
-      Quu_(i, j) = 0.5 * (Q(dx + i, dx + j) + Q(dx + j, dx + i)) + (i == j ? reg : 0.0);
+    for (int i = 0; i < du; ++i)  // Quu from Q's upper triangle
+      Quu_(i, j) = Q(dx + std::min(i, j), dx + std::max(i, j)) + (i == j ? reg : 0.0);
   // Cholesky Quu = L L^T (only L's lower triangle is read below).
   L_ = Quu_;
   if (!cholesky_lower(L_)) return false;
@@ -67,26 +63,21 @@ bool UnconstrainedGains::compute(const Mat& Q, const Eigen::Ref<const Vec>& qu, 
       for (int p = std::max(i, j); p < du; ++p) s += Linv_(p, i) * Linv_(p, j);
       Qinv_(i, j) = s;
     }
-  // k = -Quu^{-1} q_u;  K = -Quu^{-1} Qux, row i from the columns Q[:dx, dx+j] = Qux[j, :]^T.
-  const double* Qp = Q.data();
-  const Eigen::Index ld = Q.rows();
+  // k = -Quu^{-1} q_u
   for (int i = 0; i < du; ++i) {
     double s = 0.0;
     for (int j = 0; j < du; ++j) s -= Qinv_(i, j) * qu[j];
     k[i] = s;
-    double* Ki = K.data() + static_cast<std::ptrdiff_t>(i) * K.outerStride();
-    for (int r = 0; r < dx; ++r) Ki[r] = 0.0;
-    for (int j = 0; j < du; ++j) {
-      const double a = -Qinv_(i, j);
-      const double* col = Qp + (dx + j) * ld;
-      for (int r = 0; r < dx; ++r) Ki[r] += a * col[r];
-    }
   }
+  // K^T (dX x dU, column-major: the memory of the row-major K) = -Qxu Qinv
+  const Eigen::Index ld = Q.rows();
+  small_product(dx, du, du, -1.0, Q.data() + static_cast<std::ptrdiff_t>(dx) * ld, ld, Qinv_.data(), 1, du, false,
+                K.data(), K.outerStride());
   return true;
 }
 
 LQRBackward::LQRBackward(int T, int dx, int du)
-    : T_(T), dx_(dx), du_(du), stage_(dx, du), gains_(dx, du), Vxx_(dx, dx), Vx_(dx), Vtmp_(dx, dx), kt_(du) {}
+    : T_(T), dx_(dx), du_(du), stage_(dx, du), gains_(dx, du), Vxx_(dx, dx), Vx_(dx), kt_(du) {}
 
 bool LQRBackward::pass(const LQRProblem& p, const LQRSolutionView& out, double gamma,
                        double reg) {
@@ -110,28 +101,34 @@ bool LQRBackward::pass(const LQRProblem& p, const LQRSolutionView& out, double g
       stage_.form_hessian(F, Vxx_, gamma);
       stage_.form_gradient(F, f, c, Vxx_, Vx_, gamma);
     }
-    // Add the symmetric part of C block by block; Cxx is folded into Vxx
-    // below, which saves a pass over the largest block.
+    // Add the symmetric part of C to Q's upper triangle, block by block;
+    // Cxx is added where Vxx is written, which saves a pass over the largest
+    // block.
     Mat& Q = stage_.Q();
     const Vec& q = stage_.q();
-    Q.topRightCorner(dx_, du_) +=
-        0.5 * (C.topRightCorner(dx_, du_) + C.bottomLeftCorner(du_, dx_).transpose());
-    Q.bottomRightCorner(du_, du_) +=
-        0.5 * (C.bottomRightCorner(du_, du_) + C.bottomRightCorner(du_, du_).transpose());
+    for (int j = 0; j < du_; ++j) {
+      const int cj = dx_ + j;
+      for (int i = 0; i <= cj; ++i) Q(i, cj) += 0.5 * (C(i, cj) + C(cj, i));
+    }
 
     RowMap K(out.K + static_cast<std::ptrdiff_t>(t) * du_ * dx_, du_, dx_);
     if (!gains_.compute(Q, q.tail(du_), reg, K, kt_)) return false;
     VecMap(out.k + static_cast<std::ptrdiff_t>(t) * du_, du_) = kt_;
 
-    // Vx = q_x + Qux^T k,  Vxx = Qxx + Qux^T K (written symmetrised).
+    // Vx = q_x + Qux^T k,  Vxx = Qxx + Qux^T K + Cxx, formed in Q's upper
+    // triangle and written out symmetric.
     VecMap Vx(out.Vx + static_cast<std::ptrdiff_t>(t) * dx_, dx_);
     Vx = q.head(dx_);
     Vx.noalias() += Q.topRightCorner(dx_, du_) * kt_;
-    Vtmp_ = Q.topLeftCorner(dx_, dx_) + C.topLeftCorner(dx_, dx_);
-    small_product(dx_, dx_, du_, 1.0, Q.data() + static_cast<std::ptrdiff_t>(dx_) * n, n, K.data(), dx_, 1, true,
-                  Vtmp_.data(), dx_);  // += Qxu K
-    RowMap(out.Vxx + static_cast<std::ptrdiff_t>(t) * dx_ * dx_, dx_, dx_) =
-        0.5 * (Vtmp_ + Vtmp_.transpose());
+    small_product_upper(dx_, du_, 1.0, Q.data() + static_cast<std::ptrdiff_t>(dx_) * n, n, K.data(), dx_, 1, true,
+                        Q.data(), n);  // += Qxu K
+    double* V = out.Vxx + static_cast<std::ptrdiff_t>(t) * dx_ * dx_;
+    for (int j = 0; j < dx_; ++j)
+      for (int i = 0; i <= j; ++i) {
+        const double v = Q(i, j) + 0.5 * (C(i, j) + C(j, i));
+        V[i + j * dx_] = v;
+        V[j + i * dx_] = v;
+      }
     RowMap(out.Quu + static_cast<std::ptrdiff_t>(t) * du_ * du_, du_, du_) = gains_.Quu();
   }
   return true;

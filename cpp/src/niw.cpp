@@ -105,10 +105,12 @@ bool GaussianConditioner::try_condition(const Eigen::Ref<const Vec>& mu,
   W_ = Sigma.bottomLeftCorner(n_out_, n_in_).transpose();
   forward_substitute(Saa_, W_);
   F = Sigma.bottomRightCorner(n_out_, n_out_);
-  // F -= W^T W; (W^T)(i, k) = W(k, i): column k of W^T is row k of W
-  small_product(n_out_, n_out_, n_in_, -1.0, W_.data(), n_out_, W_.data(), n_out_, 1, true, F.data(),
-                F.outerStride());
-  mirror_lower(F);
+  mirror_lower(F);  // Sigma_bb, whole
+  // F -= W^T W (symmetric: its upper triangle, then mirrored); column k of
+  // W^T is row k of W
+  small_product_upper(n_out_, n_in_, -1.0, W_.data(), n_out_, W_.data(), n_out_, 1, true, F.data(),
+                      F.outerStride());
+  mirror_upper(F.data(), n_out_, F.outerStride());
   for (int i = 0; i < n_out_; ++i) {
     const double tol = 1e-9 * std::max(1.0, std::abs(Sigma(n_in_ + i, n_in_ + i)));
     if (!(F(i, i) >= -tol)) return false;

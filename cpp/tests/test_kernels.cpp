@@ -1,13 +1,16 @@
 // Checks the core's dense kernels (dense.hpp) against Eigen's reference
 // routines on random problems of every size from 1 to 40 (so that every
 // register block and every tail is exercised), with leading dimensions
-// larger than the sizes. Built and run by `make test`.
+// larger than the sizes. Built and run by `make test` for the build's own
+// vector width and, with ADAPTMPC_VECTOR_LANES, for every other width (2, 4
+// and 8 doubles), so that each target's blocking is checked on any CPU.
 #include <Eigen/Cholesky>
 #include <cmath>
 #include <cstdio>
 #include <random>
 
 #include "adaptmpc/dense.hpp"
+#include "adaptmpc/simd.hpp"
 
 using namespace adaptmpc;
 
@@ -105,8 +108,48 @@ int main() {
       C = C0;
       small_product(m, cols, K, -1.0, A.data(), m + 2, Br.data(), cols, 1, true, C.data(), m + 1);
       expect_close("small_product (+=)", n, C.topRows(m), C0.topRows(m) - A.topRows(m) * B, 1e-12);
+
+      // small_product_upper: the upper triangle of a square product equals
+      // small_product's, bit for bit; below the diagonal an entry is either
+      // left alone or small_product's value; nothing past the block.
+      const Mat Bs = random(K, n);
+      const RowMat Bsr = Bs;
+      for (const bool accumulate : {false, true}) {
+        Mat full = random(n + 1, n);
+        Mat upper = full;
+        const Mat before = full;
+        small_product(n, n, K, 0.75, A.data(), m + 2, Bsr.data(), n, 1, accumulate, full.data(), n + 1);
+        small_product_upper(n, K, 0.75, A.data(), m + 2, Bsr.data(), n, 1, accumulate, upper.data(), n + 1);
+        bool ok = upper.row(n) == before.row(n);
+        for (Eigen::Index j = 0; j < n && ok; ++j)
+          for (Eigen::Index i = 0; i < n && ok; ++i)
+            ok = i <= j ? upper(i, j) == full(i, j) : (upper(i, j) == full(i, j) || upper(i, j) == before(i, j));
+        if (!ok) {
+          std::printf("small_product_upper (accumulate %d), size %ld, K %ld: differs from small_product\n",
+                      accumulate ? 1 : 0, static_cast<long>(n), static_cast<long>(K));
+          ++failures;
+        }
+        expect_close("small_product_upper against Eigen", n,
+                     Mat(upper.topRows(n).triangularView<Eigen::Upper>()),
+                     Mat((before.topRows(n) * (accumulate ? 1.0 : 0.0) + 0.75 * A.topRows(m) * Bs)
+                             .triangularView<Eigen::Upper>()),
+                     1e-12);
+      }
+    }
+
+    // mirror_upper on a block with a padded leading dimension.
+    Mat M = random(n + 2, n);
+    const Mat M0 = M;
+    mirror_upper(M.data(), n, n + 2);
+    bool mirrored = M.bottomRows(2) == M0.bottomRows(2);
+    for (Eigen::Index j = 0; j < n && mirrored; ++j)
+      for (Eigen::Index i = 0; i < n && mirrored; ++i) mirrored = M(i, j) == M0(std::min(i, j), std::max(i, j));
+    if (!mirrored) {
+      std::printf("mirror_upper, size %ld: not the upper triangle mirrored\n", static_cast<long>(n));
+      ++failures;
     }
   }
-  std::printf("dense kernels against Eigen: %s\n", failures == 0 ? "all agree" : "FAILED");
+  std::printf("dense kernels against Eigen (%d-double vectors, %d x %d product blocks): %s\n", simd::kLanes,
+              simd::kProductRowVectors, simd::kProductColumns, failures == 0 ? "all agree" : "FAILED");
   return failures == 0 ? 0 : 1;
 }

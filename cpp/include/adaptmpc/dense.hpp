@@ -24,8 +24,20 @@ void small_product(Eigen::Index m, Eigen::Index n, Eigen::Index K, double alpha,
                    Eigen::Index lda, const double* b, Eigen::Index bk, Eigen::Index bj, bool accumulate,
                    double* c, Eigen::Index ldc);
 
+// The upper triangle of a square C = alpha A B (n x n), or += with
+// accumulate, arguments as for small_product(); entries below the diagonal
+// may be written too, with the values small_product() would give them. For
+// the symmetric products of the backward passes (Q = F^T Vxx' F, Qxu K).
+void small_product_upper(Eigen::Index n, Eigen::Index K, double alpha, const double* a, Eigen::Index lda,
+                         const double* b, Eigen::Index bk, Eigen::Index bj, bool accumulate, double* c,
+                         Eigen::Index ldc);
+
 // Copies the lower triangle of a square matrix onto the upper one.
 void mirror_lower(Eigen::Ref<Mat> A);
+
+// Copies the upper triangle of the leading n x n block of a column-major
+// matrix (leading dimension lda) onto its lower one.
+void mirror_upper(double* a, Eigen::Index n, Eigen::Index lda);
 
 // Averages the two triangles of a square matrix.
 void symmetrise(Eigen::Ref<Mat> A);

@@ -12,12 +12,14 @@ namespace adaptmpc {
 // Workspace for one stage of the backward recursion, without the cost:
 //   Q = gamma F^T Vxx' F,   q = c + gamma F^T (Vx' + Vxx' f).
 // The caller adds the cost Hessian C where it reads each block, which saves a
-// pass over Q. Only the blocks Qxx, Qxu and Quu are formed; Qux = Qxu^T.
+// pass over Q. Only Q's upper triangle is formed (Qxx's and Quu's upper
+// parts and Qxu; Qux = Qxu^T): entries below the diagonal are not meaningful.
 class QStage {
  public:
   QStage(int dx, int du);
 
-  // Q = gamma F^T Vxx' F (blocks Qxx, Qxu, Quu); Vxx_next must be symmetric.
+  // Q = gamma F^T Vxx' F (its upper triangle); Vxx_next must be symmetric
+  // and is read in full.
   void form_hessian(const CRowMap& F, const Eigen::Ref<const Mat>& Vxx_next, double gamma);
   // q = c + gamma F^T (Vx' + Vxx' f); f may be null (deviation coordinates,
   // as in iLQR), and Vxx_next is then not read.
@@ -37,7 +39,8 @@ class QStage {
 };
 
 // K = -(Quu + reg I)^{-1} Qux and k = -(Quu + reg I)^{-1} q_u by Cholesky,
-// reading the blocks of a symmetric Q (dX+dU square).
+// reading the upper triangle of a symmetric Q (dX+dU square): Quu's upper
+// part and Qxu.
 class UnconstrainedGains {
  public:
   UnconstrainedGains(int dx, int du);
@@ -83,7 +86,6 @@ class LQRBackward {
   UnconstrainedGains gains_;
   Mat Vxx_;  // zero: V_T
   Vec Vx_;
-  Mat Vtmp_;
   Vec kt_;
 };
 

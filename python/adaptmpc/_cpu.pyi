@@ -1,0 +1,3 @@
+def features() -> list[str]: ...
+
+variants: dict[str, list[str]]
