@@ -3,6 +3,7 @@ finished episode, resuming after an interruption, and the eval command."""
 
 from __future__ import annotations
 
+import gc
 import json
 import os
 import subprocess
@@ -26,6 +27,10 @@ def test_episode_record_of_a_zero_controller():
     assert res.final_distance == pytest.approx(res.distances[-1])
     assert np.allclose(res.distances, res.distances[0])  # no torque, no gravity: nothing moves
     assert res.contacts == [False] * 200  # the object hangs above the fixture
+    assert len(res.step_times) == 200 and all(t > 0 for t in res.step_times)
+    latency = res.step_latency()
+    assert latency.steps == 200 and latency.max == pytest.approx(res.step_time_max)
+    assert gc.get_freeze_count() == 0  # the loop's frozen heap is thawed again
     json.dumps(res.to_json())
     again = run_episode(env, ZeroController(), seed=3, method="zero")
     assert again.distances == res.distances

@@ -74,8 +74,8 @@ def run_one_shot_demo(task: str | TaskSpec = "insert-cylinder", seed: int = 0, o
     outcome = "success" if result.success else "failure"
     first = "" if result.time_to_success is None else f", first within the threshold at {result.time_to_success:.2f} s"
     print(f"{method} on {task}, seed {seed}, first attempt: {outcome}; final distance "
-          f"{100 * result.final_distance:.2f} cm{first}; control step {1e3 * result.step_time_mean:.2f} ms mean, "
-          f"{1e3 * result.step_time_max:.2f} ms max")
+          f"{100 * result.final_distance:.2f} cm{first}")
+    print(f"{result.step_latency().line()} (bench/bench_latency.py: 10,000 steps)")
     found = [(rate, which) for path, which in ((MEASURED_RATES, "the README's table"),
                                                (MEASURED_RATES_NEW, "the README's new-task table"))
              if (rate := measured_rate(method, task, path)) is not None]

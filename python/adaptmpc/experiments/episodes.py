@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from adaptmpc.controllers.base import Controller
+from adaptmpc.experiments.latency import DEFAULT_DEADLINE, StepLatency, steady_heap
 
 if TYPE_CHECKING:
     from adaptmpc.envs.env import ArmTaskEnv
@@ -46,6 +47,11 @@ class EpisodeResult:
     diagnostics: dict[str, list[Any]] = field(default_factory=dict, repr=False)
     dt: float = 0.05  # the control step (s)
     contacts: list[bool] = field(default_factory=list, repr=False)  # the object in contact after each step
+    step_times: list[float] = field(default_factory=list, repr=False)  # seconds of each act call
+
+    def step_latency(self, deadline: float = DEFAULT_DEADLINE) -> StepLatency:
+        """The control step's median, tail and deadline misses (:class:`~adaptmpc.experiments.latency.StepLatency`)."""
+        return StepLatency.of(self.step_times, deadline)
 
     @property
     def time_to_success(self) -> float | None:
@@ -92,7 +98,10 @@ def run_episode(env: ArmTaskEnv, controller: Controller, seed: int, *, method: s
                 on_frame: Callable[[np.ndarray], None] | None = None, frame_every: int = 2) -> EpisodeResult:
     """Runs one episode of ``env`` from ``reset(seed=seed)`` to truncation,
     the controller reset with :func:`controller_seed`; ``on_frame`` receives
-    every ``frame_every``-th rendered frame."""
+    every ``frame_every``-th rendered frame. The loop runs inside
+    :func:`~adaptmpc.experiments.latency.steady_heap`: a full collection of
+    the set-up's objects (about 60-80 ms with the network prior and MuJoCo
+    loaded, more than a 20 Hz step) never falls inside a step."""
     from adaptmpc.envs.env import task_cost
 
     start = time.perf_counter()
@@ -103,29 +112,31 @@ def run_episode(env: ArmTaskEnv, controller: Controller, seed: int, *, method: s
     first_success = None
     truncated = terminated = False
     t = 0
-    while not (truncated or terminated):
-        tic = time.perf_counter()
-        u = np.asarray(controller.act(x), dtype=float)
-        step_times.append(time.perf_counter() - tic)
-        applied = np.clip(u, -env.torque_limits, env.torque_limits)  # what the simulator applies
-        costs.append(cost.stage(x, applied))
-        x, _, terminated, truncated, info = env.step(u)
-        distances.append(info["distance"])
-        contacts.append(bool(info.get("contact", False)))
-        actions.append(applied.tolist())
-        if info["success"] and first_success is None:
-            first_success = t
-        if on_frame is not None and t % frame_every == 0:
-            frame = env.render()
-            if frame is not None:
-                on_frame(frame)
-        t += 1
+    with steady_heap():
+        while not (truncated or terminated):
+            tic = time.perf_counter()
+            u = np.asarray(controller.act(x), dtype=float)
+            step_times.append(time.perf_counter() - tic)
+            applied = np.clip(u, -env.torque_limits, env.torque_limits)  # what the simulator applies
+            costs.append(cost.stage(x, applied))
+            x, _, terminated, truncated, info = env.step(u)
+            distances.append(info["distance"])
+            contacts.append(bool(info.get("contact", False)))
+            actions.append(applied.tolist())
+            if info["success"] and first_success is None:
+                first_success = t
+            if on_frame is not None and t % frame_every == 0:
+                frame = env.render()
+                if frame is not None:
+                    on_frame(frame)
+            t += 1
     return EpisodeResult(
         task=env.task.name, method=method, seed=int(seed), success=bool(info["success"]),
         final_distance=float(info["distance"]), first_success_step=first_success, distances=distances,
         costs=[float(c) for c in costs], actions=actions, wall_time=time.perf_counter() - start,
         step_time_mean=float(np.mean(step_times)), step_time_max=float(np.max(step_times)),
         diagnostics=step_diagnostics(getattr(controller, "records", [])), dt=env.dt, contacts=contacts,
+        step_times=[float(s) for s in step_times],
     )
 
 
