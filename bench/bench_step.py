@@ -4,6 +4,13 @@ thread), median and 90th percentile, with the estimator / prior / planner
 split from the controller's records.
 
     python bench/bench_step.py [--data data] [--methods adapt-linear,adapt-nn2] [--seeds 100,101,102,103]
+        [--breakdown]
+
+``--breakdown`` also times the parts of each step of an adaptive
+controller (the prior at the current step, the estimator, the prior's
+linearisation along the plan, the kinematic rows, the planner with the
+exploration draw) by wrapping them, and prints their medians and the rest
+("glue": argument checks, the guard, the record).
 
 It also runs on the build before the package's restructuring (it falls back
 to that build's module names), so that a before/after pair can be measured
@@ -33,12 +40,40 @@ except ImportError:  # the layout before adaptmpc.experiments
         controller.reset(x)
 
 
+PART_NAMES = {"evaluate": "prior", "_adapted_model": "estimator", "_along_plan": "linearisation along the plan",
+              "_kinematic": "kinematic rows", "plan": "planner"}
+
+
+def wrap_parts(mpc):  # type: ignore[no-untyped-def]
+    """Wraps the parts of an AdaptiveMPC's step with timers; {part: [seconds this step]}."""
+    if mpc is None:
+        return None
+    parts = {}
+    for owner, name in ((mpc.prior, "evaluate"), (mpc, "_adapted_model"), (mpc, "_along_plan"), (mpc, "_kinematic"),
+                        (mpc.planner, "plan")):
+        fn = getattr(owner, name, None)
+        if fn is None:
+            continue
+        acc = [0.0]
+
+        def timed(*a, _fn=fn, _acc=acc, **k):  # type: ignore[no-untyped-def]
+            tic = time.perf_counter()
+            out = _fn(*a, **k)
+            _acc[0] += time.perf_counter() - tic
+            return out
+
+        setattr(owner, name, timed)
+        parts[name] = acc
+    return parts
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--data", type=Path, default=Path("data"))
     parser.add_argument("--methods", default="adapt-linear")
     parser.add_argument("--task", default="insert-cylinder")
     parser.add_argument("--seeds", default="100,101,102,103")
+    parser.add_argument("--breakdown", action="store_true")
     args = parser.parse_args()
     threadpool_limits(1)
     import adaptmpc
@@ -52,6 +87,8 @@ def main() -> int:
 
             torch.set_num_threads(1)
         controller = make_controller(method, env, args.data)
+        parts = wrap_parts(getattr(controller, "mpc", None)) if args.breakdown else None
+        per_step: dict[str, list[float]] = {name: [] for name in (parts or {})}
         steps, estimator, prior, planner = [], [], [], []
         for seed in (int(s) for s in args.seeds.split(",")):
             x, _ = env.reset(seed=seed)
@@ -61,6 +98,10 @@ def main() -> int:
                 tic = time.perf_counter()
                 u = controller.act(x)
                 steps.append(time.perf_counter() - tic)
+                if parts:
+                    for name, acc in parts.items():
+                        per_step[name].append(acc[0])
+                        acc[0] = 0.0
                 x, _, _, truncated, _ = env.step(u)
             records = controller.records
             estimator += [r.estimator_s for r in records]
@@ -70,6 +111,10 @@ def main() -> int:
         print(f"{method:13s} control step {ms(steps):.3f} ms median ({1e3 * np.percentile(steps, 90):.3f} p90) "
               f"over {len(steps)} steps; estimator {ms(estimator):.3f}, prior {ms(prior):.3f}, "
               f"planner {ms(planner):.3f} ms")
+        if parts:
+            glue = np.asarray(steps) - np.sum([per_step[n] for n in parts], axis=0)
+            print("  where a step goes (medians, ms): " + ", ".join(
+                f"{PART_NAMES[n]} {ms(per_step[n]):.3f}" for n in parts) + f", glue {ms(glue):.3f}")
     return 0
 
 
