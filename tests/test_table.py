@@ -119,7 +119,7 @@ def test_ray_and_local_backends_give_identical_episodes(tmp_path):
     ray = subprocess.run([*base, "--out", str(tmp_path / "ray"), "--backend", "ray", "--workers", "2"],
                          capture_output=True, text=True, check=False, env=env, timeout=300)
     assert ray.returncode == 0, ray.stderr
-    timing = {"wall_time", "step_time_mean", "step_time_max"}
+    timing = {"wall_time", "step_time_mean", "step_time_max", "step_times"}
 
     def episodes(folder):
         recs = [json.loads(line) for line in (tmp_path / folder / "episodes.jsonl").read_text().splitlines()]
