@@ -32,7 +32,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from adaptmpc.controllers.kinematics import KinematicsNotFinite, PointKinematics, StateLayout, kinematic_rows
-from adaptmpc.controllers.mpc import MPCOptions, RecedingHorizon, checked_seed
+from adaptmpc._checks import seed as checked_seed
+from adaptmpc.controllers.mpc import MPCOptions, RecedingHorizon
 from adaptmpc.core import (
     AdaptiveEstimator,
     DegenerateCovarianceError,

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+from adaptmpc._checks import positive_int, real
 from adaptmpc.core import ILQR, EndEffectorCost, FloatArray, ILQRResult, ILQRStatus
 
 log = logging.getLogger(__name__)
@@ -31,31 +32,6 @@ log = logging.getLogger(__name__)
 # 69 of 128 depending on the sequence: the first steps, where the model is
 # still the prior, decide much of an episode.)
 DEFAULT_EXPLORE_SCALE = 3e-3
-
-
-def _positive_int(name: str, value: object) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise TypeError(f"{name} must be an integer >= 1, got {type(value).__name__}")
-    if value < 1:
-        raise ValueError(f"{name} must be an integer >= 1, got {value!r}")
-    return int(value)
-
-
-def checked_seed(name: str, value: object) -> int | None:
-    """None, or a non-negative integer seed; a TypeError/ValueError naming the argument otherwise."""
-    if value is None:
-        return None
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise TypeError(f"{name} must be None or a non-negative integer, got {type(value).__name__}")
-    if value < 0:
-        raise ValueError(f"{name} must be None or a non-negative integer, got {value!r}")
-    return int(value)
-
-
-def _real(name: str, value: object) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
-    return float(value)
 
 
 @dataclass(frozen=True)
@@ -78,11 +54,11 @@ class MPCOptions:
 
     def __post_init__(self) -> None:
         # Checked, then stored as plain int and float (NumPy scalars included).
-        horizon, max_iter = _positive_int("horizon", self.horizon), _positive_int("max_iter", self.max_iter)
-        gamma = _real("gamma", self.gamma)
+        horizon, max_iter = positive_int("horizon", self.horizon), positive_int("max_iter", self.max_iter)
+        gamma = real("gamma", self.gamma)
         if not 0.0 < gamma <= 1.0:
             raise ValueError(f"gamma must be in (0, 1], got {self.gamma!r}")
-        scale = _real("explore_scale", self.explore_scale)
+        scale = real("explore_scale", self.explore_scale)
         if not (math.isfinite(scale) and scale >= 0.0):
             raise ValueError(f"explore_scale must be finite and >= 0, got {self.explore_scale!r}")
         for name, value in (("horizon", horizon), ("max_iter", max_iter), ("gamma", gamma),
@@ -201,5 +177,5 @@ class RecedingHorizon:
         return u
 
 
-__all__ = ["DEFAULT_EXPLORE_SCALE", "MPCOptions", "RecedingHorizon", "checked_seed", "exploration_noise",
+__all__ = ["DEFAULT_EXPLORE_SCALE", "MPCOptions", "RecedingHorizon", "exploration_noise",
            "torque_limits"]

@@ -15,7 +15,8 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
-from adaptmpc.controllers.mpc import MPCOptions, RecedingHorizon, checked_seed
+from adaptmpc._checks import seed as checked_seed
+from adaptmpc.controllers.mpc import MPCOptions, RecedingHorizon
 from adaptmpc.core import FloatArray
 from adaptmpc.envs import arm
 from adaptmpc.envs.env import ACT_DIM, OBS_DIM, ArmTaskEnv, task_cost

@@ -54,12 +54,15 @@ where the fixture stands.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import re
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+
+from adaptmpc._checks import real
 
 OBJECT_SHAPES = ("cylinder", "cross", "square_tube", "square", "ring", "recess_block", "keyed_gear", "two_pin_plate")
 _POSITIVE = ("half_width", "object_length", "depth", "fixture_height", "thickness", "start_height",
@@ -105,13 +108,7 @@ FIXTURE_SHAPES = ("round_hole", "cross_hole", "cylinder_post", "square_post", "s
                   "stud_block", "keyed_shaft", "two_hole_block")
 
 
-def _real(name: str, value: object) -> float:
-    """A finite real number (not a bool), or a TypeError/ValueError naming the field."""
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
-    if not math.isfinite(value):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    return float(value)
+_real = functools.partial(real, finite=True)  # the fields are finite real numbers
 
 
 @dataclass(frozen=True)

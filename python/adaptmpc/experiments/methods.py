@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 from numpy.typing import ArrayLike
 
 from adaptmpc.controllers.base import Controller, ZeroController
-from adaptmpc.core import FloatArray
+from adaptmpc.core import FloatArray, ForgettingOptions
 from adaptmpc.experiments.prior_cache import FITTED_PRIORS, PRIOR_KINDS, load_prior, prior_task
 
 if TYPE_CHECKING:
@@ -36,6 +36,17 @@ class PriorSources:
     priors: Path | None = None
 
 
+# The forgetting rule of our variants: the paper's Eq. 5 with honest
+# predictions (order "predict-first": the moments predict x_t before they
+# have seen it), beta at least 0.5 (the honest moments of a short window
+# lose to the prior, and without a floor the window collapses) and
+# eta0 = 0.25 (the paper's 8 was set for its in-sample rho, about a
+# thousand times smaller than the honest one: with it beta sat at the
+# floor whatever happened). Chosen on development seeds; the measurements
+# are in docs/notebook.md (2026-12-14, 2026-12-15).
+FIXED_FORGETTING = ForgettingOptions(order="predict-first", beta_bounds=(0.5, 0.99), eta0=0.25)
+
+
 class TaskAdaptiveMPC:
     """An :class:`~adaptmpc.controllers.AdaptiveMPC` for one task
     environment: the task's cost and torque limits, and at every reset the
@@ -44,7 +55,6 @@ class TaskAdaptiveMPC:
     def __init__(self, env: ArmTaskEnv, prior: DynamicsPrior, *, adapt: bool = True, time_varying: bool = False,
                  fixed_forgetting: bool = False, guard: float | None = None, kinematics: bool = False) -> None:
         from adaptmpc.controllers.adaptive import AdaptiveMPC
-        from adaptmpc.core import FIXED_FORGETTING, ForgettingOptions
         from adaptmpc.envs.env import ArmKinematics, task_cost
 
         self.env = env
@@ -101,7 +111,7 @@ class Method:
         time_varying, fixed_forgetting, guard, kinematics: our variants'
             parts (see :class:`~adaptmpc.controllers.AdaptiveMPC`): a model
             per horizon step, the fixed forgetting rule
-            (:data:`~adaptmpc.core.FIXED_FORGETTING`), the divergence guard's
+            (:data:`FIXED_FORGETTING`), the divergence guard's
             ratio (None: off) and the points' rows from the arm's kinematics
             (:class:`~adaptmpc.envs.ArmKinematics`).
     """
@@ -191,4 +201,4 @@ def make_controller(name: str, env: ArmTaskEnv, data: Path | None = None, priors
                                               None if priors is None else Path(priors)))
 
 
-__all__ = ["METHODS", "TABLE_METHODS", "Method", "PriorSources", "TaskAdaptiveMPC", "make_controller", "method"]
+__all__ = ["FIXED_FORGETTING", "METHODS", "TABLE_METHODS", "Method", "PriorSources", "TaskAdaptiveMPC", "make_controller", "method"]
