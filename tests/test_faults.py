@@ -651,3 +651,67 @@ def test_options_are_checked_before_any_work():
         ForgettingOptions(beta_init=0.05, beta_bounds=(0.1, 0.99))
     with pytest.raises(ValueError, match="n_init"):
         ForgettingOptions(n_init=1e5, n_bounds=(0.1, 1e4))
+
+
+def _long_problem(T: int = 10000):
+    dx, du = 32, 7
+    rng = np.random.default_rng(1)
+    cost = EndEffectorCost(dx, du, [14, 17, 20], 0.1 * np.ones((3, 3)), 1e-2 * np.eye(du))
+    F = np.hstack([np.eye(dx), 0.01 * rng.standard_normal((dx, du))])
+    return ILQR(T, dx, du, max_iter=3), 0.1 * np.ones(dx), F, np.zeros(dx), cost
+
+
+def test_solvers_in_threads_give_the_sequential_plans():
+    problems = [_long_problem(200) for _ in range(3)]
+    want = [s.solve(x0, F, f, c).u for s, x0, F, f, c in problems]
+    got: list = [None] * 3
+
+    def work(i):
+        s, x0, F, f, c = problems[i]
+        for _ in range(5):
+            got[i] = s.solve(x0, F, f, c).u
+
+    threads = [threading.Thread(target=work, args=(i,)) for i in range(3)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    for g, w in zip(got, want):
+        np.testing.assert_array_equal(g, w)
+
+
+def test_one_solver_used_by_two_threads_at_once_is_refused():
+    solver, x0, F, f, cost = _long_problem()
+    started, errors = threading.Event(), []
+
+    def long_solve():
+        started.set()
+        solver.solve(x0, F, f, cost)
+
+    thread = threading.Thread(target=long_solve)
+    thread.start()
+    started.wait()
+    import time
+
+    time.sleep(0.02)  # the long solve (about 0.15 s) is under way, without the GIL
+    try:
+        solver.solve(x0, F, f, cost)
+    except RuntimeError as err:
+        errors.append(str(err))
+    thread.join()
+    assert errors and "in use by another thread" in errors[0]
+    assert solver.solve(x0, F, f, cost).u.shape == (10000, 7)  # free again afterwards
+
+
+def test_targets_given_to_a_solve_leave_the_cost_alone():
+    dx, du, T = 9, 3, 20
+    a, b = np.zeros((3, 3)), np.full((3, 3), 0.5)
+    cost = EndEffectorCost(dx, du, [0, 3, 6], a, 1e-2 * np.eye(du))
+    F = np.hstack([np.eye(dx), 0.1 * np.random.default_rng(0).standard_normal((dx, du))])
+    solver, x0 = ILQR(T, dx, du), 0.1 * np.ones(dx)
+    at_b = solver.solve(x0, F, np.zeros(dx), cost, targets=b).u
+    np.testing.assert_array_equal(cost.targets, a)
+    cost.set_targets(b)
+    np.testing.assert_array_equal(solver.solve(x0, F, np.zeros(dx), cost).u, at_b)
+    with pytest.raises(ValueError, match=r"targets must have shape \(P, 3\)"):
+        solver.solve(x0, F, np.zeros(dx), cost, targets=np.zeros((2, 3)))

@@ -7,7 +7,9 @@
 #include <pybind11/pybind11.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
+#include <stdexcept>
 #include <initializer_list>
 #include <string>
 
@@ -132,6 +134,26 @@ inline void expect_symmetric(const Array& a, const char* name) {
 inline void expect_finite_symmetric(const Array& a, const char* name) {
   expect_symmetric(a, name, expect_finite_max_abs(a, name));
 }
+
+// Marks a core object busy for the guard's lifetime, or throws (a Python
+// RuntimeError) when it already is: the calls that release the GIL may run
+// in several threads at once, each on its own object; one object used by
+// two threads at once is refused rather than serialised behind a lock, so a
+// control loop never waits on something it did not ask for.
+class BusyGuard {
+ public:
+  BusyGuard(std::atomic<bool>& busy, const char* what) : busy_(busy) {
+    if (busy_.exchange(true))
+      throw std::runtime_error(std::string("this ") + what +
+                               " is in use by another thread; give each thread its own");
+  }
+  ~BusyGuard() { busy_.store(false); }
+  BusyGuard(const BusyGuard&) = delete;
+  BusyGuard& operator=(const BusyGuard&) = delete;
+
+ private:
+  std::atomic<bool>& busy_;
+};
 
 inline Array new_array(std::initializer_list<py::ssize_t> dims) {
   return Array(std::vector<py::ssize_t>(dims));

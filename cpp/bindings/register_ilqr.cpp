@@ -2,8 +2,8 @@
 #include <pybind11/stl.h>
 
 #include <Eigen/Eigenvalues>
+#include <atomic>
 #include <memory>
-#include <mutex>
 #include <optional>
 
 #include "adaptmpc/ilqr.hpp"
@@ -74,11 +74,15 @@ Array checked_vec(Array a, const char* name, const char* what, py::ssize_t n) {
   return a;
 }
 
-// One solver per Python object; the mutex makes concurrent solve() calls from
-// several threads on the same object safe (they run one after another).
+// One solver per Python object, and the targets of the solve in progress.
+// A solve releases the GIL, so two threads may each run their own solver at
+// once; one solver is one buffer of plans, and a second solve on it while
+// one runs is refused (RuntimeError) rather than queued behind a lock, so a
+// control loop never waits on something it did not ask for.
 struct ILQRHolder {
   std::unique_ptr<ILQR> solver;
-  std::mutex mutex;
+  RowMat targets;
+  std::atomic<bool> busy{false};
 };
 
 }  // namespace
@@ -183,11 +187,11 @@ void register_ilqr(py::module_& m) {
                throw py::value_error("horizon, dx and du must all be >= 1");
              if (u_min.has_value() != u_max.has_value())
                throw py::value_error("u_min and u_max must be given together");
-             Vec lo, hi;
+             std::optional<Vec> lo, hi;
              if (u_min) {
                lo = vec_map(checked_vec(*u_min, "u_min", "(dU,)", du));
                hi = vec_map(checked_vec(*u_max, "u_max", "(dU,)", du));
-               if (!(lo.array() < hi.array()).all())
+               if (!(lo->array() < hi->array()).all())
                  throw py::value_error("u_min must be < u_max in every coordinate");
              }
              if (!(gamma > 0.0 && gamma <= 1.0))
@@ -205,7 +209,7 @@ void register_ilqr(py::module_& m) {
              o.line_search_steps = line_search_steps;
              o.armijo = armijo;
              auto h = std::make_unique<ILQRHolder>();
-             h->solver = std::make_unique<ILQR>(T, dx, du, lo, hi, o);
+             h->solver = std::make_unique<ILQR>(T, dx, du, std::move(lo), std::move(hi), o);
              return h;
            }),
            py::arg("horizon"), py::arg("dx"), py::arg("du"), py::arg("u_min") = py::none(),
@@ -227,8 +231,8 @@ void register_ilqr(py::module_& m) {
         return to_array(h.solver->u_max());
       })
       .def("solve",
-           [](ILQRHolder& h, Array x0, Array F, Array f, const EndEffectorCost& cost,
-              Array u_init) {
+           [](ILQRHolder& h, Array x0, Array F, Array f, const EndEffectorCost& cost, Array u_init,
+              std::optional<Array> targets) {
              ILQR& s = *h.solver;
              const py::ssize_t T = s.T(), dx = s.dx(), du = s.du(), n = dx + du;
              if (cost.dx() != dx || cost.du() != du)
@@ -254,6 +258,16 @@ void register_ilqr(py::module_& m) {
              expect_finite(F, "F");
              expect_finite(f, "f");
              expect_finite(u_init, "u_init");
+             BusyGuard busy(h.busy, "ILQR");
+             // The solve's targets, copied (P x 3 numbers) while the GIL is
+             // held: a set_targets() on the cost from another thread cannot
+             // reach the solve.
+             const py::ssize_t P = static_cast<py::ssize_t>(cost.points());
+             if (targets) {
+               h.targets = checked_targets(*targets, P);
+             } else {
+               h.targets = cost.targets();
+             }
              Array X = new_array({T + 1, dx}), U = new_array({T, du}), K = new_array({T, du, dx}),
                    k = new_array({T, du}), Quu = new_array({T, du, du});
              double* Xp = X.mutable_data();
@@ -265,15 +279,13 @@ void register_ilqr(py::module_& m) {
              std::vector<double> costs;
              int iterations = 0;
              double reg = 0.0;
-             // A snapshot of the cost, taken with the GIL held: set_targets (which
-             // holds the GIL) on another thread cannot change it mid-solve.
-             const EndEffectorCost snapshot(cost);
              {
-               // Solve and copy out under one lock, without the GIL.
                py::gil_scoped_release release;
-               std::lock_guard<std::mutex> lock(h.mutex);
-               const ILQRDynamics dyn{F.data(), f.data(), invariant ? 0 : dx * n, invariant ? 0 : dx};
-               status = s.solve(vec_map(x0), dyn, snapshot, u_init.data());
+               const int Ti = static_cast<int>(T), dxi = static_cast<int>(dx), ni = static_cast<int>(n);
+               const ILQRDynamics dyn{ConstStack(F.data(), Ti, dxi, ni, invariant),
+                                      ConstStack(f.data(), Ti, dxi, 1, invariant)};
+               const RetargetedCost planned(cost, h.targets.data());
+               status = s.solve(vec_map(x0), dyn, planned, ConstStack(u_init.data(), Ti, 1, static_cast<int>(du)));
                RowMap(Xp, T + 1, dx) = s.X();
                RowMap(Up, T, du) = s.U();
                RowMap(kp, T, du) = s.k();
@@ -289,7 +301,9 @@ void register_ilqr(py::module_& m) {
                                    reg);
            },
            py::arg("x0"), py::arg("F"), py::arg("f"), py::arg("cost"), py::arg("u_init"),
-           "Runs iLQR; returns (X, U, K, k, Quu, costs, iterations, status, reg).");
+           py::arg("targets") = py::none(),
+           "Runs iLQR against the cost's targets or the (P, 3) targets given; returns (X, U, K, k, Quu, costs, "
+           "iterations, status, reg).");
 }
 
 }  // namespace adaptmpc::bind

@@ -1,7 +1,4 @@
 // Binding of the LQR backward pass.
-#include <array>
-#include <memory>
-
 #include "adaptmpc/lqr.hpp"
 #include "checks.hpp"
 
@@ -30,21 +27,21 @@ void register_lqr(py::module_& m) {
         expect_nonneg(reg, "reg");
         Array K = new_array({T, du, dx}), k = new_array({T, du}), Quu = new_array({T, du, du}),
               Vxx = new_array({T, dx, dx}), Vx = new_array({T, dx});
-        const LQRProblem prob{static_cast<int>(T), static_cast<int>(dx), static_cast<int>(du),
-                              F.data(), f.data(), C.data(), c.data()};
-        const LQRSolutionView out{K.mutable_data(), k.mutable_data(), Quu.mutable_data(),
-                                  Vxx.mutable_data(), Vx.mutable_data()};
+        const int Ti = static_cast<int>(T), dxi = static_cast<int>(dx), dui = static_cast<int>(du);
+        const int ni = dxi + dui;
+        const LQRProblem prob{ConstStack(F.data(), Ti, dxi, ni), ConstStack(f.data(), Ti, dxi, 1),
+                              ConstStack(C.data(), Ti, ni, ni), ConstStack(c.data(), Ti, ni, 1)};
+        const LQRSolutionView out{Stack(K.mutable_data(), Ti, dui, dxi), Stack(k.mutable_data(), Ti, dui, 1),
+                                  Stack(Quu.mutable_data(), Ti, dui, dui), Stack(Vxx.mutable_data(), Ti, dxi, dxi),
+                                  Stack(Vx.mutable_data(), Ti, dxi, 1)};
         double used = 0.0;
         {
           py::gil_scoped_release release;
-          // One workspace per thread, rebuilt only when the problem size changes.
-          thread_local std::unique_ptr<LQRBackward> solver;
-          thread_local std::array<int, 3> size{0, 0, 0};
-          if (!solver || size != std::array<int, 3>{prob.T, prob.dx, prob.du}) {
-            solver = std::make_unique<LQRBackward>(prob.T, prob.dx, prob.du);
-            size = {prob.T, prob.dx, prob.du};
-          }
-          used = solver->run(prob, out, gamma, reg);
+          // A workspace of this call's size (its allocation is a few
+          // microseconds against the pass's ~100): a free function keeps no
+          // state between calls.
+          LQRBackward solver(Ti, dxi, dui);
+          used = solver.run(prob, out, gamma, reg);
         }
         return py::make_tuple(K, k, Quu, Vxx, Vx, used);
       },

@@ -2,7 +2,6 @@
 // conditioning and the adaptive forgetting rule.
 #include <cstring>
 #include <memory>
-#include <mutex>
 #include <utility>
 #include <vector>
 
@@ -13,10 +12,12 @@ namespace adaptmpc::bind {
 
 namespace {
 
+// The estimators' calls that release the GIL mark their object busy
+// (BusyGuard): another thread's call on the same object meanwhile is refused.
 struct OnlineNIWHolder {
   explicit OnlineNIWHolder(int dim) : est(dim) {}
   OnlineNIW est;
-  std::mutex mutex;
+  std::atomic<bool> busy{false};
 };
 
 struct EstimatorHolder {
@@ -24,7 +25,7 @@ struct EstimatorHolder {
       : est(dx, du, o, beta_init, n_init),
         checked_phi(static_cast<std::size_t>(est.dim()) * static_cast<std::size_t>(est.dim())) {}
   AdaptiveEstimator est;
-  std::mutex mutex;
+  std::atomic<bool> busy{false};
   // The last Phi that passed the checks (finite, symmetric): a prior that
   // gives the same matrix at every step (the linear prior) is checked once.
   // Touched only with the GIL held.
@@ -76,7 +77,7 @@ void reset_moments(Holder& h, Array mean, Array second_moment) {
   const py::ssize_t d = h.est.dim();
   expect_vec(mean, "mean", "(dim,)", d);
   expect_cov(second_moment, "second_moment", "(dim, dim)", d);
-  std::lock_guard<std::mutex> lock(h.mutex);
+  BusyGuard busy(h.busy, "estimator");
   h.est.reset(vec_map(mean), row_map(second_moment, d, d));
 }
 
@@ -128,26 +129,26 @@ void register_niw(py::module_& m) {
              expect_tuple(p, "(dim,)", h.est.dim());
              if (!(beta >= 0.0 && beta <= 1.0))
                throw py::value_error("beta must be in [0, 1], got " + std::to_string(beta));
+             BusyGuard busy(h.busy, "OnlineNIW");
              py::gil_scoped_release release;
-             std::lock_guard<std::mutex> lock(h.mutex);
              h.est.update(vec_map(p), beta);
            },
            py::arg("p"), py::arg("beta"))
       .def("reset", &reset_moments<OnlineNIWHolder>, py::arg("mean"), py::arg("second_moment"))
       .def_property_readonly("mean",
                              [](OnlineNIWHolder& h) {
-                               std::lock_guard<std::mutex> lock(h.mutex);
+                               BusyGuard busy(h.busy, "OnlineNIW");
                                return to_array(h.est.mean());
                              })
       .def_property_readonly("second_moment",
                              [](OnlineNIWHolder& h) {
-                               std::lock_guard<std::mutex> lock(h.mutex);
+                               BusyGuard busy(h.busy, "OnlineNIW");
                                return to_array(h.est.second_moment());
                              })
       .def_property_readonly("cov", [](OnlineNIWHolder& h) {
         const py::ssize_t d = h.est.dim();
         Array a = new_array({d, d});
-        std::lock_guard<std::mutex> lock(h.mutex);
+        BusyGuard busy(h.busy, "OnlineNIW");
         // S_hat is exactly symmetric, so its column-major storage is its row-major one.
         h.est.cov(Eigen::Map<Mat>(a.mutable_data(), d, d));
         return a;
@@ -172,29 +173,29 @@ void register_niw(py::module_& m) {
       .def_property_readonly("du", [](const EstimatorHolder& h) { return h.est.du(); })
       .def_property_readonly("dim", [](const EstimatorHolder& h) { return h.est.dim(); })
       .def_property_readonly("beta", [](EstimatorHolder& h) {
-        std::lock_guard<std::mutex> lock(h.mutex);
+        BusyGuard busy(h.busy, "estimator");
         return h.est.beta();
       })
       .def_property_readonly("N", [](EstimatorHolder& h) {
-        std::lock_guard<std::mutex> lock(h.mutex);
+        BusyGuard busy(h.busy, "estimator");
         return h.est.N();
       })
       .def_property_readonly("mean", [](EstimatorHolder& h) {
-        std::lock_guard<std::mutex> lock(h.mutex);
+        BusyGuard busy(h.busy, "estimator");
         return to_array(h.est.moments().mean());
       })
       .def_property_readonly("second_moment", [](EstimatorHolder& h) {
-        std::lock_guard<std::mutex> lock(h.mutex);
+        BusyGuard busy(h.busy, "estimator");
         return to_array(h.est.moments().second_moment());
       })
       .def_property_readonly("forgetting", [](EstimatorHolder& h) {
-        std::lock_guard<std::mutex> lock(h.mutex);
+        BusyGuard busy(h.busy, "estimator");
         return forgetting_tuple(h.est);
       })
       .def_property_readonly("cov", [](EstimatorHolder& h) {
         const py::ssize_t d = h.est.dim();
         Array a = new_array({d, d});
-        std::lock_guard<std::mutex> lock(h.mutex);
+        BusyGuard busy(h.busy, "estimator");
         h.est.moments().cov(Eigen::Map<Mat>(a.mutable_data(), d, d));
         return a;
       })
@@ -209,7 +210,7 @@ void register_niw(py::module_& m) {
             EstimatorStatus status;
             {
               py::gil_scoped_release release;
-              std::lock_guard<std::mutex> lock(h.mutex);
+              BusyGuard busy(h.busy, "estimator");
               // Phi is symmetric: its row-major storage read column-major is Phi^T = Phi.
               status = h.est.step(vec_map(p), Eigen::Map<const Mat>(Phi.data(), d, d), vec_map(mu0),
                                   m_, n0, Eigen::Map<Mat>(Fxu.mutable_data(), n_in, n_out),
@@ -229,7 +230,7 @@ void register_niw(py::module_& m) {
             EstimatorStatus status;
             {
               py::gil_scoped_release release;
-              std::lock_guard<std::mutex> lock(h.mutex);
+              BusyGuard busy(h.busy, "estimator");
               status = h.est.posterior(Eigen::Map<const Mat>(Phi.data(), d, d), vec_map(mu0), m_, n0,
                                        Eigen::Map<Mat>(Fxu.mutable_data(), n_in, n_out),
                                        VecMap(fc.mutable_data(), n_out),

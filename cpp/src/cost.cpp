@@ -20,19 +20,19 @@ EndEffectorCost::EndEffectorCost(int dx, int du, std::vector<int> point_index,
 
 void EndEffectorCost::set_targets(const RowMat& targets) { targets_ = targets; }
 
-double EndEffectorCost::distance_sq(const Eigen::Ref<const Vec>& x) const {
+double EndEffectorCost::distance_sq_at(const Eigen::Ref<const Vec>& x, const double* targets) const {
   double d2 = 0.0;
   for (std::size_t j = 0; j < point_index_.size(); ++j) {
     for (int a = 0; a < 3; ++a) {
-      const double e = x[point_index_[j] + a] - targets_(static_cast<Eigen::Index>(j), a);
+      const double e = x[point_index_[j] + a] - targets[3 * j + static_cast<std::size_t>(a)];
       d2 += e * e;
     }
   }
   return d2;
 }
 
-double EndEffectorCost::state_value(const Eigen::Ref<const Vec>& x) const {
-  const double d2 = distance_sq(x);
+double EndEffectorCost::state_value(const Eigen::Ref<const Vec>& x, const double* targets) const {
+  const double d2 = distance_sq_at(x, targets);
   double value = w_ * d2 + v_ * std::log(d2 + alpha_);
   if (q_diagonal_) {
     double quad = 0.0;
@@ -56,9 +56,9 @@ double EndEffectorCost::state_value(const Eigen::Ref<const Vec>& x) const {
   return value;
 }
 
-void EndEffectorCost::state_expand(const Eigen::Ref<const Vec>& x, double scale,
-                                   Eigen::Ref<Vec> cx, Eigen::Ref<Mat> Cxx) const {
-  const double d2 = distance_sq(x);
+void EndEffectorCost::state_expand(const Eigen::Ref<const Vec>& x, double scale, Eigen::Ref<Vec> cx,
+                                   Eigen::Ref<Mat> Cxx, const double* targets) const {
+  const double d2 = distance_sq_at(x, targets);
   const double s = d2 + alpha_;
   const double a = 2.0 * (w_ + v_ / s);
   const double lambda_e = std::max(0.0, 2.0 * w_ + 2.0 * v_ * (alpha_ - d2) / (s * s));
@@ -67,12 +67,12 @@ void EndEffectorCost::state_expand(const Eigen::Ref<const Vec>& x, double scale,
   for (int j = 0; j < P; ++j) {
     for (int r = 0; r < 3; ++r) {
       const int ir = point_index_[j] + r;
-      const double er = x[ir] - targets_(j, r);
+      const double er = x[ir] - targets[3 * j + r];
       cx[ir] += scale * a * er;
       for (int k = 0; k < P; ++k) {
         for (int c = 0; c < 3; ++c) {
           const int ic = point_index_[k] + c;
-          const double ec = x[ic] - targets_(k, c);
+          const double ec = x[ic] - targets[3 * k + c];
           Cxx(ir, ic) += scale * (b * er * ec + (ir == ic ? a : 0.0));
         }
       }
@@ -90,30 +90,31 @@ void EndEffectorCost::state_expand(const Eigen::Ref<const Vec>& x, double scale,
   }
 }
 
-double EndEffectorCost::stage(const Eigen::Ref<const Vec>& x, const Eigen::Ref<const Vec>& u) const {
+double EndEffectorCost::stage_at(const Eigen::Ref<const Vec>& x, const Eigen::Ref<const Vec>& u,
+                                 const double* targets) const {
   double quad = 0.0;
   for (int i = 0; i < du_; ++i)
     for (int j = 0; j < du_; ++j) quad += u[i] * R_(i, j) * u[j];
-  return state_value(x) + 0.5 * quad;
+  return state_value(x, targets) + 0.5 * quad;
 }
 
-double EndEffectorCost::terminal(const Eigen::Ref<const Vec>& x) const {
-  return terminal_weight_ == 0.0 ? 0.0 : terminal_weight_ * state_value(x);
+double EndEffectorCost::terminal_at(const Eigen::Ref<const Vec>& x, const double* targets) const {
+  return terminal_weight_ == 0.0 ? 0.0 : terminal_weight_ * state_value(x, targets);
 }
 
-void EndEffectorCost::accumulate(const Eigen::Ref<const Vec>& x, const Eigen::Ref<const Vec>& u,
-                                 Eigen::Ref<Vec> c, Eigen::Ref<Mat> H) const {
+void EndEffectorCost::accumulate_at(const Eigen::Ref<const Vec>& x, const Eigen::Ref<const Vec>& u,
+                                    Eigen::Ref<Vec> c, Eigen::Ref<Mat> H, const double* targets) const {
   c.setZero();
-  state_expand(x, 1.0, c.head(dx_), H.topLeftCorner(dx_, dx_));
+  state_expand(x, 1.0, c.head(dx_), H.topLeftCorner(dx_, dx_), targets);
   c.tail(du_).noalias() = R_ * u;
   H.bottomRightCorner(du_, du_) += R_;
 }
 
-void EndEffectorCost::terminal_expand(const Eigen::Ref<const Vec>& x, Eigen::Ref<Vec> c,
-                                      Eigen::Ref<Mat> C) const {
+void EndEffectorCost::terminal_expand_at(const Eigen::Ref<const Vec>& x, Eigen::Ref<Vec> c, Eigen::Ref<Mat> C,
+                                         const double* targets) const {
   c.setZero();
   C.setZero();
-  if (terminal_weight_ != 0.0) state_expand(x, terminal_weight_, c, C);
+  if (terminal_weight_ != 0.0) state_expand(x, terminal_weight_, c, C, targets);
 }
 
 }  // namespace adaptmpc

@@ -8,15 +8,21 @@
 
 namespace adaptmpc {
 
-ILQR::ILQR(int T, int dx, int du, const Vec& u_min, const Vec& u_max, ILQROptions opts)
-    : T_(T), dx_(dx), du_(du), u_min_(u_min), u_max_(u_max),
-      bounded_(u_min.size() == du && u_max.size() == du), opts_(opts), X_(T + 1, dx),
+ILQR::ILQR(int T, int dx, int du, std::optional<Vec> u_min, std::optional<Vec> u_max, ILQROptions opts)
+    : T_(T), dx_(dx), du_(du), bounded_(u_min.has_value()), opts_(opts), X_(T + 1, dx),
       U_(T, du), Xn_(T + 1, dx), Un_(T, du), kff_(T, du), K_(T, RowMat(du, dx)),
       Quu_(T, Mat(du, du)), stage_(dx, du), gains_(dx, du), qp_(du, dx),
       Vxx_(dx, dx), Quu_reg_(du, du), QuuF_(du, du), Quu_default_(du, du),
       c_(dx + du), Vx_(dx), z_(dx + du), xt_(dx), xnext_(dx), dxb_(dx), ut_(du),
       lo_(du), hi_(du), kt_(du), Qk_(du) {
-  if (!bounded_) {
+  if (u_min.has_value() != u_max.has_value())
+    throw std::invalid_argument("ILQR: u_min and u_max must be given together");
+  if (bounded_) {
+    if (u_min->size() != du || u_max->size() != du || !(u_min->array() < u_max->array()).all())
+      throw std::invalid_argument("ILQR: u_min and u_max must have dU entries with u_min < u_max");
+    u_min_ = std::move(*u_min);
+    u_max_ = std::move(*u_max);
+  } else {
     u_min_ = Vec::Constant(du, -std::numeric_limits<double>::infinity());
     u_max_ = Vec::Constant(du, std::numeric_limits<double>::infinity());
   }
@@ -29,7 +35,6 @@ void ILQR::decrease_reg() { reg_ = kRegularisation.lowered(reg_); }
 
 double ILQR::rollout(const Eigen::Ref<const Vec>& x0, const ILQRDynamics& dyn, const Cost& cost,
                      double alpha, bool feedback) {
-  const int n = dx_ + du_;
   xt_ = x0;
   double J = 0.0;
   double discount = 1.0;
@@ -45,9 +50,8 @@ double ILQR::rollout(const Eigen::Ref<const Vec>& x0, const ILQRDynamics& dyn, c
     J += discount * cost.stage(xt_, ut_);
     z_.head(dx_) = xt_;
     z_.tail(du_) = ut_;
-    const CRowMap F(dyn.F + t * dyn.F_stride, dx_, n);
-    xnext_.noalias() = F * z_;
-    xnext_ += CVecMap(dyn.f + t * dyn.f_stride, dx_);
+    xnext_.noalias() = dyn.F[t] * z_;
+    xnext_ += CVecMap(dyn.f.data(t), dx_);
     xt_ = xnext_;
     discount *= opts_.gamma;
   }
@@ -70,7 +74,7 @@ bool ILQR::backward(const ILQRDynamics& dyn, const Cost& cost) {
   for (int t = T_ - 1; t >= 0; --t) {
     xt_ = X_.row(t).transpose();
     ut_ = U_.row(t).transpose();
-    const CRowMap F(dyn.F + t * dyn.F_stride, dx_, n);
+    const CRowMap F = dyn.F[t];
     const StridedMap Vxx_next(V, dx_, dx_, Eigen::OuterStride<>(ldv));
     stage_.form_hessian(F, Vxx_next, opts_.gamma);
     cost.accumulate(xt_, ut_, c_, Q);  // gradient into c_, Hessian added to Q
@@ -133,12 +137,17 @@ bool ILQR::backward_regularised(const ILQRDynamics& dyn, const Cost& cost) {
 }
 
 ILQRStatus ILQR::solve(const Eigen::Ref<const Vec>& x0, const ILQRDynamics& dyn,
-                       const Cost& cost, const double* u_init) {
+                       const Cost& cost, const ConstStack& u_init) {
+  if (x0.size() != dx_ || cost.dx() != dx_ || cost.du() != du_)
+    throw std::invalid_argument("ILQR::solve: x0 or the cost does not have the solver's dX, dU");
+  dyn.F.expect("ILQR::solve F", T_, dx_, dx_ + du_);
+  dyn.f.expect("ILQR::solve f", T_, dx_, 1);
+  u_init.expect("ILQR::solve u_init", T_, 1, du_);
   costs_.clear();
   iterations_ = 0;
   reg_ = opts_.reg_init;
   X_.setZero();
-  U_ = CRowMap(u_init, T_, du_);
+  for (int t = 0; t < T_; ++t) U_.row(t) = u_init[t];
   kff_.setZero();
   for (auto& K : K_) K.setZero();
   // Every output is defined whatever happens below: until a backward pass

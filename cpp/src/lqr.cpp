@@ -86,15 +86,14 @@ bool LQRBackward::pass(const LQRProblem& p, const LQRSolutionView& out, double g
   Vxx_.setZero();
   Vx_.setZero();
   for (int t = T_ - 1; t >= 0; --t) {
-    const CRowMap F(p.F + static_cast<std::ptrdiff_t>(t) * dx_ * n, dx_, n);
-    const CRowMap C(p.C + static_cast<std::ptrdiff_t>(t) * n * n, n, n);
-    const CVecMap c(p.c + static_cast<std::ptrdiff_t>(t) * n, n);
-    const double* f = p.f + static_cast<std::ptrdiff_t>(t) * dx_;
+    const CRowMap F = p.F[t];
+    const CRowMap C = p.C[t];
+    const CVecMap c(p.c.data(t), n);
+    const double* f = p.f.data(t);
     if (t + 1 < T_) {
-      const std::ptrdiff_t next = static_cast<std::ptrdiff_t>(t + 1);
       // Symmetric, so its row-major storage is also its column-major storage.
-      const Eigen::Map<const Mat> Vxx_next(out.Vxx + next * dx_ * dx_, dx_, dx_);
-      const CVecMap Vx_next(out.Vx + next * dx_, dx_);
+      const Eigen::Map<const Mat> Vxx_next(out.Vxx.data(t + 1), dx_, dx_);
+      const CVecMap Vx_next(out.Vx.data(t + 1), dx_);
       stage_.form_hessian(F, Vxx_next, gamma);
       stage_.form_gradient(F, f, c, Vxx_next, Vx_next, gamma);
     } else {
@@ -111,31 +110,43 @@ bool LQRBackward::pass(const LQRProblem& p, const LQRSolutionView& out, double g
       for (int i = 0; i <= cj; ++i) Q(i, cj) += 0.5 * (C(i, cj) + C(cj, i));
     }
 
-    RowMap K(out.K + static_cast<std::ptrdiff_t>(t) * du_ * dx_, du_, dx_);
+    RowMap K = out.K[t];
     if (!gains_.compute(Q, q.tail(du_), reg, K, kt_)) return false;
-    VecMap(out.k + static_cast<std::ptrdiff_t>(t) * du_, du_) = kt_;
+    VecMap(out.k.data(t), du_) = kt_;
 
     // Vx = q_x + Qux^T k,  Vxx = Qxx + Qux^T K + Cxx, formed in Q's upper
     // triangle and written out symmetric.
-    VecMap Vx(out.Vx + static_cast<std::ptrdiff_t>(t) * dx_, dx_);
+    VecMap Vx(out.Vx.data(t), dx_);
     Vx = q.head(dx_);
     Vx.noalias() += Q.topRightCorner(dx_, du_) * kt_;
     small_product_upper(dx_, du_, 1.0, Q.data() + static_cast<std::ptrdiff_t>(dx_) * n, n, K.data(), dx_, 1, true,
                         Q.data(), n);  // += Qxu K
-    double* V = out.Vxx + static_cast<std::ptrdiff_t>(t) * dx_ * dx_;
+    double* V = out.Vxx.data(t);
     for (int j = 0; j < dx_; ++j)
       for (int i = 0; i <= j; ++i) {
         const double v = Q(i, j) + 0.5 * (C(i, j) + C(j, i));
         V[i + j * dx_] = v;
         V[j + i * dx_] = v;
       }
-    RowMap(out.Quu + static_cast<std::ptrdiff_t>(t) * du_ * du_, du_, du_) = gains_.Quu();
+    out.Quu[t] = gains_.Quu();
   }
   return true;
 }
 
 double LQRBackward::run(const LQRProblem& p, const LQRSolutionView& out, double gamma,
                         double reg) {
+  const int n = dx_ + du_;
+  p.F.expect("lqr_backward F", T_, dx_, n);
+  p.f.expect("lqr_backward f", T_, dx_, 1);
+  p.C.expect("lqr_backward C", T_, n, n);
+  p.c.expect("lqr_backward c", T_, n, 1);
+  for (const Stack* s : {&out.K, &out.k, &out.Quu, &out.Vxx, &out.Vx})
+    if (s->repeated()) throw std::invalid_argument("lqr_backward: an output stack cannot be repeated");
+  out.K.expect("lqr_backward K", T_, du_, dx_);
+  out.k.expect("lqr_backward k", T_, du_, 1);
+  out.Quu.expect("lqr_backward Quu", T_, du_, du_);
+  out.Vxx.expect("lqr_backward Vxx", T_, dx_, dx_);
+  out.Vx.expect("lqr_backward Vx", T_, dx_, 1);
   while (!pass(p, out, gamma, reg)) {
     reg = kRegularisation.raised(reg);
     if (kRegularisation.exhausted(reg)) {

@@ -62,8 +62,10 @@ int main() {
   }
   std::vector<double> K(T * du * dx), k(T * du), Quu(T * du * du), Vxx(T * dx * dx), Vx(T * dx);
   LQRBackward lqr(T, dx, du);
-  const LQRProblem prob{T, dx, du, F.data(), f.data(), C.data(), c.data()};
-  const LQRSolutionView out{K.data(), k.data(), Quu.data(), Vxx.data(), Vx.data()};
+  const LQRProblem prob{ConstStack(F.data(), T, dx, n), ConstStack(f.data(), T, dx, 1),
+                        ConstStack(C.data(), T, n, n), ConstStack(c.data(), T, n, 1)};
+  const LQRSolutionView out{Stack(K.data(), T, du, dx), Stack(k.data(), T, du, 1), Stack(Quu.data(), T, du, du),
+                            Stack(Vxx.data(), T, dx, dx), Stack(Vx.data(), T, dx, 1)};
   expect_no_alloc("LQRBackward::run", [&] { lqr.run(prob, out, 0.95, 0.0); });
 
   // iLQR with and without torque limits.
@@ -77,18 +79,23 @@ int main() {
     Ft.leftCols(dx) = Mat::Identity(dx, dx) + 0.01 * Mat::Random(dx, dx);
     Ft.rightCols(du) = 0.1 * Mat::Random(dx, du);
   }
-  const ILQRDynamics dyn{Fd.data(), fd.data(), dx * n, dx};
+  const ILQRDynamics dyn{ConstStack(Fd.data(), T, dx, n), ConstStack(fd.data(), T, dx, 1)};
+  const ConstStack U0(u0.data(), T, 1, du);
   const Vec x0 = 0.1 * Vec::Random(dx);
   ILQROptions opts;
   opts.gamma = 0.95;
   opts.max_iter = 5;
-  ILQR free_solver(T, dx, du, Vec(), Vec(), opts);
-  expect_no_alloc("ILQR::solve (no limits)", [&] { free_solver.solve(x0, dyn, cost, u0.data()); });
-  ILQR boxed(T, dx, du, -0.2 * Vec::Ones(du), 0.2 * Vec::Ones(du), opts);
-  expect_no_alloc("ILQR::solve (torque limits)", [&] { boxed.solve(x0, dyn, cost, u0.data()); });
-  // One model for the whole horizon (strides 0), as the adaptive controller plans.
-  const ILQRDynamics invariant{Fd.data(), fd.data(), 0, 0};
-  expect_no_alloc("ILQR::solve (one model, strides 0)", [&] { boxed.solve(x0, invariant, cost, u0.data()); });
+  ILQR free_solver(T, dx, du, std::nullopt, std::nullopt, opts);
+  expect_no_alloc("ILQR::solve (no limits)", [&] { free_solver.solve(x0, dyn, cost, U0); });
+  ILQR boxed(T, dx, du, Vec(-0.2 * Vec::Ones(du)), Vec(0.2 * Vec::Ones(du)), opts);
+  expect_no_alloc("ILQR::solve (torque limits)", [&] { boxed.solve(x0, dyn, cost, U0); });
+  // One model for the whole horizon (repeated), as the adaptive controller plans.
+  const ILQRDynamics invariant{ConstStack(Fd.data(), T, dx, n, true), ConstStack(fd.data(), T, dx, 1, true)};
+  expect_no_alloc("ILQR::solve (one model, repeated)", [&] { boxed.solve(x0, invariant, cost, U0); });
+  // Against targets held elsewhere, as the binding plans.
+  const RowMat other = RowMat::Random(3, 3) * 0.1;
+  const RetargetedCost retargeted(cost, other.data());
+  expect_no_alloc("ILQR::solve (retargeted cost)", [&] { boxed.solve(x0, dyn, retargeted, U0); });
 
   // Estimator, posterior, conditioning, forgetting.
   const int d = 2 * dx + du;

@@ -62,8 +62,26 @@ void check_lqr(int T, int dx, int du) {
   std::vector<double> K(T * du * dx), k(T * du), Quu(T * du * du), Vxx(T * dx * dx), Vx(T * dx);
   LQRBackward solver(T, dx, du);
   const double gamma = 0.95;
-  solver.run(LQRProblem{T, dx, du, Fb.data(), fb.data(), Cb.data(), cb.data()},
-             LQRSolutionView{K.data(), k.data(), Quu.data(), Vxx.data(), Vx.data()}, gamma, 0.0);
+  solver.run(LQRProblem{ConstStack(Fb.data(), T, dx, n), ConstStack(fb.data(), T, dx, 1),
+                        ConstStack(Cb.data(), T, n, n), ConstStack(cb.data(), T, n, 1)},
+             LQRSolutionView{Stack(K.data(), T, du, dx), Stack(k.data(), T, du, 1), Stack(Quu.data(), T, du, du),
+                             Stack(Vxx.data(), T, dx, dx), Stack(Vx.data(), T, dx, 1)},
+             gamma, 0.0);
+  // A stack of the wrong size is refused, not read past.
+  bool refused = false;
+  try {
+    solver.run(LQRProblem{ConstStack(Fb.data(), T - 1, dx, n), ConstStack(fb.data(), T, dx, 1),
+                          ConstStack(Cb.data(), T, n, n), ConstStack(cb.data(), T, n, 1)},
+               LQRSolutionView{Stack(K.data(), T, du, dx), Stack(k.data(), T, du, 1), Stack(Quu.data(), T, du, du),
+                               Stack(Vxx.data(), T, dx, dx), Stack(Vx.data(), T, dx, 1)},
+               gamma, 0.0);
+  } catch (const std::invalid_argument&) {
+    refused = true;
+  }
+  if (!refused) {
+    std::printf("lqr_backward (dX %d, dU %d): accepted a stack of T - 1 models\n", dx, du);
+    ++failures;
+  }
   // The recursion as SPEC section 2 writes it.
   Mat V = Mat::Zero(dx, dx);
   Vec v = Vec::Zero(dx);

@@ -119,7 +119,8 @@ class ILQR:
     @property
     def u_max(self) -> _F | None: ...
     def solve(
-        self, x0: ArrayLike, F: ArrayLike, f: ArrayLike, cost: EndEffectorCost, u_init: ArrayLike
+        self, x0: ArrayLike, F: ArrayLike, f: ArrayLike, cost: EndEffectorCost, u_init: ArrayLike,
+        targets: ArrayLike | None = None,
     ) -> tuple[_F, _F, _F, _F, _F, list[float], int, int, float]: ...
 
 class OnlineNIW:

@@ -49,17 +49,34 @@ class EndEffectorCost final : public Cost {
 
   int dx() const override { return dx_; }
   int du() const override { return du_; }
-  double stage(const Eigen::Ref<const Vec>& x, const Eigen::Ref<const Vec>& u) const override;
-  double terminal(const Eigen::Ref<const Vec>& x) const override;
+  double stage(const Eigen::Ref<const Vec>& x, const Eigen::Ref<const Vec>& u) const override {
+    return stage_at(x, u, targets_.data());
+  }
+  double terminal(const Eigen::Ref<const Vec>& x) const override { return terminal_at(x, targets_.data()); }
   void accumulate(const Eigen::Ref<const Vec>& x, const Eigen::Ref<const Vec>& u,
-                  Eigen::Ref<Vec> c, Eigen::Ref<Mat> H) const override;
+                  Eigen::Ref<Vec> c, Eigen::Ref<Mat> H) const override {
+    accumulate_at(x, u, c, H, targets_.data());
+  }
   void terminal_expand(const Eigen::Ref<const Vec>& x, Eigen::Ref<Vec> c,
-                       Eigen::Ref<Mat> C) const override;
+                       Eigen::Ref<Mat> C) const override {
+    terminal_expand_at(x, c, C, targets_.data());
+  }
 
   // Squared distance d^2 of the stacked points from their targets.
-  double distance_sq(const Eigen::Ref<const Vec>& x) const;
+  double distance_sq(const Eigen::Ref<const Vec>& x) const { return distance_sq_at(x, targets_.data()); }
   void set_targets(const RowMat& targets);
 
+  // The same functions against other targets (P x 3, row-major), which the
+  // cost does not own: see RetargetedCost.
+  double stage_at(const Eigen::Ref<const Vec>& x, const Eigen::Ref<const Vec>& u, const double* targets) const;
+  double terminal_at(const Eigen::Ref<const Vec>& x, const double* targets) const;
+  void accumulate_at(const Eigen::Ref<const Vec>& x, const Eigen::Ref<const Vec>& u, Eigen::Ref<Vec> c,
+                     Eigen::Ref<Mat> H, const double* targets) const;
+  void terminal_expand_at(const Eigen::Ref<const Vec>& x, Eigen::Ref<Vec> c, Eigen::Ref<Mat> C,
+                          const double* targets) const;
+  double distance_sq_at(const Eigen::Ref<const Vec>& x, const double* targets) const;
+
+  int points() const { return static_cast<int>(point_index_.size()); }
   const std::vector<int>& point_index() const { return point_index_; }
   const RowMat& targets() const { return targets_; }
   const Mat& R() const { return R_; }
@@ -71,10 +88,10 @@ class EndEffectorCost final : public Cost {
   double terminal_weight() const { return terminal_weight_; }
 
  private:
-  double state_value(const Eigen::Ref<const Vec>& x) const;
+  double state_value(const Eigen::Ref<const Vec>& x, const double* targets) const;
   // Adds the state part's gradient and Hessian, scaled by `scale`.
-  void state_expand(const Eigen::Ref<const Vec>& x, double scale, Eigen::Ref<Vec> cx,
-                    Eigen::Ref<Mat> Cxx) const;
+  void state_expand(const Eigen::Ref<const Vec>& x, double scale, Eigen::Ref<Vec> cx, Eigen::Ref<Mat> Cxx,
+                    const double* targets) const;
 
   int dx_, du_;
   std::vector<int> point_index_;
@@ -86,6 +103,32 @@ class EndEffectorCost final : public Cost {
   bool has_q_;
   bool q_diagonal_ = false;
   double w_, v_, alpha_, terminal_weight_;
+};
+
+// An end-effector cost read against targets held elsewhere (P x 3,
+// row-major, alive for the view's lifetime): what one solve plans with, so
+// that the targets are the solve's argument instead of a copy of the whole
+// cost, and a set_targets() on the cost during the solve changes nothing.
+class RetargetedCost final : public Cost {
+ public:
+  RetargetedCost(const EndEffectorCost& base, const double* targets) : base_(base), targets_(targets) {}
+  int dx() const override { return base_.dx(); }
+  int du() const override { return base_.du(); }
+  double stage(const Eigen::Ref<const Vec>& x, const Eigen::Ref<const Vec>& u) const override {
+    return base_.stage_at(x, u, targets_);
+  }
+  double terminal(const Eigen::Ref<const Vec>& x) const override { return base_.terminal_at(x, targets_); }
+  void accumulate(const Eigen::Ref<const Vec>& x, const Eigen::Ref<const Vec>& u, Eigen::Ref<Vec> c,
+                  Eigen::Ref<Mat> H) const override {
+    base_.accumulate_at(x, u, c, H, targets_);
+  }
+  void terminal_expand(const Eigen::Ref<const Vec>& x, Eigen::Ref<Vec> c, Eigen::Ref<Mat> C) const override {
+    base_.terminal_expand_at(x, c, C, targets_);
+  }
+
+ private:
+  const EndEffectorCost& base_;
+  const double* targets_;
 };
 
 }  // namespace adaptmpc

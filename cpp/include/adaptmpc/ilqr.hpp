@@ -6,6 +6,7 @@
 #pragma once
 
 #include <Eigen/Cholesky>
+#include <optional>
 #include <vector>
 
 #include "adaptmpc/box_qp.hpp"
@@ -31,24 +32,24 @@ enum class ILQRStatus : int {
   kNonFinite = 4,  // the warm-start rollout overflowed: U is the clipped warm start, K = 0
 };
 
-// x_{t+1} = F_t [x_t; u_t] + f_t with F_t = F + t * F_stride (dx x (dx+du),
-// row-major) and f_t = f + t * f_stride. The strides are dx (dx + du) and dx
-// for a stack of T models, 0 for one model used at every step.
+// x_{t+1} = F_t [x_t; u_t] + f_t: the stacks F (T of dx x (dx+du)) and f
+// (T of dx x 1), or one model repeated at every step (the stacks' repeated
+// form: no copies).
 struct ILQRDynamics {
-  const double* F;
-  const double* f;
-  std::ptrdiff_t F_stride;
-  std::ptrdiff_t f_stride;
+  ConstStack F, f;
 };
 
 class ILQR {
  public:
-  ILQR(int T, int dx, int du, const Vec& u_min, const Vec& u_max, ILQROptions opts);
+  // u_min and u_max (dU each, u_min < u_max) given together, or neither
+  // (unbounded controls).
+  ILQR(int T, int dx, int du, std::optional<Vec> u_min, std::optional<Vec> u_max, ILQROptions opts);
 
-  // Optimises from x0 with the warm start u_init (T x du, row-major). The
-  // solution stays in the solver's buffers until the next call.
+  // Optimises from x0 with the warm start u_init (T x du). The solution stays
+  // in the solver's buffers until the next call. Throws std::invalid_argument
+  // when a stack or the cost does not have the solver's sizes.
   ILQRStatus solve(const Eigen::Ref<const Vec>& x0, const ILQRDynamics& dyn, const Cost& cost,
-                   const double* u_init);
+                   const ConstStack& u_init);
 
   int T() const { return T_; }
   int dx() const { return dx_; }

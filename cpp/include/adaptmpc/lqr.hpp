@@ -54,20 +54,16 @@ class UnconstrainedGains {
   Mat Quu_, L_, Linv_, Qinv_;
 };
 
+// x_{t+1} = F_t [x_t; u_t] + f_t, stage cost 1/2 z^T C_t z + z^T c_t: the
+// stacks F (T of dx x (dx+du)), f (T of dx x 1), C (T of n x n), c (T of n x 1).
 struct LQRProblem {
-  int T, dx, du;
-  const double* F;  // (T, dx, dx+du) row-major
-  const double* f;  // (T, dx)
-  const double* C;  // (T, dx+du, dx+du)
-  const double* c;  // (T, dx+du)
+  ConstStack F, f, C, c;
 };
 
+// The solution's stacks: K (T of du x dx), k (T of du x 1), Quu (T of du x du),
+// Vxx (T of dx x dx), Vx (T of dx x 1).
 struct LQRSolutionView {
-  double* K;    // (T, du, dx)
-  double* k;    // (T, du)
-  double* Quu;  // (T, du, du)
-  double* Vxx;  // (T, dx, dx)
-  double* Vx;   // (T, dx)
+  Stack K, k, Quu, Vxx, Vx;
 };
 
 // Preallocated solver for problems of one size. run() allocates nothing.
@@ -76,7 +72,8 @@ class LQRBackward {
   LQRBackward(int T, int dx, int du);
   // On a failed Cholesky the pass restarts at the last step with the
   // regularisation raised by kRegularisation. Returns the regularisation
-  // finally used; throws NotPositiveDefinite when it is exhausted.
+  // finally used; throws NotPositiveDefinite when it is exhausted, and
+  // std::invalid_argument when a stack does not have the solver's sizes.
   double run(const LQRProblem& p, const LQRSolutionView& out, double gamma, double reg);
 
  private:

@@ -176,6 +176,7 @@ class ILQR:
         f: ArrayLike,
         cost: EndEffectorCost,
         u_init: ArrayLike | None = None,
+        targets: ArrayLike | None = None,
     ) -> ILQRResult:
         """Optimises the controls from x0.
 
@@ -184,11 +185,16 @@ class ILQR:
             F: (T, dX, dX+dU) dynamics matrices, or one (dX, dX+dU) matrix
                 for every step (a time-invariant model, used without copies).
             f: (T, dX) dynamics offsets, or one (dX,) offset with a single F.
-            cost: the cost, with matching (dx, du). The solve works on a
-                copy taken when it starts: ``set_targets`` from another
-                thread during a solve applies to the next one, never half
-                to this one.
+            cost: the cost, with matching (dx, du).
             u_init: (T, dU) warm start, clipped to the limits (default zeros).
+            targets: the (P, 3) targets of this solve (default: the cost's).
+                They are copied when the solve starts: a ``set_targets`` on
+                the cost from another thread during a solve applies to the
+                next one, never half to this one.
+
+        The solve releases the GIL; a solver is one set of buffers, so a
+        second solve on the same object while one runs (from another
+        thread) raises ``RuntimeError``: give each thread its own solver.
         """
         if not isinstance(cost, EndEffectorCost):
             raise TypeError(f"cost must be an EndEffectorCost, got {type(cost).__name__}")
@@ -197,7 +203,8 @@ class ILQR:
         else:
             u0 = float64("u_init", u_init)
         X, U, K, k, Quu, costs, iterations, status, reg = self._impl.solve(
-            float64("x0", x0), float64("F", F), float64("f", f), cost._impl, u0
+            float64("x0", x0), float64("F", F), float64("f", f), cost._impl, u0,
+            None if targets is None else float64("targets", targets),
         )
         return ILQRResult(
             x=X,
