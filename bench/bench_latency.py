@@ -1,12 +1,12 @@
 """The control step's latency tail: at least 10,000 steps of the shipped
-variant (adapt-nn2-tvk) over whole episodes, one thread, each ``act`` call
+variant (ours-adapt-nn2) over whole episodes, one thread, each ``act`` call
 timed, printing the median, p99, p99.9 and the worst step and how many steps
 miss a deadline. The episodes run twice, with Python's garbage collector as
 it is and with the set-up's objects frozen out of it
 (:func:`adaptmpc.experiments.latency.steady_heap`, what ``run_episode`` does),
 and the full collections that fell inside a step are counted and timed.
 
-    python bench/bench_latency.py [--method adapt-nn2-tvk] [--task insert-cylinder]
+    python bench/bench_latency.py [--method ours-adapt-nn2] [--task insert-cylinder]
         [--episodes 50] [--deadline 50] [--first-seed 100]
 
 Development seeds (100 on), never the evaluation seeds.
@@ -35,7 +35,7 @@ def _timed(fn) -> float:  # type: ignore[no-untyped-def]
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--method", default="adapt-nn2-tvk")
+    parser.add_argument("--method", default="ours-adapt-nn2")
     parser.add_argument("--task", default="insert-cylinder")
     parser.add_argument("--episodes", type=int, default=50, help="episodes per mode (200 steps each)")
     parser.add_argument("--deadline", type=float, default=50.0, help="deadline in milliseconds")

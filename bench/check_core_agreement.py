@@ -8,7 +8,7 @@ installed with ``pip install --target DIR`` and put first on PYTHONPATH):
     python bench/check_core_agreement.py record --out runs/core-steps.npz [--data data]
     OTHER_PYTHON bench/check_core_agreement.py replay runs/core-steps.npz
 
-``record`` runs adapt-nn2-tvk, nn2-tvk-only and adapt-linear episodes on
+``record`` runs ours-adapt-nn2, ours-nn2-only and adapt-linear episodes on
 development seeds (the network priors shipped; the linear prior fitted
 hold-one-out to DATA) and stores, for every k-th control step, the
 estimator's state before the step (mu_hat, D, beta, N), its inputs (the tuple
@@ -43,7 +43,7 @@ def describe_build() -> str:
     return build_info().summary()
 
 
-METHODS = ("adapt-nn2-tvk", "nn2-tvk-only", "adapt-linear")
+METHODS = ("ours-adapt-nn2", "ours-nn2-only", "adapt-linear")
 ORDERS = ("paper", "predict-first")
 
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from adaptmpc.controllers import AdaptiveMPC, MPCOptions
+from adaptmpc.controllers import AdaptiveMPC, AdaptiveOptions, Fallback, MPCOptions
 from adaptmpc.core import DegenerateCovarianceError, EndEffectorCost
 from adaptmpc.data import TransitionDataset
 from adaptmpc.priors import GMMPrior, LinearPrior, NIWParams, PriorContext, gmm_components
@@ -33,10 +33,10 @@ def dataset(A, B, c, n, rng, task="other"):
     return TransitionDataset(x, u, x @ A.T + u @ B.T + c, np.full(n, task), np.arange(n) // 50)
 
 
-def controller(prior, seed=0, explore=0.0):
+def controller(prior, seed=0, explore=0.0, **options):
     cost = EndEffectorCost(6, 3, [0], np.array([[0.3, -0.2, 0.1]]), 1e-3 * np.eye(3), Q=np.diag([0, 0, 0, 0.01, 0.01, 0.01]))
-    return AdaptiveMPC(prior, cost, options=MPCOptions(explore_scale=explore), seed=seed, u_min=-5 * np.ones(3),
-                       u_max=5 * np.ones(3))
+    return AdaptiveMPC(prior, cost, AdaptiveOptions(planner=MPCOptions(explore_scale=explore), **options), seed=seed,
+                       u_min=-5 * np.ones(3), u_max=5 * np.ones(3))
 
 
 def run(ctl, A, B, c, steps, rng):
@@ -130,7 +130,7 @@ def test_singular_covariances_are_handled_or_rejected_as_documented():
     d = 15
     # singular moments, positive-definite prior: the posterior is usable
     ctl = controller(_FixedPrior(np.eye(d), np.zeros(d), np.zeros((d, d))))
-    assert np.all(np.isfinite(ctl.act(np.zeros(6)))) and ctl.records[-1].fallback == ""
+    assert np.all(np.isfinite(ctl.act(np.zeros(6)))) and ctl.records[-1].fallback == Fallback(0)
     # singular everything: the conditioning ridge still gives a (zero) model
     ctl = controller(_FixedPrior(np.zeros((d, d)), np.zeros(d), np.zeros((d, d))))
     assert np.all(np.isfinite(ctl.act(np.zeros(6))))
@@ -138,7 +138,7 @@ def test_singular_covariances_are_handled_or_rejected_as_documented():
     # be formed and there is no earlier one to keep -> zero torque, recorded
     ctl = controller(_FixedPrior(-np.eye(d), np.zeros(d), np.zeros((d, d))))
     np.testing.assert_array_equal(ctl.act(np.zeros(6)), np.zeros(3))
-    assert ctl.records[-1].fallback == "no-model" and ctl.records[-1].status == "NO_MODEL"
+    assert ctl.records[-1].fallback == Fallback.NO_MODEL and ctl.records[-1].status == "NO_MODEL"
     # moments that are not a covariance are refused at reset, naming the argument
     with pytest.raises(ValueError, match="cov must be positive semi-definite"):
         controller(_FixedPrior(np.eye(d), np.zeros(d), -np.eye(d)))
@@ -172,7 +172,7 @@ def test_only_numerical_failures_are_handled_inside_a_step():
     ctl = controller(_FixedPrior(np.eye(d), np.zeros(d), np.eye(d)))
     ctl.estimator = _DegenerateEstimator(ctl.estimator)
     ctl.act(np.zeros(6))
-    assert ctl.records[-1].fallback == "prior-only"
+    assert ctl.records[-1].fallback == Fallback.PRIOR_ONLY
     # a bug (a wrong shape) is not a numerical failure: it is raised, not logged and skipped
     ctl = controller(_BrokenPrior(np.eye(d), np.zeros(d), np.eye(d)))
     with pytest.raises(ValueError, match=r"the prior returned Phi of shape \(14, 14\).*expected \(15, 15\)"):
@@ -361,8 +361,9 @@ def test_with_a_linear_prior_and_linear_dynamics_the_time_varying_model_is_the_s
     for tv in (False, True):
         cost = EndEffectorCost(6, 3, [0], np.array([[0.3, -0.2, 0.1]]), 1e-3 * np.eye(3),
                                Q=np.diag([0, 0, 0, 0.01, 0.01, 0.01]))
-        ctl = AdaptiveMPC(prior, cost, options=MPCOptions(explore_scale=0.5), seed=4, u_min=-5 * np.ones(3),
-                          u_max=5 * np.ones(3), time_varying=tv)
+        options = AdaptiveOptions(planner=MPCOptions(explore_scale=0.5),
+                                  horizon_model="along-plan" if tv else "one-model")
+        ctl = AdaptiveMPC(prior, cost, options, seed=4, u_min=-5 * np.ones(3), u_max=5 * np.ones(3))
         seen = spy_plans(ctl)
         x, us = np.zeros(6), []
         ctl.reset(x)
@@ -385,8 +386,8 @@ def test_the_time_varying_model_carries_the_posterior_offset_along_the_prior():
     A, B, c = point_mass(1.0, np.zeros(3))
     prior = ModelPrior(A, B, c, bend=0.5)
     cost = EndEffectorCost(6, 3, [0], np.array([[0.3, -0.2, 0.1]]), 1e-3 * np.eye(3))
-    ctl = AdaptiveMPC(prior, cost, options=MPCOptions(explore_scale=0.0), u_min=-5 * np.ones(3),
-                      u_max=5 * np.ones(3), time_varying=True)
+    ctl = AdaptiveMPC(prior, cost, AdaptiveOptions(planner=MPCOptions(explore_scale=0.0), horizon_model="along-plan"),
+                      u_min=-5 * np.ones(3), u_max=5 * np.ones(3))
     seen = spy_plans(ctl)
     x = np.array([0.2, 0.1, -0.1, 0.0, 0.0, 0.0])
     ctl.reset(x)
@@ -409,8 +410,7 @@ def test_the_divergence_guard_plans_under_the_prior_after_an_injected_model_erro
     prior = LinearPrior.fit(dataset(*point_mass(2.0, np.zeros(3)), 2000, rng))  # a wrong prior
     runs = {}
     for guard, inject in ((None, True), (3.0, True), (3.0, False)):
-        ctl = controller(prior)
-        ctl.guard = guard
+        ctl = controller(prior, guard=guard)
         seen = spy_plans(ctl)
         x = np.zeros(6)
         ctl.reset(x)
@@ -422,10 +422,11 @@ def test_the_divergence_guard_plans_under_the_prior_after_an_injected_model_erro
             u = ctl.act(x)
             x = A @ x + B @ u + c
         runs[guard, inject] = ([r.fallback for r in ctl.records], seen, x8, ctl)
-    assert "guard" not in "".join(runs[None, True][0])  # off: the wrong model is planned under
+    assert not any(Fallback.GUARD in f for f in runs[None, True][0])  # off: the wrong model is planned under
     tags, seen, x8, ctl = runs[3.0, True]
-    assert tags[8] == "guard" and runs[3.0, False][0][8] != "guard"  # the injected error trips it
-    assert tags[9] != "guard"  # and the next step's own model is trusted again
+    assert tags[8] == Fallback.GUARD and runs[3.0, False][0][8] != Fallback.GUARD  # the injected error trips it
+    assert tags[9] != Fallback.GUARD  # and the next step's own model is trusted again
+    assert str(tags[8]) == "guard" and str(Fallback.FORGETTING | Fallback.PRIOR_ONLY) == "forgetting+prior-only"
     params = prior.evaluate(PriorContext(x=x8, u=np.zeros(3)))
     own = condition_gaussian(params.mu0, params.Phi / params.n0, 9, ctl.forgetting.ridge)
     np.testing.assert_allclose(seen[8][0], own.Fxu, atol=1e-12)  # planned under the prior's own model
@@ -437,15 +438,32 @@ def test_the_variant_options_are_checked():
     A, B, c = point_mass(1.0, np.zeros(3))
     prior = LinearPrior.fit(dataset(A, B, c, 200, rng))
     cost = EndEffectorCost(6, 3, [0], np.array([[0.3, -0.2, 0.1]]), 1e-3 * np.eye(3))
-    with pytest.raises(TypeError, match="time_varying needs a prior that can be linearised"):
-        AdaptiveMPC(prior, cost, time_varying=True)
-    with pytest.raises(TypeError, match="time_varying must be a bool"):
-        AdaptiveMPC(prior, cost, time_varying=1)
-    for bad in (0.0, -1.0, float("nan"), float("inf"), True, "3"):
+    with pytest.raises(TypeError, match="horizon_model 'along-plan' needs a prior that can be linearised"):
+        AdaptiveMPC(prior, cost, AdaptiveOptions(horizon_model="along-plan"))
+    with pytest.raises(ValueError, match="horizon_model must be one of one-model, along-plan"):
+        AdaptiveOptions(horizon_model="tv")
+    for name in ("adapt", "kinematic_rows"):
+        for bad in (1, "no", None):
+            with pytest.raises(TypeError, match=f"{name} must be a bool"):
+                AdaptiveOptions(**{name: bad})
+    for bad in (0.0, -1.0, float("nan"), float("inf")):
         with pytest.raises(ValueError, match="guard must be None or a finite number > 0"):
-            AdaptiveMPC(prior, cost, guard=bad)
+            AdaptiveOptions(guard=bad)
+    for bad in (True, "3"):
+        with pytest.raises(TypeError, match="guard must be a real number"):
+            AdaptiveOptions(guard=bad)
     with pytest.raises(ValueError, match="guard needs adapt=True"):
-        AdaptiveMPC(prior, cost, guard=3.0, adapt=False)
+        AdaptiveOptions(guard=3.0, adapt=False)
+    with pytest.raises(TypeError, match=r"options must be AdaptiveOptions, got MPCOptions \(the planner's MPCOptions go"):
+        AdaptiveMPC(prior, cost, MPCOptions())  # type: ignore[arg-type]
+    # a variant is a value: the options are stored as given and compose the stages
+    import dataclasses
+
+    base = AdaptiveOptions(guard=3.0)
+    ctl = AdaptiveMPC(prior, cost, dataclasses.replace(base, guard=None))
+    assert ctl.options == AdaptiveOptions() and base.guard == 3.0
+    assert [type(s).__name__ for s in base.model_stages()] == ["Guard", "FiniteModel"]
+    assert [type(s).__name__ for s in AdaptiveOptions().plan_stages(None)] == ["OneModel"]
     from adaptmpc.core import ForgettingOptions
 
     with pytest.raises(TypeError, match="order must be a str"):

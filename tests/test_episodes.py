@@ -129,7 +129,7 @@ def test_adaptive_exploration_is_reproducible_per_episode_and_independent_across
 
     env = make("stack-cylinder", max_steps=15)
     controller = make_controller("adapt-linear", env, tiny_data)
-    assert controller.mpc.options.explore_scale == DEFAULT_EXPLORE_SCALE > 0
+    assert controller.mpc.options.planner.explore_scale == DEFAULT_EXPLORE_SCALE > 0
     first = run_episode(env, controller, seed=4).actions
     again = run_episode(env, controller, seed=4).actions
     other = run_episode(env, controller, seed=5)

@@ -19,7 +19,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from adaptmpc.controllers import AdaptiveMPC, MPCOptions
+from adaptmpc.controllers import AdaptiveMPC, AdaptiveOptions, Fallback, MPCOptions
 from adaptmpc.core import ILQR, EndEffectorCost, ILQRStatus, OnlineNIW, niw_map
 from adaptmpc.priors import NIWParams
 
@@ -211,8 +211,8 @@ def _gaussian(scale, rng):
 
 
 def _controller(prior, adapt=True, explore=1e-3):
-    return AdaptiveMPC(prior, _cost(), options=MPCOptions(horizon=8, max_iter=5, explore_scale=explore),
-                       u_min=-LIMIT * np.ones(DU), u_max=LIMIT * np.ones(DU), adapt=adapt, seed=0)
+    options = AdaptiveOptions(adapt=adapt, planner=MPCOptions(horizon=8, max_iter=5, explore_scale=explore))
+    return AdaptiveMPC(prior, _cost(), options, u_min=-LIMIT * np.ones(DU), u_max=LIMIT * np.ones(DU), seed=0)
 
 
 @pytest.mark.parametrize("adapt", [True, False])
@@ -231,14 +231,14 @@ def test_act_gives_finite_torques_under_a_prior_that_is_not_finite():
     bad = NIWParams(Phi=np.full((D, D), np.nan), mu0=np.zeros(D), m=1.0, n0=1.0)
     ctl = _controller(_Prior([bad]))
     np.testing.assert_array_equal(ctl.act(np.zeros(DX)), 0.0)
-    assert ctl.records[-1].fallback == "prior-not-finite+no-model"
+    assert str(ctl.records[-1].fallback) == "prior-not-finite+no-model"
     good = _Prior([_gaussian(0.1, np.random.default_rng(1)), bad])
     ctl = _controller(good, explore=0.0)
     ctl.act(np.zeros(DX))
     model = ctl.model
     u = ctl.act(np.zeros(DX))
     assert np.all(np.isfinite(u)) and ctl.model is model  # the previous model, kept
-    assert ctl.records[-1].fallback == "prior-not-finite"
+    assert str(ctl.records[-1].fallback) == "prior-not-finite"
 
 
 def test_a_huge_model_does_not_poison_the_warm_start():
@@ -249,11 +249,11 @@ def test_a_huge_model_does_not_poison_the_warm_start():
     ctl.act(x)
     warm = ctl.planner.U.copy()
     u = ctl.act(x)  # the huge model: the plan is not kept
-    assert "planner-not-finite" in ctl.records[-1].fallback
+    assert Fallback.PLANNER_NOT_FINITE in ctl.records[-1].fallback
     np.testing.assert_array_equal(u, warm[0])  # the previous plan's next action
     assert np.all(np.isfinite(ctl.planner.U)) and np.all(np.abs(ctl.planner.U) <= LIMIT)
     ctl.act(x)  # a sane model again: planning resumes
-    assert ctl.records[-1].fallback == "" and ctl.records[-1].status != "NON_FINITE"
+    assert str(ctl.records[-1].fallback) == "" and ctl.records[-1].status != "NON_FINITE"
 
 
 @given(
@@ -292,7 +292,7 @@ def test_a_prior_whose_phi_over_n0_overflows_falls_back_and_a_malformed_one_is_n
     for adapt in (True, False):
         ctl = _controller(_Prior([huge]), adapt=adapt)
         assert np.all(np.isfinite(ctl.act(np.zeros(DX))))
-        assert ctl.records[-1].fallback == "prior-not-finite+no-model"
+        assert str(ctl.records[-1].fallback) == "prior-not-finite+no-model"
     for n0 in (0.0, -1.0, float("nan"), float("inf")):
         ctl = _controller(_Prior([NIWParams(Phi=np.eye(D), mu0=np.zeros(D), m=1.0, n0=n0)]))
         with pytest.raises(ValueError, match=r"the prior returned n0 = .*, expected a finite number > 0"):

@@ -116,8 +116,10 @@ def _controller(kinematics: object, **kw: object):  # type: ignore[no-untyped-de
     P = rng.normal(size=(500, 2 * dx + du))
     prior = LinearPrior(P.mean(0), np.cov(P.T))
     cost = EndEffectorCost(dx, du, point_index=[4], targets=np.array([[0.1, 0.0, 0.2]]), R=1e-3 * np.eye(du))
-    return AdaptiveMPC(prior, cost, kinematics=kinematics, u_min=-np.ones(du), u_max=np.ones(du),  # type: ignore[arg-type]
-                       **kw)
+    from adaptmpc.controllers import AdaptiveOptions
+
+    return AdaptiveMPC(prior, cost, AdaptiveOptions(kinematic_rows=True, **kw), kinematics=kinematics,  # type: ignore[arg-type]
+                       u_min=-np.ones(du), u_max=np.ones(du))
 
 
 def test_the_controller_takes_kinematics_and_refuses_what_is_not() -> None:
@@ -152,8 +154,8 @@ def test_the_controller_takes_kinematics_and_refuses_what_is_not() -> None:
         u = mpc.act(x)
         assert np.all(np.isfinite(u)) and np.all(np.abs(u) <= 1.0)
         x = x + 0.01 * rng.normal(size=10)
-    assert len(calls) == 3 * mpc.options.horizon  # the rows were made at every plan step of every step
-    assert all(r.fallback == "" for r in mpc.records)
+    assert len(calls) == 3 * mpc.options.planner.horizon  # the rows were made at every plan step of every step
+    assert all(not r.fallback for r in mpc.records)
 
 
 def test_kinematics_that_fail_inside_the_loop_fall_back_to_the_models_rows() -> None:
@@ -171,7 +173,7 @@ def test_kinematics_that_fail_inside_the_loop_fall_back_to_the_models_rows() -> 
     mpc.reset(np.zeros(10), seed=0)
     u = mpc.act(np.zeros(10))
     assert np.all(np.isfinite(u))
-    assert "no-kinematics" in mpc.records[-1].fallback.split("+")
+    assert "no-kinematics" in str(mpc.records[-1].fallback).split("+")
 
     class Huge(LinearKinematics):
         def __call__(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -182,5 +184,5 @@ def test_kinematics_that_fail_inside_the_loop_fall_back_to_the_models_rows() -> 
     for x in (np.zeros(10), 0.5 * np.ones(10)):
         u = mpc.act(x)  # handled: never an exception out of the loop
         assert np.all(np.isfinite(u))
-        tags = set(mpc.records[-1].fallback.split("+"))
+        tags = set(str(mpc.records[-1].fallback).split("+"))
         assert tags & {"no-kinematics", "planner-not-finite"}

@@ -392,7 +392,8 @@ def test_eval_runs_a_task_file_and_says_which_prior(tmp_path):
                 str(tmp_path / "run"), "--quiet", cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     assert "my-gear, nail-bench: no nn2 prior was trained without them" in done.stdout
-    assert "nn2-tvk-only on my-gear: " in done.stdout and "nn2-tvk-only on nail-bench: " in done.stdout
+    # the old id names the method it became
+    assert "ours-nn2-only on my-gear: " in done.stdout and "ours-nn2-only on nail-bench: " in done.stdout
     names = {json.loads(line)["task"] for line in (tmp_path / "run" / "episodes.jsonl").read_text().splitlines()}
     assert names == {"my-gear", "nail-bench"}
     bad = _cli("eval", "--method", "zero", "--task", "gears", "--seeds", "0", "--out", str(tmp_path / "x"),
@@ -403,8 +404,8 @@ def test_eval_runs_a_task_file_and_says_which_prior(tmp_path):
 def test_the_new_task_table_renders_ours_beside_the_robot():
     from adaptmpc.experiments.table import render_robot_markdown
 
-    counts = {"adapt-nn2-tvk": {t: [k, 25] for k, t in enumerate(NEW_TASKS, start=20)}}
-    text = render_robot_markdown(counts, ["adapt-nn2-tvk", "oracle"])
+    counts = {"ours-adapt-nn2": {t: [k, 25] for k, t in enumerate(NEW_TASKS, start=20)}}
+    text = render_robot_markdown(counts, ["ours-adapt-nn2", "oracle"])
     lines = text.splitlines()
     assert lines[0] == "| method | " + " | ".join(NEW_TASKS) + " | total |"
     assert lines[2].endswith("| 20/25 | 21/25 | 22/25 | 23/25 | 24/25 | 25/25 | 135/150 |")

@@ -432,7 +432,7 @@ def test_the_fixed_rule_maps_the_honest_rho_into_betas_range(rho: float, beta: f
     twice as bad as the prior gives the floor, one 25 times better the top
     (block-diagonal Gaussians predict their x' mean, so the squared errors
     are those of the means)."""
-    from adaptmpc.experiments.methods import FIXED_FORGETTING
+    from adaptmpc.experiments.methods import HONEST_FORGETTING as FIXED_FORGETTING
 
     dx, du = 3, 2
     x = np.array([0.3, -0.2, 0.1])
@@ -447,7 +447,7 @@ def test_the_fixed_rule_maps_the_honest_rho_into_betas_range(rho: float, beta: f
 
 
 def test_after_a_sudden_switch_the_fixed_rule_forgets_and_tracks_while_the_paper_rule_trusts_the_old_model():
-    from adaptmpc.experiments.methods import FIXED_FORGETTING
+    from adaptmpc.experiments.methods import HONEST_FORGETTING as FIXED_FORGETTING
 
     tracked: dict[str, list[int]] = {"paper": [], "fixed": []}
     early: dict[str, list[float]] = {"paper": [], "fixed": []}

@@ -70,9 +70,9 @@ def test_the_registry_is_what_the_command_line_and_the_table_read():
     from adaptmpc.experiments.table import render_markdown
 
     eval_parser = build_parser()._subparsers._group_actions[0].choices["eval"]  # type: ignore[union-attr]
-    method_choices = next(a.choices for a in eval_parser._actions if a.dest == "method")
-    assert list(method_choices) == list(METHODS)
+    assert any(a.dest == "method" for a in eval_parser._actions)  # any id, old id or loaded variant
     assert "zero" not in TABLE_METHODS and set(TABLE_METHODS) <= set(METHODS)
+    assert len(METHODS) <= 10  # what a user runs; variants live in a file
     for m in METHODS.values():
         assert m.prior is None or m.prior in PRIOR_KINDS
         assert m.needs_data == (m.prior in ("linear", "gmm", "gp"))
@@ -88,7 +88,7 @@ def test_adding_a_method_is_one_entry(monkeypatch):
     from adaptmpc.experiments.episodes import run_episode
 
     monkeypatch.setitem(methods.METHODS, "nn2-again", methods.Method("nn2-again", "the full method, again",
-                                                                      prior="nn2"))
+                                                                      prior="nn2"))  # the paper's options by default
     env = make("stack-square", max_steps=5)
     controller = methods.make_controller("nn2-again", env)
     result = run_episode(env, controller, seed=0, method="nn2-again")
@@ -137,8 +137,10 @@ def test_the_controller_rejects_bad_limits_and_types_at_construction():
         AdaptiveMPC(prior, cost, u_min=np.ones(3), u_max=-np.ones(3))
     with pytest.raises(ValueError, match="u_min and u_max must be given together"):
         AdaptiveMPC(prior, cost, u_min=np.ones(3))
+    from adaptmpc.controllers import AdaptiveOptions
+
     with pytest.raises(TypeError, match="forgetting must be ForgettingOptions"):
-        AdaptiveMPC(prior, cost, forgetting={"eta0": 8.0})  # type: ignore[arg-type]
+        AdaptiveOptions(forgetting={"eta0": 8.0})  # type: ignore[arg-type]
     with pytest.raises(ValueError, match=r"prior.dim must be 2 dX \+ dU = 15"):
         AdaptiveMPC(LinearPrior(np.zeros(14), np.eye(14)), cost)
-    AdaptiveMPC(prior, cost, forgetting=ForgettingOptions(eta0=4.0))
+    AdaptiveMPC(prior, cost, AdaptiveOptions(forgetting=ForgettingOptions(eta0=4.0)))

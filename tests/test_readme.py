@@ -39,15 +39,21 @@ def test_the_readme_trial_table_is_the_shipped_measured_rates():
     import json
 
     from adaptmpc.envs.specs import TASKS
-    from adaptmpc.experiments.methods import METHODS
+    from adaptmpc.experiments.methods import TABLE_METHODS, known_methods
     from adaptmpc.experiments.table import MEASURED_RATES, render_markdown
+    from adaptmpc.experiments.variants import use_variants
 
     rates = json.loads(MEASURED_RATES.read_text())
     assert rates["seeds"] == list(range(25))
     counts = {m: {t: rates["successes"][m][t] for t in TASKS} for m in rates["successes"]}
-    table = render_markdown(counts, list(counts))
+    try:  # the table's rows beyond the registry's are the project's variants: their labels
+        use_variants(README.parent / "bench" / "research" / "variants.toml")
+        table = render_markdown(counts, list(counts))
+        assert set(counts) <= set(known_methods())
+    finally:
+        use_variants(None)
     assert table.split("\n\n")[0].strip() in README.read_text()
-    assert set(counts) == {m for m, spec in METHODS.items() if spec.in_table}
+    assert set(TABLE_METHODS) <= set(counts)
 
 
 def test_the_readme_new_task_table_is_the_shipped_measured_rates():

@@ -28,10 +28,10 @@ def test_rendered_table_equals_the_json_lines():
     counts = tally(rng_records)
     text = render_markdown(counts, ["adapt-nn2", "nn2-only"])
     rows = {line.split("|")[1].strip(): [c.strip() for c in line.split("|")[2:-1]] for line in text.splitlines()[2:] if line}
-    full = rows["adaptation + network #2 (full method)"]
+    full = rows["adaptation + network #2 (the paper's full method) (`adapt-nn2`)"]
     assert full[:5] == ["2/3", "0/0", "0/0", "1/3", "3/6"]
     assert full[5] == f"{' / '.join(map(str, METHODS['adapt-nn2'].paper))}; 75"
-    assert rows["network #2 without adaptation"][:5] == ["0/0", "3/3", "0/0", "0/0", "3/3"]
+    assert rows["network #2 without adaptation (`nn2-only`)"][:5] == ["0/0", "3/3", "0/0", "0/0", "3/3"]
     # only the chosen seeds count
     assert tally(rng_records, seeds=[0])["adapt-nn2"]["insert-cylinder"] == [1, 1]
 
@@ -54,7 +54,7 @@ def test_a_killed_table_run_resumes_with_nothing_lost_or_repeated(tmp_path):
     keys = [(r["task"], r["seed"]) for r in records]
     assert len(keys) == len(set(keys)) == 120  # 4 tasks x 30 seeds, each once
     table = (tmp_path / "table.md").read_text()
-    assert re.search(r"\| zero torque \| 0/30 \| 0/30 \| 0/30 \| 0/30 \| 0/120 \|", table)
+    assert re.search(r"\| zero torque \(`zero`\) \| 0/30 \| 0/30 \| 0/30 \| 0/30 \| 0/120 \|", table)
     assert {"python", "adaptmpc", "numpy", "mujoco"} <= set(records[0]["versions"])
     assert records[0]["time_to_success"] is None and "step_time_max" in records[0]
     rates = json.loads((tmp_path / "rates.json").read_text())
@@ -84,7 +84,7 @@ def test_the_measured_rates_the_demo_prints_are_read_from_a_table_run(tmp_path):
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["--methods", "bogus"], "unknown methods"),
+    (["--methods", "bogus"], "--methods: unknown method 'bogus'"),
     (["--seeds", "-3"], "--seeds must list non-negative seeds"),
 ])
 def test_table_rejects_bad_arguments(tmp_path, argv, message):

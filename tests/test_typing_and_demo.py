@@ -40,14 +40,14 @@ def test_one_shot_demo_prints_the_outcome_and_writes_a_video_and_a_plot(tmp_path
     result = subprocess.run([sys.executable, "-m", "adaptmpc", "demo", "--out", str(tmp_path)], capture_output=True,
                             text=True, check=False, env=env)
     assert result.returncode == 0, result.stderr
-    assert "adapt-nn2-tvk on insert-cylinder, seed 0, first attempt:" in result.stdout
+    assert "ours-adapt-nn2 on insert-cylinder, seed 0, first attempt:" in result.stdout
     assert "never on insert-cylinder" in result.stdout and "final distance" in result.stdout
     # the method's measured rate on the task, from the shipped copy of the table's rates
     rates = json.loads((Path(adaptmpc.__file__).parent / "experiments" / "measured_rates.json").read_text())
-    k, n = rates["successes"]["adapt-nn2-tvk"]["insert-cylinder"]
-    assert f"measured: adapt-nn2-tvk succeeds on insert-cylinder in {k} of {n} first attempts" in result.stdout
-    mp4 = tmp_path / "insert-cylinder-adapt-nn2-tvk-seed0.mp4"
-    png = tmp_path / "insert-cylinder-adapt-nn2-tvk-seed0.png"
+    k, n = rates["successes"]["ours-adapt-nn2"]["insert-cylinder"]
+    assert f"measured: ours-adapt-nn2 succeeds on insert-cylinder in {k} of {n} first attempts" in result.stdout
+    mp4 = tmp_path / "insert-cylinder-ours-adapt-nn2-seed0.mp4"
+    png = tmp_path / "insert-cylinder-ours-adapt-nn2-seed0.png"
     assert mp4.read_bytes()[4:8] == b"ftyp" and png.read_bytes()[:4] == b"\x89PNG"
 
 
@@ -58,7 +58,7 @@ def test_the_demo_on_a_task_file_uses_the_all_task_prior_and_the_new_task_rates(
     assert result.returncode == 0, result.stderr
     assert "prior: nn2-all.pt" in result.stdout and "never on gear-shaft" in result.stdout
     rates = json.loads((Path(adaptmpc.__file__).parent / "experiments" / "measured_rates_new.json").read_text())
-    k, n = rates["successes"]["adapt-nn2-tvk"]["gear-shaft"]
+    k, n = rates["successes"]["ours-adapt-nn2"]["gear-shaft"]
     assert f"succeeds on gear-shaft in {k} of {n} first attempts" in result.stdout
     assert "the README's new-task table" in result.stdout
-    assert not list(tmp_path.glob("*.mp4")) and (tmp_path / "gear-shaft-adapt-nn2-tvk-seed0.png").is_file()
+    assert not list(tmp_path.glob("*.mp4")) and (tmp_path / "gear-shaft-ours-adapt-nn2-seed0.png").is_file()

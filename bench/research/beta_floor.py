@@ -4,17 +4,16 @@ seeds (the episode records' per-step diagnostics and contact flags): how
 often each sits at a bound, N's spread, and how beta moves at the first
 contact of an episode against its median over the episode.
 
-    python bench/research/beta_floor.py --method adapt-nn2-tv --eta0 8 --eta0 0.25 --seeds 100-103
+    python bench/research/beta_floor.py --method adapt-nn2-honest-along-plan --eta0 8 --eta0 0.25 --seeds 100-103
 """
 from __future__ import annotations
 
 import sys
 
 import numpy as np
-from _common import dev_args, dev_parser, override_rule, seen_contacts
+from _common import dev_args, dev_parser, seen_contacts, with_rule
 from adaptmpc.envs import make
 from adaptmpc.experiments.episodes import run_episode
-from adaptmpc.experiments.methods import make_controller
 
 
 def main() -> int:
@@ -31,10 +30,9 @@ def main() -> int:
             before, after, median = [], [], []
             for seed in seeds:
                 env = make(task)
-                ctl = make_controller(args.method, env)
-                mpc = ctl.mpc  # type: ignore[attr-defined]
-                options = override_rule(mpc, eta0, args.nu0, args.guard)
-                label = f"{args.method}, eta0 {options.eta0:g}, nu0 {options.nu0:g}, guard {mpc.guard}"
+                ctl = with_rule(args.method, env, eta0, args.nu0, args.guard)
+                options = ctl.mpc.options.forgetting
+                label = f"{args.method}, eta0 {options.eta0:g}, nu0 {options.nu0:g}, guard {ctl.mpc.options.guard}"
                 r = run_episode(env, ctl, seed)
                 successes += r.success
                 beta, N = np.array(r.diagnostics["beta"]), np.array(r.diagnostics["N"])

@@ -23,6 +23,9 @@ from adaptmpc.data import TransitionDataset
 from adaptmpc.envs import TASKS, make
 from adaptmpc.experiments.methods import make_controller
 from adaptmpc.experiments.prior_report import ARM_GROUPS, jacobian_errors, prior_model
+from adaptmpc.experiments.variants import use_variants
+
+use_variants(Path(__file__).with_name("variants.toml"))  # the project's variants, by name
 
 
 def embedding(env, x: np.ndarray) -> np.ndarray:

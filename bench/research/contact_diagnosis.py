@@ -21,14 +21,14 @@ Jacobian at the current state for the whole horizon: the published method's
 one model, with a perfect prior) and "nominal" (that one Jacobian, with
 offsets that make each step pass through the simulated nominal).
 
-``relin``: a method with a model per plan step (adapt-nn2s-tv) re-linearising
+``relin``: a method with a model per plan step (adapt-nn2s-honest-along-plan) re-linearising
 the prior along the plan between iLQR iterations (``--passes`` single
 iterations, each followed by a new linearisation, before the usual solve).
 
-    python bench/research/contact_diagnosis.py mouth --method adapt-gp-fixed --data data --seeds 100-115
-    python bench/research/contact_diagnosis.py mouth --method adapt-gp-fixed --data data --side-lever 3
+    python bench/research/contact_diagnosis.py mouth --method adapt-gp-honest --data data --seeds 100-115
+    python bench/research/contact_diagnosis.py mouth --method adapt-gp-honest --data data --side-lever 3
     python bench/research/contact_diagnosis.py oracle --mode along,current,nominal --task all --seeds 100-115
-    python bench/research/contact_diagnosis.py relin --method adapt-nn2s-tv --passes 0 --passes 1 --task all
+    python bench/research/contact_diagnosis.py relin --method adapt-nn2s-honest-along-plan --passes 0 --passes 1 --task all
 """
 from __future__ import annotations
 
@@ -49,6 +49,9 @@ from adaptmpc.experiments.cli import _parse_seeds as parse_seeds
 from adaptmpc.experiments.episodes import controller_seed, run_episode
 from adaptmpc.experiments.evaluate import single_threaded
 from adaptmpc.experiments.methods import make_controller, method
+from adaptmpc.experiments.variants import use_variants
+
+use_variants(Path(__file__).with_name("variants.toml"))  # the project's variants, by name
 
 TIP, AXIS, SIDE = (14, 23), (17, 26), (20, 29)  # first index of each point's position and velocity
 
@@ -102,9 +105,8 @@ class Mapped:
         inner = make_controller(name, env, data)
         mpc = inner.mpc
         self.env, self.T, self.P = env, T, T[POINTS_SLICE, POINTS_SLICE]
-        self.mpc = AdaptiveMPC(MappedPrior(mpc.prior, T), task_cost(env, self._targets()), u_min=-env.torque_limits,
-                               u_max=env.torque_limits, adapt=mpc.adapt, forgetting=mpc.forgetting,
-                               time_varying=mpc.time_varying, guard=mpc.guard)
+        self.mpc = AdaptiveMPC(MappedPrior(mpc.prior, T), task_cost(env, self._targets()), mpc.options,
+                               u_min=-env.torque_limits, u_max=env.torque_limits, kinematics=mpc.kinematics)
 
     def _targets(self) -> np.ndarray:
         return (self.P @ self.env.targets_given.ravel()).reshape(3, 3)
@@ -208,7 +210,7 @@ def _init() -> None:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("experiment", choices=("mouth", "oracle", "relin"))
-    parser.add_argument("--method", default="adapt-gp-fixed")
+    parser.add_argument("--method", default="adapt-gp-honest")
     parser.add_argument("--data", type=Path, default=None)
     parser.add_argument("--task", default="insert-cross", help="a task or 'all'")
     parser.add_argument("--seeds", default="100-115", help="development seeds, e.g. 100-115")

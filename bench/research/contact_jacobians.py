@@ -5,7 +5,7 @@ of the prior's linearisation and of the model planned under (the
 posterior, or the prior's model where the guard acted), on the rows of the
 points' velocities (each torque column scaled by its limit), in contact and free.
 
-    python bench/research/contact_jacobians.py --method adapt-nn2-tv --tasks insert-cross --seeds 132-135
+    python bench/research/contact_jacobians.py --method adapt-nn2-honest-along-plan --tasks insert-cross --seeds 132-135
 """
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ from _common import dev_args, dev_parser
 from adaptmpc.controllers.oracle import OracleMPC
 from adaptmpc.envs import make
 from adaptmpc.experiments.episodes import controller_seed
-from adaptmpc.experiments.methods import METHODS, make_controller
+from adaptmpc.experiments.methods import make_controller, method
 from adaptmpc.priors.base import PriorContext
 
 # rows of the 32-dim state: q 0-6, dq 7-13, the three points 14-22, their velocities 23-31
@@ -34,7 +34,8 @@ def main() -> int:
     args, seeds = dev_args(dev_parser(__doc__, tasks="insert-cross", seeds="132-135"))
     if "," in args.tasks:
         raise SystemExit("one task at a time")
-    if METHODS[args.method].kinematics:
+    options = method(args.method).options
+    if options is not None and options.kinematic_rows:
         raise SystemExit("the planned model is read before the kinematic rows; use a method without them")
     args.task = args.tasks
     rows: dict[tuple[str, str], list[tuple[float, float, float]]] = {

@@ -9,11 +9,12 @@ controller's.
 
     python bench/research/estimator_variants.py --method adapt-nn2 --seeds 100-115
         --variant paper --variant order=first --variant order=first,init=1 --variant alpha=1 ...
-    python bench/research/estimator_variants.py --method adapt-nn2-fixed --data data --variant guard=3 --variant guard=none
+    python bench/research/estimator_variants.py --method adapt-nn2-honest --data data --variant guard=3 --variant guard=none
 """
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
 import multiprocessing
 import sys
@@ -26,7 +27,10 @@ from adaptmpc.core import (DegenerateCovarianceError, EstimatorStep, ForgettingO
 from adaptmpc.envs import TASKS, make
 from adaptmpc.experiments.episodes import run_episode
 from adaptmpc.experiments.evaluate import single_threaded
-from adaptmpc.experiments.methods import make_controller
+from adaptmpc.experiments.methods import TaskAdaptiveMPC, make_controller
+from adaptmpc.experiments.variants import use_variants
+
+use_variants(Path(__file__).with_name("variants.toml"))  # the project's variants, by name
 
 
 class Estimator:
@@ -109,24 +113,27 @@ def job(args: tuple[str, str, str, int, str | None]) -> tuple[str, str, bool]:
     single_threaded(True)  # two workers with two torch threads each ran ~15x slower
     opts = parse(spec)
     env = make(task)
-    ctl = make_controller(method, env, None if data is None else Path(data))
-    mpc = ctl.mpc
+    base = make_controller(method, env, None if data is None else Path(data))
     kw: dict = {k: float(v) for k, v in opts.items() if k in ("eta0", "nu0")}
     if "nmax" in opts or "nmin" in opts:
         kw["n_bounds"] = (float(opts.get("nmin", 0.1)), float(opts.get("nmax", 1e4)))
     if "bmin" in opts or "bmax" in opts:
         kw["beta_bounds"] = (float(opts.get("bmin", 0.1)), float(opts.get("bmax", 0.99)))
         kw["beta_init"] = min(max(0.9, kw["beta_bounds"][0]), kw["beta_bounds"][1])
-    fo = ForgettingOptions(**kw) if kw else mpc.forgetting  # the method's own rule unless an option changes it
-    mpc.forgetting = fo
+    options = base.mpc.options
+    fo = ForgettingOptions(**kw) if kw else options.forgetting  # the method's own rule unless an option changes it
+    options = dataclasses.replace(options, forgetting=fo)
+    if "guard" in opts:  # the divergence guard's ratio ("none": off)
+        options = dataclasses.replace(options, guard=None if opts["guard"] == "none" else float(opts["guard"]))
+    if "alpha" in opts:
+        base.mpc.prior.alpha = float(opts["alpha"])  # a prototype's knob: the prior object, not the method
+    ctl = TaskAdaptiveMPC(env, base.mpc.prior, options)
+    mpc = ctl.mpc
     if opts.get("order", "paper") != "paper" or "init" in opts or opts.get("numpy") == "1" or "rho" in opts \
             or (bool(kw) and fo != ForgettingOptions()):
+        # a prototype estimator (another class, not an option): swapped in for this study only
         mpc.estimator = Estimator(mpc.dx, mpc.du, fo, opts.get("order", "paper"),
                                   float(opts["init"]) if "init" in opts else None, opts.get("rho", "emp"))
-    if "alpha" in opts:
-        mpc.prior.alpha = float(opts["alpha"])
-    if "guard" in opts:  # the divergence guard's ratio ("none": off)
-        mpc.guard = None if opts["guard"] == "none" else float(opts["guard"])
     res = run_episode(env, ctl, seed, method=method)
     return spec, task, res.success
 

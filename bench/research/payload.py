@@ -5,7 +5,7 @@ trained on massless objects). Each task keeps its name, so the network
 priors are the hold-one-out ones. Prints successes per mass and method on
 development seeds.
 
-    python bench/research/payload.py --masses 0,0.5,1 --methods adapt-nn2-tvk,nn2-tvk-only \\
+    python bench/research/payload.py --masses 0,0.5,1 --methods ours-adapt-nn2,ours-nn2-only \\
         --tasks insert-cylinder,stack-square --seeds 100-131 [--workers 2]
 """
 from __future__ import annotations
@@ -28,7 +28,7 @@ def _episode(job: tuple[float, str, str, int]) -> tuple[float, str, str, int, bo
 def main() -> int:
     parser = dev_parser(__doc__, tasks="insert-cylinder,stack-square")
     parser.add_argument("--masses", default="0,0.5,1")
-    parser.add_argument("--methods", default="adapt-nn2-tvk,nn2-tvk-only")
+    parser.add_argument("--methods", default="ours-adapt-nn2,ours-nn2-only")
     parser.add_argument("--workers", type=int, default=2)
     args, seeds = dev_args(parser)
     masses = [float(m) for m in args.masses.split(",")]

@@ -7,7 +7,7 @@ of the current posterior's offset from the prior carried along the plan
 prior's own models. NumPy, one conditioning per plan step, for success
 rates only (slower than the shipped variant).
 
-    python bench/research/per_step_niw.py --method adapt-nn2-tv --seeds 100-131
+    python bench/research/per_step_niw.py --method adapt-nn2-honest-along-plan --seeds 100-131
 """
 from __future__ import annotations
 

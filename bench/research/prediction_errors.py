@@ -6,7 +6,7 @@ prior's (with RHO_GUARD, as the rule forms rho), in free motion, in contact
 and at contact onsets; then the medians of the errors around the first
 contact of each episode.
 
-    python bench/research/prediction_errors.py --method adapt-nn2-tv --seeds 100-103
+    python bench/research/prediction_errors.py --method adapt-nn2-honest-along-plan --seeds 100-103
     python bench/research/prediction_errors.py --eta0 8 --guard none   # the rule before 2026-12-15
 """
 from __future__ import annotations
@@ -14,19 +14,16 @@ from __future__ import annotations
 import sys
 
 import numpy as np
-from _common import dev_args, dev_parser, override_rule, seen_contacts
+from _common import dev_args, dev_parser, seen_contacts, with_rule
 from adaptmpc.core import RHO_GUARD
 from adaptmpc.envs import make
 from adaptmpc.experiments.episodes import run_episode
-from adaptmpc.experiments.methods import make_controller
 
 
 def _episode(method: str, task: str, seed: int, eta0: float | None, guard: str) -> dict[str, np.ndarray]:
     env = make(task)
-    ctl = make_controller(method, env)
-    mpc = ctl.mpc  # type: ignore[attr-defined]
-    if eta0 is not None or guard != "method":
-        override_rule(mpc, eta0, None, guard)
+    ctl = with_rule(method, env, eta0, None, guard)
+    mpc = ctl.mpc
     post: list[float] = []
     act = mpc.act
 

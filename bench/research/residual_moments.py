@@ -5,8 +5,8 @@ coordinates (zero mean, its [x; u] spread kept); the local model is the
 prior's linearisation plus the posterior's residual model. It wraps the C++
 estimator without changing it; compared with the same method on raw tuples.
 
-    python bench/research/residual_moments.py --method adapt-nn2-tv --seeds 100-131
-    python bench/research/residual_moments.py --method adapt-nn2-tv --seeds 100-131 --raw
+    python bench/research/residual_moments.py --method adapt-nn2-honest-along-plan --seeds 100-131
+    python bench/research/residual_moments.py --method adapt-nn2-honest-along-plan --seeds 100-131 --raw
 """
 from __future__ import annotations
 

@@ -19,7 +19,7 @@ import importlib
 from typing import TYPE_CHECKING, Any
 
 from adaptmpc._core import __version__
-from adaptmpc.controllers import AdaptiveMPC, MPCOptions, StepRecord, ZeroController
+from adaptmpc.controllers import AdaptiveMPC, AdaptiveOptions, MPCOptions, StepRecord, ZeroController
 from adaptmpc.core import DegenerateCovarianceError, ForgettingOptions
 from adaptmpc.data import TransitionDataset
 from adaptmpc.experiments.episodes import EpisodeResult, run_episode
@@ -36,7 +36,7 @@ from adaptmpc.priors import (
 if TYPE_CHECKING:
     from adaptmpc.controllers.oracle import OracleMPC
 
-__all__ = ["AdaptiveMPC", "DegenerateCovarianceError", "DynamicsPrior", "EpisodeResult", "ForgettingOptions",
+__all__ = ["AdaptiveMPC", "AdaptiveOptions", "DegenerateCovarianceError", "DynamicsPrior", "EpisodeResult", "ForgettingOptions",
            "GMMPrior", "GPPrior", "LinearPrior", "MPCOptions", "NIWParams", "NetworkPrior", "OracleMPC",
            "PriorContext", "StepRecord", "TransitionDataset", "ZeroController", "__version__", "run_episode"]
 

@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from adaptmpc._checks import positive_int, real
+from adaptmpc.controllers.stages import NO_FALLBACK, Fallback
 from adaptmpc.core import ILQR, EndEffectorCost, FloatArray, ILQRResult, ILQRStatus
 
 log = logging.getLogger(__name__)
@@ -137,17 +138,19 @@ class RecedingHorizon:
         self.U = np.zeros((self.options.horizon, self.du))
         self.rng = np.random.default_rng(seed)
 
-    def plan(self, x: FloatArray, F: FloatArray, f: FloatArray) -> tuple[ILQRResult, FloatArray, str]:
+    def plan(self, x: FloatArray, F: FloatArray, f: FloatArray) -> tuple[ILQRResult, FloatArray, Fallback]:
         """The plan from x under (F, f) (a (T, dX, dX+dU) stack, or one model
         for every step, as :meth:`~adaptmpc.core.ILQR.solve` takes them), the
-        action to apply now, and "" or the fallback taken: when the plan is
-        not finite (the model overflowed its rollout), "planner-not-finite"
-        and the :meth:`hold` action, the plan not kept as the warm start."""
+        action to apply now, and the fallback taken: none; PLANNER_NOT_FINITE
+        when the plan is not finite (the model overflowed its rollout), with
+        the :meth:`hold` action, the plan not kept as the warm start; or
+        PLANNER_INDEFINITE when no backward pass found a positive-definite
+        Quu (the warm start rolled out, without exploration)."""
         result = self.solver.solve(x, F, f, self.cost, self.U)
         if result.status is ILQRStatus.NON_FINITE or not np.all(np.isfinite(result.u)):
             log.warning("the plan is not finite (status %s); holding the previous plan's next action",
                         result.status.name)
-            return result, self.hold(), "planner-not-finite"
+            return result, self.hold(), Fallback.PLANNER_NOT_FINITE
         u: FloatArray = result.u[0].copy()
         if result.status is ILQRStatus.NOT_POSITIVE_DEFINITE:
             # No backward pass succeeded: the plan is the warm start rolled out,
@@ -155,7 +158,7 @@ class RecedingHorizon:
             # exploration is drawn from it.
             log.warning("iLQR found no positive-definite Quu; applying the warm start without exploration")
             self.U = np.vstack([result.u[1:], result.u[-1:]])
-            return result, u, "planner-indefinite"
+            return result, u, Fallback.PLANNER_INDEFINITE
         if self.options.explore_scale > 0 and np.all(np.isfinite(result.Quu[0])):
             noise = exploration_noise(result.Quu[0], self.options.explore_scale, self.rng)
             if np.all(np.isfinite(noise)):  # a Quu with subnormal eigenvalues can overflow the draw
@@ -165,7 +168,7 @@ class RecedingHorizon:
             if self.u_min is not None:
                 u = np.clip(u, self.u_min, self.u_max)
         self.U = np.vstack([result.u[1:], result.u[-1:]])
-        return result, u, ""
+        return result, u, NO_FALLBACK
 
     def hold(self) -> FloatArray:
         """The action when there is no usable plan: the next action of the

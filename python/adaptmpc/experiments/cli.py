@@ -26,8 +26,9 @@ EXTRAS: dict[str, dict[str, str]] = {
     "learn": {"torch": "torch", "sklearn": "scikit-learn", "matplotlib": "matplotlib"},
     "ray": {"ray": "ray"},
 }
-ROBUSTNESS_METHODS = ("nn2-only", "adapt-nn2", "adapt-nn2-fixed", "adapt-nn2-tv", "adapt-nn2-tvk", "nn2-tvk-only",
-                      "nn2s-only", "adapt-nn2s-tv")
+# The robustness protocol's methods: the network methods with and without
+# adaptation (--variants FILE --methods ... for others).
+ROBUSTNESS_METHODS = ("nn2-only", "adapt-nn2", "ours-nn2-only", "ours-adapt-nn2")
 
 
 def _installed(module: str) -> bool:
@@ -142,7 +143,28 @@ def _data_folder(args: argparse.Namespace, parser: argparse.ArgumentParser, need
         parser.error(f"--data {args.data}: no such folder (collect prior data with 'adaptmpc collect --out DATA')")
 
 
+def _use_variants(args: argparse.Namespace, parser: argparse.ArgumentParser) -> None:
+    """Loads --variants FILE (if given) beside the registry."""
+    from adaptmpc.experiments.variants import VariantFileError, use_variants
+
+    try:
+        use_variants(getattr(args, "variants", None))
+    except VariantFileError as err:
+        parser.error(f"--variants: {err}")
+
+
+def _method_names(text: str, parser: argparse.ArgumentParser, option: str) -> list[str]:
+    """The methods of a comma-separated --methods (or --method), by their ids."""
+    names = list(dict.fromkeys(m.strip() for m in text.split(",") if m.strip()))
+    try:
+        return list(dict.fromkeys(method(m).name for m in names))
+    except ValueError as err:
+        parser.error(f"{option}: {err}")
+
+
 def _eval(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    _use_variants(args, parser)
+    (args.method,) = _method_names(args.method, parser, "--method")
     seeds = _trial_seeds(args, parser)
     needs_data = method(args.method).needs_data
     if needs_data and args.data is None:
@@ -153,13 +175,14 @@ def _eval(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen; must precede the first mujoco import
     tasks = _tasks(args.task, parser)
     from adaptmpc.experiments.evaluate import evaluate
+    from adaptmpc.experiments.methods import aliases_of, known_methods
     from adaptmpc.experiments.records import summarise
 
     _say_priors([args.method], tasks, args.priors)
     for _ in evaluate(tasks, [args.method], seeds, args.out, workers=args.workers, progress=not args.quiet,
                       data=args.data, priors=args.priors, backend=args.backend, address=args.address):
         pass
-    table = summarise(args.out / "episodes.jsonl")
+    table = summarise(args.out / "episodes.jsonl", renamed=aliases_of(known_methods()))
     for t in tasks:
         k, n = table.get((t.name, args.method), (0, 0))
         print(f"{args.method} on {t.name}: {k}/{n} successes")
@@ -194,12 +217,9 @@ def _write_videos(tasks: Sequence[TaskSpec], methods: Sequence[str], seed: int, 
 def _table(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     from adaptmpc.experiments.table import NEW_SUITE_METHODS, SUITES
 
+    _use_variants(args, parser)
     default = TABLE_METHODS if args.suite == "paper" else NEW_SUITE_METHODS
-    methods = list(default) if args.methods is None else list(dict.fromkeys(
-        m.strip() for m in args.methods.split(",") if m.strip()))
-    bad = [m for m in methods if m not in METHODS]
-    if bad:
-        parser.error(f"unknown methods {bad}; known: {', '.join(METHODS)}")
+    methods = list(default) if args.methods is None else _method_names(args.methods, parser, "--methods")
     seeds = _trial_seeds(args, parser)
     require("table", *_extras_of(methods, args.backend), "learn")  # learn: the table's plot
     if args.video:
@@ -246,23 +266,26 @@ def _robustness(args: argparse.Namespace, parser: argparse.ArgumentParser) -> in
         parser.error(f"--offsets must be metres in [0, 1), got {args.offsets!r}")
     offsets = list(dict.fromkeys(offsets))
     seeds = _trial_seeds(args, parser)
-    require("robustness", *_extras_of(ROBUSTNESS_METHODS, args.backend))
+    _use_variants(args, parser)
+    chosen = list(ROBUSTNESS_METHODS) if args.methods is None else _method_names(args.methods, parser, "--methods")
+    require("robustness", *_extras_of(chosen, args.backend))
     workers = args.workers or os.cpu_count() or 1
     from adaptmpc.experiments.evaluate import evaluate
+    from adaptmpc.experiments.methods import aliases_of, known_methods
     from adaptmpc.experiments.records import Tally, read_records, tally
     from adaptmpc.experiments.table import render_robustness
 
     counts: dict[float, Tally] = {}
     for e in offsets:
         sub = args.out / f"offset-{1000 * e:g}mm"  # one folder per distinct offset
-        for _ in evaluate(TASKS, ROBUSTNESS_METHODS, seeds, sub, workers=workers, progress=not args.quiet,
+        for _ in evaluate(TASKS, chosen, seeds, sub, workers=workers, progress=not args.quiet,
                           priors=args.priors, target_error=e, backend=args.backend, address=args.address):
             pass
-        counts[e] = tally(read_records(sub / "episodes.jsonl"), seeds)
+        counts[e] = tally(read_records(sub / "episodes.jsonl"), seeds, renamed=aliases_of(known_methods()))
     note = (f"{len(seeds)} trials per task and offset (seeds {seeds[0]}..{seeds[-1]}); the target given to the cost is "
             "shifted by the offset in a random horizontal direction, success is judged against the true target; in "
             f"brackets per task ({', '.join(TASKS)}). Episodes in {args.out}/offset-*/episodes.jsonl.")
-    text = render_robustness(counts, ROBUSTNESS_METHODS, note)
+    text = render_robustness(counts, chosen, note)
     (args.out / "robustness.md").write_text(text)
     print(text)
     print(f"wrote {args.out / 'robustness.md'}")
@@ -360,8 +383,10 @@ def _plot_episode(args: argparse.Namespace, parser: argparse.ArgumentParser) -> 
         out = out / name
     elif out.suffix.lower() not in PLOT_FORMATS:
         parser.error(f"--out must be an existing folder or a file ending in {', '.join(PLOT_FORMATS)}, got {out}")
-    try:
-        record = find_episode(jsonl, args.task, args.method, args.seed)
+    from adaptmpc.experiments.methods import aliases_of, canonical, known_methods
+
+    try:  # a method named by an old id, or recorded under one, is the same method
+        record = find_episode(jsonl, args.task, canonical(args.method), args.seed, renamed=aliases_of(known_methods()))
     except KeyError as err:
         parser.error(str(err.args[0]))
     if digest is not None and record.get("task_spec", digest) != digest:
@@ -407,9 +432,15 @@ def _prior_report(args: argparse.Namespace, parser: argparse.ArgumentParser) -> 
 
 
 def _methods(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
-    from adaptmpc.experiments.table import render_methods
+    from adaptmpc.experiments.methods import METHODS, known_methods
+    from adaptmpc.experiments.table import render_method_groups
 
-    print(render_methods(), end="")
+    _use_variants(args, parser)
+    print(render_method_groups(known_methods()), end="")
+    if args.variants is None:
+        print(f"\n{len(METHODS)} methods. Variants and ablations are options values in a TOML file: "
+              "'adaptmpc methods --variants bench/research/variants.toml' lists the project's, and "
+              "'--variants FILE' on eval, table and robustness runs them.")
     return 0
 
 
@@ -419,6 +450,12 @@ def _add_executor(p: argparse.ArgumentParser, workers_default: int, workers_help
                    help="local process pool, or Ray tasks (pip install 'adaptmpc[ray]')")
     p.add_argument("--address", default=None, help="Ray cluster address (default: a local Ray instance)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _add_variants(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--variants", type=Path, default=None,
+                   help="a TOML file of named variants to run beside the registry's methods "
+                        "(the project's: bench/research/variants.toml)")
 
 
 def _add_trials(p: argparse.ArgumentParser) -> None:
@@ -439,7 +476,10 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--core", action="store_true", help="the core demo: iLQR MPC of a point mass")
     demo.add_argument("--steps", type=int, default=60, help="steps of the core demo")
     ev = sub.add_parser("eval", help="evaluate a method on a task; one JSON line per episode in OUT/episodes.jsonl")
-    ev.add_argument("--method", required=True, choices=list(METHODS))
+    ev.add_argument("--method", required=True,
+                    help="a method's id (adaptmpc methods; an old id names the method it became) or a variant's "
+                         "(with --variants)")
+    _add_variants(ev)
     ev.add_argument("--data", type=Path, default=None,
                     help="prior data (from 'adaptmpc collect') for the methods whose prior is fitted to it: "
                          + ", ".join(m for m in METHODS if method(m).needs_data))
@@ -479,6 +519,7 @@ def build_parser() -> argparse.ArgumentParser:
                                       "beside the paper")
     _add_trials(tb)
     tb.add_argument("--methods", default=None, help="comma-separated methods (default: all of the table)")
+    _add_variants(tb)
     tb.add_argument("--out", type=Path, required=True)
     tb.add_argument("--data", type=Path, default=Path("data"), help="prior data (collected first if empty)")
     tb.add_argument("--priors", type=Path, default=None, help="network priors (default: the shipped ones)")
@@ -495,6 +536,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_trials(rb)
     rb.add_argument("--out", type=Path, required=True)
     rb.add_argument("--priors", type=Path, default=None)
+    rb.add_argument("--methods", default=None,
+                    help=f"comma-separated methods (default: {', '.join(ROBUSTNESS_METHODS)})")
+    _add_variants(rb)
     _add_executor(rb, 0, "processes (default: all cores)")
     pr = sub.add_parser("prior-report", help="the network priors' one-step and Jacobian errors on held-out data")
     pr.add_argument("--data", type=Path, required=True,
@@ -507,7 +551,7 @@ def build_parser() -> argparse.ArgumentParser:
     pr.add_argument("--seed", type=int, default=0)
     pr.add_argument("--out", type=Path, required=True)
     pr.add_argument("--quiet", action="store_true")
-    sub.add_parser("methods", help="list the evaluated methods (the registry)")
+    _add_variants(sub.add_parser("methods", help="list the methods (the registry) and, with --variants, the variants"))
     pe = sub.add_parser("plot-episode", help="plot distance, beta, N and rho of a recorded episode")
     pe.add_argument("--run", type=Path, required=True, help="an eval output folder or its episodes.jsonl")
     pe.add_argument("--task", required=True)

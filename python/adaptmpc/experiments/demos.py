@@ -1,8 +1,8 @@
 """The demonstrations. The main one (``make demo``, ``adaptmpc demo``):
-one-shot insertion of the cylindrical peg by our variant (adapt-nn2-tvk: the
-paper's network #2 adapted online with the fixed forgetting rule, the
+one-shot insertion of the cylindrical peg by our variant (ours-adapt-nn2: the
+paper's network #2 adapted online with the honest forgetting rule, the
 divergence guard, a model per plan step and the points' rows from the arm's
-kinematics; 119/128 on development seeds, the best adaptive method), with the
+kinematics: the best adaptive method on development seeds), with the
 shipped prior that was trained without any insertion of that peg (on a task
 that no hold-one-out prior lists, the prior trained on every task); it prints
 the outcome beside the method's measured success rate on the task (the
@@ -27,7 +27,7 @@ from adaptmpc.core import ILQR, EndEffectorCost
 if TYPE_CHECKING:
     from adaptmpc.envs.specs import TaskSpec
 
-DEMO_METHOD = "adapt-nn2-tvk"
+DEMO_METHOD = "ours-adapt-nn2"
 
 
 def run_one_shot_demo(task: str | TaskSpec = "insert-cylinder", seed: int = 0, out: Path = Path("runs/demo"),

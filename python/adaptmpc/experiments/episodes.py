@@ -7,6 +7,7 @@ caller's environment.
 from __future__ import annotations
 
 import dataclasses
+import enum
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
@@ -88,10 +89,15 @@ def controller_seed(env: ArmTaskEnv) -> int:
 
 
 def step_diagnostics(records: list[Any]) -> dict[str, list[Any]]:
-    """One list per field of the controller's per-step record dataclass."""
+    """One list per field of the controller's per-step record dataclass (a
+    flag, such as the fallback taken, as its text)."""
     if not records or not dataclasses.is_dataclass(records[0]):
         return {}
-    return {f.name: [getattr(r, f.name) for r in records] for f in dataclasses.fields(records[0])}
+
+    def plain(value: Any) -> Any:
+        return str(value) if isinstance(value, enum.Flag) else value
+
+    return {f.name: [plain(getattr(r, f.name)) for r in records] for f in dataclasses.fields(records[0])}
 
 
 def run_episode(env: ArmTaskEnv, controller: Controller, seed: int, *, method: str = "",

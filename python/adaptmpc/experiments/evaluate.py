@@ -15,7 +15,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from adaptmpc.experiments import records
-from adaptmpc.experiments.methods import Method, make_controller, method
+from adaptmpc.experiments.methods import Method, aliases_of, make_controller, method
 from adaptmpc.experiments.prior_cache import (
     NETWORK_PRIORS,
     hold_one_out_prior,
@@ -26,8 +26,9 @@ if TYPE_CHECKING:
     from adaptmpc.envs.env import ArmTaskEnv
     from adaptmpc.envs.specs import TaskSpec
 
-# task, its fingerprint, method, seed, data, priors, target error
-Job = tuple["TaskSpec", str, str, int, str | None, str | None, float]
+# task, its fingerprint, method (the entry itself: a Ray worker has not loaded
+# the driver's variants), seed, data, priors, target error
+Job = tuple["TaskSpec", str, Method, int, str | None, str | None, float]
 
 _ENVS: dict[tuple[TaskSpec, float], ArmTaskEnv] = {}
 
@@ -51,14 +52,14 @@ def _run_job(job: Job) -> records.Record:
     from adaptmpc.envs import make
     from adaptmpc.experiments.episodes import package_versions, run_episode
 
-    task, digest, name, seed, data, priors, target_error = job
-    single_threaded(method(name).prior in NETWORK_PRIORS)
+    task, digest, spec, seed, data, priors, target_error = job
+    single_threaded(spec.prior in NETWORK_PRIORS)
     env = _ENVS.get((task, target_error))
     if env is None:
         env = _ENVS[(task, target_error)] = make(task, target_error=target_error)
-    controller = make_controller(name, env, None if data is None else Path(data),
+    controller = make_controller(spec, env, None if data is None else Path(data),
                                  None if priors is None else Path(priors))
-    rec = run_episode(env, controller, seed, method=name).to_json()
+    rec = run_episode(env, controller, seed, method=spec.name).to_json()
     rec["versions"] = package_versions()
     rec["target_error"] = target_error
     rec["task_spec"] = digest  # computed by the driver: a worker of another version writes the same
@@ -117,8 +118,9 @@ def evaluate(tasks: Iterable[str | TaskSpec], methods: Iterable[str], seeds: Ite
     for name, given in (("tasks", tasks), ("methods", methods), ("seeds", seeds)):
         if isinstance(given, (str, bytes)) or not isinstance(given, Iterable):
             raise TypeError(f"{name} must be a list, got {type(given).__name__} {given!r}")
-    # Each task, method and seed once, in the order given.
-    methods = list(dict.fromkeys(methods))  # the tasks: once each by resolve_tasks
+    # Each task, method and seed once, in the order given; a method by its
+    # id (an old id names the method it became).
+    methods = list(dict.fromkeys(method(name).name for name in methods))  # the tasks: once each by resolve_tasks
     seeds = list(dict.fromkeys(seeds))
     for seed in seeds:
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
@@ -156,14 +158,16 @@ def _evaluate(out: Path, tasks: list[TaskSpec], methods: list[str], specs: dict[
 def _run(record_log: records.RecordLog, tasks: list[TaskSpec], digests: dict[str, str], methods: list[str],
          specs: dict[str, Method], seeds: list[int], workers: int, progress: bool, data: Path | None, priors: Path | None,
          target_error: float, backend: str, address: str | None) -> Iterator[records.Record]:
-    done = set(record_log.completed)
+    # Records written under a method's old id count as the method's.
+    renamed = aliases_of(specs)
+    done = {(t, renamed.get(m, m), s) for t, m, s in record_log.completed}
     data_arg = None if data is None else str(data)
     priors_arg = None if priors is None else str(priors)
-    jobs: list[Job] = [(t, digests[t.name], m, s, data_arg, priors_arg, float(target_error)) for t in tasks
+    jobs: list[Job] = [(t, digests[t.name], specs[m], s, data_arg, priors_arg, float(target_error)) for t in tasks
                        for m in methods for s in seeds if (t.name, m, s) not in done]
     # Fit (or load) every prior once here: forked workers inherit them
     # instead of each fitting the same prior.
-    for t, m in sorted({(prior_task(j[0]), j[2]) for j in jobs}):
+    for t, m in sorted({(prior_task(j[0]), j[2].name) for j in jobs}):
         spec = specs[m]
         if spec.needs_data:
             assert spec.prior is not None and data is not None  # checked by evaluate

@@ -1,7 +1,15 @@
-"""The one registry of the evaluated methods: what each is (its prior, whether
-it adapts, its label and the paper's Table I row) and how its controller is
-built for a task environment. The command line, the evaluator, the tables
-and the docs read ``METHODS``; adding a method is one entry.
+"""The registry of the methods a user runs (``METHODS``): the paper's
+(its Table I's five rows and its physical robot's GP row), ours (the shipped
+variant and its non-adaptive twin) and the references (the oracle, zero
+torque). Each entry says what the method is: its prior, its controller's
+options (:class:`~adaptmpc.controllers.AdaptiveOptions`), its label, the
+paper's figures, and the old ids it answered to (aliases, so that records
+written under them resume).
+
+Variants and ablations are not here: they are options values in a TOML file
+of named variants (:mod:`~adaptmpc.experiments.variants`; the project's own
+in ``bench/research/variants.toml``), which ``adaptmpc eval/table
+--variants FILE`` and the research scripts load beside the registry.
 
 Importing this module imports neither MuJoCo nor torch: the controllers and
 priors are built on demand.
@@ -9,13 +17,14 @@ priors are built on demand.
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from numpy.typing import ArrayLike
 
+from adaptmpc.controllers.adaptive import AdaptiveOptions
 from adaptmpc.controllers.base import Controller, ZeroController
 from adaptmpc.core import FloatArray, ForgettingOptions
 from adaptmpc.experiments.prior_cache import FITTED_PRIORS, PRIOR_KINDS, load_prior, prior_task
@@ -24,6 +33,26 @@ if TYPE_CHECKING:
     from adaptmpc.controllers.adaptive import AdaptiveMPC
     from adaptmpc.envs.env import ArmTaskEnv
     from adaptmpc.priors.base import DynamicsPrior
+
+# The forgetting rule of our methods: the paper's Eq. 5 with honest one-step
+# predictions (order "predict-first": the moments predict x_t before they
+# have seen it; the paper's order lets them predict a transition they have
+# just absorbed, so rho is biased low), beta at least 0.5 (honest moments of
+# a short window lose to the prior, and without a floor the window collapses)
+# and eta0 = 0.25 (the paper's 8 was set for its in-sample rho, about a
+# thousand times smaller than the honest one; with it beta sat at the floor
+# whatever happened). Chosen on development seeds: docs/notebook.md,
+# 2026-12-14 and 2026-12-15.
+HONEST_FORGETTING = ForgettingOptions(order="predict-first", beta_bounds=(0.5, 0.99), eta0=0.25)
+
+# The shipped variant: network #2 adapted online under the honest rule with
+# the divergence guard (ratio 3), a model per plan step from the prior
+# linearised along the plan, the points' rows from the arm's kinematics.
+OURS = AdaptiveOptions(forgetting=HONEST_FORGETTING, guard=3.0, horizon_model="along-plan", kinematic_rows=True)
+# Its non-adaptive twin: the same plan's models, from the prior alone.
+OURS_TWIN = AdaptiveOptions(adapt=False, horizon_model="along-plan", kinematic_rows=True)
+
+GROUPS = {"paper": "the paper's", "ours": "ours", "reference": "references", "variant": "variants"}
 
 
 @dataclass(frozen=True)
@@ -36,33 +65,20 @@ class PriorSources:
     priors: Path | None = None
 
 
-# The forgetting rule of our variants: the paper's Eq. 5 with honest
-# predictions (order "predict-first": the moments predict x_t before they
-# have seen it), beta at least 0.5 (the honest moments of a short window
-# lose to the prior, and without a floor the window collapses) and
-# eta0 = 0.25 (the paper's 8 was set for its in-sample rho, about a
-# thousand times smaller than the honest one: with it beta sat at the
-# floor whatever happened). Chosen on development seeds; the measurements
-# are in docs/notebook.md (2026-12-14, 2026-12-15).
-FIXED_FORGETTING = ForgettingOptions(order="predict-first", beta_bounds=(0.5, 0.99), eta0=0.25)
-
-
 class TaskAdaptiveMPC:
     """An :class:`~adaptmpc.controllers.AdaptiveMPC` for one task
-    environment: the task's cost and torque limits, and at every reset the
+    environment: the task's cost and torque limits, the arm's kinematics
+    when the options ask for the kinematic rows, and at every reset the
     targets the environment gives for the new episode."""
 
-    def __init__(self, env: ArmTaskEnv, prior: DynamicsPrior, *, adapt: bool = True, time_varying: bool = False,
-                 fixed_forgetting: bool = False, guard: float | None = None, kinematics: bool = False) -> None:
+    def __init__(self, env: ArmTaskEnv, prior: DynamicsPrior, options: AdaptiveOptions = AdaptiveOptions()) -> None:
         from adaptmpc.controllers.adaptive import AdaptiveMPC
         from adaptmpc.envs.env import ArmKinematics, task_cost
 
         self.env = env
-        forgetting = FIXED_FORGETTING if fixed_forgetting else ForgettingOptions()
-        self.mpc: AdaptiveMPC = AdaptiveMPC(prior, task_cost(env), u_min=-env.torque_limits,
-                                            u_max=env.torque_limits, adapt=adapt, forgetting=forgetting,
-                                            time_varying=time_varying, guard=guard,
-                                            kinematics=ArmKinematics(env) if kinematics else None)
+        self.mpc: AdaptiveMPC = AdaptiveMPC(prior, task_cost(env), options, u_min=-env.torque_limits,
+                                            u_max=env.torque_limits,
+                                            kinematics=ArmKinematics(env) if options.kinematic_rows else None)
 
     def reset(self, x0: FloatArray, *, seed: int | None = None) -> None:
         self.mpc.reset(x0, seed=seed, targets=self.env.targets_given)
@@ -76,11 +92,9 @@ class TaskAdaptiveMPC:
 
 
 def _adaptive(method: Method, env: ArmTaskEnv, sources: PriorSources) -> Controller:
-    assert method.prior is not None
+    assert method.prior is not None and method.options is not None
     prior = load_prior(method.prior, prior_task(env.task), sources.data, sources.priors)
-    return TaskAdaptiveMPC(env, prior, adapt=method.adapt, time_varying=method.time_varying,
-                           fixed_forgetting=method.fixed_forgetting, guard=method.guard,
-                           kinematics=method.kinematics)
+    return TaskAdaptiveMPC(env, prior, method.options)
 
 
 def _oracle(method: Method, env: ArmTaskEnv, sources: PriorSources) -> Controller:
@@ -95,110 +109,123 @@ def _zero(method: Method, env: ArmTaskEnv, sources: PriorSources) -> Controller:
 
 @dataclass(frozen=True)
 class Method:
-    """One evaluated method.
+    """One method.
 
     Attributes:
-        name: the name on the command line and in the records.
-        label: its row label in the tables.
+        name: its id on the command line and in the records.
+        label: its row label in the tables (beside the id).
+        group: "paper", "ours", "reference" or "variant" (:data:`GROUPS`).
         prior: the prior kind (see :mod:`~adaptmpc.experiments.prior_cache`),
             or None for a method without one.
-        adapt: whether the local model adapts online (False: MPC under the
-            prior's own model, the non-adaptive twin).
+        options: the adaptive controller's options (methods with a prior;
+            default: the paper's method).
         paper: the paper's Table I row (successes of 25 on cylinder insertion,
             cross insertion, cylinder stacking, square stacking), if any.
-        in_table: part of ``adaptmpc table`` by default.
+        aliases: older ids that name it (records under them resume).
         build: makes the controller for a task environment.
-        time_varying, fixed_forgetting, guard, kinematics: our variants'
-            parts (see :class:`~adaptmpc.controllers.AdaptiveMPC`): a model
-            per horizon step, the fixed forgetting rule
-            (:data:`FIXED_FORGETTING`), the divergence guard's
-            ratio (None: off) and the points' rows from the arm's kinematics
-            (:class:`~adaptmpc.envs.ArmKinematics`).
     """
 
     name: str
     label: str
+    group: str = "paper"
     prior: str | None = None
-    adapt: bool = True
+    options: AdaptiveOptions | None = None
     paper: tuple[int, int, int, int] | None = None
-    in_table: bool = True
+    aliases: tuple[str, ...] = field(default=())
     build: Callable[[Method, ArmTaskEnv, PriorSources], Controller] = _adaptive
-    time_varying: bool = False
-    fixed_forgetting: bool = False
-    guard: float | None = None
-    kinematics: bool = False
 
     def __post_init__(self) -> None:
+        if self.group not in GROUPS:
+            raise ValueError(f"{self.name}: group must be one of {', '.join(GROUPS)}, got {self.group!r}")
         if self.prior is not None and self.prior not in PRIOR_KINDS:
             raise ValueError(f"{self.name}: prior must be one of {', '.join(PRIOR_KINDS)}, got {self.prior!r}")
-        if self.build is _adaptive and self.prior is None:
-            raise ValueError(f"{self.name}: an adaptive method needs a prior")
+        if self.build is _adaptive:
+            if self.prior is None:
+                raise ValueError(f"{self.name}: an adaptive method needs a prior")
+            if self.options is None:
+                object.__setattr__(self, "options", AdaptiveOptions())
+            elif not isinstance(self.options, AdaptiveOptions):
+                raise TypeError(f"{self.name}: options must be AdaptiveOptions, got {type(self.options).__name__}")
 
     @property
     def needs_data(self) -> bool:
         """Whether its prior is fitted to prior data (``--data``)."""
         return self.prior in FITTED_PRIORS
 
+    @property
+    def adapt(self) -> bool:
+        """Whether it adapts online (False without a prior)."""
+        return self.options is not None and self.options.adapt
+
+
+def _paper(name: str, label: str, prior: str, paper: tuple[int, int, int, int] | None = None,
+           adapt: bool = True) -> Method:
+    return Method(name, label, "paper", prior=prior, options=AdaptiveOptions(adapt=adapt), paper=paper)
+
 
 METHODS: dict[str, Method] = {m.name: m for m in (
-    Method("adapt-linear", "adaptation + linear prior (\"regularization\")", prior="linear", paper=(10, 5, 18, 10)),
-    Method("adapt-gmm", "adaptation + GMM prior", prior="gmm", paper=(10, 6, 25, 18)),
-    Method("nn2-only", "network #2 without adaptation", prior="nn2", adapt=False, paper=(8, 1, 19, 12)),
-    Method("adapt-nn1", "adaptation + network #1", prior="nn1", paper=(14, 8, 20, 14)),
-    Method("adapt-nn2", "adaptation + network #2 (full method)", prior="nn2", paper=(19, 11, 25, 20)),
-    Method("adapt-nn2-fixed", "ours: adapt-nn2, fixed forgetting rule, divergence guard", prior="nn2",
-           fixed_forgetting=True, guard=3.0),
-    Method("adapt-nn2-tv", "ours: adapt-nn2-fixed with a model per plan step", prior="nn2",
-           time_varying=True, fixed_forgetting=True, guard=3.0),
-    Method("adapt-nn2-tvk", "ours: adapt-nn2-tv with the points' rows from the arm's kinematics", prior="nn2",
-           time_varying=True, fixed_forgetting=True, guard=3.0, kinematics=True),
-    Method("nn2-tvk-only", "ours: adapt-nn2-tvk's twin, network #2 without adaptation", prior="nn2", adapt=False,
-           time_varying=True, kinematics=True),
-    Method("nn2s-only", "ours: network nn2s (SiLU 128-128) without adaptation", prior="nn2s", adapt=False),
-    Method("adapt-nn2s-tv", "ours: network nn2s, fixed forgetting and guard, a model per plan step", prior="nn2s",
-           time_varying=True, fixed_forgetting=True, guard=3.0),
-    Method("adapt-nn2s", "ablation: network nn2s under the paper's adaptation", prior="nn2s", in_table=False),
-    Method("adapt-nn2s-fixed", "ablation: network nn2s, fixed forgetting and guard, one model", prior="nn2s",
-           fixed_forgetting=True, guard=3.0, in_table=False),
-    Method("adapt-nn2-tv-noguard", "ablation: adapt-nn2-tv without the divergence guard", prior="nn2",
-           time_varying=True, fixed_forgetting=True, in_table=False),
-    Method("adapt-nn2s-tv-paper", "ablation: network nn2s, the paper's rule, a model per plan step", prior="nn2s",
-           time_varying=True, in_table=False),
-    Method("nn2s-tv-only", "ablation: network nn2s without adaptation, linearised along the plan", prior="nn2s",
-           adapt=False, time_varying=True, in_table=False),
-    Method("nn2-tv-only", "ablation: network #2 without adaptation, linearised along the plan", prior="nn2",
-           adapt=False, time_varying=True, in_table=False),
-    Method("adapt-nn2-tv-paper", "ablation: adapt-nn2 with a model per plan step only", prior="nn2",
-           time_varying=True, in_table=False),
-    Method("gp-only", "GP without adaptation (paper: robot only, 0/15)", prior="gp", adapt=False),
-    Method("adapt-gp", "adaptation + GP prior (paper: robot only, 1/15)", prior="gp"),
-    Method("adapt-gp-fixed", "ours: adaptation + GP prior, fixed forgetting rule, divergence guard", prior="gp",
-           fixed_forgetting=True, guard=3.0),
-    Method("adapt-gp-tv", "ablation: adapt-gp-fixed's rule and guard, a model per plan step", prior="gp",
-           time_varying=True, fixed_forgetting=True, guard=3.0, in_table=False),
-    Method("oracle", "oracle (simulator's own model; ours only)", build=_oracle),
-    Method("zero", "zero torque", build=_zero, in_table=False),
+    _paper("adapt-linear", "adaptation + linear prior (\"regularization\")", "linear", (10, 5, 18, 10)),
+    _paper("adapt-gmm", "adaptation + GMM prior", "gmm", (10, 6, 25, 18)),
+    _paper("nn2-only", "network #2 without adaptation", "nn2", (8, 1, 19, 12), adapt=False),
+    _paper("adapt-nn1", "adaptation + network #1", "nn1", (14, 8, 20, 14)),
+    _paper("adapt-nn2", "adaptation + network #2 (the paper's full method)", "nn2", (19, 11, 25, 20)),
+    _paper("gp-only", "GP without adaptation (paper: robot only, 0/15)", "gp", adapt=False),
+    Method("ours-adapt-nn2", "ours: network #2 adapted online (honest forgetting, divergence guard), a model per "
+           "plan step, the points' rows from the arm's kinematics", "ours", prior="nn2", options=OURS,
+           aliases=("adapt-nn2-tvk",)),
+    Method("ours-nn2-only", "ours: the same plan without adaptation (ours-adapt-nn2's twin)", "ours", prior="nn2",
+           options=OURS_TWIN, aliases=("nn2-tvk-only",)),
+    Method("oracle", "oracle (the simulator's own model)", "reference", build=_oracle),
+    Method("zero", "zero torque", "reference", build=_zero),
 )}
-TABLE_METHODS = tuple(name for name, m in METHODS.items() if m.in_table)
+# The rows of ``adaptmpc table`` by default: every method but zero torque.
+TABLE_METHODS = tuple(name for name in METHODS if name != "zero")
+
+
+def aliases_of(methods: Mapping[str, Method]) -> dict[str, str]:
+    """{old id: id} over ``methods``."""
+    return {alias: m.name for m in methods.values() for alias in m.aliases}
+
+
+# Variants loaded in this process (adaptmpc.experiments.variants.use_variants):
+# looked up after the registry, and inherited by forked workers.
+_LOADED: dict[str, Method] = {}
+
+
+def known_methods() -> dict[str, Method]:
+    """The registry and the variants loaded in this process."""
+    return {**METHODS, **_LOADED}
+
+
+def canonical(name: str) -> str:
+    """The id of the method ``name`` names (itself, or the method of which it is an old id)."""
+    return aliases_of(known_methods()).get(name, name)
 
 
 def method(name: str) -> Method:
-    """The registry entry ``name``; a ``ValueError`` lists the known ones."""
-    if name not in METHODS:
-        raise ValueError(f"unknown method {name!r}; known: {', '.join(METHODS)}")
-    return METHODS[name]
+    """The method ``name`` names (an id or an old id, of the registry or of
+    a loaded variant); a ``ValueError`` lists the known ones."""
+    known = known_methods()
+    found = known.get(canonical(name))
+    if found is None:
+        extra = "" if _LOADED else " (variants need --variants FILE, e.g. bench/research/variants.toml)"
+        raise ValueError(f"unknown method {name!r}; known: {', '.join(known)}{extra}")
+    return found
 
 
-def make_controller(name: str, env: ArmTaskEnv, data: Path | None = None, priors: Path | None = None) -> Controller:
-    """The controller of method ``name`` for ``env``: a fitted prior is
-    fitted to the prior data in ``data`` without ``env``'s task, a network
-    prior is the one trained without it, from ``priors`` (default: shipped;
-    for a task that no network lists, the one trained on every task; a copy
-    of a registered task under another name counts as that task, see
+def make_controller(name: str | Method, env: ArmTaskEnv, data: Path | None = None,
+                    priors: Path | None = None) -> Controller:
+    """The controller of method ``name`` (an id, an old id, or a
+    :class:`Method`) for ``env``: a fitted prior is fitted to the prior data
+    in ``data`` without ``env``'s task, a network prior is the one trained
+    without it, from ``priors`` (default: shipped; for a task that no
+    network lists, the one trained on every task; a copy of a registered
+    task under another name counts as that task, see
     :func:`~adaptmpc.experiments.prior_cache.prior_task`)."""
-    spec = method(name)
+    spec = name if isinstance(name, Method) else method(name)
     return spec.build(spec, env, PriorSources(None if data is None else Path(data),
                                               None if priors is None else Path(priors)))
 
 
-__all__ = ["FIXED_FORGETTING", "METHODS", "TABLE_METHODS", "Method", "PriorSources", "TaskAdaptiveMPC", "make_controller", "method"]
+__all__ = ["GROUPS", "HONEST_FORGETTING", "METHODS", "OURS", "OURS_TWIN", "TABLE_METHODS", "Method", "PriorSources",
+           "TaskAdaptiveMPC", "aliases_of", "canonical", "known_methods", "make_controller", "method"]

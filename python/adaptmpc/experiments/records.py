@@ -15,7 +15,7 @@ import fcntl
 import json
 import logging
 import os
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 from types import TracebackType
 from typing import Any, TextIO
@@ -191,33 +191,42 @@ class RecordLog:
                     self._lock = None
 
 
-def tally(records: Iterable[Record], seeds: Iterable[int] | None = None) -> Tally:
+def tally(records: Iterable[Record], seeds: Iterable[int] | None = None,
+          renamed: Mapping[str, str] | None = None) -> Tally:
     """{method: {task: [successes, trials]}} over the records (of ``seeds``
-    only, if given), each (task, method, seed) counted once."""
+    only, if given), each (task, method, seed) counted once; ``renamed``
+    maps a method's old ids to its id (records under an old id count as the
+    method's)."""
     keep = None if seeds is None else set(seeds)
+    renamed = renamed or {}
     out: Tally = {}
     seen: set[EpisodeKey] = set()
     for r in records:
-        key = episode_key(r)
-        if (keep is not None and key[2] not in keep) or key in seen:
+        task, name, seed = episode_key(r)
+        key = (task, renamed.get(name, name), seed)
+        if (keep is not None and seed not in keep) or key in seen:
             continue
         seen.add(key)
-        cell = out.setdefault(r["method"], {}).setdefault(r["task"], [0, 0])
+        cell = out.setdefault(key[1], {}).setdefault(task, [0, 0])
         cell[0] += int(bool(r["success"]))
         cell[1] += 1
     return out
 
 
-def summarise(path: Path) -> dict[tuple[str, str], tuple[int, int]]:
-    """{(task, method): (successes, trials)} over the records in ``path``."""
-    return {(task, method): (k, n) for method, row in tally(read_records(path)).items()
+def summarise(path: Path, renamed: Mapping[str, str] | None = None) -> dict[tuple[str, str], tuple[int, int]]:
+    """{(task, method): (successes, trials)} over the records in ``path``
+    (``renamed`` as for :func:`tally`)."""
+    return {(task, method): (k, n) for method, row in tally(read_records(path), renamed=renamed).items()
             for task, (k, n) in row.items()}
 
 
-def find_episode(path: Path, task: str, method: str, seed: int) -> Record:
-    """The record of one episode (a ``KeyError`` says which is missing)."""
+def find_episode(path: Path, task: str, method: str, seed: int, renamed: Mapping[str, str] | None = None) -> Record:
+    """The record of one episode (a ``KeyError`` says which is missing);
+    ``renamed`` as for :func:`tally`."""
+    renamed = renamed or {}
     for rec in read_records(path):
-        if episode_key(rec) == (task, method, seed):
+        t, m, s = episode_key(rec)
+        if (t, renamed.get(m, m), s) == (task, method, seed):
             return rec
     raise KeyError(f"no episode ({task}, {method}, seed {seed}) in {path}")
 

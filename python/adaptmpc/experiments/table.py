@@ -17,12 +17,20 @@ from pathlib import Path
 
 from adaptmpc.envs.specs import NEW_TASKS, TASKS
 from adaptmpc.experiments.media import plot_successes
-from adaptmpc.experiments.methods import METHODS
+from adaptmpc.experiments.methods import GROUPS, Method, aliases_of, canonical, known_methods
 from adaptmpc.experiments.records import Tally, read_records, tally
 
 
 def _label(method: str) -> str:
-    return METHODS[method].label if method in METHODS else method
+    """A table row's label: the method's label with its id beside it."""
+    known = known_methods()
+    name = canonical(method)
+    return f"{known[name].label} (`{name}`)" if name in known else f"`{method}`"
+
+
+def _paper(method: str) -> tuple[int, int, int, int] | None:
+    found = known_methods().get(canonical(method))
+    return None if found is None else found.paper
 
 
 def format_successes(counts: Tally, methods: Iterable[str], width: int = 12) -> str:
@@ -54,7 +62,7 @@ ROBOT_PAPER: dict[str, dict[str, str]] = {
 }
 # The methods of ``adaptmpc table --suite new``: our best adaptive method and
 # its non-adaptive twin, the paper's full method and its twin, the oracle.
-NEW_SUITE_METHODS = ("adapt-nn2-tvk", "nn2-tvk-only", "adapt-nn2", "nn2-only", "oracle")
+NEW_SUITE_METHODS = ("ours-adapt-nn2", "ours-nn2-only", "adapt-nn2", "nn2-only", "oracle")
 
 
 def render_robot_markdown(counts: Tally, methods: Iterable[str], note: str = "",
@@ -86,7 +94,7 @@ def render_markdown(counts: Tally, methods: Iterable[str], note: str = "") -> st
             k, n = row.get(t, [0, 0])
             cells.append(f"{k}/{n}")
             k_all, n_all = k_all + k, n_all + n
-        paper = METHODS[m].paper if m in METHODS else None
+        paper = _paper(m)
         ptxt = "—" if paper is None else f"{' / '.join(map(str, paper))}; {sum(paper)}"
         lines.append(f"| {_label(m)} | " + " | ".join(cells) + f" | {k_all}/{n_all} | {ptxt} |")
     text = "\n".join(lines) + "\n"
@@ -100,14 +108,14 @@ def write_table(out: Path, methods: list[str], seeds: list[int], note: str = "",
     if suite not in SUITES:
         raise ValueError(f"suite must be one of {', '.join(SUITES)}, got {suite!r}")
     tasks = SUITES[suite]
-    counts = tally(read_records(out / "episodes.jsonl"), seeds)
+    counts = tally(read_records(out / "episodes.jsonl"), seeds, renamed=aliases_of(known_methods()))
     counts = {m: {t: c for t, c in row.items() if t in tasks} for m, row in counts.items()}
     suffix = "" if suite == "paper" else f"-{suite}"
     if suite == "paper":
         (out / "table.md").write_text(render_markdown(counts, methods, note))
         ours = [100.0 * sum(c[0] for c in counts.get(m, {}).values())
                 / max(1, sum(c[1] for c in counts.get(m, {}).values())) for m in methods]
-        paper = [None if (p := METHODS[m].paper if m in METHODS else None) is None else float(sum(p)) for m in methods]
+        paper = [None if (p := _paper(m)) is None else float(sum(p)) for m in methods]
         plot_successes(methods, ours, paper, out / "table.png")
     else:
         (out / f"table{suffix}.md").write_text(render_robot_markdown(counts, methods, note, tasks))
@@ -135,7 +143,9 @@ def measured_rate(method: str, task: str, path: Path = MEASURED_RATES) -> tuple[
         return None
     try:
         rates = json.loads(path.read_text())
-        k_n = rates["successes"].get(method, {}).get(task)
+        # the rates may name the method by an old id
+        names = [method, canonical(method), *(a for a, n in aliases_of(known_methods()).items() if n == canonical(method))]
+        k_n = next((row[task] for n in names if task in (row := rates["successes"].get(n, {}))), None)
         seeds = [int(v) for v in rates["seeds"]]
     except (ValueError, KeyError, TypeError, AttributeError) as err:
         raise ValueError(f"{path}: not a rates file of 'adaptmpc table' ({err!r})") from None
@@ -150,16 +160,34 @@ def measured_rate(method: str, task: str, path: Path = MEASURED_RATES) -> tuple[
     return int(k_n[0]), int(k_n[1]), text
 
 
-def render_methods() -> str:
-    """The method registry as a markdown table (``adaptmpc methods``; the
-    README shows it)."""
+def render_methods(methods: dict[str, Method] | None = None) -> str:
+    """The methods (default: the registry) as a markdown table, by group
+    (the README shows the registry's)."""
+    methods = known_methods() if methods is None else methods
     lines = ["| method | prior | adapts online | prior fitted to `--data` | paper, Table I (of 25 per task) |",
              "|---|---|---|---|---|"]
-    for m in METHODS.values():
-        paper = "—" if m.paper is None else " / ".join(map(str, m.paper)) + f" = {sum(m.paper)}"
-        adapts = "—" if m.prior is None else ("yes" if m.adapt else "no")
-        lines.append(f"| `{m.name}`: {m.label} | {m.prior or '—'} | {adapts} | {'yes' if m.needs_data else 'no'} | "
-                     f"{paper} |")
+    for group in GROUPS:
+        for m in (m for m in methods.values() if m.group == group):
+            paper = "—" if m.paper is None else " / ".join(map(str, m.paper)) + f" = {sum(m.paper)}"
+            adapts = "—" if m.prior is None else ("yes" if m.adapt else "no")
+            old = f" (was {', '.join(f'`{a}`' for a in m.aliases)})" if m.aliases else ""
+            lines.append(f"| `{m.name}`{old}: {m.label} | {m.prior or '—'} | {adapts} | "
+                         f"{'yes' if m.needs_data else 'no'} | {paper} |")
+    return "\n".join(lines) + "\n"
+
+
+def render_method_groups(methods: dict[str, Method]) -> str:
+    """``adaptmpc methods``: the methods by group, one line each."""
+    lines: list[str] = []
+    for group, title in GROUPS.items():
+        members = [m for m in methods.values() if m.group == group]
+        if not members:
+            continue
+        lines.append(f"{title}:")
+        width = max(len(m.name) for m in members)
+        for m in members:
+            old = f" (was {', '.join(m.aliases)})" if m.aliases else ""
+            lines.append(f"  {m.name:{width}s}  {m.label}{old}")
     return "\n".join(lines) + "\n"
 
 
@@ -181,4 +209,4 @@ def render_robustness(counts_by_offset: dict[float, Tally], methods: Iterable[st
 
 
 __all__ = ["MEASURED_RATES", "MEASURED_RATES_NEW", "NEW_SUITE_METHODS", "ROBOT_PAPER", "SUITES", "format_successes", "measured_rate",
-           "render_markdown", "render_methods", "render_robot_markdown", "render_robustness", "write_table"]
+           "render_markdown", "render_method_groups", "render_methods", "render_robot_markdown", "render_robustness", "write_table"]
