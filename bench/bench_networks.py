@@ -25,7 +25,7 @@ from adaptmpc.envs import TASKS
 from adaptmpc.experiments.evaluate import evaluate
 from adaptmpc.experiments.records import tally
 from adaptmpc.experiments.table import format_successes
-from adaptmpc.priors.networks import DynamicsNet
+from adaptmpc.priors.dynamics_net import DynamicsNet
 from adaptmpc.priors.serialization import load_network, shipped_prior
 
 METHODS = ("oracle", "nn2-only", "adapt-nn1", "adapt-nn2")

@@ -40,37 +40,46 @@ except ImportError:  # the layout before adaptmpc.experiments
         controller.reset(x)
 
 
-PART_NAMES = {"evaluate": "prior", "_adapted_model": "estimator", "_along_plan": "linearisation along the plan",
-              "_kinematic": "kinematic rows", "plan": "planner"}
+PART_NAMES = {"evaluate": "prior", "_adapted_model": "estimator", "AlongPlan": "linearisation along the plan",
+              "KinematicRows": "kinematic rows", "OneModel": "one model", "plan": "planner"}
 
 
 def wrap_parts(mpc):  # type: ignore[no-untyped-def]
-    """Wraps the parts of an AdaptiveMPC's step with timers; {part: [seconds this step]}."""
+    """Wraps the parts of an AdaptiveMPC's step with timers: the prior, the
+    estimator, each stage that makes the plan's models, the planner;
+    {part: [seconds this step]}."""
     if mpc is None:
         return None
     parts = {}
-    for owner, name in ((mpc.prior, "evaluate"), (mpc, "_adapted_model"), (mpc, "_along_plan"), (mpc, "_kinematic"),
-                        (mpc.planner, "plan")):
-        fn = getattr(owner, name, None)
-        if fn is None:
-            continue
-        acc = [0.0]
 
-        def timed(*a, _fn=fn, _acc=acc, **k):  # type: ignore[no-untyped-def]
+    def timer(fn, acc):  # type: ignore[no-untyped-def]
+        def timed(*a, **k):  # type: ignore[no-untyped-def]
             tic = time.perf_counter()
-            out = _fn(*a, **k)
-            _acc[0] += time.perf_counter() - tic
+            out = fn(*a, **k)
+            acc[0] += time.perf_counter() - tic
             return out
 
-        setattr(owner, name, timed)
-        parts[name] = acc
+        return timed
+
+    for owner, name in ((mpc.prior, "evaluate"), (mpc, "_adapted_model")):
+        if getattr(owner, name, None) is not None:
+            parts[name] = [0.0]
+            setattr(owner, name, timer(getattr(owner, name), parts[name]))
+    stages = []
+    for stage in getattr(mpc, "_plan_stages", ()):
+        parts[type(stage).__name__] = [0.0]
+        stages.append(timer(stage, parts[type(stage).__name__]))
+    mpc._plan_stages = tuple(stages)
+    parts["plan"] = [0.0]
+    mpc.planner.plan = timer(mpc.planner.plan, parts["plan"])
     return parts
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--data", type=Path, default=Path("data"))
-    parser.add_argument("--methods", default="adapt-linear")
+    parser.add_argument("--methods", default="adapt-linear",
+                        help="comma-separated method ids (the project's variants' names work too)")
     parser.add_argument("--task", default="insert-cylinder")
     parser.add_argument("--seeds", default="100,101,102,103")
     parser.add_argument("--breakdown", action="store_true")
@@ -78,6 +87,13 @@ def main() -> int:
     threadpool_limits(1)
     import adaptmpc
     from adaptmpc.envs import make
+
+    try:  # the project's variants by name, beside the registry
+        from adaptmpc.experiments.variants import use_variants
+
+        use_variants(Path(__file__).with_name("research") / "variants.toml")
+    except ImportError:  # a build from before the variants file
+        pass
 
     env = make(args.task)
     print(f"adaptmpc {adaptmpc.__file__}, task {args.task}, seeds {args.seeds}")
@@ -106,7 +122,7 @@ def main() -> int:
             records = controller.records
             estimator += [r.estimator_s for r in records]
             prior += [r.prior_s for r in records]
-            planner += [r.planner_s for r in records]
+            planner += [r.planner_s + getattr(r, "plan_models_s", 0.0) for r in records]
         ms = lambda v: 1e3 * float(np.median(v))  # noqa: E731
         print(f"{method:13s} control step {ms(steps):.3f} ms median ({1e3 * np.percentile(steps, 90):.3f} p90) "
               f"over {len(steps)} steps; estimator {ms(estimator):.3f}, prior {ms(prior):.3f}, "
@@ -114,7 +130,7 @@ def main() -> int:
         if parts:
             glue = np.asarray(steps) - np.sum([per_step[n] for n in parts], axis=0)
             print("  where a step goes (medians, ms): " + ", ".join(
-                f"{PART_NAMES[n]} {ms(per_step[n]):.3f}" for n in parts) + f", glue {ms(glue):.3f}")
+                f"{PART_NAMES.get(n, n)} {ms(per_step[n]):.3f}" for n in parts) + f", glue {ms(glue):.3f}")
     return 0
 
 

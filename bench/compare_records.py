@@ -10,6 +10,8 @@ errors (timings are ignored). It prints one row per method (episodes
 compared, how many differ, the largest differences) and exits with status 1
 when any episode differs by more than ``--tol`` or its outcome differs.
 
+Methods are compared by id: an old id (of the registry, or of the variants
+given with ``--variants FILE``) on either side names the method it became.
 The records are produced by the same command on both sides, for example
 
     OLD_PYTHON -m adaptmpc table --methods oracle,adapt-linear --seeds 100-102 --data data --out runs/before
@@ -30,12 +32,12 @@ from typing import Any
 DIAGNOSTICS = ("beta", "N", "rho", "err_emp", "err_prior")
 
 
-def load(path: Path) -> dict[tuple[str, str, int], dict[str, Any]]:
+def load(path: Path, renamed: dict[str, str]) -> dict[tuple[str, str, int], dict[str, Any]]:
     records = {}
     for line in path.read_text().splitlines():
         if line.strip():
             rec = json.loads(line)
-            records[(rec["task"], rec["method"], int(rec["seed"]))] = rec
+            records[(rec["task"], renamed.get(rec["method"], rec["method"]), int(rec["seed"]))] = rec
     return records
 
 
@@ -76,8 +78,14 @@ def main() -> int:
     parser.add_argument("before", type=Path)
     parser.add_argument("after", type=Path)
     parser.add_argument("--tol", type=float, default=1e-9, help="largest allowed difference of any compared number")
+    parser.add_argument("--variants", type=Path, default=None, help="a variants file whose old ids to map")
     args = parser.parse_args()
-    before, after = load(args.before), load(args.after)
+    from adaptmpc.experiments.methods import aliases_of, known_methods
+    from adaptmpc.experiments.variants import use_variants
+
+    use_variants(args.variants)
+    renamed = aliases_of(known_methods())
+    before, after = load(args.before, renamed), load(args.after, renamed)
     common = sorted(set(before) & set(after))
     if not common:
         print("no episode is in both files")
@@ -86,14 +94,14 @@ def main() -> int:
     for key in common:
         rows[key[1]].append(compare(before[key], after[key]))
     print(f"{len(common)} episodes in both files ({len(before)} before, {len(after)} after)")
-    print(f"{'method':14s} {'episodes':>8s} {'differ':>7s} {'outcome':>8s} {'final dist.':>12s} {'distances':>10s} "
+    print(f"{'method':36s} {'episodes':>8s} {'differ':>7s} {'outcome':>8s} {'final dist.':>12s} {'distances':>10s} "
           f"{'actions':>10s} {'diagnostics':>12s}")
     failed = False
     for method, diffs in sorted(rows.items()):
         worst = {k: max(d[k] for d in diffs) for k in diffs[0]}
         differ = sum(1 for d in diffs if d["outcome"] or max(v for k, v in d.items() if k != "outcome") > args.tol)
         failed |= differ > 0
-        print(f"{method:14s} {len(diffs):8d} {differ:7d} {int(sum(d['outcome'] for d in diffs)):8d} "
+        print(f"{method:36s} {len(diffs):8d} {differ:7d} {int(sum(d['outcome'] for d in diffs)):8d} "
               f"{worst['final_distance']:12.2e} {worst['distances']:10.2e} {worst['actions']:10.2e} "
               f"{worst['diagnostics']:12.2e}")
     print("identical within tolerance" if not failed else f"DIFFERENT (tolerance {args.tol:g})")

@@ -22,6 +22,7 @@ from hypothesis import strategies as st
 from adaptmpc.controllers import AdaptiveMPC, AdaptiveOptions, Fallback, MPCOptions
 from adaptmpc.core import ILQR, EndEffectorCost, ILQRStatus, OnlineNIW, niw_map
 from adaptmpc.priors import NIWParams
+from threads import run_in_threads
 
 DX, DU = 6, 3
 D = 2 * DX + DU
@@ -671,11 +672,7 @@ def test_solvers_in_threads_give_the_sequential_plans():
         for _ in range(5):
             got[i] = s.solve(x0, F, f, c).u
 
-    threads = [threading.Thread(target=work, args=(i,)) for i in range(3)]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join()
+    run_in_threads(work, 3)
     for g, w in zip(got, want):
         np.testing.assert_array_equal(g, w)
 

@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import threading
 
 import numpy as np
 import pytest
@@ -15,6 +14,7 @@ from adaptmpc import _reference as ref
 from adaptmpc.core import REG_FACTOR, REG_MIN, NotPositiveDefiniteError, lqr_backward
 
 from problems import random_lqr
+from threads import run_in_threads
 
 
 @given(
@@ -190,10 +190,6 @@ def test_concurrent_calls_give_the_sequential_answer():
         for _ in range(20):
             got[i] = lqr_backward(*problems[i], gamma=0.95).K
 
-    threads = [threading.Thread(target=work, args=(i,)) for i in range(4)]
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join()
+    run_in_threads(work, 4)
     for g, w in zip(got, want):
         np.testing.assert_array_equal(g, w)

@@ -12,7 +12,7 @@ import pytest
 import torch
 
 from adaptmpc.data import TransitionDataset
-from adaptmpc.priors.networks import ARCH_SPECS, DynamicsNet, arm_layout, network_inputs, train_network
+from adaptmpc.priors.dynamics_net import ARCH_SPECS, DynamicsNet, arm_layout, network_inputs, train_network
 from adaptmpc.priors import NetworkPrior, PriorContext
 from adaptmpc.priors.serialization import SHIPPED, data_hash, load_network, save_network
 from adaptmpc.experiments.training import train_prior

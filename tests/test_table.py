@@ -126,7 +126,7 @@ def test_ray_and_local_backends_give_identical_episodes(tmp_path):
         for r in recs:
             for k in timing:
                 r.pop(k)
-            for k in ("estimator_s", "prior_s", "planner_s"):
+            for k in ("estimator_s", "prior_s", "planner_s", "plan_models_s"):
                 r["diagnostics"].pop(k)
         return sorted(recs, key=lambda r: r["seed"])
 

@@ -18,7 +18,7 @@ import torch
 
 from adaptmpc.data import TransitionDataset
 from adaptmpc.envs import make
-from adaptmpc.priors.networks import network_inputs
+from adaptmpc.priors.dynamics_net import network_inputs
 from adaptmpc.priors.serialization import load_network, shipped_prior
 
 

@@ -136,9 +136,11 @@ class StepRecord:
             rho and the errors NaN at the first step).
         err_emp, err_prior: squared errors of the empirical model's and the
             prior's predictions of the newest state.
-        estimator_s, prior_s, planner_s: seconds spent in the estimator (and
-            the stages that may replace its model), the prior, and the
-            planner (the plan's models and iLQR, with the exploration draw).
+        estimator_s, prior_s, plan_models_s, planner_s: seconds spent in
+            the estimator (and the stages that may replace its model), the
+            prior at the current step, the stages that make the plan's models
+            (the prior along the plan, the kinematic rows), and the planner
+            (iLQR, with the exploration draw).
         cost: stage cost of the state and the action taken.
         status: the iLQR status name ("NO_MODEL" when nothing was planned).
         fallback: what the step fell back on
@@ -157,6 +159,7 @@ class StepRecord:
     cost: float
     status: str
     fallback: Fallback = NO_FALLBACK
+    plan_models_s: float = 0.0
 
 
 class AdaptiveMPC:
@@ -344,7 +347,7 @@ class AdaptiveMPC:
         plan = Plan(model, fallback=fallback)
         for stage in self._model_stages:
             plan = stage(step, plan)
-        t2 = time.perf_counter()
+        t2 = t_models = time.perf_counter()
         if plan.model is None:
             u, status = self.planner.hold(), "NO_MODEL"
             fallback = plan.fallback | Fallback.NO_MODEL
@@ -352,6 +355,7 @@ class AdaptiveMPC:
             self.model = plan.model  # finite: a fallback for the steps to come
             for stage in self._plan_stages:
                 plan = stage(step, plan)
+            t_models = time.perf_counter()
             assert plan.F is not None and plan.f is not None
             result, u, planned = self.planner.plan(x, plan.F, plan.f)
             status, fallback = result.status.name, plan.fallback | planned
@@ -359,8 +363,8 @@ class AdaptiveMPC:
         self.x_prev, self.u_prev = x, u
         self.records.append(StepRecord(
             beta=float(beta), N=float(N), rho=float(rho), err_emp=float(err_emp), err_prior=float(err_prior),
-            estimator_s=t2 - t1, prior_s=t1 - t0, planner_s=t3 - t2, cost=self.cost.stage(x, u),
-            status=status, fallback=fallback,
+            estimator_s=t2 - t1, prior_s=t1 - t0, planner_s=t3 - t_models, cost=self.cost.stage(x, u),
+            status=status, fallback=fallback, plan_models_s=t_models - t2,
         ))
         return u.copy()  # the caller's to change: u_prev stays the action taken
 

@@ -14,11 +14,9 @@ leaves out the change of J between q_n and q', (dJ/dq)(q' - q_n) dq'). The arm's
 any real robot (its kinematic model and the held object's tip points); the
 dynamics of the joints, contact included, stay learned and adapted.
 
-Measured (docs/notebook.md, 2026-12-15): the network prior's torque
-response of the points' velocities is 72-91 % wrong in the closed loop
-(the model planned under 73-97 %; the joints' velocities 37-41 %), and
-these rows lift adapt-nn2-tv from 103 to 119 of 128 development episodes
-(adapt-nn2-tvk).
+Why: the network prior's response of the points to the torques is far more
+wrong in the closed loop than its joints' (docs/notebook.md, 2026-12-15 and
+2026-12-17), and these rows need no learning.
 """
 
 from __future__ import annotations

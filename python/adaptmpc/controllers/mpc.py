@@ -25,13 +25,9 @@ log = logging.getLogger(__name__)
 # s of u ~ N(u_plan, s Quu^{-1}). The paper samples every action from this
 # distribution ("a small amount of Gaussian noise", so that a jammed object is
 # wiggled and the data excite the dynamics); the scale of Quu^{-1} follows
-# the cost. On the arm tasks' development seeds (100..131, never the
-# evaluation seeds), each episode with its own noise, adapt-linear succeeded
-# on 21, 18, 23, 20 of 128 with s = 0, 1e-3, 3e-3, 1e-2: the noise neither
-# helps nor hurts much there, so the default keeps the paper's method with
-# the best of these. (One noise sequence shared by all episodes gave 40 to
-# 69 of 128 depending on the sequence: the first steps, where the model is
-# still the prior, decide much of an episode.)
+# the cost. The noise neither helps nor hurts much on the arm's development
+# seeds, so the default is the best of the scales measured there
+# (docs/notebook.md, 2026-12-17: figures that lived in the comments).
 DEFAULT_EXPLORE_SCALE = 3e-3
 
 

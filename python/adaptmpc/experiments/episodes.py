@@ -30,7 +30,7 @@ class EpisodeResult:
     ``records`` list of dataclass instances, as
     :class:`~adaptmpc.controllers.AdaptiveMPC` does), one list per field of
     the record class (for the adaptive controller: beta, N, rho, err_emp,
-    err_prior, estimator_s, prior_s, planner_s, cost, status, fallback).
+    err_prior, estimator_s, prior_s, planner_s, cost, status, fallback, plan_models_s).
     """
 
     task: str

@@ -30,7 +30,7 @@ def train_prior(data: Path | TransitionDataset, arch: str, exclude: str, out: Pa
     import torch
 
     from adaptmpc.experiments.media import plot_losses
-    from adaptmpc.priors.networks import train_network
+    from adaptmpc.priors.dynamics_net import train_network
     from adaptmpc.priors.serialization import data_hash, save_network
 
     full = data if isinstance(data, TransitionDataset) else TransitionDataset.load(Path(data))

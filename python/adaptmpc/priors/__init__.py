@@ -1,7 +1,7 @@
 """Dynamics priors: the protocol and NIW parameters (:mod:`.base`), the
 Gaussian priors (:mod:`.gaussian`: linear, GMM), the GP prior (:mod:`.gp`)
 and the network prior (:mod:`.network`), with the networks and their
-training (:mod:`.networks`, needs torch) and their files
+training (:mod:`.dynamics_net`, needs torch) and their files
 (:mod:`.serialization`, with the shipped priors in ``shipped/``). Importing
 this package imports NumPy only."""
 

@@ -1,5 +1,5 @@
 """The neural-network prior (SPEC section 4): a trained dynamics network
-(:mod:`adaptmpc.priors.networks`, saved as TorchScript) linearised at every
+(:mod:`adaptmpc.priors.dynamics_net`, saved as TorchScript) linearised at every
 step. torch is imported when a prior is loaded."""
 
 from __future__ import annotations
@@ -87,7 +87,7 @@ class NetworkPrior(LinearisedPrior):
         batched over the rows (a few tensor operations on the module's
         weights, whatever T; equal to T calls of :meth:`linearize` to
         rounding). The arguments are checked first (shapes, finite values)."""
-        from adaptmpc.priors.networks import activate, activate_grad
+        from adaptmpc.priors.dynamics_net import activate, activate_grad
 
         X_prev, U_prev, X, U = self._trajectory(X_prev, U_prev, X, U)
         torch = self._torch

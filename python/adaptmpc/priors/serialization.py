@@ -74,7 +74,7 @@ def file_sha256(path: Path) -> str:
 
 def save_network(model: Any, path: Path, manifest: dict[str, Any], tuple_mean: np.ndarray, tuple_cov: np.ndarray,
                  residual_cov: np.ndarray) -> Path:
-    """Scripts ``model`` (a :class:`~adaptmpc.priors.networks.DynamicsNet`) in
+    """Scripts ``model`` (a :class:`~adaptmpc.priors.dynamics_net.DynamicsNet`) in
     float64 with the prior's buffers, writes ``path`` and the manifest beside
     it (each to a temporary name first, then renamed); returns ``path``."""
     import torch
@@ -155,7 +155,7 @@ def load_manifest(path: Path) -> dict[str, Any]:
 
 def _check_module(module: Any, meta: dict[str, Any], path: Path) -> None:
     """Refuses a module that is not the network its manifest describes."""
-    from adaptmpc.priors.networks import ARCH_SPECS, ARCHS
+    from adaptmpc.priors.dynamics_net import ARCH_SPECS, ARCHS
 
     arch, dx, du = meta["arch"], meta["dx"], meta["du"]
     if arch not in ARCHS:

@@ -86,15 +86,10 @@ class ArchSpec:
 # nn1 and nn2 are the paper's networks #1 and #2 (two ReLU layers of 60 and
 # 40 units). nn2s is ours: network #2's inputs with two SiLU layers of 128,
 # whose Jacobian varies smoothly with the state (a ReLU network's jumps
-# between linear regions): on the stack-square split of the standard data
-# its free-motion Jacobian errors are A 0.83 and B 0.25 against 1.33 and 0.41
-# for nn2 (both without weight decay). All three train with weight decay 1
-# (the paper does not state its networks' regularisation): a smoother fit
-# whose validation error on the training tasks is higher but which predicts
-# the held-out task far better in the closed loop (development seeds
-# 100-131: adapt-nn2-tv 103/128 with it, 44 without; adapt-nn2s-tv 98
-# against 65; 0 and 1 compared for every network, 0.1 and 3 also for the
-# smooth ones; docs/notebook.md, 2026-12-14).
+# between linear regions). All three train with weight decay 1 (the paper
+# does not state its networks' regularisation): a smoother fit, whose
+# validation error on the training tasks is higher but which predicts the
+# held-out task far better in the closed loop (docs/notebook.md, 2026-12-14 and 2026-12-17).
 ARCH_SPECS: dict[str, ArchSpec] = {
     "nn1": ArchSpec(False, HIDDEN, "relu", 1.0),
     "nn2": ArchSpec(True, HIDDEN, "relu", 1.0),
