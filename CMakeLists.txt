@@ -107,6 +107,7 @@ if(SKBUILD)
     python_add_library(_core_${variant} MODULE
       cpp/bindings/module.cpp
       cpp/bindings/register_lqr.cpp
+      cpp/bindings/register_cost.cpp
       cpp/bindings/register_ilqr.cpp
       cpp/bindings/register_niw.cpp
       cpp/bindings/register_kernels.cpp

@@ -171,10 +171,24 @@ inline Array to_array(const Vec& v) {
   return a;
 }
 
+// A (n,) array of finite entries, returned as given.
+inline Array checked_vec(Array a, const char* name, const char* what, py::ssize_t n) {
+  expect_shape(a, name, what, {n});
+  expect_finite(a, name);
+  return a;
+}
+
 inline CRowMap row_map(const Array& a, py::ssize_t rows, py::ssize_t cols) {
   return CRowMap(a.data(), rows, cols);
 }
 
 inline CVecMap vec_map(const Array& a) { return CVecMap(a.data(), a.size()); }
+
+// The (P, 3) targets of P points, finite.
+inline RowMat checked_targets(Array targets, py::ssize_t P) {
+  expect_shape(targets, "targets", "(P, 3)", {P, 3});
+  expect_finite(targets, "targets");
+  return row_map(targets, P, 3);
+}
 
 }  // namespace adaptmpc::bind

@@ -14,6 +14,7 @@ namespace py = pybind11;
 
 namespace adaptmpc::bind {
 void register_lqr(py::module_& m);
+void register_cost(py::module_& m);
 void register_ilqr(py::module_& m);
 void register_niw(py::module_& m);
 void register_kernels(py::module_& m);
@@ -51,6 +52,7 @@ PYBIND11_MODULE(ADAPTMPC_MODULE, m) {
   py::register_local_exception<adaptmpc::DegenerateCovariance>(m, "DegenerateCovarianceError",
                                                                 linalg.attr("LinAlgError"));
   adaptmpc::bind::register_lqr(m);
+  adaptmpc::bind::register_cost(m);
   adaptmpc::bind::register_ilqr(m);
   adaptmpc::bind::register_niw(m);
   adaptmpc::bind::register_kernels(m);
