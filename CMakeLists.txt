@@ -32,6 +32,9 @@ set(ADAPTMPC_CORE_SOURCES
   cpp/src/niw.cpp
   cpp/src/dense.cpp
   cpp/src/kernel_timings.cpp
+  cpp/src/mlp.cpp
+  cpp/src/plan_models.cpp
+  cpp/src/chain.cpp
 )
 
 adaptmpc_select_variants(ADAPTMPC_SELECTED)
@@ -110,6 +113,8 @@ if(SKBUILD)
       cpp/bindings/register_cost.cpp
       cpp/bindings/register_ilqr.cpp
       cpp/bindings/register_niw.cpp
+      cpp/bindings/register_mlp.cpp
+      cpp/bindings/register_plan.cpp
       cpp/bindings/register_kernels.cpp
       WITH_SOABI)
     target_link_libraries(_core_${variant} PRIVATE adaptmpc_core_${variant} pybind11::headers)

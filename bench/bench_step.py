@@ -40,7 +40,8 @@ except ImportError:  # the layout before adaptmpc.experiments
         controller.reset(x)
 
 
-PART_NAMES = {"evaluate": "prior", "_adapted_model": "estimator", "AlongPlan": "linearisation along the plan",
+PART_NAMES = {"evaluate": "prior", "linearize": "prior", "_adapted_model": "estimator",
+              "_adapted_linearized": "estimator", "AlongPlan": "linearisation along the plan",
               "KinematicRows": "kinematic rows", "OneModel": "one model", "plan": "planner"}
 
 
@@ -61,17 +62,16 @@ def wrap_parts(mpc):  # type: ignore[no-untyped-def]
 
         return timed
 
-    for owner, name in ((mpc.prior, "evaluate"), (mpc, "_adapted_model")):
+    def part(name):  # type: ignore[no-untyped-def]
+        # the accumulator of a part's label: two functions with one label (the prior's two ways in) add up
+        return parts.setdefault(PART_NAMES.get(name, name), [0.0])
+
+    for owner, name in ((mpc.prior, "evaluate"), (mpc.prior, "linearize"), (mpc, "_adapted_model"),
+                        (mpc, "_adapted_linearized")):
         if getattr(owner, name, None) is not None:
-            parts[name] = [0.0]
-            setattr(owner, name, timer(getattr(owner, name), parts[name]))
-    stages = []
-    for stage in getattr(mpc, "_plan_stages", ()):
-        parts[type(stage).__name__] = [0.0]
-        stages.append(timer(stage, parts[type(stage).__name__]))
-    mpc._plan_stages = tuple(stages)
-    parts["plan"] = [0.0]
-    mpc.planner.plan = timer(mpc.planner.plan, parts["plan"])
+            setattr(owner, name, timer(getattr(owner, name), part(name)))
+    mpc._plan_stages = tuple(timer(stage, part(type(stage).__name__)) for stage in getattr(mpc, "_plan_stages", ()))
+    mpc.planner.plan = timer(mpc.planner.plan, part("plan"))
     return parts
 
 
@@ -130,7 +130,7 @@ def main() -> int:
         if parts:
             glue = np.asarray(steps) - np.sum([per_step[n] for n in parts], axis=0)
             print("  where a step goes (medians, ms): " + ", ".join(
-                f"{PART_NAMES.get(n, n)} {ms(per_step[n]):.3f}" for n in parts) + f", glue {ms(glue):.3f}")
+                f"{n} {ms(per_step[n]):.3f}" for n in parts) + f", glue {ms(glue):.3f}")
     return 0
 
 

@@ -17,6 +17,8 @@ void register_lqr(py::module_& m);
 void register_cost(py::module_& m);
 void register_ilqr(py::module_& m);
 void register_niw(py::module_& m);
+void register_mlp(py::module_& m);
+void register_plan(py::module_& m);
 void register_kernels(py::module_& m);
 }  // namespace adaptmpc::bind
 
@@ -55,6 +57,8 @@ PYBIND11_MODULE(ADAPTMPC_MODULE, m) {
   adaptmpc::bind::register_cost(m);
   adaptmpc::bind::register_ilqr(m);
   adaptmpc::bind::register_niw(m);
+  adaptmpc::bind::register_mlp(m);
+  adaptmpc::bind::register_plan(m);
   adaptmpc::bind::register_kernels(m);
   m.def(
       "build_info",

@@ -1,7 +1,9 @@
 // Bindings of the iLQR solver and its box-QP.
 #include <pybind11/stl.h>
 
+#include <Eigen/Cholesky>
 #include <atomic>
+#include <cmath>
 #include <memory>
 #include <optional>
 
@@ -22,6 +24,48 @@ struct ILQRHolder {
   RowMat targets;
   std::atomic<bool> busy{false};
 };
+
+// The checks of a solve's arguments, then the solve with the GIL released
+// (the holder marked busy). Throws what the checks find.
+ILQRStatus checked_solve(ILQRHolder& h, const Array& x0, const Array& F, const Array& f, const EndEffectorCost& cost,
+                         const Array& u_init, const std::optional<Array>& targets) {
+  ILQR& s = *h.solver;
+  const py::ssize_t T = s.T(), dx = s.dx(), du = s.du(), n = dx + du;
+  if (cost.dx() != dx || cost.du() != du)
+    throw py::value_error("cost has (dx, du) = (" + std::to_string(cost.dx()) + ", " + std::to_string(cost.du()) +
+                          "), the solver (" + std::to_string(dx) + ", " + std::to_string(du) + ")");
+  checked_vec(x0, "x0", "(dX,)", dx);
+  // One model for every step (F (dX, dX+dU), f (dX,)), or a stack of T.
+  if (F.ndim() != 2 && F.ndim() != 3)
+    throw py::value_error("F must be one model (dX, dX+dU) = (" + std::to_string(dx) + ", " + std::to_string(n) +
+                          ") or a stack of T (T, dX, dX+dU) = (" + std::to_string(T) + ", " + std::to_string(dx) +
+                          ", " + std::to_string(n) + "), got " + shape_string(F));
+  const bool invariant = F.ndim() == 2;
+  if (invariant) {
+    expect_shape(F, "F", "(dX, dX+dU) or (T, dX, dX+dU)", {dx, n});
+    expect_shape(f, "f", "(dX,), as F is one model", {dx});
+  } else {
+    expect_shape(F, "F", "(T, dX, dX+dU)", {T, dx, n});
+    expect_shape(f, "f", "(T, dX)", {T, dx});
+  }
+  expect_shape(u_init, "u_init", "(T, dU)", {T, du});
+  expect_finite(F, "F");
+  expect_finite(f, "f");
+  expect_finite(u_init, "u_init");
+  // The solve's targets, copied (P x 3 numbers) while the GIL is held: a
+  // set_targets() on the cost from another thread cannot reach the solve.
+  const py::ssize_t P = static_cast<py::ssize_t>(cost.points());
+  if (targets) {
+    h.targets = checked_targets(*targets, P);
+  } else {
+    h.targets = cost.targets();
+  }
+  py::gil_scoped_release release;
+  const int Ti = static_cast<int>(T), dxi = static_cast<int>(dx), ni = static_cast<int>(n);
+  const ILQRDynamics dyn{ConstStack(F.data(), Ti, dxi, ni, invariant), ConstStack(f.data(), Ti, dxi, 1, invariant)};
+  const RetargetedCost planned(cost, h.targets.data());
+  return s.solve(vec_map(x0), dyn, planned, ConstStack(u_init.data(), Ti, 1, static_cast<int>(du)));
+}
 
 }  // namespace
 
@@ -111,76 +155,57 @@ void register_ilqr(py::module_& m) {
            [](ILQRHolder& h, Array x0, Array F, Array f, const EndEffectorCost& cost, Array u_init,
               std::optional<Array> targets) {
              ILQR& s = *h.solver;
-             const py::ssize_t T = s.T(), dx = s.dx(), du = s.du(), n = dx + du;
-             if (cost.dx() != dx || cost.du() != du)
-               throw py::value_error("cost has (dx, du) = (" + std::to_string(cost.dx()) + ", " +
-                                     std::to_string(cost.du()) + "), the solver (" +
-                                     std::to_string(dx) + ", " + std::to_string(du) + ")");
-             checked_vec(x0, "x0", "(dX,)", dx);
-             // One model for every step (F (dX, dX+dU), f (dX,)), or a stack of T.
-             if (F.ndim() != 2 && F.ndim() != 3)
-               throw py::value_error("F must be one model (dX, dX+dU) = (" + std::to_string(dx) + ", " +
-                                     std::to_string(n) + ") or a stack of T (T, dX, dX+dU) = (" +
-                                     std::to_string(T) + ", " + std::to_string(dx) + ", " +
-                                     std::to_string(n) + "), got " + shape_string(F));
-             const bool invariant = F.ndim() == 2;
-             if (invariant) {
-               expect_shape(F, "F", "(dX, dX+dU) or (T, dX, dX+dU)", {dx, n});
-               expect_shape(f, "f", "(dX,), as F is one model", {dx});
-             } else {
-               expect_shape(F, "F", "(T, dX, dX+dU)", {T, dx, n});
-               expect_shape(f, "f", "(T, dX)", {T, dx});
-             }
-             expect_shape(u_init, "u_init", "(T, dU)", {T, du});
-             expect_finite(F, "F");
-             expect_finite(f, "f");
-             expect_finite(u_init, "u_init");
+             const py::ssize_t T = s.T(), dx = s.dx(), du = s.du();
              BusyGuard busy(h.busy, "ILQR");
-             // The solve's targets, copied (P x 3 numbers) while the GIL is
-             // held: a set_targets() on the cost from another thread cannot
-             // reach the solve.
-             const py::ssize_t P = static_cast<py::ssize_t>(cost.points());
-             if (targets) {
-               h.targets = checked_targets(*targets, P);
-             } else {
-               h.targets = cost.targets();
-             }
+             const ILQRStatus status = checked_solve(h, x0, F, f, cost, u_init, targets);
              Array X = new_array({T + 1, dx}), U = new_array({T, du}), K = new_array({T, du, dx}),
                    k = new_array({T, du}), Quu = new_array({T, du, du});
-             double* Xp = X.mutable_data();
-             double* Up = U.mutable_data();
-             double* Kp = K.mutable_data();
-             double* kp = k.mutable_data();
-             double* Qp = Quu.mutable_data();
-             ILQRStatus status;
-             std::vector<double> costs;
-             int iterations = 0;
-             double reg = 0.0;
-             {
-               py::gil_scoped_release release;
-               const int Ti = static_cast<int>(T), dxi = static_cast<int>(dx), ni = static_cast<int>(n);
-               const ILQRDynamics dyn{ConstStack(F.data(), Ti, dxi, ni, invariant),
-                                      ConstStack(f.data(), Ti, dxi, 1, invariant)};
-               const RetargetedCost planned(cost, h.targets.data());
-               status = s.solve(vec_map(x0), dyn, planned, ConstStack(u_init.data(), Ti, 1, static_cast<int>(du)));
-               RowMap(Xp, T + 1, dx) = s.X();
-               RowMap(Up, T, du) = s.U();
-               RowMap(kp, T, du) = s.k();
-               for (py::ssize_t t = 0; t < T; ++t) {
-                 RowMap(Kp + t * du * dx, du, dx) = s.K()[static_cast<std::size_t>(t)];
-                 RowMap(Qp + t * du * du, du, du) = s.Quu()[static_cast<std::size_t>(t)];
-               }
-               costs = s.costs();
-               iterations = s.iterations();
-               reg = s.reg();
+             RowMap(X.mutable_data(), T + 1, dx) = s.X();
+             RowMap(U.mutable_data(), T, du) = s.U();
+             RowMap(k.mutable_data(), T, du) = s.k();
+             for (py::ssize_t t = 0; t < T; ++t) {
+               RowMap(K.mutable_data() + t * du * dx, du, dx) = s.K()[static_cast<std::size_t>(t)];
+               RowMap(Quu.mutable_data() + t * du * du, du, du) = s.Quu()[static_cast<std::size_t>(t)];
              }
-             return py::make_tuple(X, U, K, k, Quu, costs, iterations, static_cast<int>(status),
-                                   reg);
+             return py::make_tuple(X, U, K, k, Quu, s.costs(), s.iterations(), static_cast<int>(status), s.reg());
            },
            py::arg("x0"), py::arg("F"), py::arg("f"), py::arg("cost"), py::arg("u_init"),
            py::arg("targets") = py::none(),
            "Runs iLQR against the cost's targets or the (P, 3) targets given; returns (X, U, K, k, Quu, costs, "
-           "iterations, status, reg).");
+           "iterations, status, reg).")
+      .def("solve_step",
+           [](ILQRHolder& h, Array x0, Array F, Array f, const EndEffectorCost& cost, Array u_init) {
+             ILQR& s = *h.solver;
+             const py::ssize_t T = s.T(), du = s.du();
+             BusyGuard busy(h.busy, "ILQR");
+             const ILQRStatus status = checked_solve(h, x0, F, f, cost, u_init, std::nullopt);
+             Array U = new_array({T, du});
+             RowMap(U.mutable_data(), T, du) = s.U();
+             return py::make_tuple(U, to_array(Mat(s.Quu()[0])), static_cast<int>(status));
+           },
+           py::arg("x0"), py::arg("F"), py::arg("f"), py::arg("cost"), py::arg("u_init"),
+           "A control step's solve, only what the controller reads: (U, Quu[0], status).");
+
+  m.def(
+      "exploration_draw",
+      [](Array Quu, Array z, double scale) -> py::object {
+        expect_ndim(Quu, "Quu", "(n, n)", 2);
+        const py::ssize_t n = Quu.shape(0);
+        expect_shape(Quu, "Quu", "(n, n)", {n, n});
+        expect_finite(Quu, "Quu");
+        checked_vec(z, "z", "(n,), n as Quu is (n, n)", n);
+        if (!(scale >= 0.0 && std::isfinite(scale)))
+          throw py::value_error("scale must be finite and >= 0, got " + std::to_string(scale));
+        Eigen::LLT<Mat> llt(Mat(row_map(Quu, n, n)));
+        if (llt.info() != Eigen::Success) return py::none();
+        Vec w = vec_map(z);
+        llt.matrixU().solveInPlace(w);  // L^{-T} z: covariance (L L^T)^{-1}
+        w *= std::sqrt(scale);
+        return to_array(w);
+      },
+      py::arg("Quu"), py::arg("z"), py::arg("scale"),
+      "sqrt(scale) L^{-T} z for Quu = L L^T (a draw of N(0, scale Quu^{-1}) from z ~ N(0, I)); None when Quu is "
+      "not positive definite.");
 }
 
 }  // namespace adaptmpc::bind

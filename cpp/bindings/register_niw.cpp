@@ -154,7 +154,8 @@ void register_niw(py::module_& m) {
         return a;
       });
 
-  py::class_<EstimatorHolder>(m, "AdaptiveEstimator", py::module_local())
+  py::class_<EstimatorHolder> estimator_class(m, "AdaptiveEstimator", py::module_local());
+  estimator_class
       .def(py::init([](int dx, int du, double eta0, double nu0, std::pair<double, double> beta_bounds,
                        std::pair<double, double> n_bounds, double ridge, double beta_init,
                        double n_init, bool predict_first) {
@@ -240,6 +241,58 @@ void register_niw(py::module_& m) {
           },
           py::arg("Phi"), py::arg("mu0"), py::arg("m"), py::arg("n0"),
           "The posterior dynamics without a new transition; returns the same tuple as step().");
+
+  // The linearised prior's steps (set_linearized_prior, then step or
+  // posterior); None when the prior's parameters overflow.
+  auto linearized = [](EstimatorHolder& h, const Array* p, const Array& x, const Array& u, const Array& f,
+                       const Array& J, double alpha, const Array& S, double m_, double n0) -> py::object {
+    const py::ssize_t dx = h.est.dx(), du = h.est.du(), d = h.est.dim(), n_in = h.est.n_in(), n_out = d - n_in;
+    if (p != nullptr) expect_tuple(*p, "(dim,) = [x_prev; u_prev; x]", d);
+    checked_vec(x, "x", "(dX,)", dx);
+    checked_vec(u, "u", "(dU,)", du);
+    checked_vec(f, "f", "(dX,)", dx);
+    expect_shape(J, "J", "(dX, dX+dU)", {dx, dx + du});
+    expect_finite(J, "J");
+    expect_cov(S, "S", "(dX, dX)", dx);
+    expect_positive(alpha, "alpha");
+    expect_positive(m_, "m");
+    expect_positive(n0, "n0");
+    Array Fxu = new_array({n_out, n_in}), fc = new_array({n_out}), F = new_array({n_out, n_out});
+    BusyGuard busy(h.busy, "estimator");
+    EstimatorStatus status;
+    bool finite = false;
+    {
+      py::gil_scoped_release release;
+      finite = h.est.set_linearized_prior(vec_map(x), vec_map(u), vec_map(f), row_map(J, dx, dx + du), alpha,
+                                          Eigen::Map<const Mat>(S.data(), dx, dx), n0);
+    }
+    if (!finite) return py::none();  // with the GIL held
+    {
+      py::gil_scoped_release release;
+      const Mat& Phi = h.est.linearized_Phi();
+      const Vec& mu0 = h.est.linearized_mu0();
+      Eigen::Map<Mat> FxuT(Fxu.mutable_data(), n_in, n_out), Fm(F.mutable_data(), n_out, n_out);
+      VecMap fcm(fc.mutable_data(), n_out);
+      status = p != nullptr ? h.est.step(vec_map(*p), Phi, mu0, m_, n0, FxuT, fcm, Fm)
+                            : h.est.posterior(Phi, mu0, m_, n0, FxuT, fcm, Fm);
+    }
+    return estimator_result(status, h.est, Fxu, fc, F);
+  };
+  estimator_class
+      .def(
+          "step_linearized",
+          [linearized](EstimatorHolder& h, Array p, Array x, Array u, Array f, Array J, double alpha, Array S,
+                       double m_, double n0) { return linearized(h, &p, x, u, f, J, alpha, S, m_, n0); },
+          py::arg("p"), py::arg("x"), py::arg("u"), py::arg("f"), py::arg("J"), py::arg("alpha"), py::arg("S"),
+          py::arg("m"), py::arg("n0"),
+          "step() under the NIW parameters of a model linearised at (x, u): mu0 = [x; u; f], Phi = n0 [[alpha I, "
+          "alpha J^T], [alpha J, alpha J J^T + S]], built in the core; None when they overflow.")
+      .def(
+          "posterior_linearized",
+          [linearized](EstimatorHolder& h, Array x, Array u, Array f, Array J, double alpha, Array S, double m_,
+                       double n0) { return linearized(h, nullptr, x, u, f, J, alpha, S, m_, n0); },
+          py::arg("x"), py::arg("u"), py::arg("f"), py::arg("J"), py::arg("alpha"), py::arg("S"), py::arg("m"),
+          py::arg("n0"), "posterior() under the NIW parameters of a linearised model; None when they overflow.");
 
   m.def(
       "niw_map",

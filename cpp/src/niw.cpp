@@ -193,7 +193,8 @@ AdaptiveEstimator::AdaptiveEstimator(int dx, int du, ForgettingOptions opts, dou
     : dx_(dx), du_(du), opts_(opts), beta_init_(beta_init), n_init_(n_init), beta_(beta_init),
       N_(n_init), moments_(2 * dx + du), rule_(2 * dx + du, dx + du, opts),
       cond_(2 * dx + du, dx + du), S_hat_(Mat::Zero(2 * dx + du, 2 * dx + du)),
-      Sigma_(Mat::Zero(2 * dx + du, 2 * dx + du)), mu_(2 * dx + du) {
+      Sigma_(Mat::Zero(2 * dx + du, 2 * dx + du)), mu_(2 * dx + du),
+      Phi_lin_(Mat::Zero(2 * dx + du, 2 * dx + du)), JJt_(dx, dx), Jc_(dx, dx + du), mu0_lin_(2 * dx + du) {
   // Only the lower triangles of S_hat_ and Sigma_ are ever written; the zero
   // upper ones are copied along by block copies and never read.
   const double nan = std::numeric_limits<double>::quiet_NaN();
@@ -251,6 +252,29 @@ EstimatorStatus AdaptiveEstimator::posterior(const Eigen::Ref<const Mat>& Phi,
   niw_map_lower(moments_.mean(), S_hat_, N_, Phi, mu0, m, n0, mu_, Sigma_);
   if (!cond_.try_condition(mu_, Sigma_, opts_.ridge, Fxu_T, fc, F)) return EstimatorStatus::kDegenerate;
   return EstimatorStatus::kOk;
+}
+
+bool AdaptiveEstimator::set_linearized_prior(const Eigen::Ref<const Vec>& x, const Eigen::Ref<const Vec>& u,
+                                             const Eigen::Ref<const Vec>& f, const CRowMap& J, double alpha,
+                                             const Eigen::Ref<const Mat>& S, double n0) {
+  const int n = dx_ + du_;
+  mu0_lin_.head(dx_) = x;
+  mu0_lin_.segment(dx_, du_) = u;
+  mu0_lin_.tail(dx_) = f;
+  // The lower triangle of Phi (all that the step reads): n0 alpha I over
+  // [x; u], n0 alpha J below it, n0 (alpha J J^T + S) in the corner.
+  const double a = n0 * alpha;
+  auto xu = Phi_lin_.topLeftCorner(n, n);
+  xu.setZero();
+  xu.diagonal().setConstant(a);
+  Phi_lin_.bottomLeftCorner(dx_, n) = a * J;
+  // J J^T (symmetric): its upper triangle, then mirrored. The product's A
+  // is J column-major (a copy), B(k, j) = J(j, k) read from the row-major J.
+  Jc_ = J;
+  small_product_upper(dx_, n, 1.0, Jc_.data(), dx_, J.data(), 1, n, false, JJt_.data(), dx_);
+  mirror_upper(JJt_.data(), dx_, dx_);
+  Phi_lin_.bottomRightCorner(dx_, dx_) = a * JJt_ + n0 * S;
+  return Phi_lin_.allFinite() && mu0_lin_.allFinite();
 }
 
 }  // namespace adaptmpc

@@ -8,9 +8,12 @@
 #include <new>
 #include <random>
 
+#include "adaptmpc/chain.hpp"
 #include "adaptmpc/ilqr.hpp"
 #include "adaptmpc/lqr.hpp"
+#include "adaptmpc/mlp.hpp"
 #include "adaptmpc/niw.hpp"
+#include "adaptmpc/plan_models.hpp"
 
 static std::atomic<long> g_news{0};
 
@@ -139,6 +142,73 @@ int main() {
     Phi(0, 0) += 1e-3;
     first.step(p, Phi, mu0, 1.0, 1.0, Fxu_T, fc, Fc);
   });
+
+  // The estimator under a linearised prior, its parameters built in the core.
+  {
+    const Vec xs = Vec::Random(dx), us = Vec::Random(du), fs = Vec::Random(dx);
+    const RowMat Jl = 0.1 * RowMat::Random(dx, n);
+    const Mat Sres = 0.01 * Mat::Identity(dx, dx);
+    expect_no_alloc("AdaptiveEstimator::set_linearized_prior + step", [&] {
+      estimator.set_linearized_prior(xs, us, fs, CRowMap(Jl.data(), dx, n), 0.5, Sres, 1.0);
+      estimator.step(p, estimator.linearized_Phi(), estimator.linearized_mu0(), 1.0, 1.0, Fxu_T, fc, Fc);
+    });
+  }
+
+  // The plan's models: the network along the plan, the rollout, the shift,
+  // the chain kinematics and the points' rows.
+  {
+    const int h1 = 60, h2 = 40, n_acc = 16;
+    MLPWeights w{dx, du, true, Activation::kSiLU, Mat::Random(h1, 2 * n) * 0.1, Mat::Random(h2, h1) * 0.1,
+                 Mat::Random(n_acc, h2) * 0.1, Vec::Random(h1), Vec::Random(h2), Vec::Random(n_acc),
+                 Vec::Zero(2 * n), Vec::Ones(2 * n), Vec::Zero(n_acc), Vec::Ones(n_acc),
+                 Mat::Identity(dx, n), Mat::Zero(dx, n_acc)};
+    for (int k = 0; k < n_acc; ++k) w.gain(k, k) = 0.01;
+    DynamicsMLP mlp(std::move(w));
+    std::vector<double> Fp(T * dx * n), fp(T * dx), Xs(T * dx), Us(T * du), fk(T * dx), Jk(T * dx * n);
+    fill(Xs.data(), Xs.size(), 0.1);
+    fill(Us.data(), Us.size(), 0.1);
+    const Vec xs = Vec::Random(dx);
+    const RowMat Fxu = RowMap(Fd.data(), dx, n);  // the first of the iLQR problem's models
+    const Vec fcs = Vec::Zero(dx);
+    mlp.linearize(ConstStack(Xs.data(), 1, dx, 1), ConstStack(Us.data(), 1, du, 1), ConstStack(Xs.data(), 1, dx, 1),
+                  ConstStack(Us.data(), 1, du, 1), Stack(fk.data(), 1, dx, 1), Stack(Jk.data(), 1, dx, n));
+    const Vec f0 = VecMap(fk.data(), dx);
+    const RowMat J0 = RowMap(Jk.data(), dx, n);
+    expect_no_alloc("DynamicsMLP::linearize (T contexts)", [&] {
+      mlp.linearize(ConstStack(Xs.data(), T, dx, 1), ConstStack(Us.data(), T, du, 1), ConstStack(Xs.data(), T, dx, 1),
+                    ConstStack(Us.data(), T, du, 1), Stack(fk.data(), T, dx, 1), Stack(Jk.data(), T, dx, n));
+    });
+    expect_no_alloc("DynamicsMLP::along_plan", [&] {
+      mlp.along_plan(xs, ConstStack(Us.data(), T, 1, du), CRowMap(Fxu.data(), dx, n), fcs, f0,
+                     CRowMap(J0.data(), dx, n), Stack(Fp.data(), T, dx, n), Stack(fp.data(), T, dx, 1));
+    });
+    std::vector<double> Xr((T + 1) * dx);
+    expect_no_alloc("rollout", [&] {
+      rollout(xs, ConstStack(Fp.data(), T, dx, n), ConstStack(fp.data(), T, dx, 1), ConstStack(Us.data(), T, 1, du),
+              Stack(Xr.data(), T + 1, 1, dx));
+    });
+    expect_no_alloc("shift_along", [&] {
+      shift_along(CRowMap(Fxu.data(), dx, n), fcs, ConstStack(fk.data(), T, dx, 1), ConstStack(Jk.data(), T, dx, n),
+                  ConstStack(Xs.data(), T, 1, dx), ConstStack(Us.data(), T, 1, du), Stack(Fp.data(), T, dx, n),
+                  Stack(fp.data(), T, dx, 1));
+    });
+    std::vector<ChainBody> bodies;
+    std::vector<ChainJoint> joints;
+    for (int b = 0; b < 7; ++b) {
+      bodies.push_back({b - 1, {0.0, 0.1, 0.2}, {1.0, 0.0, 0.0, 0.0}});
+      joints.push_back({b, b, b != 3, {0.0, 0.0, 0.05}, {b % 2 == 0 ? 1.0 : 0.0, b % 2 == 0 ? 0.0 : 1.0, 0.0}, 0.0});
+    }
+    ChainKinematics chain(bodies, joints, {{6, {0.1, 0.0, 0.0}}, {6, {0.0, 0.1, 0.0}}, {5, {0.0, 0.0, 0.1}}}, 7);
+    std::vector<double> Q(T * 7), P(T * 9), Jp(T * 9 * 7);
+    fill(Q.data(), Q.size(), 0.5);
+    expect_no_alloc("ChainKinematics::batch", [&] {
+      chain.batch(ConstStack(Q.data(), T, 1, 7), Stack(P.data(), T, 9, 1), Stack(Jp.data(), T, 9, 7));
+    });
+    expect_no_alloc("kinematic_rows", [&] {
+      kinematic_rows(StateLayoutView{0, 7, 7, 14, 23, 9}, ConstStack(Q.data(), T, 1, 7), ConstStack(P.data(), T, 9, 1),
+                     ConstStack(Jp.data(), T, 9, 7), Stack(Fp.data(), T, dx, n), Stack(fp.data(), T, dx, 1));
+    });
+  }
 
   std::printf("no-allocation check: %s\n", failures == 0 ? "every call allocation-free" : "FAILED");
   return failures == 0 ? 0 : 1;

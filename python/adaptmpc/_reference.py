@@ -460,3 +460,39 @@ class AdaptiveEstimator:
     def _dynamics(self, Phi: A, mu0: A, m: float, n0: float) -> tuple[A, A, A]:
         mu, Sigma = niw_map(self.moments.mean, self.moments.cov, self.N, Phi, mu0, m, n0)
         return condition_gaussian(mu, Sigma, self.dx + self.du, self.options.ridge)
+
+
+# ----------------------------------------------------------------------------- the plan's models
+
+
+def rollout(x0: A, F: A, f: A, U: A) -> A | None:
+    """X (T+1, dX) under one model or a stack (None when a state is not finite)."""
+    T, dx = U.shape[0], x0.shape[0]
+    F = np.broadcast_to(F, (T, *F.shape[-2:])) if F.ndim == 2 else F
+    f = np.broadcast_to(f, (T, f.shape[-1])) if f.ndim == 1 else f
+    X = np.empty((T + 1, dx))
+    X[0] = x0
+    with np.errstate(all="ignore"):
+        for t in range(T):
+            X[t + 1] = F[t, :, :dx] @ X[t] + F[t, :, dx:] @ U[t] + f[t]
+            if not np.all(np.isfinite(X[t + 1])):
+                return None
+    return X
+
+
+def shift_along(Fxu: A, fc: A, fk: A, J: A, X: A, U: A) -> tuple[A, A]:
+    """F_t = Fxu + (J_t - J_0), f_t = fc + (c_t - c_0), c_t = fk_t - J_t [X_t; U_t]."""
+    c = fk - np.einsum("tij,tj->ti", J, np.concatenate([X, U], axis=1))
+    return Fxu + (J - J[0]), fc + (c - c[0])
+
+
+def points_rows(layout: tuple[int, int, int, int, int, int], F: A, f: A, Qn: A, P: A, J: A) -> tuple[A, A]:
+    """The points' rows from the kinematics (see adaptmpc.core.plan.points_rows)."""
+    q0, dq0, nq, p0, v0, npt = layout
+    q, dq, pts, vel = slice(q0, q0 + nq), slice(dq0, dq0 + nq), slice(p0, p0 + npt), slice(v0, v0 + npt)
+    out_F, out_f = F.copy(), f.copy()
+    out_F[:, pts] = np.einsum("tpq,tqz->tpz", J, F[:, q])
+    out_f[:, pts] = P - np.einsum("tpq,tq->tp", J, Qn) + np.einsum("tpq,tq->tp", J, f[:, q])
+    out_F[:, vel] = np.einsum("tpq,tqz->tpz", J, F[:, dq])
+    out_f[:, vel] = np.einsum("tpq,tq->tp", J, f[:, dq])
+    return out_F, out_f

@@ -176,6 +176,17 @@ class AdaptiveEstimator {
                             double m, double n0, Eigen::Ref<Mat> Fxu_T, Eigen::Ref<Vec> fc,
                             Eigen::Ref<Mat> F);
 
+  // The NIW parameters of a model linearised at (x, u) (the network and GP
+  // priors): mu0 = [x; u; f], Phi = n0 [[alpha I, alpha J^T],
+  // [alpha J, alpha J J^T + S]] (J: dx x (dx+du) row-major, S: dx x dx
+  // symmetric), into the estimator's own buffers, for the *_linearized
+  // calls below. Returns false when they are not finite (overflow).
+  bool set_linearized_prior(const Eigen::Ref<const Vec>& x, const Eigen::Ref<const Vec>& u,
+                            const Eigen::Ref<const Vec>& f, const CRowMap& J, double alpha,
+                            const Eigen::Ref<const Mat>& S, double n0);
+  const Mat& linearized_Phi() const { return Phi_lin_; }  // lower triangle only
+  const Vec& linearized_mu0() const { return mu0_lin_; }
+
   double beta() const { return beta_; }
   double N() const { return N_; }
   // The forgetting rule's output at the last step (rho and the errors NaN
@@ -196,6 +207,8 @@ class AdaptiveEstimator {
   bool fell_back_ = false;
   Mat S_hat_, Sigma_;
   Vec mu_;
+  Mat Phi_lin_, JJt_, Jc_;
+  Vec mu0_lin_;
 };
 
 }  // namespace adaptmpc

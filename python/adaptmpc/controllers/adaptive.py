@@ -16,6 +16,7 @@ from __future__ import annotations
 import logging
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -48,7 +49,7 @@ from adaptmpc.core import (
     LinearGaussianDynamics,
     condition_gaussian,
 )
-from adaptmpc.priors.base import DynamicsPrior, NIWParams, PriorContext
+from adaptmpc.priors.base import DynamicsPrior, LinearisedPrior, NIWParams, PriorContext, niw_from_linearization
 
 log = logging.getLogger(__name__)
 
@@ -212,6 +213,10 @@ class AdaptiveMPC:
         self.kinematics = kinematics
         self._model_stages = options.model_stages()
         self._plan_stages = options.plan_stages(kinematics)
+        # A linearised prior (network, GP): the estimator builds its NIW
+        # parameters in the core, and a model per plan step reuses its
+        # linearisation at the step's context for the plan's first step.
+        self._linear_prior: LinearisedPrior | None = prior if isinstance(prior, LinearisedPrior) else None
         self.estimator = AdaptiveEstimator(self.dx, self.du, options.forgetting)
         self.reset(np.zeros(self.dx))
 
@@ -282,6 +287,32 @@ class AdaptiveMPC:
                         "lower bounds")
         return out.dynamics, Fallback.FORGETTING if out.fell_back else NO_FALLBACK, out.forgetting
 
+    def _adapted_linearized(self, lin: tuple[FloatArray, FloatArray], context: PriorContext, p: FloatArray | None,
+                            niw: Callable[[], NIWParams]
+                            ) -> tuple[LinearGaussianDynamics | None, Fallback, ForgettingUpdate] | None:
+        """:meth:`_adapted_model` for a linearised prior, its NIW parameters
+        built in the core from (f, J); None when they overflow (nothing
+        stepped)."""
+        lp = self._linear_prior
+        assert lp is not None
+        f, J = lin
+        try:
+            if p is None:
+                out = self.estimator.posterior_linearized(context.x, context.u, f, J, lp.alpha, lp.S_res, lp.m, lp.n0)
+            else:
+                out = self.estimator.step_linearized(p, context.x, context.u, f, J, lp.alpha, lp.S_res, lp.m, lp.n0)
+        except DegenerateCovarianceError as err:
+            log.warning("posterior conditioning failed (%s); using the prior alone", err)
+            forgetting, fell_back = self.estimator.last_forgetting
+            model, used = self._prior_model(niw(), Fallback.PRIOR_ONLY)
+            return model, (Fallback.FORGETTING if fell_back else NO_FALLBACK) | used, forgetting
+        if out is None:
+            return None
+        if out.fell_back:
+            log.warning("forgetting update failed (a degenerate empirical covariance); beta and N at their "
+                        "lower bounds")
+        return out.dynamics, Fallback.FORGETTING if out.fell_back else NO_FALLBACK, out.forgetting
+
     def _usable(self, params: NIWParams) -> bool:
         """Whether the prior's parameters are finite, Phi / n0 included;
         a ValueError for parameters no prior may return (a bug in the
@@ -323,27 +354,61 @@ class AdaptiveMPC:
         start of an episode), and the fallback is recorded."""
         x = self._checked_state(x)
         t0 = time.perf_counter()
-        params = self.prior.evaluate(PriorContext(x=x, u=self.planner.U[0], x_prev=self.x_prev, u_prev=self.u_prev))
+        context = PriorContext(x=x, u=self.planner.U[0], x_prev=self.x_prev, u_prev=self.u_prev)
+        lin: tuple[FloatArray, FloatArray] | None = None
+        params: NIWParams | None = None
+        if self._linear_prior is not None:
+            # A linearised prior (network, GP): its (f, J) here; its NIW parameters
+            # are built in the core by the estimator, in NumPy only where a
+            # fallback needs them.
+            f0, J0 = self._linear_prior.linearize(context)
+            lin = (np.asarray(f0, dtype=float), np.asarray(J0, dtype=float))
+            usable = bool(np.isfinite(lin[0]).all() and np.isfinite(lin[1]).all())
+        else:
+            params = self.prior.evaluate(context)
+            usable = self._usable(params)
         t1 = time.perf_counter()
+        cache: list[NIWParams] = []
+
+        def niw() -> NIWParams:
+            """The prior's NIW parameters at this step (built once, when needed)."""
+            if params is not None:
+                return params
+            if not cache:
+                assert lin is not None and self._linear_prior is not None
+                lp = self._linear_prior
+                cache.append(niw_from_linearization(x, context.u, lin[0], lin[1], lp.alpha, lp.S_res, lp.n0, lp.m))
+            return cache[0]
+
         nan = float("nan")
         beta = N = rho = err_emp = err_prior = nan
         model: LinearGaussianDynamics | None
-        if not self._usable(params):
+        out = None
+        if usable and self.options.adapt and lin is not None:
+            p = None if self.x_prev is None or self.u_prev is None else np.concatenate([self.x_prev, self.u_prev, x])
+            out = self._adapted_linearized(lin, context, p, niw)
+            usable = out is not None  # None: the prior's parameters overflow
+        elif usable and lin is not None:
+            usable = self._usable(niw())  # the twin conditions the prior's Gaussian itself
+        if not usable:
             log.warning("the prior's NIW parameters are not finite (or Phi / n0 overflows); keeping the previous "
                         "local model")
             model, fallback = self.model, Fallback.PRIOR_NOT_FINITE
             if self.options.adapt:
                 beta, N = self.estimator.beta, self.estimator.N
         elif self.options.adapt:
-            p = None if self.x_prev is None or self.u_prev is None else np.concatenate([self.x_prev, self.u_prev, x])
-            model, fallback, forgetting = self._adapted_model(params, p)
+            if out is None:
+                p = None if self.x_prev is None or self.u_prev is None else np.concatenate([self.x_prev, self.u_prev,
+                                                                                            x])
+                out = self._adapted_model(niw(), p)
+            model, fallback, forgetting = out
             beta, N = forgetting.beta, forgetting.N
             rho, err_emp, err_prior = forgetting.rho, forgetting.err_emp, forgetting.err_prior
         else:
-            model, fallback = self._prior_model(params)
+            model, fallback = self._prior_model(niw())
         step = StepContext(x=x, U=self.planner.U, x_prev=self.x_prev, u_prev=self.u_prev, err_prior=err_prior,
                            previous_model=self.model, prior=self.prior,
-                           prior_model=lambda tag: self._prior_model(params, tag))
+                           prior_model=lambda tag: self._prior_model(niw(), tag), linearization=lin)
         plan = Plan(model, fallback=fallback)
         for stage in self._model_stages:
             plan = stage(step, plan)

@@ -27,6 +27,7 @@ from typing import Protocol
 import numpy as np
 
 from adaptmpc.core import FloatArray
+from adaptmpc.core.plan import points_rows
 
 
 @dataclass(frozen=True)
@@ -67,7 +68,9 @@ class KinematicsNotFinite(ValueError):
 class PointKinematics(Protocol):
     """The arm's kinematics: ``kinematics(q)`` gives the points' positions
     (3P,) and their Jacobian (3P, nq) at configuration q; ``layout`` says
-    where they sit in the state."""
+    where they sit in the state. A kinematics may also have
+    ``batch(Q)``: the same at the T rows of Q, (T, 3P) and (T, 3P, nq), in
+    one call (:func:`kinematic_rows` uses it where there is one)."""
 
     layout: StateLayout
 
@@ -89,24 +92,30 @@ def kinematic_rows(F: FloatArray, f: FloatArray, X_next: FloatArray,
     layout = kinematics.layout
     nq, npt = layout.check(F.shape[1])
     T = F.shape[0]
-    P, J = np.empty((T, npt)), np.empty((T, npt, nq))
-    for k in range(T):
-        q_n = X_next[k, layout.q]
-        p, Jk = kinematics(q_n)
-        p, Jk = np.asarray(p, dtype=float), np.asarray(Jk, dtype=float)
-        if p.shape != (npt,) or Jk.shape != (npt, nq):
-            raise ValueError(f"the kinematics must return positions ({npt},) and a Jacobian ({npt}, {nq}); got "
-                             f"{p.shape} and {Jk.shape}")
-        P[k], J[k] = p, Jk
+    batch = getattr(kinematics, "batch", None)
+    if callable(batch):
+        P, J = (np.asarray(a, dtype=float) for a in batch(X_next[:, layout.q]))
+        if P.shape != (T, npt) or J.shape != (T, npt, nq):
+            raise ValueError(f"the kinematics' batch must return positions ({T}, {npt}) and Jacobians ({T}, {npt}, "
+                             f"{nq}); got {P.shape} and {J.shape}")
+    else:
+        P, J = np.empty((T, npt)), np.empty((T, npt, nq))
+        for k in range(T):
+            p, Jk = kinematics(X_next[k, layout.q])
+            p, Jk = np.asarray(p, dtype=float), np.asarray(Jk, dtype=float)
+            if p.shape != (npt,) or Jk.shape != (npt, nq):
+                raise ValueError(f"the kinematics must return positions ({npt},) and a Jacobian ({npt}, {nq}); "
+                                 f"got {p.shape} and {Jk.shape}")
+            P[k], J[k] = p, Jk
     if not (np.isfinite(P).all() and np.isfinite(J).all()):
         raise KinematicsNotFinite("the kinematics returned values that are not finite")
-    out_F, out_f = F.copy(), f.copy()
-    q_n = X_next[:, layout.q]
-    out_F[:, layout.points] = np.einsum("tpq,tqz->tpz", J, F[:, layout.q])
-    out_f[:, layout.points] = P - np.einsum("tpq,tq->tp", J, q_n) + np.einsum("tpq,tq->tp", J, f[:, layout.q])
-    out_F[:, layout.point_velocities] = np.einsum("tpq,tqz->tpz", J, F[:, layout.dq])
-    out_f[:, layout.point_velocities] = np.einsum("tpq,tq->tp", J, f[:, layout.dq])
-    return out_F, out_f
+    return points_rows(layout_view(layout), F, f, X_next[:, layout.q], P, J)
 
 
-__all__ = ["KinematicsNotFinite", "PointKinematics", "StateLayout", "kinematic_rows"]
+def layout_view(layout: StateLayout) -> tuple[int, int, int, int, int, int]:
+    """(q0, dq0, nq, p0, v0, 3P): where the layout's slices start and how long they are."""
+    return (layout.q.start, layout.dq.start, layout.q.stop - layout.q.start, layout.points.start,
+            layout.point_velocities.start, layout.points.stop - layout.points.start)
+
+
+__all__ = ["KinematicsNotFinite", "PointKinematics", "StateLayout", "kinematic_rows", "layout_view"]

@@ -18,7 +18,8 @@ from numpy.typing import ArrayLike
 
 from adaptmpc._checks import positive_int, real
 from adaptmpc.controllers.stages import NO_FALLBACK, Fallback
-from adaptmpc.core import ILQR, EndEffectorCost, FloatArray, ILQRResult, ILQRStatus
+from adaptmpc.core import ILQR, EndEffectorCost, FloatArray, ILQRStatus
+from adaptmpc.core.ilqr import PlanStep, exploration_draw
 
 log = logging.getLogger(__name__)
 
@@ -69,17 +70,14 @@ def exploration_noise(Quu: FloatArray, scale: float, rng: np.random.Generator) -
     1e-6 of the largest (or 1 if all vanish) and the event is logged, so a
     numerical failure never stops the control loop."""
     z = rng.standard_normal(Quu.shape[0])
-    try:
-        L = np.linalg.cholesky(Quu)
-    except np.linalg.LinAlgError:
+    noise = exploration_draw(Quu, z, scale)  # by Cholesky, in the core
+    if noise is None:
         w, V = np.linalg.eigh(0.5 * (Quu + Quu.T))
         top = float(np.max(w)) if np.max(w) > 0 else 1.0
         w = np.maximum(w, 1e-6 * top)
         log.warning("Quu not positive definite; exploration uses its floored eigenvalues")
-        noise: FloatArray = np.sqrt(scale) * (V @ (z / np.sqrt(w)))
-        return noise
-    out: FloatArray = np.sqrt(scale) * np.linalg.solve(L.T, z)
-    return out
+        noise = np.sqrt(scale) * (V @ (z / np.sqrt(w)))
+    return noise
 
 
 def torque_limits(du: int, u_min: ArrayLike | None, u_max: ArrayLike | None) -> tuple[FloatArray | None, FloatArray | None]:
@@ -134,7 +132,7 @@ class RecedingHorizon:
         self.U = np.zeros((self.options.horizon, self.du))
         self.rng = np.random.default_rng(seed)
 
-    def plan(self, x: FloatArray, F: FloatArray, f: FloatArray) -> tuple[ILQRResult, FloatArray, Fallback]:
+    def plan(self, x: FloatArray, F: FloatArray, f: FloatArray) -> tuple[PlanStep, FloatArray, Fallback]:
         """The plan from x under (F, f) (a (T, dX, dX+dU) stack, or one model
         for every step, as :meth:`~adaptmpc.core.ILQR.solve` takes them), the
         action to apply now, and the fallback taken: none; PLANNER_NOT_FINITE
@@ -142,7 +140,7 @@ class RecedingHorizon:
         the :meth:`hold` action, the plan not kept as the warm start; or
         PLANNER_INDEFINITE when no backward pass found a positive-definite
         Quu (the warm start rolled out, without exploration)."""
-        result = self.solver.solve(x, F, f, self.cost, self.U)
+        result = self.solver.solve_step(x, F, f, self.cost, self.U)
         if result.status is ILQRStatus.NON_FINITE or not np.all(np.isfinite(result.u)):
             log.warning("the plan is not finite (status %s); holding the previous plan's next action",
                         result.status.name)
@@ -155,8 +153,8 @@ class RecedingHorizon:
             log.warning("iLQR found no positive-definite Quu; applying the warm start without exploration")
             self.U = np.vstack([result.u[1:], result.u[-1:]])
             return result, u, Fallback.PLANNER_INDEFINITE
-        if self.options.explore_scale > 0 and np.all(np.isfinite(result.Quu[0])):
-            noise = exploration_noise(result.Quu[0], self.options.explore_scale, self.rng)
+        if self.options.explore_scale > 0 and np.all(np.isfinite(result.Quu0)):
+            noise = exploration_noise(result.Quu0, self.options.explore_scale, self.rng)
             if np.all(np.isfinite(noise)):  # a Quu with subnormal eigenvalues can overflow the draw
                 u = u + noise
             else:

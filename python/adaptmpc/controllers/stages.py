@@ -32,13 +32,14 @@ from __future__ import annotations
 import enum
 import logging
 from collections.abc import Callable
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
 
 from adaptmpc.controllers.kinematics import KinematicsNotFinite, PointKinematics, kinematic_rows
 from adaptmpc.core import RHO_GUARD, FloatArray, LinearGaussianDynamics
+from adaptmpc.core.plan import rollout, shift_along
 
 log = logging.getLogger(__name__)
 
@@ -84,6 +85,7 @@ class StepContext:
     previous_model: LinearGaussianDynamics | None
     prior: object
     prior_model: Callable[[Fallback], tuple[LinearGaussianDynamics | None, Fallback]]
+    linearization: tuple[FloatArray, FloatArray] | None = None
 
 
 @dataclass(frozen=True)
@@ -133,7 +135,7 @@ class Guard:
             return plan
         log.info("the local model mispredicted the newest state; planning under the prior's model")
         model, used = step.prior_model(Fallback.GUARD)
-        return replace(plan, model=model, fallback=plan.fallback | used)
+        return Plan(model, plan.F, plan.f, plan.fallback | used)
 
 
 @dataclass(frozen=True)
@@ -145,7 +147,7 @@ class FiniteModel:
         if model is None or (_finite(model.Fxu) and _finite(model.fc)):
             return plan
         log.warning("the local model is not finite; keeping the previous one")
-        return replace(plan, model=step.previous_model, fallback=plan.fallback | Fallback.MODEL_NOT_FINITE)
+        return Plan(step.previous_model, plan.F, plan.f, plan.fallback | Fallback.MODEL_NOT_FINITE)
 
 
 @dataclass(frozen=True)
@@ -155,7 +157,7 @@ class OneModel:
     def __call__(self, step: StepContext, plan: Plan) -> Plan:
         if plan.model is None:
             return plan
-        return replace(plan, F=plan.model.Fxu, f=plan.model.fc)
+        return Plan(plan.model, plan.model.Fxu, plan.model.fc, plan.fallback)
 
 
 @dataclass(frozen=True)
@@ -170,24 +172,34 @@ class AlongPlan:
         if model is None:
             return plan
         x, U = step.x, step.U
-        H, dx = U.shape[0], x.shape[0]
-        X = np.empty((H, dx))
-        X[0] = x
-        Fx, Fu = model.Fxu[:, :dx], model.Fxu[:, dx:]
-        for k in range(H - 1):  # the warm start rolled out under the current model
-            X[k + 1] = Fx @ X[k] + Fu @ U[k] + model.fc
-        X_prev, U_prev = np.empty_like(X), np.empty_like(U)
-        X_prev[0] = x if step.x_prev is None else step.x_prev
-        U_prev[0] = 0.0 if step.u_prev is None else step.u_prev
-        X_prev[1:], U_prev[1:] = X[:-1], U[:-1]
-        if _finite(X):
-            fk, J = step.prior.linearize_along(X_prev, U_prev, X, U)  # type: ignore[attr-defined]
+        H = U.shape[0]
+        fast = getattr(step.prior, "models_along", None)
+        if fast is not None and step.linearization is not None:  # the network prior: one call of the core
+            models = fast(x, U, model.Fxu, model.fc, step.linearization)
+            if models is not None:
+                return Plan(model, models[0], models[1], plan.fallback)
+            log.warning("the nominal trajectory or the prior along it is not finite; one model for the horizon")
+            return Plan(model, model.Fxu, model.fc, plan.fallback | Fallback.SINGLE_MODEL)
+        # The warm start rolled out under the current model: the nominal.
+        nominal = rollout(x, model.Fxu, model.fc, U[:H - 1])
+        if nominal is not None:
+            X = nominal
+            X_prev, U_prev = np.empty_like(X), np.empty_like(U)
+            X_prev[0] = x if step.x_prev is None else step.x_prev
+            U_prev[0] = 0.0 if step.u_prev is None else step.u_prev
+            X_prev[1:], U_prev[1:] = X[:-1], U[:-1]
+            if step.linearization is not None:
+                # The first context is the step's own: the prior's linearisation there is reused.
+                f0, J0 = step.linearization
+                rest = step.prior.linearize_along(X_prev[1:], U_prev[1:], X[1:], U[1:])  # type: ignore[attr-defined]
+                fk, J = np.concatenate([f0[None], rest[0]]), np.concatenate([J0[None], rest[1]])
+            else:
+                fk, J = step.prior.linearize_along(X_prev, U_prev, X, U)  # type: ignore[attr-defined]
             if _finite(fk) and _finite(J):
-                xu = np.concatenate([X, U], axis=1)
-                c = fk - np.einsum("tij,tj->ti", J, xu)
-                return replace(plan, F=model.Fxu + (J - J[0]), f=model.fc + (c - c[0]))
+                F, f = shift_along(model.Fxu, model.fc, fk, J, X, U)
+                return Plan(model, F, f, plan.fallback)
         log.warning("the nominal trajectory or the prior along it is not finite; one model for the horizon")
-        return replace(plan, F=model.Fxu, f=model.fc, fallback=plan.fallback | Fallback.SINGLE_MODEL)
+        return Plan(model, model.Fxu, model.fc, plan.fallback | Fallback.SINGLE_MODEL)
 
 
 @dataclass(frozen=True)
@@ -205,24 +217,19 @@ class KinematicRows:
             return plan
         U = step.U
         H = U.shape[0]
-        dx = step.x.shape[0]
-        if F.ndim == 2:  # one model for the horizon: its rows, made per step
-            F, f = np.broadcast_to(F, (H, *F.shape)), np.broadcast_to(f, (H, *f.shape))
-        X = np.empty((H + 1, dx))
-        X[0] = step.x
-        with np.errstate(all="ignore"):
-            for k in range(H):
-                X[k + 1] = F[k, :, :dx] @ X[k] + F[k, :, dx:] @ U[k] + f[k]
-            if _finite(X):
-                try:
-                    F_out, f_out = kinematic_rows(F, f, X[1:], self.kinematics)
-                    if _finite(F_out) and _finite(f_out):
-                        return replace(plan, F=F_out, f=f_out)
-                except KinematicsNotFinite:
-                    pass
+        nominal = rollout(step.x, F, f, U)
+        if nominal is not None:
+            if F.ndim == 2:  # one model for the horizon: its rows, made per step
+                F, f = np.broadcast_to(F, (H, *F.shape)), np.broadcast_to(f, (H, *f.shape))
+            try:
+                F_out, f_out = kinematic_rows(F, f, nominal[1:], self.kinematics)
+                if _finite(F_out) and _finite(f_out):
+                    return Plan(plan.model, F_out, f_out, plan.fallback)
+            except KinematicsNotFinite:
+                pass
         log.warning("the nominal, the kinematics along it or the rows derived are not finite; the points' rows "
                     "stay the model's")
-        return replace(plan, fallback=plan.fallback | Fallback.NO_KINEMATICS)
+        return Plan(plan.model, plan.F, plan.f, plan.fallback | Fallback.NO_KINEMATICS)
 
 
 __all__ = ["NO_FALLBACK", "AlongPlan", "Fallback", "FiniteModel", "Guard", "KinematicRows", "OneModel", "Plan",

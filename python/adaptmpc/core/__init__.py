@@ -11,7 +11,9 @@ extension ``adaptmpc._core``, by area:
   estimator (:class:`OnlineNIW`, :func:`niw_map`, :func:`condition_gaussian`);
 - :mod:`~adaptmpc.core.estimator`: the whole estimator step in one call
   (:class:`AdaptiveEstimator`) and the forgetting rule
-  (:class:`ForgettingOptions`, :func:`adapt_forgetting`).
+  (:class:`ForgettingOptions`, :func:`adapt_forgetting`);
+- :mod:`~adaptmpc.core.plan`: what a control step does to its local model
+  before planning (:func:`rollout`, :func:`shift_along`, :func:`points_rows`).
 
 Every name is importable from here. Arrays are float64 NumPy arrays (other
 real dtypes are converted; complex, boolean or object arrays raise
@@ -34,7 +36,7 @@ from adaptmpc.core.estimator import (
     ForgettingUpdate,
     adapt_forgetting,
 )
-from adaptmpc.core.ilqr import ILQR, BoxQPResult, ILQRResult, ILQRStatus, box_qp
+from adaptmpc.core.ilqr import ILQR, BoxQPResult, ILQRResult, ILQRStatus, PlanStep, box_qp, exploration_draw
 from adaptmpc.core.lqr import REG_FACTOR, REG_MAX, REG_MIN, LQRSolution, lqr_backward
 from adaptmpc.core.niw import (
     MAX_TUPLE_MAGNITUDE,
@@ -44,6 +46,7 @@ from adaptmpc.core.niw import (
     condition_gaussian,
     niw_map,
 )
+from adaptmpc.core.plan import points_rows, rollout, shift_along
 
 NotPositiveDefiniteError = _core.NotPositiveDefiniteError
 """Raised (a ``numpy.linalg.LinAlgError``) when Quu cannot be made positive
@@ -78,9 +81,14 @@ __all__ = [
     "NIWPosterior",
     "NotPositiveDefiniteError",
     "OnlineNIW",
+    "PlanStep",
     "adapt_forgetting",
     "box_qp",
     "condition_gaussian",
+    "exploration_draw",
     "lqr_backward",
     "niw_map",
+    "points_rows",
+    "rollout",
+    "shift_along",
 ]

@@ -254,6 +254,30 @@ class AdaptiveEstimator:
         return _estimator_step(self._impl.step(float64("p", p), float64("Phi", Phi), float64("mu0", mu0), real("m", m),
                                                real("n0", n0)))
 
+    def step_linearized(self, p: ArrayLike, x: ArrayLike, u: ArrayLike, f: ArrayLike, J: ArrayLike, alpha: float,
+                        S: ArrayLike, m: float, n0: float) -> EstimatorStep | None:
+        """:meth:`step` under the NIW parameters of a model linearised at
+        (x, u), f its prediction and J its Jacobian (dX, dX+dU), S the
+        covariance of its residuals (dX, dX) and alpha its spread::
+
+            mu0 = [x; u; f],   Phi = n0 [[alpha I, alpha J^T], [alpha J, alpha J J^T + S]]
+
+        (what :func:`adaptmpc.priors.base.niw_from_linearization` gives),
+        built in the core without the (dim, dim) array crossing the boundary.
+        None, the estimator untouched, when those parameters overflow."""
+        out = self._impl.step_linearized(float64("p", p), float64("x", x), float64("u", u), float64("f", f),
+                                         float64("J", J), real("alpha", alpha), float64("S", S), real("m", m),
+                                         real("n0", n0))
+        return None if out is None else _estimator_step(out)
+
+    def posterior_linearized(self, x: ArrayLike, u: ArrayLike, f: ArrayLike, J: ArrayLike, alpha: float,
+                             S: ArrayLike, m: float, n0: float) -> EstimatorStep | None:
+        """:meth:`posterior` under a linearised model's NIW parameters (see
+        :meth:`step_linearized`)."""
+        out = self._impl.posterior_linearized(float64("x", x), float64("u", u), float64("f", f), float64("J", J),
+                                              real("alpha", alpha), float64("S", S), real("m", m), real("n0", n0))
+        return None if out is None else _estimator_step(out)
+
     def posterior(self, Phi: ArrayLike, mu0: ArrayLike, m: float, n0: float) -> EstimatorStep:
         """The local dynamics of the current moments under the prior with the
         current N, without a new tuple (the first step of an episode)."""

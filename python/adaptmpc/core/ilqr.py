@@ -95,6 +95,23 @@ class ILQRResult:
         return float(self.costs[-1])
 
 
+class PlanStep(NamedTuple):
+    """What a control step reads of a solve (:meth:`ILQR.solve_step`): the
+    planned controls (T, dU), the first step's Quu (dU, dU) as factorised,
+    and why the solver stopped."""
+
+    u: FloatArray
+    Quu0: FloatArray
+    status: ILQRStatus
+
+
+def exploration_draw(Quu: ArrayLike, z: ArrayLike, scale: float) -> FloatArray | None:
+    """sqrt(scale) L^{-T} z with Quu = L L^T: a draw of N(0, scale Quu^{-1})
+    from z ~ N(0, I); None when Quu is not positive definite."""
+    noise: FloatArray | None = _core.exploration_draw(float64("Quu", Quu), float64("z", z), real("scale", scale))
+    return noise
+
+
 class ILQR:
     """Iterative LQR for sum_t gamma^t l(x_t, u_t) + gamma^T l_T(x_T) under
     time-varying affine dynamics x_{t+1} = F_t [x_t; u_t] + f_t.
@@ -218,5 +235,16 @@ class ILQR:
             reg=float(reg),
         )
 
+    def solve_step(self, x0: ArrayLike, F: ArrayLike, f: ArrayLike, cost: EndEffectorCost,
+                   u_init: ArrayLike) -> PlanStep:
+        """:meth:`solve` (against the cost's targets) returning only what a
+        control step reads: the plan's controls, the first step's Quu and the
+        status, without copying the rest out of the solver."""
+        if not isinstance(cost, EndEffectorCost):
+            raise TypeError(f"cost must be an EndEffectorCost, got {type(cost).__name__}")
+        U, Quu0, status = self._impl.solve_step(float64("x0", x0), float64("F", F), float64("f", f), cost._impl,
+                                                float64("u_init", u_init))
+        return PlanStep(U, Quu0, ILQRStatus(status))
 
-__all__ = ["BoxQPResult", "ILQR", "ILQRResult", "ILQRStatus", "box_qp"]
+
+__all__ = ["BoxQPResult", "ILQR", "ILQRResult", "ILQRStatus", "PlanStep", "box_qp", "exploration_draw"]

@@ -30,6 +30,7 @@ import gymnasium
 import mujoco
 import numpy as np
 
+from adaptmpc import _core
 from adaptmpc.envs import arm
 from adaptmpc.envs.geometry import build
 from adaptmpc.envs.specs import TASKS_SPECS, TaskSpec, seated_points
@@ -52,7 +53,17 @@ class ArmKinematics:
     angles q the three points' positions (9,) and their Jacobian (9, 7), from
     the task's MuJoCo model (the arm and its held object), as
     :meth:`ArmTaskEnv.state` defines them. Built from an environment or its
-    built model; its own MjData, so no simulation is touched."""
+    built model; its own MjData, so no simulation is touched.
+
+    :meth:`batch` gives them at many configurations in one call of the
+    core (``_core.ChainKinematics``): the forward kinematics of the bodies
+    between the world and the points as MuJoCo computes them, read from the
+    model once, and the Jacobians from the joints' world axes and anchors
+    (for a hinge, the column of a point p is axis x (p - anchor); for a
+    slide joint, the axis), as ``mj_kinematics`` and ``mj_jacSite`` give
+    them (the tests hold the two together), without their per-call set-up.
+    Where a body on the way carries a ball or free joint or is a mocap body,
+    :meth:`batch` calls MuJoCo at each row instead."""
 
     def __init__(self, source: ArmTaskEnv | arm.BuiltModel) -> None:
         from adaptmpc.controllers.kinematics import StateLayout
@@ -63,6 +74,9 @@ class ArmKinematics:
         self._jac = np.zeros((3, self.model.nv))
         self.layout = StateLayout(q=slice(0, 7), dq=slice(7, 14), points=POINTS_SLICE,
                                   point_velocities=POINT_VEL_SLICE)
+        m = self.model
+        self._joints = np.array([int(np.flatnonzero(m.jnt_dofadr == d)[0]) for d in built.joint_dof])
+        self._chain = _chain_kinematics(m, built.joint_qpos, built.point_sites)
 
     def __call__(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         d = self.data
@@ -74,6 +88,57 @@ class ArmKinematics:
             mujoco.mj_jacSite(self.model, d, self._jac, None, site)
             J[3 * k:3 * k + 3] = self._jac[:, self.built.joint_dof]
         return d.site_xpos[self.built.point_sites].ravel().copy(), J
+
+    def batch(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The points (T, 9) and their Jacobians (T, 9, 7) at the T rows of Q."""
+        Q = np.asarray(Q, dtype=float)
+        if Q.ndim != 2 or Q.shape[1] != len(self._joints):
+            raise ValueError(f"Q must have shape (T, {len(self._joints)}), got {Q.shape}")
+        if self._chain is None:  # a ball or free joint or a mocap body: MuJoCo's own Jacobian at each row
+            out = [self(q) for q in Q]
+            return np.stack([p for p, _ in out]).reshape(-1, 9), np.stack([J for _, J in out]).reshape(-1, 9, 7)
+        P, J = self._chain.batch(Q)
+        return P, J
+
+
+def _chain_kinematics(m: mujoco.MjModel, joint_qpos: np.ndarray, sites: np.ndarray) -> Any:
+    """The core's forward kinematics of the bodies between the world and the
+    sites, read from the model, or None where MuJoCo's own is needed: a body
+    on the way is a mocap body, or carries a ball or free joint. A hinge or
+    slide joint on the way that q does not hold stays at its reference value
+    (MuJoCo's qpos0), where it moves nothing, as in :meth:`ArmKinematics.batch`'s
+    own MjData."""
+    q_of = {int(a): k for k, a in enumerate(joint_qpos)}
+    bodies: set[int] = set()
+    for body in m.site_bodyid[sites]:
+        while body > 0:
+            bodies.add(int(body))
+            body = m.body_parentid[body]
+    order = sorted(bodies)  # MuJoCo numbers a parent before its children
+    index = {b: i for i, b in enumerate(order)}
+    joint_body, joint_q, hinge, joint_pos, joint_axis, q0 = [], [], [], [], [], []
+    for b in order:
+        if m.body_mocapid[b] >= 0:
+            return None
+        for j in range(m.body_jntadr[b], m.body_jntadr[b] + m.body_jntnum[b]):
+            kind = int(m.jnt_type[j])
+            if kind not in (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)):
+                return None
+            adr = int(m.jnt_qposadr[j])
+            if adr not in q_of:
+                continue
+            joint_body.append(index[b])
+            joint_q.append(q_of[adr])
+            hinge.append(kind == int(mujoco.mjtJoint.mjJNT_HINGE))
+            joint_pos.append(m.jnt_pos[j])
+            joint_axis.append(m.jnt_axis[j])
+            q0.append(m.qpos0[adr])
+    parent = [index.get(int(m.body_parentid[b]), -1) for b in order]
+    return _core.ChainKinematics(
+        parent, m.body_pos[order], m.body_quat[order], joint_body, joint_q, hinge,
+        np.array(joint_pos, dtype=float).reshape(-1, 3), np.array(joint_axis, dtype=float).reshape(-1, 3),
+        np.array(q0, dtype=float), [index[int(b)] for b in m.site_bodyid[sites]], m.site_pos[sites],
+        len(joint_qpos))
 
 
 def solve_ik(built: arm.BuiltModel, targets: np.ndarray, q0: np.ndarray, iterations: int = 300) -> tuple[np.ndarray, float]:

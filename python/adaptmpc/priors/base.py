@@ -151,8 +151,14 @@ class LinearisedPrior:
         return np.stack([f for f, _ in out]), np.stack([J for _, J in out])
 
     def evaluate(self, context: PriorContext) -> NIWParams:
+        return self.evaluate_linearized(context)[0]
+
+    def evaluate_linearized(self, context: PriorContext) -> tuple[NIWParams, tuple[np.ndarray, np.ndarray]]:
+        """The NIW parameters at the context and the linearisation (f, J)
+        they come from (a controller that linearises along its plan reuses
+        it for the plan's first step)."""
         f, J = self.linearize(context)
-        return niw_from_linearization(context.x, context.u, f, J, self.alpha, self.S_res, self.n0, self.m)
+        return niw_from_linearization(context.x, context.u, f, J, self.alpha, self.S_res, self.n0, self.m), (f, J)
 
     def moments(self) -> tuple[np.ndarray, np.ndarray]:
         return self.mean, self.cov

@@ -12,6 +12,20 @@ import numpy as np
 from adaptmpc.priors.base import DEFAULT_NETWORK_ALPHA, LinearisedPrior, PriorContext
 
 
+def _core_network(module: Any, dx: int, du: int, activation: str) -> Any:
+    """The core's evaluator of a loaded network's module (its weights, as
+    float64 arrays)."""
+    from adaptmpc import _core
+
+    def arr(t: Any) -> np.ndarray:
+        return np.ascontiguousarray(t.detach().numpy(), dtype=np.float64)
+
+    return _core.DynamicsMLP(dx, du, bool(module.context), activation, arr(module.l1.weight), arr(module.l1.bias),
+                             arr(module.l2.weight), arr(module.l2.bias), arr(module.l3.weight), arr(module.l3.bias),
+                             arr(module.in_mean), arr(module.in_std), arr(module.acc_mean), arr(module.acc_std),
+                             arr(module.base), arr(module.gain))
+
+
 class NetworkPrior(LinearisedPrior):
     """A neural-network dynamics model as the prior (SPEC section 4): at
     every step the network is linearised at the current (x_t, u_t) (network
@@ -58,6 +72,7 @@ class NetworkPrior(LinearisedPrior):
         # networks saved before the activation option are ReLU networks
         self._activation = str(getattr(self.module, "activation", "relu"))
         self.excluded_task: str | None = self.manifest.get("excluded_task")  # None: trained on every task
+        self._mlp = _core_network(self.module, self.dx, self.du, self._activation)
 
     def __getstate__(self) -> dict[str, Any]:
         # TorchScript modules do not pickle: a copy reloads from the file.
@@ -68,25 +83,43 @@ class NetworkPrior(LinearisedPrior):
 
     def linearize(self, context: PriorContext) -> tuple[np.ndarray, np.ndarray]:
         """(f, J) of the network at the context: the predicted x_{t+1} and
-        d x_{t+1} / d [x_t; u_t]."""
-        torch = self._torch
+        d x_{t+1} / d [x_t; u_t], in the core (one C++ call; the module's
+        own ``linearize`` is its reference)."""
         x, u = self._current(context)
         if context.x_prev is None or context.u_prev is None:
             xp, up = x, np.zeros(self.du)
         else:
             xp, up = np.asarray(context.x_prev, float), np.asarray(context.u_prev, float)
-        with torch.inference_mode():
-            f, J = self.module.linearize(torch.from_numpy(xp), torch.from_numpy(up), torch.from_numpy(x),
-                                         torch.from_numpy(u))
-        return f.numpy(), J.numpy()
+        f, J = self._mlp.linearize(xp[None], up[None], x[None], u[None])
+        return f[0], J[0]
 
     def linearize_along(self, X_prev: np.ndarray, U_prev: np.ndarray, X: np.ndarray,
                         U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(f (T, dX), J (T, dX, dX + dU)): the network and its Jacobian at T
-        contexts at once: the closed form of the module's ``linearize``,
-        batched over the rows (a few tensor operations on the module's
-        weights, whatever T; equal to T calls of :meth:`linearize` to
-        rounding). The arguments are checked first (shapes, finite values)."""
+        contexts at once, in the core (each row equal to :meth:`linearize`
+        of its context). The arguments are checked first (shapes, finite
+        values)."""
+        X_prev, U_prev, X, U = self._trajectory(X_prev, U_prev, X, U)
+        f, J = self._mlp.linearize(X_prev, U_prev, X, U)
+        return f, J
+
+    def models_along(self, x: np.ndarray, U: np.ndarray, Fxu: np.ndarray, fc: np.ndarray,
+                     first: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray] | None:
+        """The plan's models per step from the local model (Fxu, fc) and this
+        network linearised along the nominal (the warm start U rolled out
+        from x under the local model), in one call of the core; ``first`` is
+        the linearisation (f, J) at the step's own context. None when the
+        nominal or the network along it is not finite. (What
+        :class:`~adaptmpc.controllers.stages.AlongPlan` computes with
+        :meth:`linearize_along` for any prior.)"""
+        out: tuple[np.ndarray, np.ndarray] | None = self._mlp.along_plan(x, U, Fxu, fc, first[0], first[1])
+        return out
+
+    def torch_linearize_along(self, X_prev: np.ndarray, U_prev: np.ndarray, X: np.ndarray,
+                              U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The same by the torch module's weights, batched in closed form:
+        the reference of :meth:`linearize_along` (the tests hold the two
+        together)."""
         from adaptmpc.priors.dynamics_net import activate, activate_grad
 
         X_prev, U_prev, X, U = self._trajectory(X_prev, U_prev, X, U)
