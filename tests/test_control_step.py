@@ -94,6 +94,12 @@ def test_the_networks_plan_models_in_one_call_equal_the_generic_path(prior: Netw
     wild = LinearGaussianDynamics(1e200 * np.ones_like(Fxu), model.fc, model.cov)
     out = AlongPlan()(step_context(prior, x, U, x_prev, u_prev, (f0, J0)), Plan(wild, None, None, NO_FALLBACK))
     assert out.fallback == Fallback.SINGLE_MODEL and out.F is wild.Fxu
+    # a first linearisation whose shift overflows: None, not inf; arguments checked
+    assert prior.models_along(x, U, Fxu, model.fc, (f0, np.full_like(J0, 1e308))) is None
+    with pytest.raises(TypeError, match="U must be a real"):
+        prior.models_along(x, U + 0j, Fxu, model.fc, (f0, J0))
+    with pytest.raises(TypeError, match="first must be the pair"):
+        prior.models_along(x, U, Fxu, model.fc, None)  # type: ignore[arg-type]
 
 
 CHAIN_XML = """
@@ -181,10 +187,28 @@ def test_the_chain_refuses_bad_arguments() -> None:
                             (dict(nq=0), "nq must be >= 1")]:
         with pytest.raises(ValueError, match=message):
             _core.ChainKinematics(**{**ok, **change})
+    for change, message in [(dict(joint_body=[-1, 1]), "joint's body is out of range"),
+                            (dict(body_quat=np.zeros((2, 4))), "body_quat"),
+                            (dict(joint_axis=np.zeros((2, 3))), "joint_axis"),
+                            (dict(body_pos=np.full((2, 3), np.nan)), "body_pos contains NaN")]:
+        with pytest.raises(ValueError, match=message):
+            _core.ChainKinematics(**{**ok, **change})
+    # rotations and axes are normalised, as MuJoCo normalises them
+    scaled = _core.ChainKinematics(**{**ok, "body_quat": 3.0 * ok["body_quat"], "joint_axis": 2.0 * ok["joint_axis"]})
+    Q = np.array([[0.3, -0.7]])
+    for got, want in zip(scaled.batch(Q), chain.batch(Q)):
+        np.testing.assert_allclose(got, want, atol=1e-15)
     with pytest.raises(ValueError, match=r"Q must have shape"):
         chain.batch(np.zeros((3, 4)))
     with pytest.raises(ValueError, match="Q contains NaN or inf"):
         chain.batch(np.array([[0.0, np.nan]]))
+
+
+def test_the_arms_batch_kinematics_refuse_what_is_not_a_real_array() -> None:
+    kin = ArmKinematics(make("insert-cylinder"))
+    for Q in (np.zeros((2, 7)) + 0j, np.ones((2, 7), dtype=bool), np.array([["0.1"] * 7])):
+        with pytest.raises(TypeError, match="Q must be a real"):
+            kin.batch(Q)
 
 
 def test_the_plan_helpers_equal_their_twins() -> None:
@@ -205,8 +229,14 @@ def test_the_plan_helpers_equal_their_twins() -> None:
     got, want = points_rows(layout, F10, f10, Qn, P, Jp), ref.points_rows(layout, F10, f10, Qn, P, Jp)
     for g, w in zip(got, want):
         np.testing.assert_allclose(g, w, rtol=1e-12, atol=1e-13)
-    with pytest.raises(ValueError, match="layout"):
-        points_rows((0, 2, 2, 4, 9, 3), F10, f10, Qn, P, Jp)
+    for bad in [(0, 2, 2, 4, 9, 3), (0, 2, 2, 4, 4, 3), (0, 2, 2, 0, 7, 3), (0, 3, 2, 2, 7, 3), (-1, 2, 2, 4, 7, 3),
+                (1, 2, 2**31 - 1, 4, 7, 3)]:
+        with pytest.raises(ValueError, match="layout"):
+            points_rows(bad, F10, f10, Qn, P, Jp)
+    # models that overflow: None, not inf
+    huge = J.copy()
+    huge[0], huge[1] = -1e308, 1e308
+    assert shift_along(F[0], f[0], fk, huge, X, U) is None
     kin = ArmKinematics(make("insert-cylinder"))
     assert layout_view(kin.layout) == (0, 7, 7, 14, 23, 9)
 
@@ -242,6 +272,16 @@ def test_the_linearised_estimator_step_equals_the_step_under_the_built_parameter
         np.testing.assert_array_equal(g, w)
     with pytest.raises(ValueError, match="J"):
         fused.step_linearized(p, X[0], U[0], f, J[:, :5], prior.alpha, prior.S_res, prior.m, prior.n0)
+    # a residual covariance that is not positive semi-definite: refused before the tuple is taken
+    w, V = np.linalg.eigh(prior.S_res)
+    indefinite = prior.S_res - (w[0] + 0.1) * np.outer(V[:, 0], V[:, 0])
+    for S in (indefinite, -np.eye(32)):
+        with pytest.raises(ValueError, match="S must be positive semi-definite"):
+            fused.step_linearized(p, X[0], U[0], f, J, prior.alpha, S, prior.m, prior.n0)
+    again = fused.posterior_linearized(X[0], U[0], f, J, prior.alpha, prior.S_res, prior.m, prior.n0)
+    assert again is not None
+    for g, w_ in zip(again.dynamics, after.dynamics):
+        np.testing.assert_array_equal(g, w_)
 
 
 def test_the_solvers_step_is_its_full_solves_plan() -> None:
@@ -273,3 +313,9 @@ def test_the_exploration_draw_is_the_cholesky_solve() -> None:
     assert exploration_draw(-Quu, z, 0.3) is None
     with pytest.raises(ValueError, match="z"):
         exploration_draw(Quu, z[:3], 0.3)
+    asymmetric = Quu.copy()
+    asymmetric[0, 2] += 50.0
+    with pytest.raises(ValueError, match="Quu must be symmetric"):
+        exploration_draw(asymmetric, z, 0.3)
+    # a nearly singular Quu whose draw overflows: None, as for an indefinite one
+    assert exploration_draw(np.diag([1.0, 1e-320, 1.0]), z[:3], 1e308) is None

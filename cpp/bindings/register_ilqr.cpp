@@ -192,7 +192,7 @@ void register_ilqr(py::module_& m) {
         expect_ndim(Quu, "Quu", "(n, n)", 2);
         const py::ssize_t n = Quu.shape(0);
         expect_shape(Quu, "Quu", "(n, n)", {n, n});
-        expect_finite(Quu, "Quu");
+        expect_finite_symmetric(Quu, "Quu");
         checked_vec(z, "z", "(n,), n as Quu is (n, n)", n);
         if (!(scale >= 0.0 && std::isfinite(scale)))
           throw py::value_error("scale must be finite and >= 0, got " + std::to_string(scale));
@@ -201,11 +201,12 @@ void register_ilqr(py::module_& m) {
         Vec w = vec_map(z);
         llt.matrixU().solveInPlace(w);  // L^{-T} z: covariance (L L^T)^{-1}
         w *= std::sqrt(scale);
+        if (!w.allFinite()) return py::none();  // a nearly singular Quu overflows the draw
         return to_array(w);
       },
       py::arg("Quu"), py::arg("z"), py::arg("scale"),
-      "sqrt(scale) L^{-T} z for Quu = L L^T (a draw of N(0, scale Quu^{-1}) from z ~ N(0, I)); None when Quu is "
-      "not positive definite.");
+      "sqrt(scale) L^{-T} z for a symmetric Quu = L L^T (a draw of N(0, scale Quu^{-1}) from z ~ N(0, I)); None "
+      "when Quu is not positive definite or the draw overflows.");
 }
 
 }  // namespace adaptmpc::bind

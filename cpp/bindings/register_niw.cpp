@@ -1,5 +1,6 @@
 // Bindings of the online NIW estimator, the MAP posterior, Gaussian
 // conditioning and the adaptive forgetting rule.
+#include <algorithm>
 #include <cstring>
 #include <memory>
 #include <utility>
@@ -31,7 +32,26 @@ struct EstimatorHolder {
   // Touched only with the GIL held.
   std::vector<double> checked_phi;
   bool has_checked_phi = false;
+  // The last residual covariance S of a linearised prior that passed the
+  // checks (finite, symmetric, positive semi-definite): a prior's S is the
+  // same at every step, so it is factorised once.
+  std::vector<double> checked_S;
 };
+
+// S finite, symmetric and positive semi-definite (its LDLT's pivots >= -1e-12
+// of the largest |entry|), unless it is the one checked last.
+void expect_residual_cov(EstimatorHolder& h, const Array& S, py::ssize_t n) {
+  expect_shape(S, "S", "(dX, dX)", {n, n});
+  const auto size = static_cast<std::size_t>(n * n);
+  if (h.checked_S.size() == size && std::equal(S.data(), S.data() + size, h.checked_S.begin())) return;
+  expect_finite_symmetric(S, "S");
+  const Eigen::Map<const Mat> m(S.data(), n, n);
+  const double scale = m.cwiseAbs().maxCoeff();
+  const Eigen::LDLT<Mat> ldlt(m);
+  if (ldlt.info() != Eigen::Success || (ldlt.vectorD().array() < -1e-12 * scale).any())
+    throw py::value_error("S must be positive semi-definite (the covariance of the prior's residuals)");
+  h.checked_S.assign(S.data(), S.data() + size);
+}
 
 void expect_vec(const Array& a, const char* name, const char* what, py::ssize_t n) {
   expect_shape(a, name, what, {n});
@@ -253,7 +273,7 @@ void register_niw(py::module_& m) {
     checked_vec(f, "f", "(dX,)", dx);
     expect_shape(J, "J", "(dX, dX+dU)", {dx, dx + du});
     expect_finite(J, "J");
-    expect_cov(S, "S", "(dX, dX)", dx);
+    expect_residual_cov(h, S, dx);
     expect_positive(alpha, "alpha");
     expect_positive(m_, "m");
     expect_positive(n0, "n0");

@@ -5,6 +5,8 @@
 #include <array>
 #include <atomic>
 #include <memory>
+#include <string>
+#include <utility>
 #include <vector>
 
 #include "adaptmpc/chain.hpp"
@@ -41,6 +43,12 @@ struct ChainHolder {
   std::atomic<bool> busy{false};
 };
 
+std::string layout_string(const std::array<int, 6>& layout) {
+  std::string out = "(";
+  for (std::size_t i = 0; i < layout.size(); ++i) out += (i ? ", " : "") + std::to_string(layout[i]);
+  return out + ")";
+}
+
 std::array<double, 3> row3(const Array& a, py::ssize_t i) { return {a.at(i, 0), a.at(i, 1), a.at(i, 2)}; }
 
 }  // namespace
@@ -70,7 +78,7 @@ void register_plan(py::module_& m) {
 
   m.def(
       "shift_along",
-      [](Array Fxu, Array fc, Array fk, Array J, Array X, Array U) {
+      [](Array Fxu, Array fc, Array fk, Array J, Array X, Array U) -> py::object {
         expect_ndim(Fxu, "Fxu", "(dX, dX+dU)", 2);
         const py::ssize_t dx = Fxu.shape(0), n = Fxu.shape(1), du = n - dx;
         expect_ndim(X, "X", "(T, dX)", 2);
@@ -87,19 +95,22 @@ void register_plan(py::module_& m) {
         expect_finite(X, "X");
         expect_finite(U, "U");
         Array F = new_array({T, dx, n}), f = new_array({T, dx});
+        bool finite = false;
         {
           py::gil_scoped_release release;
           const int Ti = static_cast<int>(T), dxi = static_cast<int>(dx), ni = static_cast<int>(n);
-          shift_along(row_map(Fxu, dx, n), vec_map(fc), ConstStack(fk.data(), Ti, dxi, 1),
+          finite = shift_along(row_map(Fxu, dx, n), vec_map(fc), ConstStack(fk.data(), Ti, dxi, 1),
                       ConstStack(J.data(), Ti, dxi, ni), ConstStack(X.data(), Ti, 1, dxi),
                       ConstStack(U.data(), Ti, 1, ni - dxi), Stack(F.mutable_data(), Ti, dxi, ni),
                       Stack(f.mutable_data(), Ti, dxi, 1));
         }
+        if (!finite) return py::none();
         return py::make_tuple(F, f);
       },
       py::arg("Fxu"), py::arg("fc"), py::arg("fk"), py::arg("J"), py::arg("X"), py::arg("U"),
       "The plan's models F (T, dX, dX+dU), f (T, dX) from the local model and the prior's linearisation along "
-      "the nominal: F_t = Fxu + (J_t - J_0), f_t = fc + (c_t - c_0), c_t = fk_t - J_t [X_t; U_t].");
+      "the nominal: F_t = Fxu + (J_t - J_0), f_t = fc + (c_t - c_0), c_t = fk_t - J_t [X_t; U_t]; None when a "
+      "model is not finite.");
 
   m.def(
       "kinematic_rows",
@@ -107,12 +118,20 @@ void register_plan(py::module_& m) {
         const auto [q0, dq0, nq, p0, v0, np] = layout;
         expect_ndim(F, "F", "(T, dX, dX+dU)", 3);
         const py::ssize_t T = F.shape(0), dx = F.shape(1), n = F.shape(2);
-        for (int start : {q0, dq0}) {
-          if (start < 0 || nq < 1 || start + nq > dx) throw py::value_error("layout: q and dq must lie in the state");
-        }
-        for (int start : {p0, v0}) {
-          if (start < 0 || np < 1 || start + np > dx) throw py::value_error("layout: the points must lie in the state");
-        }
+        // Four slices of the state that do not overlap (the rows are written
+        // from the model's q and dq rows, which must stay as they were).
+        const std::array<std::pair<py::ssize_t, py::ssize_t>, 4> slices{
+            {{q0, nq}, {dq0, nq}, {p0, np}, {v0, np}}};
+        for (const auto& [start, len] : slices)
+          if (start < 0 || len < 1 || start + len > dx)
+            throw py::value_error("layout: q, dq, the points and their velocities must lie in the state of " +
+                                  std::to_string(dx) + ", got (q0, dq0, nq, p0, v0, 3P) = " + layout_string(layout));
+        for (std::size_t a = 0; a < slices.size(); ++a)
+          for (std::size_t b = a + 1; b < slices.size(); ++b)
+            if (slices[a].first < slices[b].first + slices[b].second &&
+                slices[b].first < slices[a].first + slices[a].second)
+              throw py::value_error("layout: q, dq, the points and their velocities must not overlap, got (q0, dq0, "
+                                    "nq, p0, v0, 3P) = " + layout_string(layout));
         expect_shape(f, "f", "(T, dX)", {T, dx});
         expect_shape(Qn, "Qn", "(T, nq)", {T, nq});
         expect_shape(P, "P", "(T, 3P)", {T, np});
@@ -153,8 +172,11 @@ void register_plan(py::module_& m) {
              expect_shape(joint_axis, "joint_axis", "(J, 3)", {nj, 3});
              checked_vec(joint_q0, "joint_q0", "(J,)", nj);
              expect_shape(site_pos, "site_pos", "(S, 3)", {S, 3});
-             for (const auto* a : {&body_pos, &body_quat, &joint_pos, &joint_axis, &site_pos})
-               expect_finite(*a, "the chain's numbers");
+             expect_finite(body_pos, "body_pos");
+             expect_finite(body_quat, "body_quat");
+             expect_finite(joint_pos, "joint_pos");
+             expect_finite(joint_axis, "joint_axis");
+             expect_finite(site_pos, "site_pos");
              std::vector<ChainBody> bodies;
              for (py::ssize_t b = 0; b < B; ++b)
                bodies.push_back({parent[static_cast<std::size_t>(b)], row3(body_pos, b),

@@ -45,10 +45,22 @@ ChainKinematics::ChainKinematics(std::vector<ChainBody> bodies, std::vector<Chai
   for (int b = 0; b < B; ++b)
     if (bodies_[static_cast<std::size_t>(b)].parent >= b || bodies_[static_cast<std::size_t>(b)].parent < -1)
       throw std::invalid_argument("ChainKinematics: a body's parent must come before it");
-  int last = -1;
-  for (const ChainJoint& j : joints_) {
-    if (j.body < last || j.body >= B) throw std::invalid_argument("ChainKinematics: joints must be grouped by body");
+  // MuJoCo normalises the model's rotations and axes; a zero one has no direction.
+  auto unit = [](double* v, int n, const char* what) {
+    double sq = 0.0;
+    for (int i = 0; i < n; ++i) sq += v[i] * v[i];
+    if (!(sq > 1e-20) || !std::isfinite(sq))
+      throw std::invalid_argument(std::string("ChainKinematics: ") + what + " must be finite and non-zero");
+    const double norm = std::sqrt(sq);
+    for (int i = 0; i < n; ++i) v[i] /= norm;
+  };
+  for (ChainBody& b : bodies_) unit(b.quat.data(), 4, "a body's rotation (body_quat)");
+  int last = 0;
+  for (ChainJoint& j : joints_) {
+    if (j.body < 0 || j.body >= B) throw std::invalid_argument("ChainKinematics: a joint's body is out of range");
+    if (j.body < last) throw std::invalid_argument("ChainKinematics: joints must be grouped by body");
     if (j.q_index < 0 || j.q_index >= nq) throw std::invalid_argument("ChainKinematics: a joint's q index is out of range");
+    unit(j.axis.data(), 3, "a joint's axis (joint_axis)");
     last = j.body;
   }
   for (const ChainSite& s : sites_)

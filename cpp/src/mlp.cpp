@@ -203,9 +203,8 @@ bool DynamicsMLP::along_plan(const Eigen::Ref<const Vec>& x, const ConstStack& U
     if (!std::isfinite(v)) return false;
   for (double v : Jk_)
     if (!std::isfinite(v)) return false;
-  shift_along(Fxu, fc, ConstStack(fk_.data(), H, dx, 1), ConstStack(Jk_.data(), H, dx, n),
-              ConstStack(X_.data(), H, 1, dx), U, F, f);
-  return true;
+  return shift_along(Fxu, fc, ConstStack(fk_.data(), H, dx, 1), ConstStack(Jk_.data(), H, dx, n),
+                     ConstStack(X_.data(), H, 1, dx), U, F, f);
 }
 
 }  // namespace adaptmpc

@@ -24,7 +24,7 @@ bool rollout(const Eigen::Ref<const Vec>& x0, const ConstStack& F, const ConstSt
   return true;
 }
 
-void shift_along(const CRowMap& Fxu, const Eigen::Ref<const Vec>& fc, const ConstStack& fk, const ConstStack& Jk,
+bool shift_along(const CRowMap& Fxu, const Eigen::Ref<const Vec>& fc, const ConstStack& fk, const ConstStack& Jk,
                  const ConstStack& X, const ConstStack& U, const Stack& F, const Stack& f) {
   const int T = X.count(), dx = static_cast<int>(Fxu.rows()), n = static_cast<int>(Fxu.cols()), du = n - dx;
   fk.expect("shift_along fk", T, dx, 1);
@@ -52,6 +52,9 @@ void shift_along(const CRowMap& Fxu, const Eigen::Ref<const Vec>& fc, const Cons
     }
     F[t] = Fxu + (Jt - J0);
   }
+  bool finite = true;
+  for (int t = 0; t < T; ++t) finite = finite && F[t].allFinite() && f[t].allFinite();
+  return finite;
 }
 
 void kinematic_rows(const StateLayoutView& L, const ConstStack& Qn, const ConstStack& P, const ConstStack& J,

@@ -37,7 +37,10 @@ struct ChainSite {
 class ChainKinematics {
  public:
   // Bodies in an order where each parent precedes its children; joints
-  // grouped by body in that order. Throws std::invalid_argument otherwise.
+  // grouped by body in that order; rotations and axes non-zero (normalised
+  // here, as MuJoCo does). Throws std::invalid_argument otherwise. The
+  // results of batch are not finite only for configurations so large that
+  // a slide joint's offset overflows; the caller checks them.
   ChainKinematics(std::vector<ChainBody> bodies, std::vector<ChainJoint> joints, std::vector<ChainSite> sites,
                   int nq);
   int nq() const { return nq_; }

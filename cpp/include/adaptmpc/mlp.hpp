@@ -51,8 +51,8 @@ class DynamicsMLP {
   // fc) with the warm start U (H of 1 x du), the network linearised at its
   // contexts (the first, (x_prev, u_prev, x, U[0]), given as f0, J0), and
   // F_t = Fxu + (J_t - J_0), f_t = fc + (c_t - c_0) into F, f (stacks of H).
-  // Returns false (F, f unspecified) when the nominal or the network along
-  // it is not finite.
+  // Returns false (F, f unspecified) when the nominal, the network along
+  // it or the models are not finite.
   bool along_plan(const Eigen::Ref<const Vec>& x, const ConstStack& U, const CRowMap& Fxu,
                   const Eigen::Ref<const Vec>& fc, const Eigen::Ref<const Vec>& f0, const CRowMap& J0, const Stack& F,
                   const Stack& f);

@@ -20,7 +20,8 @@ bool rollout(const Eigen::Ref<const Vec>& x0, const ConstStack& F, const ConstSt
 // The plan's models from one local model (Fxu, fc) and the prior's
 // linearisation (fk, Jk) at the T contexts (X[t], U[t]) of the nominal:
 //   F_t = Fxu + (J_t - J_0),  f_t = fc + (c_t - c_0),  c_t = fk_t - J_t [X[t]; U[t]].
-void shift_along(const CRowMap& Fxu, const Eigen::Ref<const Vec>& fc, const ConstStack& fk, const ConstStack& Jk,
+// Returns false when a model is not finite (the terms overflow).
+bool shift_along(const CRowMap& Fxu, const Eigen::Ref<const Vec>& fc, const ConstStack& fk, const ConstStack& Jk,
                  const ConstStack& X, const ConstStack& U, const Stack& F, const Stack& f);
 
 // Where the joints and the points sit in the state: [q (nq), dq (nq)] at

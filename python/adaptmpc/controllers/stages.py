@@ -195,9 +195,9 @@ class AlongPlan:
                 fk, J = np.concatenate([f0[None], rest[0]]), np.concatenate([J0[None], rest[1]])
             else:
                 fk, J = step.prior.linearize_along(X_prev, U_prev, X, U)  # type: ignore[attr-defined]
-            if _finite(fk) and _finite(J):
-                F, f = shift_along(model.Fxu, model.fc, fk, J, X, U)
-                return Plan(model, F, f, plan.fallback)
+            models = shift_along(model.Fxu, model.fc, fk, J, X, U) if _finite(fk) and _finite(J) else None
+            if models is not None:
+                return Plan(model, models[0], models[1], plan.fallback)
         log.warning("the nominal trajectory or the prior along it is not finite; one model for the horizon")
         return Plan(model, model.Fxu, model.fc, plan.fallback | Fallback.SINGLE_MODEL)
 

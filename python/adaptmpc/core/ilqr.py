@@ -106,8 +106,9 @@ class PlanStep(NamedTuple):
 
 
 def exploration_draw(Quu: ArrayLike, z: ArrayLike, scale: float) -> FloatArray | None:
-    """sqrt(scale) L^{-T} z with Quu = L L^T: a draw of N(0, scale Quu^{-1})
-    from z ~ N(0, I); None when Quu is not positive definite."""
+    """sqrt(scale) L^{-T} z with Quu = L L^T (symmetric, else ValueError):
+    a draw of N(0, scale Quu^{-1}) from z ~ N(0, I); None when Quu is not
+    positive definite or the draw overflows (a nearly singular Quu)."""
     noise: FloatArray | None = _core.exploration_draw(float64("Quu", Quu), float64("z", z), real("scale", scale))
     return noise
 

@@ -21,16 +21,17 @@ def rollout(x0: ArrayLike, F: ArrayLike, f: ArrayLike, U: ArrayLike) -> FloatArr
 
 
 def shift_along(Fxu: ArrayLike, fc: ArrayLike, fk: ArrayLike, J: ArrayLike, X: ArrayLike,
-                U: ArrayLike) -> tuple[FloatArray, FloatArray]:
+                U: ArrayLike) -> tuple[FloatArray, FloatArray] | None:
     """The plan's models (F (T, dX, dX+dU), f (T, dX)) from one local model
     (Fxu, fc) and the prior's linearisation (fk (T, dX), J (T, dX, dX+dU))
     at the nominal's T contexts (X (T, dX), U (T, dU))::
 
         F_t = Fxu + (J_t - J_0),   f_t = fc + (c_t - c_0),   c_t = fk_t - J_t [X_t; U_t]
-    """
-    F, f = _core.shift_along(float64("Fxu", Fxu), float64("fc", fc), float64("fk", fk), float64("J", J),
-                             float64("X", X), float64("U", U))
-    return F, f
+
+    None when a model is not finite (the terms overflow)."""
+    out: tuple[FloatArray, FloatArray] | None = _core.shift_along(
+        float64("Fxu", Fxu), float64("fc", fc), float64("fk", fk), float64("J", J), float64("X", X), float64("U", U))
+    return out
 
 
 def points_rows(layout: tuple[int, int, int, int, int, int], F: ArrayLike, f: ArrayLike, Qn: ArrayLike,

@@ -31,6 +31,7 @@ import mujoco
 import numpy as np
 
 from adaptmpc import _core
+from adaptmpc._checks import float64
 from adaptmpc.envs import arm
 from adaptmpc.envs.geometry import build
 from adaptmpc.envs.specs import TASKS_SPECS, TaskSpec, seated_points
@@ -91,7 +92,7 @@ class ArmKinematics:
 
     def batch(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The points (T, 9) and their Jacobians (T, 9, 7) at the T rows of Q."""
-        Q = np.asarray(Q, dtype=float)
+        Q = float64("Q", Q)
         if Q.ndim != 2 or Q.shape[1] != len(self._joints):
             raise ValueError(f"Q must have shape (T, {len(self._joints)}), got {Q.shape}")
         if self._chain is None:  # a ball or free joint or a mocap body: MuJoCo's own Jacobian at each row
@@ -109,6 +110,8 @@ def _chain_kinematics(m: mujoco.MjModel, joint_qpos: np.ndarray, sites: np.ndarr
     (MuJoCo's qpos0), where it moves nothing, as in :meth:`ArmKinematics.batch`'s
     own MjData."""
     q_of = {int(a): k for k, a in enumerate(joint_qpos)}
+    if np.any(m.site_bodyid[sites] == 0):  # a site on the world body: nothing moves it, MuJoCo's calls will do
+        return None
     bodies: set[int] = set()
     for body in m.site_bodyid[sites]:
         while body > 0:

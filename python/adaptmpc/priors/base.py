@@ -129,10 +129,12 @@ class LinearisedPrior:
             arr = np.asarray(a)
             if arr.dtype.kind not in "fiu":
                 raise TypeError(f"{name} must be a real array, got dtype {arr.dtype}")
-            if T < 0 and arr.ndim == 2:
+            if T < 0:
+                if arr.ndim != 2 or arr.shape[0] < 1:
+                    raise ValueError(f"{name} must have shape (T, {width}) with T >= 1, got {arr.shape}")
                 T = int(arr.shape[0])
-            if arr.ndim != 2 or arr.shape != (T, width) or T < 1:
-                raise ValueError(f"{name} must have shape (T, {width}) with one T >= 1 for all four arrays "
+            if arr.shape != (T, width):
+                raise ValueError(f"{name} must have shape (T, {width}) with one T for all four arrays "
                                  f"(T = {T} from X_prev), got {arr.shape}")
             if not np.all(np.isfinite(arr)):
                 raise ValueError(f"{name} contains NaN or inf")

@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from adaptmpc._checks import float64
 from adaptmpc.priors.base import DEFAULT_NETWORK_ALPHA, LinearisedPrior, PriorContext
 
 
@@ -112,7 +113,11 @@ class NetworkPrior(LinearisedPrior):
         nominal or the network along it is not finite. (What
         :class:`~adaptmpc.controllers.stages.AlongPlan` computes with
         :meth:`linearize_along` for any prior.)"""
-        out: tuple[np.ndarray, np.ndarray] | None = self._mlp.along_plan(x, U, Fxu, fc, first[0], first[1])
+        if not (isinstance(first, tuple) and len(first) == 2):
+            raise TypeError(f"first must be the pair (f, J) of the step's own linearisation, got {type(first).__name__}")
+        args = [float64(name, a) for name, a in (("x", x), ("U", U), ("Fxu", Fxu), ("fc", fc), ("first's f", first[0]),
+                                                  ("first's J", first[1]))]
+        out: tuple[np.ndarray, np.ndarray] | None = self._mlp.along_plan(*args)
         return out
 
     def torch_linearize_along(self, X_prev: np.ndarray, U_prev: np.ndarray, X: np.ndarray,
