@@ -41,7 +41,7 @@ except ImportError:  # the layout before adaptmpc.experiments
 
 
 PART_NAMES = {"evaluate": "prior", "linearize": "prior", "_adapted_model": "estimator",
-              "_adapted_linearized": "estimator", "AlongPlan": "linearisation along the plan",
+              "AlongPlan": "linearisation along the plan",
               "KinematicRows": "kinematic rows", "OneModel": "one model", "plan": "planner"}
 
 
@@ -66,8 +66,7 @@ def wrap_parts(mpc):  # type: ignore[no-untyped-def]
         # the accumulator of a part's label: two functions with one label (the prior's two ways in) add up
         return parts.setdefault(PART_NAMES.get(name, name), [0.0])
 
-    for owner, name in ((mpc.prior, "evaluate"), (mpc.prior, "linearize"), (mpc, "_adapted_model"),
-                        (mpc, "_adapted_linearized")):
+    for owner, name in ((mpc.prior, "evaluate"), (mpc.prior, "linearize"), (mpc, "_adapted_model")):
         if getattr(owner, name, None) is not None:
             setattr(owner, name, timer(getattr(owner, name), part(name)))
     mpc._plan_stages = tuple(timer(stage, part(type(stage).__name__)) for stage in getattr(mpc, "_plan_stages", ()))

@@ -43,6 +43,7 @@ from adaptmpc.core import (
     AdaptiveEstimator,
     DegenerateCovarianceError,
     EndEffectorCost,
+    EstimatorStep,
     FloatArray,
     ForgettingOptions,
     ForgettingUpdate,
@@ -268,39 +269,32 @@ class AdaptiveMPC:
             log.warning("prior conditioning failed (%s); keeping the previous local model", err)
             return self.model, Fallback.PREVIOUS_MODEL
 
-    def _adapted_model(self, params: NIWParams, p: FloatArray | None
-                       ) -> tuple[LinearGaussianDynamics | None, Fallback, ForgettingUpdate]:
-        """The estimator's step (or, without a transition yet, its posterior):
-        the local model, the fallback taken and the forgetting rule's output."""
-        try:
+    def _estimate(self, context: PriorContext, p: FloatArray | None, lin: tuple[FloatArray, FloatArray] | None,
+                  niw: Callable[[], NIWParams]) -> EstimatorStep | None:
+        """The estimator's step (or, without a transition yet, its posterior)
+        under the prior at this step: a linearised prior's (f, J), its NIW
+        parameters built in the core (None when they overflow, nothing
+        stepped); any other prior's NIW parameters."""
+        est = self.estimator
+        if lin is not None:
+            lp = self._linear_prior
+            assert lp is not None
+            (f, J), x, u = lin, context.x, context.u
             if p is None:
-                out = self.estimator.posterior(params.Phi, params.mu0, params.m, params.n0)
-            else:
-                out = self.estimator.step(p, params.Phi, params.mu0, params.m, params.n0)
-        except DegenerateCovarianceError as err:
-            log.warning("posterior conditioning failed (%s); using the prior alone", err)
-            forgetting, fell_back = self.estimator.last_forgetting
-            model, used = self._prior_model(params, Fallback.PRIOR_ONLY)
-            return model, (Fallback.FORGETTING if fell_back else NO_FALLBACK) | used, forgetting
-        if out.fell_back:
-            log.warning("forgetting update failed (a degenerate empirical covariance); beta and N at their "
-                        "lower bounds")
-        return out.dynamics, Fallback.FORGETTING if out.fell_back else NO_FALLBACK, out.forgetting
+                return est.posterior_linearized(x, u, f, J, lp.alpha, lp.S_res, lp.m, lp.n0)
+            return est.step_linearized(p, x, u, f, J, lp.alpha, lp.S_res, lp.m, lp.n0)
+        params = niw()
+        if p is None:
+            return est.posterior(params.Phi, params.mu0, params.m, params.n0)
+        return est.step(p, params.Phi, params.mu0, params.m, params.n0)
 
-    def _adapted_linearized(self, lin: tuple[FloatArray, FloatArray], context: PriorContext, p: FloatArray | None,
-                            niw: Callable[[], NIWParams]
-                            ) -> tuple[LinearGaussianDynamics | None, Fallback, ForgettingUpdate] | None:
-        """:meth:`_adapted_model` for a linearised prior, its NIW parameters
-        built in the core from (f, J); None when they overflow (nothing
-        stepped)."""
-        lp = self._linear_prior
-        assert lp is not None
-        f, J = lin
+    def _adapted_model(self, context: PriorContext, p: FloatArray | None, lin: tuple[FloatArray, FloatArray] | None,
+                       niw: Callable[[], NIWParams]
+                       ) -> tuple[LinearGaussianDynamics | None, Fallback, ForgettingUpdate] | None:
+        """:meth:`_estimate`'s local model, the fallback taken and the
+        forgetting rule's output; None when the prior's parameters overflow."""
         try:
-            if p is None:
-                out = self.estimator.posterior_linearized(context.x, context.u, f, J, lp.alpha, lp.S_res, lp.m, lp.n0)
-            else:
-                out = self.estimator.step_linearized(p, context.x, context.u, f, J, lp.alpha, lp.S_res, lp.m, lp.n0)
+            out = self._estimate(context, p, lin, niw)
         except DegenerateCovarianceError as err:
             log.warning("posterior conditioning failed (%s); using the prior alone", err)
             forgetting, fell_back = self.estimator.last_forgetting
@@ -384,10 +378,10 @@ class AdaptiveMPC:
         beta = N = rho = err_emp = err_prior = nan
         model: LinearGaussianDynamics | None
         out = None
-        if usable and self.options.adapt and lin is not None:
+        if usable and self.options.adapt:
             p = None if self.x_prev is None or self.u_prev is None else np.concatenate([self.x_prev, self.u_prev, x])
-            out = self._adapted_linearized(lin, context, p, niw)
-            usable = out is not None  # None: the prior's parameters overflow
+            out = self._adapted_model(context, p, lin, niw)
+            usable = out is not None  # None: the linearised prior's parameters overflow
         elif usable and lin is not None:
             usable = self._usable(niw())  # the twin conditions the prior's Gaussian itself
         if not usable:
@@ -397,10 +391,7 @@ class AdaptiveMPC:
             if self.options.adapt:
                 beta, N = self.estimator.beta, self.estimator.N
         elif self.options.adapt:
-            if out is None:
-                p = None if self.x_prev is None or self.u_prev is None else np.concatenate([self.x_prev, self.u_prev,
-                                                                                            x])
-                out = self._adapted_model(niw(), p)
+            assert out is not None
             model, fallback, forgetting = out
             beta, N = forgetting.beta, forgetting.N
             rho, err_emp, err_prior = forgetting.rho, forgetting.err_emp, forgetting.err_prior

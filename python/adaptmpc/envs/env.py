@@ -75,9 +75,7 @@ class ArmKinematics:
         self._jac = np.zeros((3, self.model.nv))
         self.layout = StateLayout(q=slice(0, 7), dq=slice(7, 14), points=POINTS_SLICE,
                                   point_velocities=POINT_VEL_SLICE)
-        m = self.model
-        self._joints = np.array([int(np.flatnonzero(m.jnt_dofadr == d)[0]) for d in built.joint_dof])
-        self._chain = _chain_kinematics(m, built.joint_qpos, built.point_sites)
+        self._chain = _chain_kinematics(self.model, built.joint_qpos, built.point_sites)
 
     def __call__(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         d = self.data
@@ -93,8 +91,9 @@ class ArmKinematics:
     def batch(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The points (T, 9) and their Jacobians (T, 9, 7) at the T rows of Q."""
         Q = float64("Q", Q)
-        if Q.ndim != 2 or Q.shape[1] != len(self._joints):
-            raise ValueError(f"Q must have shape (T, {len(self._joints)}), got {Q.shape}")
+        nq = len(self.built.joint_qpos)
+        if Q.ndim != 2 or Q.shape[1] != nq:
+            raise ValueError(f"Q must have shape (T, {nq}), got {Q.shape}")
         if self._chain is None:  # a ball or free joint or a mocap body: MuJoCo's own Jacobian at each row
             out = [self(q) for q in Q]
             return np.stack([p for p, _ in out]).reshape(-1, 9), np.stack([J for _, J in out]).reshape(-1, 9, 7)
