@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 
 import numpy as np
 import pytest
@@ -33,3 +34,16 @@ def tiny_data(tmp_path_factory):
     out = tmp_path_factory.mktemp("data")
     collect(out, episodes_per_task=1, free_motion=2, max_steps=40, progress=False)
     return out
+
+
+@pytest.fixture
+def data(tiny_data, tmp_path):
+    """A private copy of the tiny prior data, without cached priors (the
+    tests that change it or fit priors to it)."""
+    from adaptmpc.experiments.prior_cache import clear_loaded
+
+    clear_loaded()
+    out = tmp_path / "data"
+    shutil.copytree(tiny_data, out, ignore=shutil.ignore_patterns(".priors"))
+    yield out
+    clear_loaded()

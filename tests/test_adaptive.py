@@ -175,7 +175,7 @@ def test_only_numerical_failures_are_handled_inside_a_step():
     assert ctl.records[-1].fallback == Fallback.PRIOR_ONLY
     # a bug (a wrong shape) is not a numerical failure: it is raised, not logged and skipped
     ctl = controller(_BrokenPrior(np.eye(d), np.zeros(d), np.eye(d)))
-    with pytest.raises(ValueError, match=r"the prior returned Phi of shape \(14, 14\).*expected \(15, 15\)"):
+    with pytest.raises(ValueError, match=r"the prior \(_BrokenPrior\) returned Phi of shape \(14, 14\).*expected \(15, 15\)"):
         ctl.act(np.zeros(6))
 
 

@@ -128,7 +128,7 @@ def test_bad_actions_and_arguments_are_rejected():
         make("insert-square")
     with pytest.raises(ValueError, match="target_error must be finite and >= 0"):
         make("insert-cylinder", target_error=-0.01)
-    with pytest.raises(ValueError, match=r"clearance must be in \(0, 0.003\]"):
+    with pytest.raises(ValueError, match=r"clearance must be in \[1e-05, 0.003\]"):
         envs.TASKS_SPECS["insert-cylinder"].replace(clearance=0.005)
 
 

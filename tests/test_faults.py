@@ -29,18 +29,6 @@ D = 2 * DX + DU
 LIMIT = 5.0
 
 
-@pytest.fixture
-def data(tiny_data, tmp_path):
-    """A private copy of the tiny prior data, without cached priors."""
-    from adaptmpc.experiments.prior_cache import clear_loaded
-
-    clear_loaded()
-    out = tmp_path / "data"
-    shutil.copytree(tiny_data, out, ignore=shutil.ignore_patterns(".priors"))
-    yield out
-    clear_loaded()
-
-
 # ---------------------------------------------------------------- 1, 2: the prior cache
 
 class _Payload:
@@ -296,7 +284,7 @@ def test_a_prior_whose_phi_over_n0_overflows_falls_back_and_a_malformed_one_is_n
         assert str(ctl.records[-1].fallback) == "prior-not-finite+no-model"
     for n0 in (0.0, -1.0, float("nan"), float("inf")):
         ctl = _controller(_Prior([NIWParams(Phi=np.eye(D), mu0=np.zeros(D), m=1.0, n0=n0)]))
-        with pytest.raises(ValueError, match=r"the prior returned n0 = .*, expected a finite number > 0"):
+        with pytest.raises(ValueError, match=r"the prior \(_Prior\) returned n0 = .*, expected a finite number > 0"):
             ctl.act(np.zeros(DX))
 
 
@@ -405,7 +393,7 @@ def test_a_second_writer_into_the_same_folder_is_refused(tmp_path, capsys):
         with pytest.raises(SystemExit) as exit_info:
             main(["eval", "--method", "zero", "--task", "stack-square", "--trials", "1", "--out", str(tmp_path),
                   "--quiet"])
-        assert exit_info.value.code == 1
+        assert exit_info.value.code == 2
         assert "adaptmpc eval:" in capsys.readouterr().err
     assert not (tmp_path / "episodes.jsonl").exists() or (tmp_path / "episodes.jsonl").read_text() == ""
 
@@ -458,7 +446,7 @@ def test_lines_that_are_not_utf8_or_have_wrong_types_are_set_aside_and_the_lock_
         fh.write(b"{}\n")
     (tmp_path / "episodes.rejected.jsonl").unlink()
     (tmp_path / "episodes.rejected.jsonl").mkdir()
-    with pytest.raises(IsADirectoryError):
+    with pytest.raises(ValueError, match="must be a regular file, but it is a folder"):
         RecordLog(path).__enter__()
     (tmp_path / "episodes.rejected.jsonl").rmdir()
     with RecordLog(path) as log:  # not "in use"
@@ -469,7 +457,7 @@ def test_a_folder_of_another_target_error_is_not_resumed(tmp_path):
     from adaptmpc.experiments.evaluate import evaluate
 
     list(evaluate(["stack-square"], ["zero"], [0], tmp_path, progress=False, target_error=0.01))
-    with pytest.raises(ValueError, match="made with target_error = 0.01, this run's is 0.0"):
+    with pytest.raises(ValueError, match="another target error .*target_error = 0.01, this run's 0.0.*give another --out"):
         list(evaluate(["stack-square"], ["zero"], [0, 1], tmp_path, progress=False))
     assert len(list(evaluate(["stack-square"], ["zero"], [0, 1], tmp_path, progress=False, target_error=0.01))) == 1
 
@@ -559,7 +547,7 @@ def test_an_impossible_joint_velocity_is_refused_and_simulator_warnings_are_repo
 @pytest.mark.parametrize("argv, message", [
     (["eval", "--method", "zero", "--task", "stack-square", "--seed", "-1"], "--seed must be >= 0, got -1"),
     (["eval", "--method", "zero", "--task", "stack-square", "--seeds", "-3"], "--seeds must list non-negative"),
-    (["eval", "--method", "zero", "--task", "stack-square", "--trials", "0"], "--trials must be >= 1"),
+    (["eval", "--method", "zero", "--task", "stack-square", "--trials", "0"], "--trials must be in [1, 1000000]"),
     (["table", "--seeds", "0-2,x"], "--seeds must list non-negative"),
     (["eval", "--method", "zero", "--task", "stack-square", "--seeds", "0-100000000000"], "at most 1000000 seeds"),
     (["collect", "--seed", "-5"], "--seed must be >= 0"),
@@ -625,7 +613,7 @@ def test_errors_found_while_working_are_one_line(tmp_path, capsys, net_copy, mon
     with pytest.raises(SystemExit) as exit_info:
         main(argv)
     err = capsys.readouterr().err
-    assert exit_info.value.code == 1 and "adaptmpc eval: error:" in err and "does not match its manifest" in err
+    assert exit_info.value.code == 2 and "adaptmpc eval: error:" in err and "does not match its manifest" in err
     monkeypatch.setenv("ADAPTMPC_TRACEBACK", "1")
     with pytest.raises(ValueError, match="does not match its manifest"):
         main(argv)

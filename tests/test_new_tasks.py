@@ -222,7 +222,7 @@ BASE = dump_task(TASKS_SPECS["nail-bench"]).replace('name = "nail-bench"', 'name
 @pytest.mark.parametrize("text, error, match", [
     (BASE + "colour = 3\n", ValueError, "unknown key 'colour'; a task has name, kind"),
     (BASE.replace("depth = 0.08", 'depth = "8 cm"'), TypeError, "depth must be a real number, got str"),
-    (BASE.replace("half_width = 0.015", "half_width = -0.015"), ValueError, r"half_width must be in \(0, 1\]"),
+    (BASE.replace("half_width = 0.015", "half_width = -0.015"), ValueError, r"half_width must be in \[0.0001, 1\]"),
     (BASE.replace("clearance = 0.003", "clearance = 0.01"), ValueError, "clearance must be in"),
     (BASE.replace('kind = "insert"', 'kind = "screw"'), ValueError, "kind must be 'insert' or 'stack'"),
     (BASE.replace('kind = "insert"', "kind = 3"), TypeError, "kind must be a string"),
@@ -364,7 +364,7 @@ def test_records_of_another_task_under_the_same_name_are_not_resumed(tmp_path):
     first = TASKS_SPECS["nail-bench"].replace(name="dup")
     list(evaluate([first], ["zero"], [0], tmp_path, progress=False))
     assert len(list(evaluate([first], ["zero"], [0], tmp_path, progress=False))) == 0  # resumed: done
-    with pytest.raises(ValueError, match="holds episodes of another task named 'dup'"):
+    with pytest.raises(ValueError, match="holds episodes of zero on dup made with another task under the same name"):
         list(evaluate([first.replace(friction=0.3)], ["zero"], [0], tmp_path, progress=False))
     from adaptmpc.experiments.cli import main
 

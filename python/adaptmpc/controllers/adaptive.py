@@ -316,15 +316,31 @@ class AdaptiveMPC:
         d = self.prior.dim
         Phi, mu0 = np.asarray(params.Phi), np.asarray(params.mu0)
         if Phi.shape != (d, d) or mu0.shape != (d,):
-            raise ValueError(f"the prior returned Phi of shape {Phi.shape} and mu0 of shape {mu0.shape}, expected "
-                             f"({d}, {d}) and ({d},)")
+            raise ValueError(f"the prior ({type(self.prior).__name__}) returned Phi of shape {Phi.shape} and mu0 of "
+                             f"shape {mu0.shape}, expected ({d}, {d}) and ({d},)")
         for name in ("n0", "m"):
             value = getattr(params, name)
             if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
                     or not (math.isfinite(value) and value > 0):
-                raise ValueError(f"the prior returned {name} = {value!r}, expected a finite number > 0")
+                raise ValueError(f"the prior ({type(self.prior).__name__}) returned {name} = {value!r}, expected a "
+                                 "finite number > 0")
         peak = float(np.abs(Phi).max())  # NaN and inf propagate
         return math.isfinite(peak / float(params.n0)) and bool(np.isfinite(mu0).all())
+
+    def _checked_linearization(self, lin: object) -> tuple[FloatArray, FloatArray]:
+        """The prior's (f, J) as float arrays; a ValueError naming the prior
+        when it returns anything but f of shape (dX,) and J of shape
+        (dX, dX + dU) (a bug in the prior, not a numerical failure)."""
+        name = type(self.prior).__name__
+        if not isinstance(lin, tuple) or len(lin) != 2:
+            raise ValueError(f"{name}.linearize must return a pair (f, J), got {type(lin).__name__}")
+        f, J = (np.asarray(a) for a in lin)
+        if f.dtype.kind not in "fiu" or J.dtype.kind not in "fiu":
+            raise ValueError(f"{name}.linearize must return real arrays, got dtypes {f.dtype} and {J.dtype}")
+        if f.shape != (self.dx,) or J.shape != (self.dx, self.dx + self.du):
+            raise ValueError(f"{name}.linearize returned f of shape {f.shape} and J of shape {J.shape}, expected "
+                             f"({self.dx},) and ({self.dx}, {self.dx + self.du})")
+        return np.asarray(f, dtype=float), np.asarray(J, dtype=float)
 
     def _checked_state(self, x: ArrayLike) -> FloatArray:
         arr = np.asarray(x)
@@ -355,8 +371,7 @@ class AdaptiveMPC:
             # A linearised prior (network, GP): its (f, J) here; its NIW parameters
             # are built in the core by the estimator, in NumPy only where a
             # fallback needs them.
-            f0, J0 = self._linear_prior.linearize(context)
-            lin = (np.asarray(f0, dtype=float), np.asarray(J0, dtype=float))
+            lin = self._checked_linearization(self._linear_prior.linearize(context))
             usable = bool(np.isfinite(lin[0]).all() and np.isfinite(lin[1]).all())
         else:
             params = self.prior.evaluate(context)

@@ -19,7 +19,7 @@ from adaptmpc._checks import seed as checked_seed
 from adaptmpc.controllers.mpc import MPCOptions, RecedingHorizon
 from adaptmpc.core import FloatArray
 from adaptmpc.envs import arm
-from adaptmpc.envs.env import ACT_DIM, OBS_DIM, ArmTaskEnv, task_cost
+from adaptmpc.envs.env import ACT_DIM, OBS_DIM, ArmTaskEnv, task_cost, unstable_warnings
 
 _NS = 14  # the joint state [q; dq]; the point coordinates are functions of it
 
@@ -62,6 +62,7 @@ class OracleMPC:
         self.planner = RecedingHorizon(task_cost(env), options, -env.torque_limits, env.torque_limits)
         self.horizon = options.horizon
         self._spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+        self._probe = mujoco.MjData(m)  # for checking states: the rollouts' scratch data stays untouched
         mujoco.mj_resetData(m, self.sim)
         template = np.empty(mujoco.mj_stateSize(m, self._spec))
         mujoco.mj_getState(m, self.sim, template, self._spec)
@@ -130,8 +131,33 @@ class OracleMPC:
         F, f = self.linearize_along(np.vstack([x, x]), u[None])
         return F[0], f[0]
 
+    def _checked_state(self, x: FloatArray) -> FloatArray:
+        """x as a float array of the observation's shape, finite, and a state
+        the simulator can integrate a control step from (tried at zero
+        torque on a scratch copy); else a TypeError or ValueError naming x."""
+        arr = np.asarray(x)
+        if arr.dtype.kind not in "fiu":
+            raise TypeError(f"x must be a real array, got dtype {arr.dtype}")
+        if arr.shape != (OBS_DIM,):
+            raise ValueError(f"x must have shape ({OBS_DIM},), got {arr.shape}")
+        state = np.array(arr, dtype=float)
+        if not np.all(np.isfinite(state)):
+            raise ValueError("x contains NaN or inf")
+        probe = self._probe
+        probe.qpos[:] = state[:7]
+        probe.qvel[:] = state[7:_NS]
+        mujoco.mj_forward(self.model, probe)
+        warnings = unstable_warnings(self.model, probe)
+        if warnings:
+            raise ValueError(f"x: the simulator cannot integrate a step from this joint state ({', '.join(warnings)}; "
+                             f"largest |q| {np.abs(state[:7]).max():.3g}, |dq| {np.abs(state[7:_NS]).max():.3g})")
+        return state
+
     def act(self, x: FloatArray) -> FloatArray:
-        """The action for state x: iLQR under the simulator's linearisation."""
+        """The action for state x: iLQR under the simulator's linearisation.
+        A state that is not the observation's shape, not finite, or one the
+        simulator cannot integrate from is refused (see :meth:`_checked_state`)."""
+        x = self._checked_state(x)
         U = self.planner.U
         if self.linearize_mode == "along":
             X = self.nominal(x, U)

@@ -276,7 +276,7 @@ class ArmTaskEnv(gymnasium.Env):
         self.data.qpos[self.built.joint_qpos] = q
         self.data.qvel[self.built.joint_dof] = qd
         mujoco.mj_forward(self.model, self.data)
-        warnings = _trial_step(self.model, self.data)
+        warnings = unstable_warnings(self.model, self.data)
         if warnings:
             self.data.qpos[:], self.data.qvel[:] = saved
             mujoco.mj_forward(self.model, self.data)
@@ -352,7 +352,7 @@ class ArmTaskEnv(gymnasium.Env):
 _UNSTABLE = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL)
 
 
-def _trial_step(model: mujoco.MjModel, data: mujoco.MjData) -> tuple[str, ...]:
+def unstable_warnings(model: mujoco.MjModel, data: mujoco.MjData) -> tuple[str, ...]:
     """The instability warnings MuJoCo raises in one control step from
     ``data`` at zero torque, on a scratch copy (``data`` is not touched)."""
     scratch = copy.copy(data)

@@ -68,6 +68,10 @@ OBJECT_SHAPES = ("cylinder", "cross", "square_tube", "square", "ring", "recess_b
 _POSITIVE = ("half_width", "object_length", "depth", "fixture_height", "thickness", "start_height",
              "success_threshold")
 MAX_LENGTH = 1.0
+# and at least MIN_LENGTH: a part a tenth of a millimetre across is below what
+# the simulator's contacts resolve (and a subnormal size is a typo).
+MIN_LENGTH = 1e-4
+MIN_CLEARANCE = 1e-5
 # The geometry's version of each shape whose MuJoCo model was corrected after
 # its first release (1 when absent); task fingerprints include it, so that
 # records of the old geometry are not resumed as the new one's.
@@ -190,8 +194,8 @@ class TaskSpec:
         # Lengths in metres, at most MAX_LENGTH (the arm reaches about a metre:
         # a larger value is most likely millimetres).
         for name in _POSITIVE:
-            if not 0 < _real(name, getattr(self, name)) <= MAX_LENGTH:
-                raise ValueError(f"{name} must be in (0, {MAX_LENGTH:g}] m, got {getattr(self, name)!r}")
+            if not MIN_LENGTH <= _real(name, getattr(self, name)) <= MAX_LENGTH:
+                raise ValueError(f"{name} must be in [{MIN_LENGTH:g}, {MAX_LENGTH:g}] m, got {getattr(self, name)!r}")
         if not 0 <= _real("target_range", self.target_range) <= MAX_LENGTH:
             raise ValueError(f"target_range must be in [0, {MAX_LENGTH:g}] m, got {self.target_range!r}")
         if not 0 <= _real("joint_noise", self.joint_noise) <= math.pi:
@@ -203,8 +207,8 @@ class TaskSpec:
             raise ValueError(f"friction must be in (0, 2], got {self.friction!r}")
         if not 0 < _real("pin_offset", self.pin_offset) <= 0.2:
             raise ValueError(f"pin_offset must be in (0, 0.2] m, got {self.pin_offset!r}")
-        if not 0 <= _real("chamfer", self.chamfer) <= min(0.02, self.depth / 2):
-            raise ValueError(f"chamfer must be in [0, min(0.02, depth / 2)] m, got {self.chamfer!r}")
+        if not 0 <= _real("chamfer", self.chamfer) <= min(0.02, self.depth / 2) or 0 < self.chamfer < MIN_LENGTH:
+            raise ValueError(f"chamfer must be 0 or in [{MIN_LENGTH:g}, min(0.02, depth / 2)] m, got {self.chamfer!r}")
         if not 0 <= _real("object_mass", self.object_mass) <= 5.0:
             raise ValueError(f"object_mass must be in [0, 5] kg, got {self.object_mass!r}")
         if self.chamfer > 0 and self.fixture_shape != "square_hole":
@@ -219,8 +223,8 @@ class TaskSpec:
             if abs(_real("target_xy", v)) > 2.0:
                 raise ValueError(f"target_xy must be within 2 m of the shoulder, got {xy!r}")
         object.__setattr__(self, "target_xy", (float(xy[0]), float(xy[1])))  # one form: hashable, comparable
-        if not 0 < self.clearance <= 0.003:
-            raise ValueError(f"clearance must be in (0, 0.003] m, got {self.clearance}")
+        if not MIN_CLEARANCE <= self.clearance <= 0.003:
+            raise ValueError(f"clearance must be in [{MIN_CLEARANCE:g}, 0.003] m, got {self.clearance}")
         if self.depth > self.fixture_height:
             raise ValueError("depth must not exceed fixture_height")
         self._check_shape_sizes()

@@ -36,6 +36,7 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
+from adaptmpc._checks import boolean
 from adaptmpc.envs.specs import TASKS_SPECS, TaskSpec
 
 if sys.version_info >= (3, 11):
@@ -90,6 +91,7 @@ def load_task(path: str | Path, *, check_reach: bool = True) -> TaskSpec:
     """The :class:`TaskSpec` in TOML file ``path`` (see the module docstring);
     with ``check_reach`` also refuses a task whose poses the arm cannot reach
     (this builds the MuJoCo model)."""
+    boolean("check_reach", check_reach)
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"no task file {path}")
@@ -105,6 +107,8 @@ def load_task(path: str | Path, *, check_reach: bool = True) -> TaskSpec:
         values = tomllib.loads(text)
     except tomllib.TOMLDecodeError as err:
         raise ValueError(f"{path}: not a TOML file ({err})") from None
+    except RecursionError:  # arrays or tables nested hundreds deep: no task file is
+        raise ValueError(f"{path}: values nested too deeply for a task file") from None
     source = str(path) if "name" in values else f"{path} (named by its stem {path.stem!r})"
     spec = task_from_dict(values, source=source, default_name=path.stem)
     if check_reach:

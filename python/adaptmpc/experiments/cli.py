@@ -9,9 +9,10 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import os
+import shlex
 import sys
 from pathlib import Path
-from typing import Sequence
+from typing import NoReturn, Sequence
 
 from adaptmpc.data import EPISODES_PER_TASK, FREE_MOTION_EPISODES
 from adaptmpc.envs.specs import NEW_TASKS, TASKS, TaskSpec
@@ -39,12 +40,16 @@ def _installed(module: str) -> bool:
 
 
 def require(command: str, *extras: str) -> None:
-    """Exits with one line when a module of one of ``extras`` is missing."""
-    for extra in extras:
-        missing = [package for module, package in EXTRAS[extra].items() if not _installed(module)]
-        if missing:
-            raise SystemExit(f"adaptmpc {command} needs the '{extra}' extra ({', '.join(missing)} not installed): "
-                             f"pip install 'adaptmpc[{extra}]'")
+    """Exits with one line naming every extra of ``extras`` that has a
+    module missing (all at once, not one per attempt)."""
+    missing = {extra: [package for module, package in EXTRAS[extra].items() if not _installed(module)]
+               for extra in dict.fromkeys(extras)}
+    missing = {extra: packages for extra, packages in missing.items() if packages}
+    if missing:
+        names = " and ".join(f"'{extra}'" for extra in missing)
+        packages = ", ".join(p for ps in missing.values() for p in ps)
+        raise SystemExit(f"adaptmpc {command} needs the {names} extra{'s' if len(missing) > 1 else ''} ({packages} "
+                         f"not installed): pip install 'adaptmpc[{','.join(missing)}]'")
 
 
 def _extras_of(methods: Sequence[str], backend: str = "local") -> list[str]:
@@ -121,14 +126,25 @@ def _parse_seeds(text: str) -> list[int]:
     return list(dict.fromkeys(seeds))
 
 
+def _seed_text(seeds: Sequence[int]) -> str:
+    """'seed 3', 'seeds 0-24' (a contiguous run) or 'seeds 0,5,9'."""
+    if len(seeds) == 1:
+        return f"seed {seeds[0]}"
+    if list(seeds) == list(range(seeds[0], seeds[0] + len(seeds))):
+        return f"seeds {seeds[0]}-{seeds[-1]}"
+    shown = ",".join(map(str, seeds[:10]))
+    return f"seeds {shown}{',...' if len(seeds) > 10 else ''}"
+
+
 def _trial_seeds(args: argparse.Namespace, parser: argparse.ArgumentParser) -> list[int]:
-    """--seeds if given, else --trials seeds from --seed."""
+    """--seeds if given (an empty list is an error, not the default), else
+    --trials seeds from --seed."""
     if args.seed < 0:
         parser.error(f"--seed must be >= 0, got {args.seed}")
-    if args.trials < 1:
-        parser.error(f"--trials must be >= 1, got {args.trials}")
+    if not 1 <= args.trials <= MAX_SEEDS:
+        parser.error(f"--trials must be in [1, {MAX_SEEDS}], got {args.trials}")
     try:
-        return _parse_seeds(args.seeds) if args.seeds else list(range(args.seed, args.seed + args.trials))
+        return list(range(args.seed, args.seed + args.trials)) if args.seeds is None else _parse_seeds(args.seeds)
     except ValueError as err:
         parser.error(str(err))
 
@@ -176,16 +192,17 @@ def _eval(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     tasks = _tasks(args.task, parser)
     from adaptmpc.experiments.evaluate import evaluate
     from adaptmpc.experiments.methods import aliases_of, known_methods
-    from adaptmpc.experiments.records import summarise
+    from adaptmpc.experiments.records import read_records, tally
 
     _say_priors([args.method], tasks, args.priors)
     for _ in evaluate(tasks, [args.method], seeds, args.out, workers=args.workers, progress=not args.quiet,
                       data=args.data, priors=args.priors, backend=args.backend, address=args.address):
         pass
-    table = summarise(args.out / "episodes.jsonl", renamed=aliases_of(known_methods()))
+    # This run's seeds only: the folder may hold other seeds of earlier runs.
+    table = tally(read_records(args.out / "episodes.jsonl"), seeds, renamed=aliases_of(known_methods()))
     for t in tasks:
-        k, n = table.get((t.name, args.method), (0, 0))
-        print(f"{args.method} on {t.name}: {k}/{n} successes")
+        k, n = table.get(args.method, {}).get(t.name, [0, 0])
+        print(f"{args.method} on {t.name}: {k}/{n} successes ({_seed_text(seeds)})")
     if args.video:
         _write_videos(tasks, [args.method], seeds[0], args.out, args.data, args.priors)
     return 0
@@ -464,8 +481,16 @@ def _add_trials(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seeds", default=None, help="explicit trial seeds, e.g. '0-24' or '0,5,9' (overrides --trials)")
 
 
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line (the usage is a --help
+    away), with exit status 2."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="adaptmpc", description="One-shot manipulation with online dynamics adaptation.")
+    parser = _Parser(prog="adaptmpc", description="One-shot manipulation with online dynamics adaptation.")
     sub = parser.add_subparsers(dest="command", required=True)
     demo = sub.add_parser("demo", help=f"one-shot insertion by {DEMO_METHOD} (or --core: the solver demo)")
     demo.add_argument("--seed", type=int, default=0)
@@ -579,14 +604,28 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     try:
         return commands[args.command](args, parser)
-    except (RecordsInUseError, ValueError, OSError) as err:
+    except (RecordsInUseError, ValueError, OSError, RecursionError) as err:
         # Bad data, files and values found while working (an unreadable
         # shard, a network file that does not match its manifest, a folder
-        # that cannot be written) end in one line; ADAPTMPC_TRACEBACK=1
+        # that cannot be written, a video cut short by a full disk) end in
+        # one line and status 2, as a bad option does; ADAPTMPC_TRACEBACK=1
         # shows where.
         if os.environ.get("ADAPTMPC_TRACEBACK"):
             raise
-        parser.exit(1, f"adaptmpc {args.command}: error: {err}\n(set ADAPTMPC_TRACEBACK=1 for the traceback)\n")
+        parser.exit(2, f"adaptmpc {args.command}: error: {err} (ADAPTMPC_TRACEBACK=1 shows where)\n")
+    except KeyboardInterrupt:
+        if os.environ.get("ADAPTMPC_TRACEBACK"):
+            raise
+        parser.exit(130, f"adaptmpc {args.command}: interrupted{_resume_hint(args, argv)}\n")
+
+
+def _resume_hint(args: argparse.Namespace, argv: Sequence[str] | None) -> str:
+    """What an interrupted command leaves and how to go on."""
+    if args.command not in ("eval", "table", "robustness", "collect") or args.out is None:
+        return ""
+    done = "the episodes recorded" if args.command != "collect" else "the shards written"
+    again = " ".join(shlex.quote(a) for a in (sys.argv[1:] if argv is None else argv))
+    return f"; {done} so far are kept in {args.out}: run the same command to go on (adaptmpc {again})"
 
 
 __all__ = ["EXTRAS", "build_parser", "main", "require"]

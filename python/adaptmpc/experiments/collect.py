@@ -43,6 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
+from adaptmpc._checks import boolean
 from adaptmpc.data import EPISODES_PER_TASK, FREE_MOTION_EPISODES, TransitionDataset
 from adaptmpc.envs import TASKS, TASKS_SPECS, arm, make
 from adaptmpc.envs.env import ArmTaskEnv
@@ -91,7 +92,7 @@ def collection_policy(folder: Path) -> int | None:
         return None
     try:
         policy = json.loads(marker.read_text()).get("policy")
-    except (ValueError, AttributeError) as err:
+    except (ValueError, AttributeError, RecursionError) as err:
         raise ValueError(f"{marker} is not a collection record: {err}") from None
     return policy if isinstance(policy, int) and not isinstance(policy, bool) else None
 
@@ -204,6 +205,7 @@ def collect(out: Path, episodes_per_task: int, free_motion: int, workers: int = 
     kind. A folder holds one collection policy: ``out/collection.json``
     records it, and a folder of another policy's shards (or of shards from
     before the record existed) is refused with a ValueError before any work."""
+    boolean("progress", progress)
     check_policy(Path(out))
     jobs = [(t, seed + k, str(out), max_steps) for t in tasks for k in range(episodes_per_task)]
     jobs += [(FREE, seed + k, str(out), max_steps) for k in range(free_motion)]

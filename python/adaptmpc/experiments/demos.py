@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from adaptmpc._checks import boolean
 from adaptmpc.core import ILQR, EndEffectorCost
 
 if TYPE_CHECKING:
@@ -35,6 +36,7 @@ def run_one_shot_demo(task: str | TaskSpec = "insert-cylinder", seed: int = 0, o
     """Runs one episode of ``method`` on ``task`` (a task's name, a
     :class:`~adaptmpc.envs.TaskSpec` or a task file) from scratch and
     returns its record."""
+    boolean("video", video)
     if video:
         os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen; before mujoco is imported
     from adaptmpc.envs import make

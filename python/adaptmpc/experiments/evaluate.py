@@ -8,17 +8,20 @@ whichever executor runs them.
 from __future__ import annotations
 
 import multiprocessing
+import signal
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from adaptmpc._checks import boolean
 from adaptmpc.experiments import records
 from adaptmpc.experiments.methods import Method, aliases_of, make_controller, method
 from adaptmpc.experiments.prior_cache import (
     NETWORK_PRIORS,
     hold_one_out_prior,
+    prior_digest,
     prior_task,
 )
 
@@ -27,8 +30,8 @@ if TYPE_CHECKING:
     from adaptmpc.envs.specs import TaskSpec
 
 # task, its fingerprint, method (the entry itself: a Ray worker has not loaded
-# the driver's variants), seed, data, priors, target error
-Job = tuple["TaskSpec", str, Method, int, str | None, str | None, float]
+# the driver's variants), seed, data, priors, target error, the prior's digest
+Job = tuple["TaskSpec", str, Method, int, str | None, str | None, float, str | None]
 
 _ENVS: dict[tuple[TaskSpec, float], ArmTaskEnv] = {}
 
@@ -48,11 +51,18 @@ def single_threaded(torch_too: bool) -> None:
         torch.set_num_threads(1)
 
 
+def _worker_init() -> None:
+    """A pool worker ignores Ctrl-C: the terminal sends it to the whole
+    group, and the driver, which handles it (one line, the pool
+    terminated), is the one to stop."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def _run_job(job: Job) -> records.Record:
     from adaptmpc.envs import make
     from adaptmpc.experiments.episodes import package_versions, run_episode
 
-    task, digest, spec, seed, data, priors, target_error = job
+    task, digest, spec, seed, data, priors, target_error, prior = job
     single_threaded(spec.prior in NETWORK_PRIORS)
     env = _ENVS.get((task, target_error))
     if env is None:
@@ -63,6 +73,7 @@ def _run_job(job: Job) -> records.Record:
     rec["versions"] = package_versions()
     rec["target_error"] = target_error
     rec["task_spec"] = digest  # computed by the driver: a worker of another version writes the same
+    rec["prior"] = prior  # the same
     return rec
 
 
@@ -115,6 +126,7 @@ def evaluate(tasks: Iterable[str | TaskSpec], methods: Iterable[str], seeds: Ite
         raise ValueError(f"target_error must be finite and >= 0, got {target_error}")
     if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
         raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
+    boolean("progress", progress)
     for name, given in (("tasks", tasks), ("methods", methods), ("seeds", seeds)):
         if isinstance(given, (str, bytes)) or not isinstance(given, Iterable):
             raise TypeError(f"{name} must be a list, got {type(given).__name__} {given!r}")
@@ -145,26 +157,40 @@ def evaluate(tasks: Iterable[str | TaskSpec], methods: Iterable[str], seeds: Ite
 def _evaluate(out: Path, tasks: list[TaskSpec], methods: list[str], specs: dict[str, Method], seeds: list[int],
               workers: int, progress: bool, data: Path | None, priors: Path | None, target_error: float,
               backend: str, address: str | None) -> Iterator[records.Record]:
+    from adaptmpc import __version__
     from adaptmpc.envs.taskfile import task_digest
 
     out.mkdir(parents=True, exist_ok=True)
     digests = {t.name: task_digest(t) for t in tasks}
+    # What made an episode of each (task, method): a record of the folder
+    # made otherwise is refused, never resumed as this run's.
+    prior_ids = {(t.name, m): None if specs[m].prior is None else
+                 prior_digest(str(specs[m].prior), prior_task(t), data, priors) for t in tasks for m in methods}
+    renamed = aliases_of(specs)  # records written under a method's old id count as the method's
+
+    def expect_for(rec: records.Record) -> dict[str, object]:
+        task, name = str(rec["task"]), str(renamed.get(rec["method"], rec["method"]))
+        if (task, name) in prior_ids:
+            return {"task_spec": digests[task], "prior": prior_ids[(task, name)], "versions.adaptmpc": __version__}
+        return {"task_spec": digests[task]} if task in digests else {}  # another task under this one's name
+
     with records.RecordLog(out / records.RECORDS_FILE, expect={"target_error": target_error},
-                           expect_by_task={name: {"task_spec": d} for name, d in digests.items()}) as record_log:
-        yield from _run(record_log, tasks, digests, methods, specs, seeds, workers, progress, data, priors,
+                           expect_for=expect_for) as record_log:
+        yield from _run(record_log, tasks, digests, prior_ids, methods, specs, seeds, workers, progress, data, priors,
                         target_error, backend, address)
 
 
-def _run(record_log: records.RecordLog, tasks: list[TaskSpec], digests: dict[str, str], methods: list[str],
-         specs: dict[str, Method], seeds: list[int], workers: int, progress: bool, data: Path | None, priors: Path | None,
-         target_error: float, backend: str, address: str | None) -> Iterator[records.Record]:
-    # Records written under a method's old id count as the method's.
+def _run(record_log: records.RecordLog, tasks: list[TaskSpec], digests: dict[str, str],
+         prior_ids: dict[tuple[str, str], str | None], methods: list[str], specs: dict[str, Method], seeds: list[int],
+         workers: int, progress: bool, data: Path | None, priors: Path | None, target_error: float, backend: str,
+         address: str | None) -> Iterator[records.Record]:
     renamed = aliases_of(specs)
     done = {(t, renamed.get(m, m), s) for t, m, s in record_log.completed}
     data_arg = None if data is None else str(data)
     priors_arg = None if priors is None else str(priors)
-    jobs: list[Job] = [(t, digests[t.name], specs[m], s, data_arg, priors_arg, float(target_error)) for t in tasks
-                       for m in methods for s in seeds if (t.name, m, s) not in done]
+    jobs: list[Job] = [(t, digests[t.name], specs[m], s, data_arg, priors_arg, float(target_error),
+                        prior_ids[(t.name, m)]) for t in tasks for m in methods for s in seeds
+                       if (t.name, m, s) not in done]
     # Fit (or load) every prior once here: forked workers inherit them
     # instead of each fitting the same prior.
     for t, m in sorted({(prior_task(j[0]), j[2].name) for j in jobs}):
@@ -190,7 +216,7 @@ def _run(record_log: records.RecordLog, tasks: list[TaskSpec], digests: dict[str
             started_ray = True
         results = _ray_results(jobs)
     else:
-        pool = multiprocessing.get_context("fork").Pool(workers) if workers > 1 else None
+        pool = multiprocessing.get_context("fork").Pool(workers, _worker_init) if workers > 1 else None
         results = pool.imap_unordered(_run_job, jobs) if pool else map(_run_job, jobs)
     try:
         for rec in results:

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import importlib.util
 import logging
+import os
+import shutil
 from pathlib import Path
 from typing import Any
 
@@ -26,13 +28,21 @@ def _pyplot() -> Any:
 
 
 def write_gif(frames: list[Any], path: Path, frame_ms: int = 100) -> Path:
-    """Frames (H, W, 3 uint8 arrays) as an animated GIF."""
+    """Frames (H, W, 3 uint8 arrays) as an animated GIF (a temporary file
+    beside ``path`` renamed to it when whole: a failed write leaves none)."""
     from PIL import Image
 
     _check_frames(frames)
+    path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     images = [Image.fromarray(f) for f in frames]
-    images[0].save(path, save_all=True, append_images=images[1:], duration=frame_ms, loop=0, optimize=True)
+    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.gif")
+    try:  # written whole or not at all
+        images[0].save(tmp, format="GIF", save_all=True, append_images=images[1:], duration=frame_ms, loop=0,
+                       optimize=True)
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
     return path
 
 
@@ -46,18 +56,65 @@ def video_format() -> str:
     return "mp4" if have else "gif"
 
 
+class IncompleteVideoError(OSError):
+    """The encoder ran but the file it left is not a whole MP4 (the disk
+    filled up, or the file was cut short): nothing is kept."""
+
+
+def mp4_is_complete(path: Path) -> bool:
+    """Whether ``path`` is a whole MP4 file: top-level boxes that tile the
+    file exactly, among them the file type (ftyp), the media data (mdat) and
+    the index (moov, written last: a file cut short has none)."""
+    seen = set()
+    with open(path, "rb") as fh:
+        size = os.fstat(fh.fileno()).st_size
+        at = 0
+        while at < size:
+            fh.seek(at)
+            head = fh.read(16)
+            if len(head) < 8:
+                return False
+            length, kind = int.from_bytes(head[:4], "big"), head[4:8]
+            if length == 1:  # a 64-bit size follows the type
+                if len(head) < 16:
+                    return False
+                length = int.from_bytes(head[8:16], "big")
+            elif length == 0:  # the box runs to the end of the file
+                length = size - at
+            if length < 8 or at + length > size:
+                return False
+            seen.add(kind)
+            at += length
+    return {b"ftyp", b"mdat", b"moov"} <= seen
+
+
 def write_mp4(frames: list[Any], path: Path, fps: float = 10.0) -> Path:
     """Frames (H, W, 3 uint8 arrays) as an H.264 MP4 (yuv420p, which every
-    player reads; the frames' sides must be even)."""
+    player reads; the frames' sides must be even). The encoder writes a
+    temporary file beside ``path``, renamed to it once it is a whole MP4
+    (:func:`mp4_is_complete`); else it is removed and
+    :class:`IncompleteVideoError` raised (the encoder does not report a full
+    disk to its caller)."""
     import imageio.v2 as imageio
 
     _check_frames(frames)
+    path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    writer: Any = imageio.get_writer(path, format="FFMPEG", mode="I", fps=fps, codec="libx264", pixelformat="yuv420p",
-                                     quality=7, macro_block_size=2, ffmpeg_log_level="error")
-    with writer:
-        for frame in frames:
-            writer.append_data(np.asarray(frame, dtype=np.uint8))
+    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp.mp4")
+    try:
+        writer: Any = imageio.get_writer(tmp, format="FFMPEG", mode="I", fps=fps, codec="libx264",
+                                         pixelformat="yuv420p", quality=7, macro_block_size=2,
+                                         ffmpeg_log_level="quiet")
+        with writer:
+            for frame in frames:
+                writer.append_data(np.asarray(frame, dtype=np.uint8))
+        if not mp4_is_complete(tmp):
+            free = shutil.disk_usage(tmp.parent).free
+            raise IncompleteVideoError(f"could not write {path}: the encoder left an incomplete MP4 "
+                                       f"({tmp.stat().st_size} bytes; {free} bytes free on its disk)")
+        os.replace(tmp, path)
+    finally:
+        tmp.unlink(missing_ok=True)
     return path
 
 
@@ -72,12 +129,16 @@ def _check_frames(frames: list[Any]) -> None:
 def write_video(frames: list[Any], stem: Path, fps: float = 10.0) -> Path:
     """The frames as ``stem.mp4`` (:func:`write_mp4`) when the video extra
     is installed and the encoder runs, else as ``stem.gif``; returns the
-    file written (the suffix is appended: a stem may contain dots)."""
+    file written (the suffix is appended: a stem may contain dots). A video
+    that cannot be written whole (a full disk) raises OSError: no file is
+    reported written that is not."""
     stem = Path(stem)
     if video_format() == "mp4":
         mp4 = stem.with_name(stem.name + ".mp4")
         try:
             return write_mp4(frames, mp4, fps)
+        except IncompleteVideoError:
+            raise
         except (OSError, RuntimeError) as err:  # an encoder that cannot run: fall back, never lose the episode
             log.warning("could not write %s (%s); writing a GIF instead", mp4, err)
     return write_gif(frames, stem.with_name(stem.name + ".gif"), frame_ms=round(1000 / fps))
@@ -190,5 +251,5 @@ def task_stills(tasks: list[str], path: Path, *, above: float = 0.06, columns: i
     return path
 
 
-__all__ = ["plot_episode", "plot_losses", "plot_successes", "task_stills", "video_format", "write_gif", "write_mp4",
+__all__ = ["IncompleteVideoError", "mp4_is_complete", "plot_episode", "plot_losses", "plot_successes", "task_stills", "video_format", "write_gif", "write_mp4",
            "write_video"]

@@ -150,7 +150,7 @@ def _load(kind: str, task: str, data: Path, path: Path) -> DynamicsPrior:
     try:
         manifest = json.loads(manifest_file.read_text())
         raw = path.read_bytes()
-    except (OSError, json.JSONDecodeError) as err:
+    except (OSError, json.JSONDecodeError, UnicodeDecodeError, RecursionError) as err:
         raise ValueError(f"cannot read the cached prior {manifest_file}: {err}") from None
     want = {"format": CACHE_FORMAT, "kind": kind, "task": task, "fit_version": FIT_VERSION,
             "data_sha256": data_sha256(data), "arrays_sha256": hashlib.sha256(raw).hexdigest()}
@@ -235,6 +235,42 @@ def hold_one_out_prior(kind: str, task: str, data: Path) -> DynamicsPrior:
     return prior
 
 
+def _network_file(arch: str, task: str, priors: Path | None) -> tuple[Path, bool]:
+    """The file of the network ``arch`` that serves ``task`` and whether it
+    is the one trained without it (see :func:`network_prior`)."""
+    from adaptmpc.envs.specs import TASKS
+    from adaptmpc.priors.serialization import EVERY_TASK, SHIPPED, prior_name, shipped_prior
+
+    if arch not in NETWORK_PRIORS:
+        raise ValueError(f"arch must be one of {', '.join(NETWORK_PRIORS)}, got {arch!r}")
+    folder = SHIPPED if priors is None else Path(priors)
+    held_out = task in TASKS or (folder / f"{prior_name(arch, task)}.pt").is_file()
+    return shipped_prior(arch, task if held_out else EVERY_TASK, priors), held_out
+
+
+def prior_digest(kind: str, task: str, data: Path | None = None, priors: Path | None = None) -> str:
+    """What identifies the prior ``kind`` that :func:`load_prior` gives for
+    ``task`` (the records of an evaluation carry it, so that episodes made
+    under other priors are never resumed as this run's): for a network, the
+    SHA-256 of its file and of its manifest; for a fitted prior, of the
+    fitting code's version and the prior data's shards
+    (:func:`data_sha256`). Reads the files, fits nothing."""
+    if kind in NETWORK_PRIORS:
+        from adaptmpc.priors.serialization import manifest_path
+
+        path, _ = _network_file(kind, task, priors)
+        h = hashlib.sha256(f"network {kind};".encode())
+        for part in (path, manifest_path(path)):
+            h.update(hashlib.sha256(part.read_bytes()).digest())
+        return f"{kind}:{h.hexdigest()[:16]}"
+    if kind not in FITTED_PRIORS:
+        raise ValueError(f"unknown prior {kind!r}; known: {', '.join(PRIOR_KINDS)}")
+    if data is None:
+        raise ValueError(f"the {kind} prior is fitted to prior data: give the data folder (--data)")
+    digest = hashlib.sha256(f"fitted {kind};fit={FIT_VERSION};data={data_sha256(Path(data))}".encode())
+    return f"{kind}:{digest.hexdigest()[:16]}"
+
+
 def network_prior(arch: str, task: str, priors: Path | None = None) -> NetworkPrior:
     """The network prior ``arch`` for ``task``, from ``priors`` (default the
     priors shipped with the package): the one trained without ``task``
@@ -243,19 +279,7 @@ def network_prior(arch: str, task: str, priors: Path | None = None) -> NetworkPr
     :func:`prior_note`). Refuses a file whose manifest shows that it saw
     ``task`` (so a new task named like a task the prior was trained on is
     refused too)."""
-    from adaptmpc.envs.specs import TASKS
-    from adaptmpc.priors.serialization import (
-        EVERY_TASK,
-        SHIPPED,
-        prior_name,
-        shipped_prior,
-    )
-
-    if arch not in NETWORK_PRIORS:
-        raise ValueError(f"arch must be one of {', '.join(NETWORK_PRIORS)}, got {arch!r}")
-    folder = SHIPPED if priors is None else Path(priors)
-    held_out = task in TASKS or (folder / f"{prior_name(arch, task)}.pt").is_file()
-    path = shipped_prior(arch, task if held_out else EVERY_TASK, priors)
+    path, held_out = _network_file(arch, task, priors)
     key = (arch, task, str(path.resolve()))
     if key not in _LOADED:
         prior = NetworkPrior(path)
@@ -319,4 +343,4 @@ def load_prior(kind: str, task: str, data: Path | None = None, priors: Path | No
 
 
 __all__ = ["FITTED_PRIORS", "NETWORK_PRIORS", "PRIOR_EXTRAS", "PRIOR_KINDS", "cache_file", "clear_loaded", "hold_one_out_prior",
-           "load_prior", "network_prior", "prior_note", "prior_task"]
+           "load_prior", "network_prior", "prior_digest", "prior_note", "prior_task"]

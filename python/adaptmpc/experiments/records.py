@@ -4,8 +4,12 @@ writes that file: the writer (:class:`RecordLog`, one at a time per file),
 resuming (which episodes are done), tallies, and finding one episode.
 
 A line that is not a record (torn by an interrupted write, edited by hand, a
-second copy of an episode) is never counted: the writer moves it to
-``episodes.rejected.jsonl`` beside the records and says how many it set aside.
+field of the wrong type, a second copy of an episode) is never counted: every
+reader skips it (:func:`parse_record` validates each line once, where it is
+read), and the writer moves it to ``episodes.rejected.jsonl`` beside the
+records and says how many it set aside. The records file must be a regular
+file (a FIFO or a device would hang or never end): anything else is refused
+with a ValueError before it is opened.
 """
 
 from __future__ import annotations
@@ -14,8 +18,10 @@ import errno
 import fcntl
 import json
 import logging
+import math
 import os
-from collections.abc import Iterable, Mapping
+import stat
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from types import TracebackType
 from typing import Any, TextIO
@@ -27,7 +33,49 @@ REJECTED_FILE = "episodes.rejected.jsonl"
 EpisodeKey = tuple[str, str, int]  # (task, method, seed)
 Record = dict[str, Any]
 Tally = dict[str, dict[str, list[int]]]  # {method: {task: [successes, trials]}}
-REQUIRED = ("task", "method", "seed", "success")
+REQUIRED = ("task", "method", "seed", "success", "final_distance", "first_success_step", "distances")
+
+
+def _is_int(v: object) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _is_number(v: object, low: float = -math.inf) -> bool:
+    """A finite JSON number (not a bool) >= low."""
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v >= low
+
+
+def _numbers(v: object, low: float = -math.inf) -> bool:
+    return isinstance(v, list) and all(_is_number(e, low) for e in v)
+
+
+# What each field of a record must be, when it is there (the fields of
+# REQUIRED must be): the readers (the tallies, the plots, resuming) use them
+# without looking again. Long lists of per-step numbers that only the
+# benchmarks read (costs, actions, step times, diagnostics) are checked for
+# their type, not entry by entry.
+_FIELD_CHECKS: dict[str, tuple[Callable[[Any], bool], str]] = {
+    "task": (lambda v: isinstance(v, str) and bool(v), "a task name"),
+    "method": (lambda v: isinstance(v, str) and bool(v), "a method id"),
+    "seed": (lambda v: _is_int(v) and v >= 0, "an integer >= 0"),
+    "success": (lambda v: isinstance(v, bool), "true or false"),
+    "final_distance": (lambda v: _is_number(v, 0.0), "a finite distance >= 0"),
+    "first_success_step": (lambda v: v is None or (_is_int(v) and v >= 0), "null or a step >= 0"),
+    "time_to_success": (lambda v: v is None or _is_number(v, 0.0), "null or seconds >= 0"),
+    "distances": (lambda v: _numbers(v, 0.0) and len(v) > 0, "a list of finite distances >= 0"),
+    "contacts": (lambda v: isinstance(v, list) and all(isinstance(e, bool) for e in v), "a list of true/false"),
+    "dt": (lambda v: _is_number(v) and v > 0, "a control step > 0 (s)"),
+    "target_error": (lambda v: _is_number(v, 0.0), "a finite target error >= 0 (m)"),
+    "task_spec": (lambda v: isinstance(v, str), "a task fingerprint"),
+    "prior": (lambda v: v is None or isinstance(v, str), "null or a prior's digest"),
+    "versions": (lambda v: isinstance(v, dict) and all(isinstance(e, str) for e in v.values()),
+                 "an object of version strings"),
+    "diagnostics": (lambda v: isinstance(v, dict) and all(isinstance(e, list) for e in v.values()),
+                    "an object of lists"),
+    "costs": (lambda v: isinstance(v, list), "a list"),
+    "actions": (lambda v: isinstance(v, list), "a list"),
+    "step_times": (lambda v: isinstance(v, list), "a list"),
+}
 
 
 class RecordsInUseError(RuntimeError):
@@ -44,25 +92,51 @@ def episode_key(record: Record) -> EpisodeKey:
     return str(record["task"]), str(record["method"]), int(record["seed"])
 
 
+def record_problem(rec: object) -> str | None:
+    """What is wrong with ``rec`` as a record (a field missing or of the
+    wrong type), or None when it is one."""
+    if not isinstance(rec, dict):
+        return f"not a JSON object but {type(rec).__name__}"
+    missing = [k for k in REQUIRED if k not in rec]
+    if missing:
+        return f"no {', '.join(missing)}"
+    for name, (ok, what) in _FIELD_CHECKS.items():
+        if name in rec and not ok(rec[name]):
+            return f"{name} must be {what}, got {str(rec[name])[:40]}"
+    return None
+
+
 def parse_record(line: str | bytes) -> Record | None:
     """The record on one line, or None when the line is not one (not UTF-8
-    JSON, not an object, or without a string task and method, an integer
-    seed and a boolean success)."""
+    JSON, not an object, or with a field missing or of the wrong type: see
+    :func:`record_problem`)."""
     try:
         rec = json.loads(line)
-    except (json.JSONDecodeError, UnicodeDecodeError):
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError):
         return None
-    if not isinstance(rec, dict) or any(k not in rec for k in REQUIRED):
-        return None
-    if not (isinstance(rec["task"], str) and isinstance(rec["method"], str) and isinstance(rec["success"], bool)):
-        return None
-    if not isinstance(rec["seed"], int) or isinstance(rec["seed"], bool):
-        return None
-    return rec
+    return rec if record_problem(rec) is None else None
+
+
+def check_regular(path: Path, what: str = "the records file") -> bool:
+    """False when ``path`` does not exist; True when it is a regular file (or
+    a link to one); a ValueError, before anything opens it, for anything
+    else (a FIFO would block the reader, a device never ends)."""
+    try:
+        mode = os.stat(path).st_mode
+    except FileNotFoundError:
+        return False
+    if not stat.S_ISREG(mode):
+        kind = ("a folder" if stat.S_ISDIR(mode) else "a FIFO" if stat.S_ISFIFO(mode) else
+                "a device" if stat.S_ISCHR(mode) or stat.S_ISBLK(mode) else "a socket" if stat.S_ISSOCK(mode)
+                else "not a regular file")
+        raise ValueError(f"{path}: {what} must be a regular file, but it is {kind}")
+    return True
 
 
 def _lines(path: Path) -> list[bytes]:
     """The file's non-blank lines, as bytes (a line need not be UTF-8)."""
+    if not check_regular(Path(path)):
+        raise FileNotFoundError(f"no records file {path}")
     return [line for line in Path(path).read_bytes().split(b"\n") if line.strip()]
 
 
@@ -81,44 +155,73 @@ def read_records(path: Path) -> list[Record]:
     return records
 
 
+# What a field that differs says about the records (for the refusal's message).
+_DIFFERS = {
+    "target_error": "another target error (--offsets)",
+    "task_spec": "another task under the same name (other values, or a corrected geometry)",
+    "prior": "other priors (another --priors folder, other --data, or a prior fitted again)",
+    "versions.adaptmpc": "another version of adaptmpc",
+}
+
+
+def record_field(rec: Record, name: str) -> Any:
+    """A record's field; a dotted name reads inside objects
+    (``"versions.adaptmpc"``); ``MISSING`` when absent."""
+    value: Any = rec
+    for part in name.split("."):
+        if not isinstance(value, dict) or part not in value:
+            return MISSING
+        value = value[part]
+    return value
+
+
+class _Missing:
+    def __repr__(self) -> str:
+        return "(absent)"
+
+
+MISSING: Any = _Missing()
+
+
 class RecordLog:
     """The writer of one records file, for the length of a ``with`` block.
 
     Entering takes an exclusive lock on ``<file>.lock`` (a second writer
     gets :class:`RecordsInUseError` at once instead of interleaving its
     episodes), then cleans the file: lines that are not records, and second
-    copies of an episode, move to ``episodes.rejected.jsonl``.
+    copies of an episode, move to ``episodes.rejected.jsonl``. Leaving
+    removes the lock file.
     :attr:`completed` are the episodes recorded; :meth:`append` adds one,
-    flushed before it returns. With ``expect`` (e.g. ``{"target_error":
-    0.01}``), a file whose records were made with other settings is refused
-    (ValueError) rather than resumed as if they were this run's; with
-    ``expect_by_task`` (task name -> fields, e.g. ``{"my-peg": {"task_spec":
-    digest}}``) the same for the records of one task (another task under the
-    same name). A record without an expected field is taken as matching.
+    flushed before it returns.
+
+    With ``expect`` (e.g. ``{"target_error": 0.01}``), a file whose records
+    were made with other settings is refused (ValueError, saying what
+    differs and to give another ``--out``) rather than resumed as if they
+    were this run's; ``expect_for`` gives the fields expected of one record
+    (by its task and method: the task's fingerprint, the prior's digest,
+    the package's version; a dotted name reads inside an object, as
+    ``"versions.adaptmpc"``). A record without an expected field is refused
+    too: what made it cannot be checked.
     """
 
     def __init__(self, path: Path, expect: dict[str, Any] | None = None,
-                 expect_by_task: dict[str, dict[str, Any]] | None = None) -> None:
+                 expect_for: Callable[[Record], Mapping[str, Any]] | None = None) -> None:
         self.path = Path(path)
         self.expect = dict(expect or {})
-        self.expect_by_task = {task: dict(fields) for task, fields in (expect_by_task or {}).items()}
+        self.expect_for = expect_for
         self.completed: set[EpisodeKey] = set()
         self.rejected = 0
-        self._lock: TextIO | None = None
+        self._lock: int | None = None
         self._fh: TextIO | None = None
+
+    @property
+    def lock_path(self) -> Path:
+        return self.path.with_name(self.path.name + ".lock")
 
     def __enter__(self) -> RecordLog:
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        lock = open(self.path.with_name(self.path.name + ".lock"), "w")  # held for the with block
-        try:
-            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError as err:
-            lock.close()
-            if err.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
-                raise RecordsInUseError(f"{self.path} is being written by another evaluation; wait for it to "
-                                        "finish or give another --out") from None
-            raise
-        self._lock = lock
+        check_regular(self.path)
+        self._lock = self._take_lock()
         try:  # whatever goes wrong from here on, the lock is released
             self._clean()
             self._fh = self.path.open("a")
@@ -126,6 +229,47 @@ class RecordLog:
             self._release()
             raise
         return self
+
+    def _take_lock(self) -> int:
+        """An exclusive lock on the lock file, held until :meth:`_release`.
+        The lock file is removed on release, so the lock taken must be on
+        the file that is at the path now (not one a finishing writer has
+        just removed): else open it again."""
+        path = self.lock_path
+        while True:
+            check_regular(path, "the records' lock file")
+            fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK, 0o644)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError as err:
+                os.close(fd)
+                if err.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
+                    raise RecordsInUseError(f"{self.path} is being written by another evaluation; wait for it to "
+                                            "finish or give another --out") from None
+                raise
+            try:
+                same = os.path.samestat(os.fstat(fd), os.stat(path))
+            except FileNotFoundError:
+                same = False
+            if same:
+                return fd
+            os.close(fd)
+
+    def _refuse(self, rec: Record, name: str, theirs: Any, ours: Any) -> ValueError:
+        episode = f"{rec['method']} on {rec['task']}"
+        if theirs is MISSING:
+            why = f"recorded without {name} (by an older adaptmpc), so what made them cannot be checked"
+        else:
+            why = f"made with {_DIFFERS.get(name, f'another {name}')}: {name} = {theirs!r}, this run's {ours!r}"
+        return ValueError(f"{self.path} holds episodes of {episode} {why}; they are not this run's: give another "
+                          f"--out for this run (or move {self.path.name} away to start again)")
+
+    def _check(self, rec: Record) -> None:
+        for fields in (self.expect, self.expect_for(rec) if self.expect_for is not None else {}):
+            for name, value in fields.items():
+                theirs = record_field(rec, name)
+                if theirs is MISSING or theirs != value:
+                    raise self._refuse(rec, name, theirs, value)
 
     def _clean(self) -> None:
         if not self.path.exists():
@@ -137,15 +281,7 @@ class RecordLog:
             if rec is None or episode_key(rec) in self.completed:
                 bad.append(line)
                 continue
-            for name, value in self.expect.items():
-                if rec.get(name, value) != value:
-                    raise ValueError(f"{self.path} holds episodes made with {name} = {rec.get(name)!r}, this run's "
-                                     f"is {value!r}: give another --out")
-            for name, value in self.expect_by_task.get(str(rec.get("task")), {}).items():
-                if rec.get(name, value) != value:
-                    raise ValueError(f"{self.path} holds episodes of another task named {rec.get('task')!r} (its "
-                                     f"{name} is {rec.get(name)!r}, this run's {value!r}: other values, or a "
-                                     "corrected geometry): give another --out")
+            self._check(rec)
             self.completed.add(episode_key(rec))
             good.append(line)
         self.rejected = len(bad)
@@ -157,13 +293,15 @@ class RecordLog:
             return
         # The lines set aside first, then the records file replaced in one
         # step, so an interruption here loses nothing.
-        with self.path.with_name(REJECTED_FILE).open("ab") as fh:
+        rejected = self.path.with_name(REJECTED_FILE)
+        check_regular(rejected, "the file of lines set aside")
+        with rejected.open("ab") as fh:
             fh.write(b"".join(b + b"\n" for b in bad))
         tmp = self.path.with_name(self.path.name + ".tmp")
         tmp.write_bytes(b"".join(g + b"\n" for g in good))
         os.replace(tmp, self.path)
         log.warning("set aside %d line(s) of %s that are not records or repeat an episode, in %s", len(bad),
-                    self.path, self.path.with_name(REJECTED_FILE))
+                    self.path, rejected)
 
     def append(self, record: Record) -> None:
         """Writes one record as one line and flushes it."""
@@ -184,10 +322,14 @@ class RecordLog:
         finally:
             self._fh = None
             if self._lock is not None:
+                try:  # removed while still held: a writer waiting on it opens the path again
+                    self.lock_path.unlink()
+                except OSError:
+                    pass
                 try:  # unlocked explicitly: forked workers may still hold the descriptor
                     fcntl.flock(self._lock, fcntl.LOCK_UN)
                 finally:
-                    self._lock.close()
+                    os.close(self._lock)
                     self._lock = None
 
 
@@ -231,5 +373,6 @@ def find_episode(path: Path, task: str, method: str, seed: int, renamed: Mapping
     raise KeyError(f"no episode ({task}, {method}, seed {seed}) in {path}")
 
 
-__all__ = ["RECORDS_FILE", "REJECTED_FILE", "EpisodeKey", "Record", "RecordLog", "RecordsInUseError", "Tally",
-           "episode_key", "find_episode", "parse_record", "read_records", "records_path", "summarise", "tally"]
+__all__ = ["MISSING", "RECORDS_FILE", "REJECTED_FILE", "EpisodeKey", "Record", "RecordLog", "RecordsInUseError",
+           "Tally", "check_regular", "episode_key", "find_episode", "parse_record", "read_records", "record_field",
+           "record_problem", "records_path", "summarise", "tally"]

@@ -147,7 +147,7 @@ def measured_rate(method: str, task: str, path: Path = MEASURED_RATES) -> tuple[
         names = [method, canonical(method), *(a for a, n in aliases_of(known_methods()).items() if n == canonical(method))]
         k_n = next((row[task] for n in names if task in (row := rates["successes"].get(n, {}))), None)
         seeds = [int(v) for v in rates["seeds"]]
-    except (ValueError, KeyError, TypeError, AttributeError) as err:
+    except (ValueError, KeyError, TypeError, AttributeError, RecursionError) as err:
         raise ValueError(f"{path}: not a rates file of 'adaptmpc table' ({err!r})") from None
     if k_n is None:
         return None

@@ -18,6 +18,7 @@ import platform
 from pathlib import Path
 from typing import Any
 
+from adaptmpc._checks import boolean
 from adaptmpc.data import TransitionDataset
 from adaptmpc.priors.base import tuple_gaussian
 from adaptmpc.priors.serialization import EVERY_TASK, prior_name
@@ -27,6 +28,7 @@ def train_prior(data: Path | TransitionDataset, arch: str, exclude: str, out: Pa
                 progress: bool = True, **options: Any) -> Path:
     """Trains, checks the split and writes the three files; returns the .pt
     path. ``exclude`` is one of the data's tasks, or ``"none"``."""
+    boolean("progress", progress)
     import torch
 
     from adaptmpc.experiments.media import plot_losses

@@ -84,14 +84,18 @@ def niw_from_linearization(x: np.ndarray, u: np.ndarray, f: np.ndarray, J: np.nd
                            S_res: np.ndarray, n0: float = 1.0, m: float = 1.0) -> NIWParams:
     """SPEC section 4's NIW parameters of a model linearised at (x, u):
     mu_bar = [x; u; f], Sigma_bar = [[alpha I, alpha J^T], [alpha J,
-    alpha J J^T + S']], Phi = n0 Sigma_bar, mu0 = mu_bar."""
+    alpha J J^T + S']], Phi = n0 Sigma_bar, mu0 = mu_bar. A huge J overflows
+    into inf entries, without a warning: the controller checks the
+    parameters' finiteness and falls back."""
     dx, n_in = J.shape
     Sigma = np.empty((n_in + dx, n_in + dx))
-    Sigma[:n_in, :n_in] = alpha * np.eye(n_in)
-    Sigma[n_in:, :n_in] = alpha * J
-    Sigma[:n_in, n_in:] = alpha * J.T
-    Sigma[n_in:, n_in:] = alpha * (J @ J.T) + S_res
-    return NIWParams(Phi=n0 * Sigma, mu0=np.concatenate([x, u, f]), m=m, n0=n0)
+    with np.errstate(over="ignore", invalid="ignore"):
+        Sigma[:n_in, :n_in] = alpha * np.eye(n_in)
+        Sigma[n_in:, :n_in] = alpha * J
+        Sigma[:n_in, n_in:] = alpha * J.T
+        Sigma[n_in:, n_in:] = alpha * (J @ J.T) + S_res
+        Phi = n0 * Sigma
+    return NIWParams(Phi=Phi, mu0=np.concatenate([x, u, f]), m=m, n0=n0)
 
 
 class LinearisedPrior:

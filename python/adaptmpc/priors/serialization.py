@@ -138,7 +138,7 @@ def load_manifest(path: Path) -> dict[str, Any]:
         raise FileNotFoundError(f"no manifest {mp} beside {path}")
     try:
         meta = json.loads(mp.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as err:
         raise ValueError(f"{mp}: unreadable manifest ({err})") from err
     if not isinstance(meta, dict):
         raise ValueError(f"{mp}: a manifest is a JSON object, got {type(meta).__name__}")
