@@ -64,7 +64,9 @@ def test_position_servos_are_read_with_their_gains(tmp_path):
               '<position joint="j2" kp="100" ctrlrange="-3 3" forcerange="-7 7"/>')
     info = inspect_robot(load_robot(_robot_file(tmp_path, actuators=servos)))
     assert info.actuation == "position" and info.kp == (300.0, 100.0) and info.kv == (30.0, 0.0)
-    assert info.u_lower == (-2.0, -3.0) and info.force_limits == (None, 7.0)
+    assert info.ctrl_lower == (-2.0, -3.0) and info.force_limits == (None, 7.0)
+    # u is the target's offset from q, up to where the force saturates (else 0.1 rad)
+    assert info.u_upper == pytest.approx((0.1, 0.07)) and info.u_lower == pytest.approx((-0.1, -0.07))
 
 
 @pytest.mark.parametrize("parts, fields, field, message", [
@@ -197,3 +199,94 @@ def test_an_unknown_menagerie_robot_is_named(tmp_path):
     with pytest.raises(RobotFileError) as err:
         inspect_robot(load_robot(path))
     assert err.value.field == "menagerie" and "universal_robots_ur55" in str(err.value)
+
+
+# ---------------------------------------------------------------- the tasks on a robot
+
+def test_the_package_arm_is_unchanged_by_the_robot_option():
+    """Values recorded by the commit before robots existed (2b78e40), before
+    any contact: a random-torque rollout and the oracle's first actions."""
+    import numpy as np
+
+    from adaptmpc.controllers.oracle import OracleMPC
+    from adaptmpc.envs import make
+
+    env = make("stack-square", seed=5)
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        x = env.step(rng.uniform(-1, 1, 7) * env.torque_limits)[0]
+    np.testing.assert_allclose(x[[0, 3, 6, 10, 14, 20, 25]], [
+        -0.12917697761257813, -1.8254392230169239, 1.7230516818663428, -4.6097575607456305, 0.16747672903972527,
+        0.2650761997675849, -0.6062492589517068], rtol=1e-9, atol=1e-12)
+    env = make("insert-cross", seed=3)
+    oracle = OracleMPC(env)
+    x = env.state()
+    oracle.reset(x, seed=0)
+    first = []
+    for _ in range(3):
+        u = oracle.act(x)
+        first.append(u[[0, 3, 6]])
+        x = env.step(u)[0]
+    np.testing.assert_allclose(first, [[2.4918801224026237, -0.2511831015695161, 0.06773850284211536],
+                                       [2.2973205647053216, 0.09785526334685862, 0.008742338207673735],
+                                       [1.9045374518382676, 0.6753503864466096, 0.06318885478745487]],
+                               rtol=1e-7, atol=1e-9)
+    assert env.obs_dim == 32 and env.dt == 0.05 and env.robot is None
+
+
+def test_a_task_on_the_ur5e_mounts_the_object_at_the_flange_and_drives_its_servos():
+    import mujoco
+    import numpy as np
+
+    from adaptmpc.envs import ArmKinematics, make, task_cost
+
+    info = _ur5e_info()
+    env = make("insert-cylinder", seed=0, robot=info)
+    assert (env.obs_dim, env.act_dim, env.substeps) == (30, 6, 25) and env.dt == pytest.approx(0.05)
+    assert env.task.target_xy == info.workspace[:2] and env.task.table_z == info.workspace[2]
+    x = env.state()
+    # The object hangs from the flange along its z: its tip 0.30 m and its axis point 0.15 m out.
+    flange = env.data.site_xpos[env.model.site("attachment_site").id]
+    z = env.data.site_xmat[env.model.site("attachment_site").id].reshape(3, 3)[:, 2]
+    np.testing.assert_allclose(x[12:15], flange + 0.30 * z, atol=1e-9)
+    np.testing.assert_allclose(x[15:18], flange + 0.15 * z, atol=1e-9)
+    # The start pose is the task's: the points start_height above their seated targets.
+    np.testing.assert_allclose(env.distances(), env.task.start_height, atol=0.1 + 0.01)
+    # u are target offsets: the servo is sent q + u, and kp u is weighed as a torque.
+    q = x[:6]
+    env.step(np.full(6, 0.01))
+    np.testing.assert_allclose(env.data.ctrl, q + 0.01)
+    cost = task_cost(env)
+    assert cost.R[0, 0] == pytest.approx(info.spec.action_weight * 2000.0 ** 2)
+    # The points' kinematics follow MuJoCo's for this model.
+    kin = ArmKinematics(env)
+    p, J = kin(q)
+    d = mujoco.MjData(env.model)
+    d.qpos[:] = q
+    mujoco.mj_forward(env.model, d)
+    np.testing.assert_allclose(p, d.site_xpos[env.built.point_sites].ravel(), atol=1e-12)
+    P, JJ = kin.batch(q[None])
+    np.testing.assert_allclose(P[0], p, atol=1e-12) and np.testing.assert_allclose(JJ[0], J, atol=1e-10)
+
+
+def test_eval_on_a_robot_records_its_fingerprint_and_never_mixes_robots(tmp_path, capsys):
+    from adaptmpc.experiments.records import read_records
+
+    robot = os.path.join(EXAMPLES, "ur5e.toml")
+    base = ["eval", "--method", "zero", "--task", "stack-square", "--seeds", "0", "--quiet"]
+    assert main([*base, "--robot", robot, "--out", str(tmp_path / "ur5e")]) == 0
+    (rec,) = read_records(tmp_path / "ur5e" / "episodes.jsonl")
+    assert rec["robot"] == _ur5e_info().digest and len(rec["actions"][0]) == 6
+    with pytest.raises(SystemExit) as exit_info:  # the package's arm into the robot's folder
+        main([*base, "--out", str(tmp_path / "ur5e")])
+    assert exit_info.value.code == 2 and "another robot" in capsys.readouterr().err
+    assert main([*base, "--out", str(tmp_path / "arm")]) == 0
+    (rec,) = read_records(tmp_path / "arm" / "episodes.jsonl")
+    assert "robot" not in rec and len(rec["actions"][0]) == 7
+    with pytest.raises(SystemExit):
+        main([*base, "--robot", robot, "--out", str(tmp_path / "arm")])
+    assert "another robot" in capsys.readouterr().err
+    with pytest.raises(SystemExit):  # the shipped networks are the package arm's
+        main(["eval", "--method", "ours-adapt-nn2", "--task", "stack-square", "--robot", robot, "--out",
+              str(tmp_path / "nn")])
+    assert "the shipped network priors are the package arm's" in capsys.readouterr().err

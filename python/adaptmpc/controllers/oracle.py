@@ -18,10 +18,7 @@ from mujoco import rollout
 from adaptmpc._checks import seed as checked_seed
 from adaptmpc.controllers.mpc import MPCOptions, RecedingHorizon
 from adaptmpc.core import FloatArray
-from adaptmpc.envs import arm
-from adaptmpc.envs.env import ACT_DIM, OBS_DIM, ArmTaskEnv, task_cost, unstable_warnings
-
-_NS = 14  # the joint state [q; dq]; the point coordinates are functions of it
+from adaptmpc.envs.env import ArmTaskEnv, task_cost, unstable_warnings
 
 
 # The oracle is deterministic by default: it is the upper bound of every
@@ -51,8 +48,16 @@ class OracleMPC:
         if not (np.isfinite(eps) and eps > 0):
             raise ValueError(f"eps must be finite and > 0, got {eps!r}")
         m = env.model
-        if m.nq != 7 or m.nv != 7 or m.na != 0:
-            raise ValueError("OracleMPC expects a model whose only degrees of freedom are the 7 arm joints")
+        n = env.n_joints
+        if m.nq != n or m.nv != n or m.na != 0:
+            raise ValueError(f"OracleMPC expects a model whose only degrees of freedom are the {n} joints")
+        self.n = n
+        self.ns = 2 * n  # the joint state [q; dq]; the point coordinates are functions of it
+        self.obs_dim = env.obs_dim
+        self.substeps = env.substeps
+        # Position servos are sent q + u: the controls of a plan depend on
+        # the states it passes, so its rollout goes one control step at a time.
+        self._ctrl_depends_on_q = env.robot is not None and env.robot.actuation == "position"
         self.linearize_mode = linearize
         self.seed = checked_seed("seed", seed)
         self.env = env
@@ -75,33 +80,42 @@ class OracleMPC:
         self.planner.restart(self.seed if seed is None else checked_seed("seed", seed))
 
     def _initial_states(self, S: np.ndarray) -> np.ndarray:
+        n = self.n
         init = np.repeat(self._template[None], S.shape[0], axis=0)
-        init[:, 1:8] = S[:, :7]
-        init[:, 8:15] = S[:, 7:14]
+        init[:, 1:1 + n] = S[:, :n]
+        init[:, 1 + n:1 + 2 * n] = S[:, n:2 * n]
         return init
 
     def _observations(self, state: np.ndarray, sensordata: np.ndarray) -> np.ndarray:
         """Observations from rollout outputs taken at the same instant."""
-        return np.concatenate([state[..., 1:8], state[..., 8:15], sensordata[..., :18]], axis=-1)
+        n = self.n
+        return np.concatenate([state[..., 1:1 + n], state[..., 1 + n:1 + 2 * n], sensordata[..., :18]], axis=-1)
 
     def transitions(self, S: np.ndarray, U: np.ndarray) -> np.ndarray:
-        """Observations one control step (5 physics steps) after joint states
-        S (N, 14) under torques U (N, 7)."""
-        control = np.repeat(np.clip(U, -self.env.torque_limits, self.env.torque_limits)[:, None], arm.SUBSTEPS + 1, axis=1)
+        """Observations one control step (the environment's physics steps)
+        after joint states S (N, 2n) under actions U (N, n)."""
+        k = self.substeps
+        ctrl = self.env.ctrl_of(S[:, :self.n], U)
+        control = np.repeat(ctrl[:, None], k + 1, axis=1)
         state, sensordata = rollout.rollout(self.model, self.sim, self._initial_states(S), control)
         # Sensors are evaluated before each step's integration: those of the
-        # extra sixth step describe the state after five.
-        return self._observations(state[:, arm.SUBSTEPS - 1], sensordata[:, arm.SUBSTEPS])
+        # extra step describe the state after the control step's last.
+        return self._observations(state[:, k - 1], sensordata[:, k])
 
     def nominal(self, x: np.ndarray, U: np.ndarray) -> np.ndarray:
-        """The observations along the rollout of the plan U from x, (T+1, 32)."""
+        """The observations along the rollout of the plan U from x, (T+1, dX)."""
         T = U.shape[0]
-        control = np.repeat(np.clip(U, -self.env.torque_limits, self.env.torque_limits), arm.SUBSTEPS, axis=0)
-        control = np.vstack([control, control[-1:]])[None]
-        state, sensordata = rollout.rollout(self.model, self.sim, self._initial_states(x[None, :_NS]), control)
-        idx = np.arange(1, T + 1) * arm.SUBSTEPS
-        X = np.empty((T + 1, OBS_DIM))
+        X = np.empty((T + 1, self.obs_dim))
         X[0] = x
+        if self._ctrl_depends_on_q:
+            for t in range(T):
+                X[t + 1] = self.transitions(X[t:t + 1, :self.ns], U[t:t + 1])[0]
+            return X
+        k = self.substeps
+        control = np.repeat(self.env.ctrl_of(x[:self.n], U), k, axis=0)
+        control = np.vstack([control, control[-1:]])[None]
+        state, sensordata = rollout.rollout(self.model, self.sim, self._initial_states(x[None, :self.ns]), control)
+        idx = np.arange(1, T + 1) * k
         X[1:] = self._observations(state[0, idx - 1], sensordata[0, idx])
         return X
 
@@ -110,18 +124,19 @@ class OracleMPC:
         point coordinates of x are functions of the joint state, so their
         columns of F are zero."""
         T = U.shape[0]
-        n = 1 + _NS + ACT_DIM
-        S = np.repeat(X[:T, None, :_NS], n, axis=1)
+        ns, du, dx = self.ns, self.n, self.obs_dim
+        n = 1 + ns + du
+        S = np.repeat(X[:T, None, :ns], n, axis=1)
         A = np.repeat(U[:, None], n, axis=1)
-        for i in range(_NS):
+        for i in range(ns):
             S[:, 1 + i, i] += self.eps
-        for j in range(ACT_DIM):
-            A[:, 1 + _NS + j, j] += self.eps
-        Y = self.transitions(S.reshape(-1, _NS), A.reshape(-1, ACT_DIM)).reshape(T, n, OBS_DIM)
-        F = np.zeros((T, OBS_DIM, OBS_DIM + ACT_DIM))
-        D = (Y[:, 1:] - Y[:, :1]) / self.eps  # (T, 21, 32)
-        F[:, :, :_NS] = np.swapaxes(D[:, :_NS], 1, 2)
-        F[:, :, OBS_DIM:] = np.swapaxes(D[:, _NS:], 1, 2)
+        for j in range(du):
+            A[:, 1 + ns + j, j] += self.eps
+        Y = self.transitions(S.reshape(-1, ns), A.reshape(-1, du)).reshape(T, n, dx)
+        F = np.zeros((T, dx, dx + du))
+        D = (Y[:, 1:] - Y[:, :1]) / self.eps  # (T, 2n + n, dX)
+        F[:, :, :ns] = np.swapaxes(D[:, :ns], 1, 2)
+        F[:, :, dx:] = np.swapaxes(D[:, ns:], 1, 2)
         z = np.concatenate([X[:T], U], axis=1)
         f = Y[:, 0] - np.einsum("tij,tj->ti", F, z)
         return F, f
@@ -138,19 +153,20 @@ class OracleMPC:
         arr = np.asarray(x)
         if arr.dtype.kind not in "fiu":
             raise TypeError(f"x must be a real array, got dtype {arr.dtype}")
-        if arr.shape != (OBS_DIM,):
-            raise ValueError(f"x must have shape ({OBS_DIM},), got {arr.shape}")
+        if arr.shape != (self.obs_dim,):
+            raise ValueError(f"x must have shape ({self.obs_dim},), got {arr.shape}")
         state = np.array(arr, dtype=float)
         if not np.all(np.isfinite(state)):
             raise ValueError("x contains NaN or inf")
-        probe = self._probe
-        probe.qpos[:] = state[:7]
-        probe.qvel[:] = state[7:_NS]
+        probe, n = self._probe, self.n
+        probe.qpos[:] = state[:n]
+        probe.qvel[:] = state[n:self.ns]
         mujoco.mj_forward(self.model, probe)
-        warnings = unstable_warnings(self.model, probe)
+        hold = None if not self._ctrl_depends_on_q else self.env.ctrl_of(state[:n], np.zeros(n))
+        warnings = unstable_warnings(self.model, probe, self.substeps, hold)
         if warnings:
             raise ValueError(f"x: the simulator cannot integrate a step from this joint state ({', '.join(warnings)}; "
-                             f"largest |q| {np.abs(state[:7]).max():.3g}, |dq| {np.abs(state[7:_NS]).max():.3g})")
+                             f"largest |q| {np.abs(state[:n]).max():.3g}, |dq| {np.abs(state[n:self.ns]).max():.3g})")
         return state
 
     def act(self, x: FloatArray) -> FloatArray:

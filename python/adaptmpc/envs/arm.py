@@ -157,9 +157,11 @@ def visual_geom(body: mujoco.MjsBody, **kwargs: Any) -> None:
     body.add_geom(rgba=[0.85, 0.45, 0.1, 1], mass=0, **_VISUAL_BITS, **kwargs)
 
 
-def compile_model(spec: mujoco.MjSpec) -> BuiltModel:
+def compile_model(spec: mujoco.MjSpec, joints: tuple[str, ...] = JOINTS) -> BuiltModel:
+    """The compiled model and the addresses of ``joints`` (default: the
+    arm's), its point sites and its fixture."""
     model = spec.compile()
-    qpos = np.array([model.jnt_qposadr[model.joint(n).id] for n in JOINTS])
-    dof = np.array([model.jnt_dofadr[model.joint(n).id] for n in JOINTS])
+    qpos = np.array([model.jnt_qposadr[model.joint(n).id] for n in joints])
+    dof = np.array([model.jnt_dofadr[model.joint(n).id] for n in joints])
     sites = np.array([model.site(n).id for n in POINT_SITES])
     return BuiltModel(model=model, joint_qpos=qpos, joint_dof=dof, point_sites=sites, fixture_body=model.body("fixture").id)

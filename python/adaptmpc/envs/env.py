@@ -38,6 +38,7 @@ from adaptmpc.envs.specs import TASKS_SPECS, TaskSpec, seated_points
 
 if TYPE_CHECKING:
     from adaptmpc.core import EndEffectorCost
+    from adaptmpc.envs.robot import RobotInfo
 
 log = logging.getLogger(__name__)
 
@@ -73,8 +74,9 @@ class ArmKinematics:
         self.model, self.built = built.model, built
         self.data = mujoco.MjData(self.model)
         self._jac = np.zeros((3, self.model.nv))
-        self.layout = StateLayout(q=slice(0, 7), dq=slice(7, 14), points=POINTS_SLICE,
-                                  point_velocities=POINT_VEL_SLICE)
+        n = self.n = len(built.joint_qpos)
+        self.layout = StateLayout(q=slice(0, n), dq=slice(n, 2 * n), points=slice(2 * n, 2 * n + 9),
+                                  point_velocities=slice(2 * n + 9, 2 * n + 18))
         self._chain = _chain_kinematics(self.model, built.joint_qpos, built.point_sites)
 
     def __call__(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -82,21 +84,21 @@ class ArmKinematics:
         d.qpos[self.built.joint_qpos] = q
         mujoco.mj_kinematics(self.model, d)
         mujoco.mj_comPos(self.model, d)
-        J = np.empty((9, 7))
+        J = np.empty((9, self.n))
         for k, site in enumerate(self.built.point_sites):
             mujoco.mj_jacSite(self.model, d, self._jac, None, site)
             J[3 * k:3 * k + 3] = self._jac[:, self.built.joint_dof]
         return d.site_xpos[self.built.point_sites].ravel().copy(), J
 
     def batch(self, Q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The points (T, 9) and their Jacobians (T, 9, 7) at the T rows of Q."""
+        """The points (T, 9) and their Jacobians (T, 9, n) at the T rows of Q."""
         Q = float64("Q", Q)
         nq = len(self.built.joint_qpos)
         if Q.ndim != 2 or Q.shape[1] != nq:
             raise ValueError(f"Q must have shape (T, {nq}), got {Q.shape}")
         if self._chain is None:  # a ball or free joint or a mocap body: MuJoCo's own Jacobian at each row
             out = [self(q) for q in Q]
-            return np.stack([p for p, _ in out]).reshape(-1, 9), np.stack([J for _, J in out]).reshape(-1, 9, 7)
+            return np.stack([p for p, _ in out]).reshape(-1, 9), np.stack([J for _, J in out]).reshape(-1, 9, nq)
         P, J = self._chain.batch(Q)
         return P, J
 
@@ -143,9 +145,11 @@ def _chain_kinematics(m: mujoco.MjModel, joint_qpos: np.ndarray, sites: np.ndarr
         len(joint_qpos))
 
 
-def solve_ik(built: arm.BuiltModel, targets: np.ndarray, q0: np.ndarray, iterations: int = 300) -> tuple[np.ndarray, float]:
+def solve_ik(built: arm.BuiltModel, targets: np.ndarray, q0: np.ndarray, iterations: int = 300,
+             bounds: tuple[np.ndarray, np.ndarray] = (arm.JOINT_LOWER, arm.JOINT_UPPER)) -> tuple[np.ndarray, float]:
     """Joint angles that put the three points at ``targets`` (3, 3), by damped
-    least squares from ``q0`` within the joint ranges; returns (q, residual)."""
+    least squares from ``q0`` within the joint ranges ``bounds`` (default:
+    the package's arm's); returns (q, residual)."""
     kinematics = ArmKinematics(built)
     q = np.array(q0, dtype=float)
     damping = 1e-3
@@ -154,8 +158,8 @@ def solve_ik(built: arm.BuiltModel, targets: np.ndarray, q0: np.ndarray, iterati
         err = targets.ravel() - points
         if np.linalg.norm(err) < 1e-7:
             break
-        step = np.linalg.solve(J.T @ J + damping * np.eye(7), J.T @ err)
-        q = np.clip(q + step, arm.JOINT_LOWER, arm.JOINT_UPPER)
+        step = np.linalg.solve(J.T @ J + damping * np.eye(len(q)), J.T @ err)
+        q = np.clip(q + step, bounds[0], bounds[1])
     return q, float(np.linalg.norm(targets.ravel() - kinematics(q)[0]))
 
 
@@ -169,27 +173,53 @@ _IK_SEEDS = (
 )
 
 
-def task_configurations(built: arm.BuiltModel, task: TaskSpec) -> tuple[np.ndarray, np.ndarray]:
+def joint_bounds(robot: RobotInfo | None) -> tuple[np.ndarray, np.ndarray]:
+    """The joints' lower and upper bounds (rad; unlimited: infinite) of
+    ``robot`` (None: the package's arm)."""
+    if robot is None:
+        return arm.JOINT_LOWER, arm.JOINT_UPPER
+    return (np.array([r[0] if r else -np.inf for r in robot.joint_ranges]),
+            np.array([r[1] if r else np.inf for r in robot.joint_ranges]))
+
+
+def _ik_seeds(robot: RobotInfo | None) -> list[np.ndarray]:
+    """Where the inverse kinematics starts: for the package's arm, four
+    poses; for a robot, its model's first keyframe (its home pose, when it
+    has one) and eight configurations drawn within its ranges (a full turn
+    where a range is wider), with a fixed seed."""
+    if robot is None:
+        return list(_IK_SEEDS)
+    lower, upper = joint_bounds(robot)
+    lo, hi = np.maximum(lower, -np.pi), np.minimum(upper, np.pi)
+    draws = list(np.random.default_rng(0).uniform(lo, hi, size=(8, robot.dof)))
+    return ([np.array(robot.home)] if robot.home is not None else []) + draws
+
+
+def task_configurations(built: arm.BuiltModel, task: TaskSpec,
+                        robot: RobotInfo | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Joint angles of the seated pose and of the start pose (the object
-    ``start_height`` above it) at the nominal target, farthest from the limits."""
+    ``start_height`` above it) at the nominal target, farthest from the
+    limits (of ``robot``; None: the package's arm)."""
     seated = seated_points(task, np.asarray(task.target_xy, dtype=float))
+    bounds = joint_bounds(robot)
     best: tuple[float, np.ndarray, np.ndarray] | None = None
-    for seed in _IK_SEEDS:
-        q_seat, r_seat = solve_ik(built, seated, seed, 500)
-        q_start, r_start = solve_ik(built, seated + np.array([0.0, 0.0, task.start_height]), q_seat, 500)
+    for seed in _ik_seeds(robot):
+        q_seat, r_seat = solve_ik(built, seated, seed, 500, bounds)
+        q_start, r_start = solve_ik(built, seated + np.array([0.0, 0.0, task.start_height]), q_seat, 500, bounds)
         if max(r_seat, r_start) > 1e-5:
             continue
         both = np.stack([q_seat, q_start])
-        margin = float(np.min(np.minimum(both - arm.JOINT_LOWER, arm.JOINT_UPPER - both)))
+        margin = float(np.min(np.minimum(both - bounds[0], bounds[1] - both)))
         if best is None or margin > best[0]:
             best = (margin, q_seat, q_start)
     if best is None:
-        raise ValueError(f"task {task.name}: the arm cannot reach the seated and start poses; move target_xy or table_z")
+        where = "move target_xy or table_z" if robot is None else "move the robot file's workspace"
+        raise ValueError(f"task {task.name}: the arm cannot reach the seated and start poses; {where}")
     # The fixture moves up to target_range in x and y: every corner of that
     # square must be reachable too.
     for corner in ((1, 1), (1, -1), (-1, 1), (-1, -1)):
         xy = np.asarray(task.target_xy, dtype=float) + task.target_range * np.asarray(corner, dtype=float)
-        if solve_ik(built, seated_points(task, xy), best[1], 500)[1] > 1e-5:
+        if solve_ik(built, seated_points(task, xy), best[1], 500, bounds)[1] > 1e-5:
             raise ValueError(f"task {task.name}: the arm cannot reach the seated pose with the fixture moved by "
                              f"target_range = {task.target_range} m (at x, y = {xy[0]:.3f}, {xy[1]:.3f}); reduce target_range "
                              "or move target_xy")
@@ -202,9 +232,11 @@ class ArmTaskEnv(gymnasium.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
 
     def __init__(self, task: TaskSpec, target_error: float = 0.0, max_steps: int = 200,
-                 render_mode: str | None = None) -> None:
+                 render_mode: str | None = None, robot: RobotInfo | None = None) -> None:
         if not isinstance(task, TaskSpec):
             raise TypeError(f"task must be a TaskSpec, got {type(task).__name__}")
+        if robot is not None:  # the fixture where the robot file puts it
+            task = task.replace(target_xy=robot.workspace[:2], table_z=robot.workspace[2])
         if not (np.isfinite(target_error) and target_error >= 0):
             raise ValueError(f"target_error must be finite and >= 0 (metres), got {target_error}")
         if max_steps < 1:
@@ -213,16 +245,29 @@ class ArmTaskEnv(gymnasium.Env):
         self.target_error = float(target_error)
         self.max_steps = int(max_steps)
         self.render_mode = render_mode
-        self.built = build(task)
+        self.robot = robot
+        self.built = build(task, robot)
         self.model = self.built.model
         self.data = mujoco.MjData(self.model)
-        self.dt = arm.CONTROL_DT
-        self.torque_limits = arm.TORQUE_LIMITS.copy()
-        self.observation_space = gymnasium.spaces.Box(-np.inf, np.inf, (OBS_DIM,), np.float64)
-        self.action_space = gymnasium.spaces.Box(-self.torque_limits, self.torque_limits, (ACT_DIM,), np.float64)
+        n = self.n_joints = len(self.built.joint_qpos)
+        self.obs_dim, self.act_dim = 2 * n + 18, n
+        self.points_slice, self.point_vel_slice = slice(2 * n, 2 * n + 9), slice(2 * n + 9, 2 * n + 18)
+        if robot is None:
+            self.substeps = arm.SUBSTEPS
+            self.dt = arm.CONTROL_DT
+            # The bound on each action: torques for the package's arm.
+            self.torque_limits = arm.TORQUE_LIMITS.copy()
+        else:
+            self.substeps = robot.substeps
+            self.dt = robot.substeps * robot.timestep
+            # Torques, or a servo's target offsets (see adaptmpc.envs.robot); symmetric.
+            self.torque_limits = np.minimum(-np.array(robot.u_lower), np.array(robot.u_upper))
+        self.joint_lower, self.joint_upper = joint_bounds(robot)
+        self.observation_space = gymnasium.spaces.Box(-np.inf, np.inf, (self.obs_dim,), np.float64)
+        self.action_space = gymnasium.spaces.Box(-self.torque_limits, self.torque_limits, (n,), np.float64)
         nominal = np.asarray(task.target_xy, dtype=float)
         self._fixture_origin = self.model.body_pos[self.built.fixture_body].copy()
-        self.q_seated, self.q_start = task_configurations(self.built, task)
+        self.q_seated, self.q_start = task_configurations(self.built, task, robot)
         self._jac = np.zeros((3, self.model.nv))
         self._steps = 0
         self.targets_true = seated_points(task, nominal)
@@ -232,21 +277,37 @@ class ArmTaskEnv(gymnasium.Env):
     # ------------------------------------------------------------------ state
 
     def state(self) -> np.ndarray:
-        """The 32-dimensional observation of the current simulator state."""
+        """The observation of the current simulator state (32 numbers on the
+        package's arm; 2 n + 18 on a robot of n joints)."""
         d = self.data
-        x = np.empty(OBS_DIM)
-        x[:7] = d.qpos[self.built.joint_qpos]
-        x[7:14] = d.qvel[self.built.joint_dof]
-        x[POINTS_SLICE] = d.site_xpos[self.built.point_sites].ravel()
+        n = self.n_joints
+        x = np.empty(self.obs_dim)
+        x[:n] = d.qpos[self.built.joint_qpos]
+        x[n:2 * n] = d.qvel[self.built.joint_dof]
+        x[self.points_slice] = d.site_xpos[self.built.point_sites].ravel()
+        v0 = self.point_vel_slice.start
         for k, site in enumerate(self.built.point_sites):
             mujoco.mj_jacSite(self.model, d, self._jac, None, site)
-            x[23 + 3 * k : 26 + 3 * k] = self._jac @ d.qvel
+            x[v0 + 3 * k : v0 + 3 + 3 * k] = self._jac @ d.qvel
         return x
+
+    def ctrl_of(self, q: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """What the actuators are sent for actions u (..., n) at joint angles
+        q (..., n): the torques clipped to their limits (over a robot's
+        gears); for position servos, the targets q + u, u clipped to its
+        bound and the targets to the servos' control ranges."""
+        u = np.clip(u, -self.torque_limits, self.torque_limits)
+        robot = self.robot
+        if robot is None:
+            return u
+        ctrl: np.ndarray = (u / np.array(robot.gear) if robot.actuation == "torque" else
+                            np.clip(q + u, np.array(robot.ctrl_lower), np.array(robot.ctrl_upper)))
+        return ctrl
 
     def distances(self, x: np.ndarray | None = None) -> np.ndarray:
         """Distance of each point to its true target."""
         x = self.state() if x is None else x
-        dist: np.ndarray = np.linalg.norm(x[POINTS_SLICE].reshape(3, 3) - self.targets_true, axis=1)
+        dist: np.ndarray = np.linalg.norm(x[self.points_slice].reshape(3, 3) - self.targets_true, axis=1)
         return dist
 
     def _info(self, x: np.ndarray) -> dict[str, Any]:
@@ -264,19 +325,19 @@ class ArmTaskEnv(gymnasium.Env):
         returns the observation.
 
         Raises:
-            ValueError: q or qd not finite arrays of shape (7,), or a state
+            ValueError: q or qd not finite arrays of shape (n,), or a state
                 MuJoCo cannot integrate one control step from at zero torque
                 (tried on a scratch copy: a bad acceleration, position or
                 velocity warning, after which MuJoCo would reset the arm to
                 q = 0); the simulator's state is then left as it was.
         """
-        q = _joint_vector("q", q)
-        qd = np.zeros(ACT_DIM) if qd is None else _joint_vector("qd", qd)
+        q = _joint_vector("q", q, self.n_joints)
+        qd = np.zeros(self.n_joints) if qd is None else _joint_vector("qd", qd, self.n_joints)
         saved = self.data.qpos.copy(), self.data.qvel.copy()
         self.data.qpos[self.built.joint_qpos] = q
         self.data.qvel[self.built.joint_dof] = qd
         mujoco.mj_forward(self.model, self.data)
-        warnings = unstable_warnings(self.model, self.data)
+        warnings = unstable_warnings(self.model, self.data, self.substeps, self._hold_ctrl(q))
         if warnings:
             self.data.qpos[:], self.data.qvel[:] = saved
             mujoco.mj_forward(self.model, self.data)
@@ -301,20 +362,20 @@ class ArmTaskEnv(gymnasium.Env):
         shift = self.target_error * np.array([np.cos(angle), np.sin(angle), 0.0])
         self.targets_given = self.targets_true + shift
         mujoco.mj_resetData(self.model, self.data)
-        q = self.q_start + rng.uniform(-task.joint_noise, task.joint_noise, size=7)
-        x = self.set_joint_state(np.clip(q, arm.JOINT_LOWER, arm.JOINT_UPPER))
+        q = self.q_start + rng.uniform(-task.joint_noise, task.joint_noise, size=self.n_joints)
+        x = self.set_joint_state(np.clip(q, self.joint_lower, self.joint_upper))
         self._steps = 0
         return x, self._info(x)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         a = np.asarray(action, dtype=float)
-        if a.shape != (ACT_DIM,):
-            raise ValueError(f"action must have shape ({ACT_DIM},), got {a.shape}")
+        if a.shape != (self.act_dim,):
+            raise ValueError(f"action must have shape ({self.act_dim},), got {a.shape}")
         if not np.all(np.isfinite(a)):
             raise ValueError("action contains NaN or inf")
-        self.data.ctrl[:] = np.clip(a, -self.torque_limits, self.torque_limits)
+        self.data.ctrl[:] = self.ctrl_of(self.data.qpos[self.built.joint_qpos], a)
         counts = [w.number for w in self.data.warning]
-        mujoco.mj_step(self.model, self.data, nstep=arm.SUBSTEPS)
+        mujoco.mj_step(self.model, self.data, nstep=self.substeps)
         # mj_step leaves positions and Jacobians at the start of its last
         # step; refresh them so the observation describes the new state.
         mujoco.mj_forward(self.model, self.data)
@@ -330,6 +391,12 @@ class ArmTaskEnv(gymnasium.Env):
                         "state)", self._steps, ", ".join(info["sim_warnings"]))
         reward = -info["distance"]
         return x, reward, False, self._steps >= self.max_steps, info
+
+    def _hold_ctrl(self, q: np.ndarray) -> np.ndarray | None:
+        """The controls of a zero action at q (None: zero torque)."""
+        if self.robot is None or self.robot.actuation == "torque":
+            return None
+        return self.ctrl_of(q, np.zeros(self.n_joints))
 
     def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":
@@ -352,22 +419,25 @@ class ArmTaskEnv(gymnasium.Env):
 _UNSTABLE = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL)
 
 
-def unstable_warnings(model: mujoco.MjModel, data: mujoco.MjData) -> tuple[str, ...]:
-    """The instability warnings MuJoCo raises in one control step from
-    ``data`` at zero torque, on a scratch copy (``data`` is not touched)."""
+def unstable_warnings(model: mujoco.MjModel, data: mujoco.MjData, substeps: int = arm.SUBSTEPS,
+                      ctrl: np.ndarray | None = None) -> tuple[str, ...]:
+    """The instability warnings MuJoCo raises in one control step
+    (``substeps`` physics steps) from ``data`` at zero torque (or the
+    controls ``ctrl``: position servos holding their joints), on a scratch
+    copy (``data`` is not touched)."""
     scratch = copy.copy(data)
-    scratch.ctrl[:] = 0.0
+    scratch.ctrl[:] = 0.0 if ctrl is None else ctrl
     before = [scratch.warning[int(w)].number for w in _UNSTABLE]
-    mujoco.mj_step(model, scratch, nstep=arm.SUBSTEPS)
+    mujoco.mj_step(model, scratch, nstep=substeps)
     return tuple(w.name for w, n in zip(_UNSTABLE, before) if scratch.warning[int(w)].number > n)
 
 
-def _joint_vector(name: str, value: object) -> np.ndarray:
+def _joint_vector(name: str, value: object, n: int = ACT_DIM) -> np.ndarray:
     arr = np.asarray(value)
     if arr.dtype.kind not in "fiu":
         raise TypeError(f"{name} must be a real array, got dtype {arr.dtype}")
-    if arr.shape != (ACT_DIM,):
-        raise ValueError(f"{name} must have shape ({ACT_DIM},), got {arr.shape}")
+    if arr.shape != (n,):
+        raise ValueError(f"{name} must have shape ({n},), got {arr.shape}")
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} contains NaN or inf")
     return np.asarray(arr, dtype=float)
@@ -375,7 +445,9 @@ def _joint_vector(name: str, value: object) -> np.ndarray:
 
 def make(name_or_spec: str | TaskSpec, seed: int | None = None, target_error: float = 0.0, **kwargs: Any) -> ArmTaskEnv:
     """An environment for a task name (see ``TASKS``) or a :class:`TaskSpec`;
-    with ``seed`` it is reset once with that seed."""
+    with ``seed`` it is reset once with that seed; ``robot`` (a
+    :class:`~adaptmpc.envs.robot.RobotInfo`) drives the task on that robot
+    instead of the package's arm."""
     if isinstance(name_or_spec, str):
         if name_or_spec not in TASKS_SPECS:
             raise ValueError(f"unknown task {name_or_spec!r}; known: {', '.join(TASKS_SPECS)}")
@@ -388,7 +460,7 @@ def make(name_or_spec: str | TaskSpec, seed: int | None = None, target_error: fl
     return env
 
 
-def task_cost(env: ArmTaskEnv, targets: np.ndarray | None = None, *, torque_weight: float = 1e-3,
+def task_cost(env: ArmTaskEnv, targets: np.ndarray | None = None, *, torque_weight: float | None = None,
               velocity_weight: float = 1e-2, joint_velocity_weight: float | None = None) -> EndEffectorCost:
     """The task's cost (SPEC section 3) for the controller: the paper's
     r(d) = w d^2 + v log(d^2 + alpha) (w = 1, v = 0.01, alpha = 1e-5) over the
@@ -397,12 +469,21 @@ def task_cost(env: ArmTaskEnv, targets: np.ndarray | None = None, *, torque_weig
     the joint and point velocities, which slows the approach enough for the
     object to line up before it meets the fixture. The two weights were
     chosen with the oracle on development seeds 100-111, never on the
-    evaluation seeds."""
+    evaluation seeds. On a robot from a robot file the torque weight is the
+    file's ``action_weight`` (a robot whose links gravity loads pays for
+    holding them up at every step: the package's arm is counterbalanced), and
+    a position servo's target offset u is weighed as the torque kp u."""
     from adaptmpc.core import EndEffectorCost
 
     tgt = env.targets_given if targets is None else np.asarray(targets, dtype=float)
-    q_diag = np.zeros(OBS_DIM)
-    q_diag[7:14] = velocity_weight if joint_velocity_weight is None else joint_velocity_weight
-    q_diag[POINT_VEL_SLICE] = velocity_weight
-    return EndEffectorCost(OBS_DIM, ACT_DIM, list(POINT_INDEX), tgt, torque_weight * np.eye(ACT_DIM),
+    if torque_weight is None:  # 1e-3 on the package's arm, a robot file's own on a robot
+        torque_weight = 1e-3 if env.robot is None else env.robot.spec.action_weight
+    n = env.n_joints
+    q_diag = np.zeros(env.obs_dim)
+    q_diag[n:2 * n] = velocity_weight if joint_velocity_weight is None else joint_velocity_weight
+    q_diag[env.point_vel_slice] = velocity_weight
+    p0 = env.points_slice.start
+    # A servo's target offset u asks for the torque kp u: weighed as that torque.
+    scale = np.ones(n) if env.robot is None or env.robot.kp is None else np.array(env.robot.kp)
+    return EndEffectorCost(env.obs_dim, n, [p0, p0 + 3, p0 + 6], tgt, torque_weight * np.diag(scale ** 2),
                            w=1.0, v=0.01, alpha=1e-5, Q=np.diag(q_diag))

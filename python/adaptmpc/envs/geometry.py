@@ -12,6 +12,7 @@ import math
 import mujoco
 
 from adaptmpc.envs import arm
+from adaptmpc.envs.robot import RobotInfo, robot_mjspec
 from adaptmpc.envs.specs import (
     BLOCK_LENGTH,
     KEY_PROUD,
@@ -284,17 +285,60 @@ def _add_payload(gripper: mujoco.MjsBody, task: TaskSpec) -> None:
     body.inertia = [m * task.half_width ** 2 / 2, across, across]
 
 
-def build(task: TaskSpec) -> arm.BuiltModel:
-    """Compiles the arm holding ``task``'s object above its fixture."""
-    spec = arm.new_spec()
-    gripper = arm.add_arm(spec)
+def _mount(spec: mujoco.MjSpec, robot: RobotInfo) -> mujoco.MjsBody:
+    """A body on the robot's site whose +x is the site's +z (out of the
+    flange), its origin ``GRIPPER_LENGTH`` behind the site, so that the
+    object built along the arm's gripper x starts at the site."""
+    import numpy as np
+
+    site = spec.site(robot.site)
+    site_quat = np.array(site.quat, dtype=float)
+    site_quat /= np.linalg.norm(site_quat)  # a file may give it unnormalised
+    turn = np.array([math.cos(-math.pi / 4), 0.0, math.sin(-math.pi / 4), 0.0])  # x onto z: -90 degrees about y
+    quat = np.zeros(4)
+    mujoco.mju_mulQuat(quat, site_quat, turn)
+    axis = np.zeros(3)
+    mujoco.mju_rotVecQuat(axis, np.array([1.0, 0.0, 0.0]), quat)
+    pos = np.array(site.pos, dtype=float) - arm.GRIPPER_LENGTH * axis
+    return site.parent.add_body(name="mount", pos=pos.tolist(), quat=quat.tolist())
+
+
+def _robot_spec(robot: RobotInfo) -> mujoco.MjSpec:
+    """The robot's model as it ships (inertias, actuators, limits, gravity,
+    physics step), its own geoms drawn only: as on the package's arm, only
+    the held object and the fixture collide."""
+    spec = robot_mjspec(robot.spec)
+    spec.compiler.degree = False
+    for geom in spec.geoms:
+        geom.contype = 0
+        geom.conaffinity = 0
+    if not spec.lights:
+        spec.worldbody.add_light(pos=[0.5, 0, 1.5], dir=[0, 0, -1])
+    return spec
+
+
+def build(task: TaskSpec, robot: RobotInfo | None = None) -> arm.BuiltModel:
+    """Compiles the arm (or ``robot``, from its robot file) holding
+    ``task``'s object above its fixture. On a robot the object is mounted
+    at its site, along the site's z, and gravity is as the model ships it
+    (the package's own arm is counterbalanced: gravity acts only on a
+    payload)."""
+    if robot is None:
+        spec = arm.new_spec()
+        gripper = arm.add_arm(spec)
+    else:
+        spec = _robot_spec(robot)
+        gripper = _mount(spec, robot)
     _add_object(gripper, task)
     if task.object_mass > 0:
         _add_payload(gripper, task)
-        spec.option.gravity = [0.0, 0.0, -arm.GRAVITY]
+        if robot is None:
+            spec.option.gravity = [0.0, 0.0, -arm.GRAVITY]
     _add_fixture(spec, task)
     _add_point_sensors(spec)
     try:
+        if robot is not None:
+            return arm.compile_model(spec, robot.joints)
         return arm.compile_model(spec)
     except ValueError as err:  # a geometry the spec's checks let through: name the task, not a geom id
         raise ValueError(f"task {task.name}: MuJoCo cannot build its geometry ({str(err).splitlines()[0]}); check "

@@ -13,6 +13,8 @@ chain, the actuators, their limits, the state layout), refusing with a
     control_rate = 20.0                   # Hz; a whole number of physics steps
     # joints = [...]                      # default: the chain from the base to the site
     # actuation = "position"              # default: as the model ships it
+    # workspace = [0.45, 0.1, -0.1]       # the fixture's nominal x, y and the table's z (m)
+    # action_weight = 1e-3                # the task cost's weight on the (equivalent) torques
 
 The joints are the hinge and slide joints between the world and the site's
 body, base first; each must have exactly one actuator of its own (a joint
@@ -23,11 +25,13 @@ actuation are driven, as the model ships them:
 * ``"torque"``: motors (fixed gain, no bias); u is the joints' torques
   (ctrl times the gear), limited by the control range (and force range).
 * ``"position"``: position servos (fixed gain kp, affine bias
-  ``[0, -kp, -kv]``); u is the joints' targets, within the control range.
-  The action cost of a servo's target means what it means for a torque
-  only for its offset from the joint's position (kp times that offset is
-  the torque it asks for): the cost penalises u - q, not the raw angle
-  (the choice is the task cost's; see the robot's guide).
+  ``[0, -kp, -kv]``). The controller's u is each target's offset from the
+  joint's current angle (the servo is sent q + u, clipped to its control
+  range): kp u is then the torque the servo asks for before damping, so an
+  action cost on u means what it means for torques (the task cost weighs
+  it by kp^2), where a cost on the raw target angle would penalise standing
+  anywhere but at zero. u is bounded by the offset at which the servo's
+  force saturates, force limit / kp (0.1 rad without a force limit).
 
 A Menagerie robot is resolved by the ``mujoco-menagerie`` package (the
 ``robots`` extra): from ``MENAGERIE_ROOT`` when set (a folder laid out as a
@@ -60,6 +64,8 @@ if TYPE_CHECKING:
 
 MAX_FILE_BYTES = 20_000
 ACTUATIONS = ("torque", "position")
+# The bound on a position servo's target offset (rad) when it has no force limit.
+SERVO_OFFSET = 0.1
 # What the state holds beside the joints: the three points on the held
 # object and their velocities (see the task suite's state layout).
 POINT_COORDINATES = 18
@@ -87,6 +93,8 @@ class RobotSpec:
     entry: str | None = None
     joints: tuple[str, ...] | None = None
     actuation: str | None = None
+    workspace: tuple[float, float, float] | None = None
+    action_weight: float = 1e-3
     folder: Path = Path(".")
     source: str = "the robot"
 
@@ -95,7 +103,8 @@ class RobotSpec:
 
 
 _FIELDS = {"name": str, "site": str, "control_rate": float, "mjcf": str, "menagerie": str, "entry": str,
-           "joints": list, "actuation": str}
+           "joints": list, "actuation": str, "workspace": list,
+           "action_weight": float}
 
 
 def robot_from_dict(values: dict[str, Any], *, source: str = "the robot", folder: Path = Path(".")) -> RobotSpec:
@@ -129,6 +138,15 @@ def robot_from_dict(values: dict[str, Any], *, source: str = "the robot", folder
         if not joints or not all(isinstance(j, str) and j for j in joints) or len(set(joints)) != len(joints):
             raise RobotFileError(source, "joints", f"must be a list of distinct joint names, got {joints!r}")
         fields["joints"] = tuple(joints)
+    if "action_weight" in fields and not (math.isfinite(fields["action_weight"]) and fields["action_weight"] > 0):
+        raise RobotFileError(source, "action_weight", f"must be a finite number > 0, got {fields['action_weight']!r}")
+    if "workspace" in fields:
+        w = fields["workspace"]
+        if len(w) != 3 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                                  and abs(v) <= 3 for v in w):
+            raise RobotFileError(source, "workspace", f"must be [x, y, z]: the fixture's nominal position and the "
+                                                      f"table's height, metres within 3 m of the origin; got {w!r}")
+        fields["workspace"] = tuple(float(v) for v in w)
     if fields.get("actuation") not in (None, *ACTUATIONS):
         raise RobotFileError(source, "actuation", f"must be one of {', '.join(ACTUATIONS)}, got "
                                                   f"{fields['actuation']!r}")
@@ -235,6 +253,12 @@ class RobotInfo:
     force_limits: tuple[float | None, ...]
     kp: tuple[float, ...] | None
     kv: tuple[float, ...] | None
+    ctrl_lower: tuple[float, ...]
+    ctrl_upper: tuple[float, ...]
+    gear: tuple[float, ...]
+    home: tuple[float, ...] | None
+    workspace: tuple[float, float, float]
+    spec: RobotSpec
     timestep: float
     substeps: int
     control_rate: float
@@ -277,6 +301,15 @@ def _actuation_of(m: mujoco.MjModel, a: int) -> str | None:
     if bias == int(mujoco.mjtBias.mjBIAS_AFFINE) and kp > 0 and b[0] == 0 and math.isclose(-b[1], kp) and b[2] <= 0:
         return "position"
     return None
+
+
+def _anchor(m: mujoco.MjModel, joint: int) -> np.ndarray:
+    """The world position of ``joint``'s anchor at the model's reference pose."""
+    import mujoco
+
+    d = mujoco.MjData(m)
+    mujoco.mj_kinematics(m, d)
+    return np.array(d.xanchor[joint], dtype=float)
 
 
 def _reach(m: mujoco.MjModel, qpos: list[int], ranges: list[tuple[float, float] | None], site: int,
@@ -379,15 +412,22 @@ def inspect_robot(robot: RobotSpec) -> RobotInfo:
     force = [float(min(-m.actuator_forcerange[a, 0], m.actuator_forcerange[a, 1])) if m.actuator_forcelimited[a]
              else None for a in acts]
     gear = [float(m.actuator_gear[a, 0]) for a in acts]
+    if not all(math.isfinite(v) for c in ctrl for v in c):
+        raise robot.error("actuation", "every actuator needs a finite control range (ctrlrange): the planner's "
+                                       "actions are bounded")
     if kind == "torque":  # u is the torque: ctrl times the gear
         lower = [min(g * c[0], g * c[1]) for g, c in zip(gear, ctrl)]
         upper = [max(g * c[0], g * c[1]) for g, c in zip(gear, ctrl)]
-    else:
-        lower, upper = [c[0] for c in ctrl], [c[1] for c in ctrl]
-    if not all(math.isfinite(v) for v in (*lower, *upper)):
-        raise robot.error("actuation", "every actuator needs a finite control range (ctrlrange): the planner's "
-                                       "actions are bounded")
+    else:  # u is the target's offset from q, up to where the servo's force saturates
+        upper = [(f if f is not None else math.nan) / float(m.actuator_gainprm[a, 0]) for f, a in zip(force, acts)]
+        upper = [u if math.isfinite(u) else SERVO_OFFSET for u in upper]
+        lower = [-u for u in upper]
     qpos = [int(m.jnt_qposadr[j]) for j in chain]
+    home = None
+    if m.nkey > 0:
+        home = tuple(float(m.key_qpos[0, a]) for a in qpos)
+    anchor = _anchor(m, chain[0])
+    reach = _reach(m, qpos, ranges, site, chain[0])
     return RobotInfo(
         name=robot.name, path=path, joints=tuple(chain_names), joint_qpos=tuple(qpos),
         joint_dof=tuple(int(m.jnt_dofadr[j]) for j in chain), joint_ranges=tuple(ranges),
@@ -395,9 +435,12 @@ def inspect_robot(robot: RobotSpec) -> RobotInfo:
         u_lower=tuple(lower), u_upper=tuple(upper), force_limits=tuple(force),
         kp=tuple(float(m.actuator_gainprm[a, 0]) for a in acts) if kind == "position" else None,
         kv=tuple(float(-m.actuator_biasprm[a, 2]) for a in acts) if kind == "position" else None,
+        ctrl_lower=tuple(c[0] for c in ctrl), ctrl_upper=tuple(c[1] for c in ctrl), gear=tuple(gear), home=home,
+        workspace=robot.workspace or (float(anchor[0]) + 0.5 * reach, float(anchor[1]), float(anchor[2]) - 0.2),
+        spec=robot,
         timestep=dt, substeps=int(round(steps)), control_rate=robot.control_rate,
         gravity=(float(m.opt.gravity[0]), float(m.opt.gravity[1]), float(m.opt.gravity[2])),
-        reach=_reach(m, qpos, ranges, site, chain[0]), site=robot.site, digest=robot_digest(robot, path),
+        reach=reach, site=robot.site, digest=robot_digest(robot, path),
     )
 
 
@@ -430,7 +473,7 @@ def _limits(values: tuple[float, ...], lower: tuple[float, ...]) -> str:
 def render_report(info: RobotInfo) -> str:
     """What ``adaptmpc robot check`` prints."""
     n = info.dof
-    unit = "N m (torque)" if info.actuation == "torque" else "rad (joint targets)"
+    unit = "N m (torque)" if info.actuation == "torque" else "rad (the targets' offsets from q)"
     lines = [
         f"robot {info.name}: {info.path}",
         f"  fingerprint {info.digest}",
@@ -447,7 +490,8 @@ def render_report(info: RobotInfo) -> str:
     lines += [
         f"  physics step {info.timestep:g} s, {info.substeps} per control step ({info.control_rate:g} Hz); gravity "
         f"{info.gravity[2]:g} m/s^2 (z)",
-        f"  reach: {info.reach:.3f} m from the first joint to {info.site!r}",
+        f"  reach: {info.reach:.3f} m from the first joint to {info.site!r}; the fixture at x, y = "
+        f"{info.workspace[0]:.3f}, {info.workspace[1]:.3f} on a table at z = {info.workspace[2]:.3f}",
         f"  state x ({info.state_dim}): q [0:{n}], dq [{n}:{2 * n}], the three points [{2 * n}:{2 * n + 9}] and "
         f"their velocities [{2 * n + 9}:{2 * n + 18}]; action u ({n})",
     ]

@@ -12,13 +12,16 @@ import os
 import shlex
 import sys
 from pathlib import Path
-from typing import NoReturn, Sequence
+from typing import TYPE_CHECKING, NoReturn, Sequence
 
 from adaptmpc.data import EPISODES_PER_TASK, FREE_MOTION_EPISODES
 from adaptmpc.envs.specs import NEW_TASKS, TASKS, TaskSpec
 from adaptmpc.experiments.demos import DEMO_METHOD
 from adaptmpc.experiments.methods import METHODS, TABLE_METHODS, method
 from adaptmpc.experiments.prior_cache import NETWORK_PRIORS, PRIOR_EXTRAS
+
+if TYPE_CHECKING:
+    from adaptmpc.envs.robot import RobotInfo
 
 # The optional dependencies of each extra (pyproject.toml): import name -> package.
 EXTRAS: dict[str, dict[str, str]] = {
@@ -195,9 +198,10 @@ def _eval(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     from adaptmpc.experiments.methods import aliases_of, known_methods
     from adaptmpc.experiments.records import read_records, tally
 
+    robot = _robot_of(args)
     _say_priors([args.method], tasks, args.priors)
     for _ in evaluate(tasks, [args.method], seeds, args.out, workers=args.workers, progress=not args.quiet,
-                      data=args.data, priors=args.priors, backend=args.backend, address=args.address):
+                      data=args.data, priors=args.priors, backend=args.backend, address=args.address, robot=robot):
         pass
     # This run's seeds only: the folder may hold other seeds of earlier runs.
     table = tally(read_records(args.out / "episodes.jsonl"), seeds, renamed=aliases_of(known_methods()))
@@ -205,12 +209,21 @@ def _eval(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         k, n = table.get(args.method, {}).get(t.name, [0, 0])
         print(f"{args.method} on {t.name}: {k}/{n} successes ({_seed_text(seeds)})")
     if args.video:
-        _write_videos(tasks, [args.method], seeds[0], args.out, args.data, args.priors)
+        _write_videos(tasks, [args.method], seeds[0], args.out, args.data, args.priors, robot)
     return 0
 
 
+def _robot_of(args: argparse.Namespace) -> RobotInfo | None:
+    """--robot FILE, inspected (None: the package's arm)."""
+    if getattr(args, "robot", None) is None:
+        return None
+    from adaptmpc.envs.robot import inspect_robot, load_robot
+
+    return inspect_robot(load_robot(args.robot))
+
+
 def _write_videos(tasks: Sequence[TaskSpec], methods: Sequence[str], seed: int, out: Path, data: Path | None,
-                  priors: Path | None) -> None:
+                  priors: Path | None, robot: RobotInfo | None = None) -> None:
     """Replays the first trial of each task and method with rendering
     (episodes are deterministic, so it is the recorded one) and writes it as
     OUT/videos/TASK-METHOD-seedS.mp4 (or .gif without the video extra)."""
@@ -224,7 +237,7 @@ def _write_videos(tasks: Sequence[TaskSpec], methods: Sequence[str], seed: int, 
     (out / "videos").mkdir(parents=True, exist_ok=True)
     for task in tasks:
         for name in methods:
-            env = make(task, render_mode="rgb_array")
+            env = make(task, render_mode="rgb_array", robot=robot)
             frames: list[Any] = []
             run_episode(env, make_controller(name, env, data, priors), seed, method=name, on_frame=frames.append)
             path = write_video(frames, out / "videos" / f"{task.name}-{name}-seed{seed}")
@@ -526,6 +539,8 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--out", type=Path, required=True)
     ev.add_argument("--video", action="store_true",
                     help="also write a video (MP4, or GIF without the video extra) of the first trial of each task")
+    ev.add_argument("--robot", type=Path, default=None,
+                    help="a robot file (examples/robots/): the tasks on that robot instead of the package's arm")
     _add_executor(ev, 1, "parallel processes")
     co = sub.add_parser("collect", help="collect prior data: the oracle on every task plus free-space motion")
     co.add_argument("--out", type=Path, required=True)

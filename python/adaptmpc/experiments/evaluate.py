@@ -27,13 +27,15 @@ from adaptmpc.experiments.prior_cache import (
 
 if TYPE_CHECKING:
     from adaptmpc.envs.env import ArmTaskEnv
+    from adaptmpc.envs.robot import RobotInfo
     from adaptmpc.envs.specs import TaskSpec
 
 # task, its fingerprint, method (the entry itself: a Ray worker has not loaded
-# the driver's variants), seed, data, priors, target error, the prior's digest
-Job = tuple["TaskSpec", str, Method, int, str | None, str | None, float, str | None]
+# the driver's variants), seed, data, priors, target error, the prior's
+# digest, the robot (None: the package's arm)
+Job = tuple["TaskSpec", str, Method, int, str | None, str | None, float, str | None, "RobotInfo | None"]
 
-_ENVS: dict[tuple[TaskSpec, float], ArmTaskEnv] = {}
+_ENVS: dict[tuple[TaskSpec, float, str | None], ArmTaskEnv] = {}
 
 
 def single_threaded(torch_too: bool) -> None:
@@ -62,11 +64,12 @@ def _run_job(job: Job) -> records.Record:
     from adaptmpc.envs import make
     from adaptmpc.experiments.episodes import package_versions, run_episode
 
-    task, digest, spec, seed, data, priors, target_error, prior = job
+    task, digest, spec, seed, data, priors, target_error, prior, robot = job
     single_threaded(spec.prior in NETWORK_PRIORS)
-    env = _ENVS.get((task, target_error))
+    key = (task, target_error, None if robot is None else robot.digest)
+    env = _ENVS.get(key)
     if env is None:
-        env = _ENVS[(task, target_error)] = make(task, target_error=target_error)
+        env = _ENVS[key] = make(task, target_error=target_error, robot=robot)
     controller = make_controller(spec, env, None if data is None else Path(data),
                                  None if priors is None else Path(priors))
     rec = run_episode(env, controller, seed, method=spec.name).to_json()
@@ -74,6 +77,8 @@ def _run_job(job: Job) -> records.Record:
     rec["target_error"] = target_error
     rec["task_spec"] = digest  # computed by the driver: a worker of another version writes the same
     rec["prior"] = prior  # the same
+    if robot is not None:  # the package's arm's records have no robot field
+        rec["robot"] = robot.digest
     return rec
 
 
@@ -95,7 +100,7 @@ def _ray_results(jobs: list[Job]) -> Iterator[records.Record]:
 def evaluate(tasks: Iterable[str | TaskSpec], methods: Iterable[str], seeds: Iterable[int], out: Path,
              workers: int = 1, progress: bool = True, data: Path | None = None,
              priors: Path | None = None, target_error: float = 0.0, backend: str = "local",
-             address: str | None = None) -> Iterator[records.Record]:
+             address: str | None = None, robot: RobotInfo | None = None) -> Iterator[records.Record]:
     """Runs every (task, method, seed) not yet in ``out/episodes.jsonl``,
     appending each record as it finishes; yields the new records. A task is
     a registered task's name, a :class:`~adaptmpc.envs.TaskSpec` or a TOML
@@ -108,7 +113,9 @@ def evaluate(tasks: Iterable[str | TaskSpec], methods: Iterable[str], seeds: Ite
     episodes as Ray tasks, on a local Ray instance of ``workers`` CPUs or on
     the cluster at ``address`` (every node needs adaptmpc installed and the
     prior data at the same path; priors are fitted here first and cached
-    beside the data).
+    beside the data). With ``robot`` (:func:`~adaptmpc.envs.robot.inspect_robot`
+    of a robot file) the tasks run on that robot instead of the package's
+    arm, and the records carry its fingerprint: a folder never mixes robots.
 
     The arguments are checked when ``evaluate`` is called, before any
     episode runs (the records come as they finish, from the returned
@@ -147,16 +154,26 @@ def evaluate(tasks: Iterable[str | TaskSpec], methods: Iterable[str], seeds: Ite
     for name, spec in specs.items():
         if spec.needs_data and data is None:
             raise ValueError(f"{name} fits its prior to prior data: give data (--data)")
+    if robot is not None:
+        from adaptmpc.envs.robot import RobotInfo
+
+        if not isinstance(robot, RobotInfo):
+            raise TypeError(f"robot must be None or a RobotInfo (inspect_robot of a robot file), got "
+                            f"{type(robot).__name__}")
+        shipped = [name for name, spec in specs.items() if spec.prior in NETWORK_PRIORS and priors is None]
+        if shipped:
+            raise ValueError(f"{', '.join(shipped)}: the shipped network priors are the package arm's; on the robot "
+                             f"{robot.name} give priors trained on its own data (--priors)")
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise NotADirectoryError(f"out must be a folder for {records.RECORDS_FILE}, but {out} is a file")
     return _evaluate(out, resolved, methods, specs, [int(seed) for seed in seeds], int(workers), progress, data, priors,
-                     float(target_error), backend, address)
+                     float(target_error), backend, address, robot)
 
 
 def _evaluate(out: Path, tasks: list[TaskSpec], methods: list[str], specs: dict[str, Method], seeds: list[int],
               workers: int, progress: bool, data: Path | None, priors: Path | None, target_error: float,
-              backend: str, address: str | None) -> Iterator[records.Record]:
+              backend: str, address: str | None, robot: RobotInfo | None) -> Iterator[records.Record]:
     from adaptmpc import __version__
     from adaptmpc.envs.taskfile import task_digest
 
@@ -168,28 +185,31 @@ def _evaluate(out: Path, tasks: list[TaskSpec], methods: list[str], specs: dict[
                  prior_digest(str(specs[m].prior), prior_task(t), data, priors) for t in tasks for m in methods}
     renamed = aliases_of(specs)  # records written under a method's old id count as the method's
 
+    machine = records.ABSENT if robot is None else robot.digest  # the robot's fingerprint, or none
+
     def expect_for(rec: records.Record) -> dict[str, object]:
         task, name = str(rec["task"]), str(renamed.get(rec["method"], rec["method"]))
         if (task, name) in prior_ids:
-            return {"task_spec": digests[task], "prior": prior_ids[(task, name)], "versions.adaptmpc": __version__}
-        return {"task_spec": digests[task]} if task in digests else {}  # another task under this one's name
+            return {"task_spec": digests[task], "prior": prior_ids[(task, name)], "versions.adaptmpc": __version__,
+                    "robot": machine}
+        return {"task_spec": digests[task], "robot": machine} if task in digests else {"robot": machine}
 
     with records.RecordLog(out / records.RECORDS_FILE, expect={"target_error": target_error},
                            expect_for=expect_for) as record_log:
         yield from _run(record_log, tasks, digests, prior_ids, methods, specs, seeds, workers, progress, data, priors,
-                        target_error, backend, address)
+                        target_error, backend, address, robot)
 
 
 def _run(record_log: records.RecordLog, tasks: list[TaskSpec], digests: dict[str, str],
          prior_ids: dict[tuple[str, str], str | None], methods: list[str], specs: dict[str, Method], seeds: list[int],
          workers: int, progress: bool, data: Path | None, priors: Path | None, target_error: float, backend: str,
-         address: str | None) -> Iterator[records.Record]:
+         address: str | None, robot: RobotInfo | None) -> Iterator[records.Record]:
     renamed = aliases_of(specs)
     done = {(t, renamed.get(m, m), s) for t, m, s in record_log.completed}
     data_arg = None if data is None else str(data)
     priors_arg = None if priors is None else str(priors)
     jobs: list[Job] = [(t, digests[t.name], specs[m], s, data_arg, priors_arg, float(target_error),
-                        prior_ids[(t.name, m)]) for t in tasks for m in methods for s in seeds
+                        prior_ids[(t.name, m)], robot) for t in tasks for m in methods for s in seeds
                        if (t.name, m, s) not in done]
     # Fit (or load) every prior once here: forked workers inherit them
     # instead of each fitting the same prior.

@@ -68,6 +68,7 @@ _FIELD_CHECKS: dict[str, tuple[Callable[[Any], bool], str]] = {
     "target_error": (lambda v: _is_number(v, 0.0), "a finite target error >= 0 (m)"),
     "task_spec": (lambda v: isinstance(v, str), "a task fingerprint"),
     "prior": (lambda v: v is None or isinstance(v, str), "null or a prior's digest"),
+    "robot": (lambda v: isinstance(v, str), "a robot's fingerprint"),
     "versions": (lambda v: isinstance(v, dict) and all(isinstance(e, str) for e in v.values()),
                  "an object of version strings"),
     "diagnostics": (lambda v: isinstance(v, dict) and all(isinstance(e, list) for e in v.values()),
@@ -161,6 +162,7 @@ _DIFFERS = {
     "task_spec": "another task under the same name (other values, or a corrected geometry)",
     "prior": "other priors (another --priors folder, other --data, or a prior fitted again)",
     "versions.adaptmpc": "another version of adaptmpc",
+    "robot": "another robot (--robot)",
 }
 
 
@@ -180,7 +182,15 @@ class _Missing:
         return "(absent)"
 
 
+class _Absent:
+    def __repr__(self) -> str:
+        return "no such field"
+
+
 MISSING: Any = _Missing()
+# An expected value: the field must not be there (the package's arm's
+# records have no robot field).
+ABSENT: Any = _Absent()
 
 
 class RecordLog:
@@ -257,6 +267,9 @@ class RecordLog:
 
     def _refuse(self, rec: Record, name: str, theirs: Any, ours: Any) -> ValueError:
         episode = f"{rec['method']} on {rec['task']}"
+        if name == "robot":  # absent: the package's arm
+            theirs = "the package's arm" if theirs is MISSING else theirs
+            ours = "the package's arm" if ours is ABSENT else ours
         if theirs is MISSING:
             why = f"recorded without {name} (by an older adaptmpc), so what made them cannot be checked"
         else:
@@ -268,7 +281,10 @@ class RecordLog:
         for fields in (self.expect, self.expect_for(rec) if self.expect_for is not None else {}):
             for name, value in fields.items():
                 theirs = record_field(rec, name)
-                if theirs is MISSING or theirs != value:
+                if value is ABSENT:
+                    if theirs is not MISSING:
+                        raise self._refuse(rec, name, theirs, value)
+                elif theirs is MISSING or theirs != value:
                     raise self._refuse(rec, name, theirs, value)
 
     def _clean(self) -> None:
@@ -373,6 +389,6 @@ def find_episode(path: Path, task: str, method: str, seed: int, renamed: Mapping
     raise KeyError(f"no episode ({task}, {method}, seed {seed}) in {path}")
 
 
-__all__ = ["MISSING", "RECORDS_FILE", "REJECTED_FILE", "EpisodeKey", "Record", "RecordLog", "RecordsInUseError",
+__all__ = ["ABSENT", "MISSING", "RECORDS_FILE", "REJECTED_FILE", "EpisodeKey", "Record", "RecordLog", "RecordsInUseError",
            "Tally", "check_regular", "episode_key", "find_episode", "parse_record", "read_records", "record_field",
            "record_problem", "records_path", "summarise", "tally"]
