@@ -366,7 +366,7 @@ def _collect(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     require("collect", "sim")
     from adaptmpc.experiments.collect import main_collect
 
-    return main_collect(args.out, args.episodes_per_task, args.free_motion, args.workers, args.seed)
+    return main_collect(args.out, args.episodes_per_task, args.free_motion, args.workers, args.seed, _robot_of(args))
 
 
 def _demo(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
@@ -548,6 +548,8 @@ def build_parser() -> argparse.ArgumentParser:
     co.add_argument("--free-motion", type=int, default=FREE_MOTION_EPISODES, help="free-space episodes")
     co.add_argument("--workers", type=int, default=1)
     co.add_argument("--seed", type=int, default=10_000)
+    co.add_argument("--robot", type=Path, default=None,
+                    help="a robot file (examples/robots/): collect on that robot instead of the package's arm")
     tp = sub.add_parser("train-prior", help="train a network prior without one task's data (hold-one-out)")
     tp.add_argument("--arch", required=True, choices=list(NETWORK_PRIORS),
                     help="nn1, nn2: the paper's networks #1 and #2; nn2s: #2's inputs, two SiLU layers of 128")

@@ -17,6 +17,13 @@ smooth random free-space arm motion, one shard per episode.
   scales the PD gains, the damping by its square root) log-uniformly in
   [0.15, 1] and its ``spread`` uniformly in [0.3, 1.5] rad, so that slow,
   precise motion near the task poses is covered as well as fast wide motion.
+  On a robot from a robot file (``robot``), the free-motion law is the
+  same waypoint tracking in its terms: a position servo's target offset is
+  ``speed`` times the way to the waypoint plus the filtered noise (within
+  30 % of the offsets' bounds); a torque robot's torque is that command over
+  0.2 rad of its limits, less damping. The folder's ``collection.json``
+  records the robot's fingerprint and physics (control step, substeps):
+  a folder holds one robot's data.
   (Purely random torques, as an early version did, left 69 % of the steps
   pressed against a joint limit; the previous version, always at full speed
   over the whole range and with contacts, moved the roll joints faster than
@@ -45,8 +52,9 @@ import numpy as np
 
 from adaptmpc._checks import boolean
 from adaptmpc.data import EPISODES_PER_TASK, FREE_MOTION_EPISODES, TransitionDataset
-from adaptmpc.envs import TASKS, TASKS_SPECS, arm, make
+from adaptmpc.envs import TASKS, TASKS_SPECS, make
 from adaptmpc.envs.env import ArmTaskEnv
+from adaptmpc.envs.robot import RobotInfo
 
 log = logging.getLogger(__name__)
 
@@ -65,7 +73,7 @@ _SPEED_RANGE = (0.15, 1.0)
 _SPREAD_RANGE = (0.3, 1.5)
 
 
-def collection_env(kind: str, seed: int, max_steps: int = 200) -> ArmTaskEnv:
+def collection_env(kind: str, seed: int, max_steps: int = 200, robot: RobotInfo | None = None) -> ArmTaskEnv:
     """The environment an episode of ``kind`` (a task or "free") with
     ``seed`` is collected in, reset with that seed: the same scene, fixture
     position and start pose, and for free motion no contacts (so its
@@ -74,7 +82,7 @@ def collection_env(kind: str, seed: int, max_steps: int = 200) -> ArmTaskEnv:
 
     scene = "insert-cylinder" if kind == FREE else kind
     spec = TASKS_SPECS[scene]
-    env = make(spec.replace(joint_noise=3 * spec.joint_noise), max_steps=max_steps)
+    env = make(spec.replace(joint_noise=3 * spec.joint_noise), max_steps=max_steps, robot=robot)
     if kind == FREE:
         env.model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
     env.reset(seed=seed)
@@ -84,34 +92,61 @@ def collection_env(kind: str, seed: int, max_steps: int = 200) -> ArmTaskEnv:
 POLICY_RECORD = "collection.json"
 
 
-def collection_policy(folder: Path) -> int | None:
-    """The collection policy recorded in ``folder`` (None: no record; a
-    ValueError for a record that cannot be read)."""
+def collection_record(folder: Path) -> dict[str, object] | None:
+    """The collection record of ``folder`` (None: none; a ValueError for a
+    record that cannot be read)."""
     marker = Path(folder) / POLICY_RECORD
     if not marker.is_file():
         return None
     try:
-        policy = json.loads(marker.read_text()).get("policy")
-    except (ValueError, AttributeError, RecursionError) as err:
+        record = json.loads(marker.read_text())
+    except (ValueError, RecursionError) as err:
         raise ValueError(f"{marker} is not a collection record: {err}") from None
+    if not isinstance(record, dict):
+        raise ValueError(f"{marker} is not a collection record: not a JSON object")
+    return record
+
+
+def collection_policy(folder: Path) -> int | None:
+    """The collection policy recorded in ``folder`` (None: no record; a
+    ValueError for a record that cannot be read)."""
+    record = collection_record(folder)
+    policy = None if record is None else record.get("policy")
     return policy if isinstance(policy, int) and not isinstance(policy, bool) else None
 
 
-def check_policy(out: Path) -> None:
-    """Marks ``out`` as collected by this :data:`POLICY`, or raises a
-    ValueError when it holds shards of another one."""
+def _robot_record(robot: RobotInfo | None) -> dict[str, object]:
+    """What a folder of a robot's data records about it (nothing for the package's arm)."""
+    if robot is None:
+        return {}
+    return {"robot": robot.digest, "robot_name": robot.name, "dt": robot.substeps * robot.timestep,
+            "substeps": robot.substeps}
+
+
+def _machine(digest: object, name: object) -> str:
+    return "the package's arm" if digest is None else f"robot {name} ({digest})"
+
+
+def check_policy(out: Path, robot: RobotInfo | None = None) -> None:
+    """Marks ``out`` as collected by this :data:`POLICY` (on ``robot``), or
+    raises a ValueError when it holds shards of another policy or robot."""
     marker = out / POLICY_RECORD
     if marker.is_file():
         policy = collection_policy(out)
         if policy != POLICY:
             raise ValueError(f"{out} holds data of collection policy {policy}, this version collects policy "
                              f"{POLICY}: collect into a new folder (or delete {out})")
+        record = collection_record(out) or {}
+        theirs, ours = record.get("robot"), None if robot is None else robot.digest
+        if theirs != ours:
+            raise ValueError(f"{out} holds data of {_machine(theirs, record.get('robot_name'))}, this collection is "
+                             f"on {_machine(ours, None if robot is None else robot.name)}: collect into a new folder")
         return
     if out.is_dir() and any(out.glob("*/ep-*.npz")):
         raise ValueError(f"{out} holds shards of an earlier collection policy (no {marker.name}): collect into a "
                          f"new folder (or delete {out})")
     out.mkdir(parents=True, exist_ok=True)
-    marker.write_text(json.dumps({"policy": POLICY}) + "\n")
+    marker.write_text(json.dumps({"policy": POLICY, **_robot_record(robot)}) + "\n")
 
 
 class _Counter(logging.Handler):
@@ -145,22 +180,39 @@ def _log_uniform(rng: np.random.Generator, lo: float, hi: float) -> float:
     return float(np.exp(rng.uniform(np.log(lo), np.log(hi))))
 
 
-def _episode(job: tuple[str, int, str, int]) -> tuple[str, int, int]:
-    kind, seed, out, max_steps = job
+def _free_action(env: ArmTaskEnv, x: np.ndarray, target: np.ndarray, speed: float, u_noise: np.ndarray,
+                 kp: np.ndarray, kd: np.ndarray) -> np.ndarray:
+    """The free-motion law's action (see the module docstring)."""
+    n = env.n_joints
+    q, dq = x[:n], x[n:2 * n]
+    robot = env.robot
+    if robot is None:
+        u: np.ndarray = kp * (target - q) - kd * dq + u_noise
+        return u
+    lim = env.torque_limits
+    if robot.actuation == "position":  # the servo's own PD tracks q + u
+        return np.asarray(np.clip(speed * (target - q) + u_noise, -lim, lim))
+    return np.asarray(lim * np.clip(speed * (target - q) / 0.2 - 0.1 * dq, -1.0, 1.0) + u_noise)
+
+
+def _episode(job: tuple[str, int, str, int, RobotInfo | None]) -> tuple[str, int, int]:
+    kind, seed, out, max_steps, robot = job
     path = Path(out) / kind / f"ep-{seed}.npz"
     if path.exists():
         return kind, 0, 0
-    env = collection_env(kind, seed, max_steps)
+    env = collection_env(kind, seed, max_steps, robot)
     x = env.state()
+    n = env.n_joints
     rng = np.random.default_rng(seed)
     if kind == FREE:
         controller = None
-        u_noise = np.zeros(7)
-        q0 = x[:7].copy()
+        u_noise = np.zeros(n)
+        q0 = x[:n].copy()
         speed, spread = _log_uniform(rng, *_SPEED_RANGE), float(rng.uniform(*_SPREAD_RANGE))
         kp, kd = speed * _FREE_KP, np.sqrt(speed) * _FREE_KD
-        lo = np.maximum(q0 - spread, np.where(np.isfinite(arm.JOINT_LOWER), arm.JOINT_LOWER + 0.2, -np.inf))
-        hi = np.minimum(q0 + spread, np.where(np.isfinite(arm.JOINT_UPPER), arm.JOINT_UPPER - 0.2, np.inf))
+        lower, upper = env.joint_lower, env.joint_upper
+        lo = np.maximum(q0 - spread, np.where(np.isfinite(lower), lower + 0.2, -np.inf))
+        hi = np.minimum(q0 + spread, np.where(np.isfinite(upper), upper - 0.2, np.inf))
         lo, hi = np.minimum(lo, hi), np.maximum(lo, hi)  # a start pose within 0.2 of a limit
         target, switch = rng.uniform(lo, hi), 0
     else:
@@ -178,8 +230,8 @@ def _episode(job: tuple[str, int, str, int]) -> tuple[str, int, int]:
                 if switch <= 0:
                     target, switch = rng.uniform(lo, hi), int(rng.integers(20, 41))
                 switch -= 1
-                u_noise = 0.8 * u_noise + 0.2 * rng.uniform(-0.3, 0.3, 7) * speed * env.torque_limits
-                u = kp * (target - x[:7]) - kd * x[7:14] + u_noise
+                u_noise = 0.8 * u_noise + 0.2 * rng.uniform(-0.3, 0.3, n) * speed * env.torque_limits
+                u = _free_action(env, x, target, speed, u_noise, kp, kd)
             else:
                 u = controller.act(x)
             x_next, _, _, truncated, _ = env.step(u)
@@ -190,7 +242,7 @@ def _episode(job: tuple[str, int, str, int]) -> tuple[str, int, int]:
     n = len(xs)
     data = TransitionDataset(np.array(xs), np.array(us), np.array(xn), np.full(n, kind), np.full(n, seed))
     meta: dict[str, object] = {"kind": kind, "seed": seed, "max_steps": max_steps, "policy": POLICY,
-                               "controller_warnings": warnings.count}
+                               "controller_warnings": warnings.count, **_robot_record(robot)}
     if kind == FREE:
         meta.update(speed=speed, spread=spread, contacts=False)
     else:
@@ -200,15 +252,18 @@ def _episode(job: tuple[str, int, str, int]) -> tuple[str, int, int]:
 
 
 def collect(out: Path, episodes_per_task: int, free_motion: int, workers: int = 1, seed: int = 10_000,
-            max_steps: int = 200, tasks: tuple[str, ...] = TASKS, progress: bool = True) -> dict[str, int]:
-    """Collects what is missing under ``out``; returns new transitions per
-    kind. A folder holds one collection policy: ``out/collection.json``
-    records it, and a folder of another policy's shards (or of shards from
+            max_steps: int = 200, tasks: tuple[str, ...] = TASKS, progress: bool = True,
+            robot: RobotInfo | None = None) -> dict[str, int]:
+    """Collects what is missing under ``out`` (on ``robot``; None: the
+    package's arm); returns new transitions per kind. A folder holds one
+    collection policy and one robot: ``out/collection.json`` records them,
+    and a folder of another policy's or robot's shards (or of shards from
     before the record existed) is refused with a ValueError before any work."""
     boolean("progress", progress)
-    check_policy(Path(out))
-    jobs = [(t, seed + k, str(out), max_steps) for t in tasks for k in range(episodes_per_task)]
-    jobs += [(FREE, seed + k, str(out), max_steps) for k in range(free_motion)]
+    check_policy(Path(out), robot)
+    jobs: list[tuple[str, int, str, int, RobotInfo | None]] = [
+        (t, seed + k, str(out), max_steps, robot) for t in tasks for k in range(episodes_per_task)]
+    jobs += [(FREE, seed + k, str(out), max_steps, robot) for k in range(free_motion)]
     counts = {kind: 0 for kind in (*tasks, FREE)}
     bar = None
     if progress:
@@ -236,9 +291,10 @@ def collect(out: Path, episodes_per_task: int, free_motion: int, workers: int = 
     return counts
 
 
-def main_collect(out: Path, episodes_per_task: int, free_motion: int, workers: int, seed: int) -> int:
+def main_collect(out: Path, episodes_per_task: int, free_motion: int, workers: int, seed: int,
+                 robot: RobotInfo | None = None) -> int:
     start = time.perf_counter()
-    counts = collect(out, episodes_per_task, free_motion, workers=workers, seed=seed)
+    counts = collect(out, episodes_per_task, free_motion, workers=workers, seed=seed, robot=robot)
     data = TransitionDataset.load(out)
     per_kind = {k: int(np.sum(data.task == k)) for k in data.tasks}
     print(f"collected {sum(counts.values())} new transitions in {time.perf_counter() - start:.0f} s; "

@@ -42,6 +42,13 @@ def train_prior(data: Path | TransitionDataset, arch: str, exclude: str, out: Pa
     split = full if every else full.excluding(exclude)
     if not every and exclude in set(split.task.tolist()):
         raise AssertionError("the hold-one-out split contains the held-out task")
+    if not isinstance(data, TransitionDataset):  # a robot's data: its control step and substeps
+        from adaptmpc.experiments.collect import collection_record
+
+        record = collection_record(Path(data)) or {}
+        for key in ("dt", "substeps"):
+            if key in record and key not in options:
+                options[key] = record[key]
     result = train_network(split, arch, seed=seed, progress=progress, **options)
     mean, cov = tuple_gaussian(split.tuples())
     out = Path(out)

@@ -99,12 +99,15 @@ ARCHS = tuple(ARCH_SPECS)
 
 
 def arm_layout(dx: int = 32) -> tuple[list[int], list[int]]:
-    """Position and velocity indices of the arm tasks' state: joint angles
-    (0..6) and point coordinates (14..22); joint (7..13) and point (23..31)
-    velocities."""
-    if dx != 32:
-        raise ValueError(f"the arm layout is for dX = 32, got {dx}")
-    return list(range(0, 7)) + list(range(14, 23)), list(range(7, 14)) + list(range(23, 32))
+    """Position and velocity indices of the tasks' state of a robot with n
+    joints, dX = 2 n + 18: joint angles (0..n-1) and point coordinates
+    (2n..2n+8); joint (n..2n-1) and point (2n+9..2n+17) velocities (on the
+    package's arm, n = 7: 0..6 and 14..22; 7..13 and 23..31)."""
+    if dx < 20 or (dx - 18) % 2:
+        raise ValueError(f"the tasks' layout has dX = 2 n + 18 for n >= 1 joints, got {dx}")
+    n = (dx - 18) // 2
+    return (list(range(0, n)) + list(range(2 * n, 2 * n + 9)),
+            list(range(n, 2 * n)) + list(range(2 * n + 9, 2 * n + 18)))
 
 
 class DynamicsNet(nn.Module):
