@@ -457,7 +457,7 @@ def test_a_folder_of_another_target_error_is_not_resumed(tmp_path):
     from adaptmpc.experiments.evaluate import evaluate
 
     list(evaluate(["stack-square"], ["zero"], [0], tmp_path, progress=False, target_error=0.01))
-    with pytest.raises(ValueError, match="another target error .*target_error = 0.01, this run's 0.0.*give another --out"):
+    with pytest.raises(ValueError, match="another target error: target_error = 0.01, this run.s 0.0.*give another --out"):
         list(evaluate(["stack-square"], ["zero"], [0, 1], tmp_path, progress=False))
     assert len(list(evaluate(["stack-square"], ["zero"], [0, 1], tmp_path, progress=False, target_error=0.01))) == 1
 

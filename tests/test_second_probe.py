@@ -152,15 +152,21 @@ def test_a_truncated_mp4_is_not_complete(tmp_path):
 
 # ---------------------------------------------------------------- 3: deeply nested TOML
 
-def test_deeply_nested_toml_is_a_one_line_error(tmp_path, capsys):
+@pytest.mark.parametrize("text", ["z = " + "[" * 500 + "]" * 500 + "\n",
+                                  "a" + ".a" * 20000 + " = 1\n",  # the parser's memory grows with its square
+                                  "[" + ".".join(["t"] * 40) + "]\nx = 1\n"])
+def test_deeply_nested_toml_is_a_one_line_error(tmp_path, capsys, text):
     from adaptmpc.envs.taskfile import load_task
+    from adaptmpc.experiments.variants import VariantFileError, load_variants
 
     task = tmp_path / "deep.toml"
-    task.write_text("z = " + "[" * 500 + "]" * 500 + "\n")
-    with pytest.raises(ValueError, match="nested too deeply"):
+    task.write_text(text)
+    with pytest.raises(ValueError, match="these files nest at most 16 levels"):
         load_task(task)
+    with pytest.raises(VariantFileError, match="these files nest at most 16 levels"):
+        load_variants(task)
     _one_line_error(capsys, ["eval", "--method", "zero", "--task", str(task), "--out", str(tmp_path / "r")],
-                    "nested too deeply")
+                    "nest at most 16 levels")
 
 
 def test_deeply_nested_json_in_records_and_manifests_is_refused(tmp_path, net_copy):
@@ -168,6 +174,13 @@ def test_deeply_nested_json_in_records_and_manifests_is_refused(tmp_path, net_co
     from adaptmpc.priors.serialization import load_manifest
 
     assert parse_record("[" * 100_000 + "]" * 100_000) is None
+    run = tmp_path / "run"
+    list(evaluate(["stack-square"], ["zero"], [0], run, progress=False))
+    (good,) = read_records(run / "episodes.jsonl")
+    line = json.dumps(good)
+    for depth in (5, 50, 900, 990, 5000):  # the same answer at any depth, whatever the parser's stack allows
+        assert parse_record(line[:-1] + ', "extra": ' + "[" * depth + "1" + "]" * depth + "}") is None
+    assert parse_record(json.dumps(dict(good, extra=[[1]]))) is not None  # unknown shallow fields are kept
     (net_copy / "nn2.json").write_text("[" * 100_000 + "]" * 100_000)
     with pytest.raises(ValueError, match="unreadable manifest"):
         load_manifest(net_copy / "nn2.pt")
@@ -210,8 +223,8 @@ def test_trials_are_bounded_and_an_empty_seed_list_is_an_error(tmp_path, capsys,
 
 @pytest.mark.parametrize("edit", [
     {"distances": None}, {"final_distance": None}, {"contacts": 5}, {"distances": ["far"]},
-    {"first_success_step": -1}, {"target_error": None}, {"dt": 0}, {"final_distance": float("nan")},
-    "minimal",
+    {"first_success_step": -1}, {"target_error": None}, {"dt": 0}, {"dt": 1e308}, {"final_distance": float("nan")},
+    {"diagnostics": {"beta": [{}]}}, {"diagnostics": {"N": [1, 1, []]}}, "minimal",
 ])
 def test_a_record_with_bad_fields_is_set_aside_everywhere(tmp_path, capsys, caplog, edit):
     run = tmp_path / "run"
@@ -409,3 +422,66 @@ def test_every_missing_extra_is_named_at_once(monkeypatch, capsys):
     message = str(exit_info.value.code)
     assert "the 'sim' and 'learn' extras (mujoco, torch not installed)" in message
     assert "pip install 'adaptmpc[sim,learn]'" in message
+
+
+# ---------------------------------------------------------------- from a hostile review of the fixes
+
+def test_a_records_file_that_is_a_link_is_locked_and_rewritten_where_it_lies(tmp_path):
+    target = tmp_path / "store"
+    target.mkdir()
+    (target / "real.jsonl").write_text("")
+    for name in ("a", "b"):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "episodes.jsonl").symlink_to(target / "real.jsonl")
+    with RecordLog(tmp_path / "a" / "episodes.jsonl"):
+        from adaptmpc.experiments.records import RecordsInUseError
+
+        with pytest.raises(RecordsInUseError):  # the same file by another link: one writer
+            RecordLog(tmp_path / "b" / "episodes.jsonl").__enter__()
+    list(evaluate(["stack-square"], ["zero"], [0], tmp_path / "a", progress=False))
+    with (target / "real.jsonl").open("a") as fh:
+        fh.write("garbage\n")
+    list(evaluate(["stack-square"], ["zero"], [0, 1], tmp_path / "a", progress=False))
+    assert (tmp_path / "a" / "episodes.jsonl").is_symlink()  # still the link, the file it names rewritten
+    assert [r["seed"] for r in read_records(target / "real.jsonl")] == [0, 1]
+    assert (target / "episodes.rejected.jsonl").read_text() == "garbage\n"
+
+
+def test_a_leftover_temporary_link_is_never_written_through(tmp_path):
+    list(evaluate(["stack-square"], ["zero"], [0], tmp_path, progress=False))
+    precious = tmp_path / "precious.txt"
+    precious.write_text("precious")
+    (tmp_path / "episodes.jsonl.tmp").symlink_to(precious)
+    with (tmp_path / "episodes.jsonl").open("a") as fh:
+        fh.write("bad\n")
+    list(evaluate(["stack-square"], ["zero"], [0, 1], tmp_path, progress=False))
+    assert precious.read_text() == "precious" and not (tmp_path / "episodes.jsonl").is_symlink()
+    assert len(read_records(tmp_path / "episodes.jsonl")) == 2
+
+
+def test_a_writer_never_removes_a_lock_that_is_not_its_own(tmp_path):
+    path = tmp_path / "episodes.jsonl"
+    first = RecordLog(path).__enter__()
+    first.lock_path.unlink()  # someone removes the lock the first writer holds
+    second = RecordLog(path).__enter__()  # and a second writer takes a new one
+    first.__exit__(None, None, None)
+    assert second.lock_path.exists()  # the first writer's release left the second's lock alone
+    from adaptmpc.experiments.records import RecordsInUseError
+
+    with pytest.raises(RecordsInUseError):
+        RecordLog(path).__enter__()
+    second.__exit__(None, None, None)
+
+
+def test_seed_lists_are_bounded_while_they_are_read(capsys):
+    text = ",".join(["0-999999"] * 8)
+    err = _one_line_error(capsys, ["eval", "--method", "zero", "--task", "stack-square", "--seeds", text, "--out",
+                                   "unused"], "at most 1000000 seeds")
+    assert len(err) < 300
+
+
+def test_a_path_with_a_newline_stays_one_line(tmp_path, capsys):
+    out = tmp_path / "a\nb"
+    (out / "episodes.jsonl").mkdir(parents=True)
+    _one_line_error(capsys, ["eval", "--method", "zero", "--task", "stack-square", "--seeds", "0", "--out", str(out),
+                             "--quiet"], "a\\nb")

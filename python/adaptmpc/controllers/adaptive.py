@@ -26,6 +26,7 @@ from adaptmpc._checks import boolean, real
 from adaptmpc._checks import seed as checked_seed
 from adaptmpc.controllers.kinematics import PointKinematics, StateLayout
 from adaptmpc.controllers.mpc import MPCOptions, RecedingHorizon
+from adaptmpc.controllers.offset_free import InputDisturbance
 from adaptmpc.controllers.stages import (
     NO_FALLBACK,
     AlongPlan,
@@ -84,6 +85,11 @@ class AdaptiveOptions:
             arm's kinematics (:class:`~adaptmpc.controllers.stages.KinematicRows`;
             the controller is then given the kinematics).
         planner: the receding-horizon planner's settings.
+        offset_free: None, or the gain in (0, 1] of offset-free MPC's
+            input-disturbance estimate
+            (:class:`~adaptmpc.controllers.offset_free.InputDisturbance`),
+            added to every plan step's affine term (read on the joint
+            velocities' rows when the kinematics give the state's layout).
     """
 
     adapt: bool = True
@@ -92,6 +98,7 @@ class AdaptiveOptions:
     horizon_model: str = "one-model"
     kinematic_rows: bool = False
     planner: MPCOptions = MPCOptions()
+    offset_free: float | None = None
 
     def __post_init__(self) -> None:
         boolean("adapt", self.adapt)
@@ -108,6 +115,11 @@ class AdaptiveOptions:
                 raise ValueError("guard needs adapt=True: without adaptation the plan is always under the prior's "
                                  "model")
             object.__setattr__(self, "guard", guard)
+        if self.offset_free is not None:
+            gain = real("offset_free", self.offset_free)
+            if not (math.isfinite(gain) and 0 < gain <= 1):
+                raise ValueError(f"offset_free must be None or a gain in (0, 1], got {self.offset_free!r}")
+            object.__setattr__(self, "offset_free", gain)
         if not isinstance(self.horizon_model, str) or self.horizon_model not in HORIZON_MODELS:
             raise ValueError(f"horizon_model must be one of {', '.join(HORIZON_MODELS)}, got {self.horizon_model!r}")
         object.__setattr__(self, "adapt", bool(self.adapt))
@@ -219,6 +231,12 @@ class AdaptiveMPC:
         # linearisation at the step's context for the plan's first step.
         self._linear_prior: LinearisedPrior | None = prior if isinstance(prior, LinearisedPrior) else None
         self.estimator = AdaptiveEstimator(self.dx, self.du, options.forgetting)
+        self.disturbance: InputDisturbance | None = None
+        if options.offset_free is not None:
+            bound = (np.inf if self.planner.u_min is None or self.planner.u_max is None
+                     else np.maximum(np.abs(self.planner.u_min), np.abs(self.planner.u_max)))
+            rows = kinematics.layout.dq if kinematics is not None else None
+            self.disturbance = InputDisturbance(self.du, options.offset_free, bound, rows)
         self.reset(np.zeros(self.dx))
 
     @property
@@ -252,6 +270,9 @@ class AdaptiveMPC:
         self.u_prev: FloatArray | None = None
         self.model: LinearGaussianDynamics | None = None
         self.records: list[StepRecord] = []
+        self._applied: tuple[FloatArray, FloatArray] | None = None  # the last plan's first model
+        if self.disturbance is not None:
+            self.disturbance.reset()
 
     def _prior_model(self, params: NIWParams,
                      tag: Fallback = NO_FALLBACK) -> tuple[LinearGaussianDynamics | None, Fallback]:
@@ -326,6 +347,18 @@ class AdaptiveMPC:
                                  "finite number > 0")
         peak = float(np.abs(Phi).max())  # NaN and inf propagate
         return math.isfinite(peak / float(params.n0)) and bool(np.isfinite(mu0).all())
+
+    def _with_disturbance(self, x: FloatArray, F: FloatArray, f: FloatArray) -> FloatArray:
+        """Offset-free MPC: the estimate updated with the residual of the
+        model the last plan applied, then added to every plan step's affine
+        term; the first step's model (bias included) kept for the next."""
+        est = self.disturbance
+        assert est is not None
+        if self._applied is not None and self.x_prev is not None and self.u_prev is not None:
+            est.update(self.x_prev, self.u_prev, x, *self._applied)
+        f = est.shift(F, f)
+        self._applied = (F[0], f[0]) if F.ndim == 3 else (F, f)
+        return f
 
     def _checked_linearization(self, lin: object) -> tuple[FloatArray, FloatArray]:
         """The prior's (f, J) as float arrays; a ValueError naming the prior
@@ -428,7 +461,10 @@ class AdaptiveMPC:
                 plan = stage(step, plan)
             t_models = time.perf_counter()
             assert plan.F is not None and plan.f is not None
-            result, u, planned = self.planner.plan(x, plan.F, plan.f)
+            F, f = plan.F, plan.f
+            if self.disturbance is not None:
+                f = self._with_disturbance(x, F, f)
+            result, u, planned = self.planner.plan(x, F, f)
             status, fallback = result.status.name, plan.fallback | planned
         t3 = time.perf_counter()
         self.x_prev, self.u_prev = x, u

@@ -47,17 +47,13 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import math
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - Python 3.10
-    import tomli as tomllib
+from adaptmpc import _toml
 
 if TYPE_CHECKING:
     import mujoco
@@ -161,9 +157,11 @@ def load_robot(path: str | Path) -> RobotSpec:
     if path.stat().st_size > MAX_FILE_BYTES:
         raise RobotFileError(str(path), "(file)", f"{path.stat().st_size} bytes; a robot file is a few lines")
     try:
-        values = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError, RecursionError) as err:
+        values = _toml.loads(path.read_text(encoding="utf-8"), str(path))
+    except UnicodeDecodeError as err:
         raise RobotFileError(str(path), "(file)", f"not a TOML file ({err})") from None
+    except ValueError as err:
+        raise RobotFileError(str(path), "(file)", str(err).split(": ", 1)[-1]) from None
     return robot_from_dict(values, source=str(path), folder=path.resolve().parent)
 
 

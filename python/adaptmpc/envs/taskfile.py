@@ -31,18 +31,13 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import math
-import sys
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
+from adaptmpc import _toml
 from adaptmpc._checks import boolean
 from adaptmpc.envs.specs import TASKS_SPECS, TaskSpec
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - Python 3.10
-    import tomli as tomllib
 
 _FIELDS = {f.name: f for f in dataclasses.fields(TaskSpec)}
 _REQUIRED = [name for name, f in _FIELDS.items()
@@ -103,12 +98,7 @@ def load_task(path: str | Path, *, check_reach: bool = True) -> TaskSpec:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as err:
         raise ValueError(f"{path}: cannot read the task file ({err})") from None
-    try:
-        values = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as err:
-        raise ValueError(f"{path}: not a TOML file ({err})") from None
-    except RecursionError:  # arrays or tables nested hundreds deep: no task file is
-        raise ValueError(f"{path}: values nested too deeply for a task file") from None
+    values = _toml.loads(text, str(path))
     source = str(path) if "name" in values else f"{path} (named by its stem {path.stem!r})"
     spec = task_from_dict(values, source=source, default_name=path.stem)
     if check_reach:

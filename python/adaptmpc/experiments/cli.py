@@ -50,7 +50,8 @@ def require(command: str, *extras: str) -> None:
                for extra in dict.fromkeys(extras)}
     missing = {extra: packages for extra, packages in missing.items() if packages}
     if missing:
-        names = " and ".join(f"'{extra}'" for extra in missing)
+        quoted = [f"'{extra}'" for extra in missing]
+        names = quoted[0] if len(quoted) == 1 else f"{', '.join(quoted[:-1])} and {quoted[-1]}"
         packages = ", ".join(p for ps in missing.values() for p in ps)
         raise SystemExit(f"adaptmpc {command} needs the {names} extra{'s' if len(missing) > 1 else ''} ({packages} "
                          f"not installed): pip install 'adaptmpc[{','.join(missing)}]'")
@@ -112,14 +113,15 @@ MAX_SEEDS = 1_000_000
 def _parse_seeds(text: str) -> list[int]:
     """'0-24' or '0,3,7' (or a mix: '0-4,10'); a seed listed twice runs once."""
     seeds: list[int] = []
-    bad = ValueError(f"--seeds must list non-negative seeds such as '0-24' or '0,5,9', got {text!r}")
+    shown = text if len(text) <= 60 else text[:57] + "..."
+    bad = ValueError(f"--seeds must list non-negative seeds such as '0-24' or '0,5,9', got {shown!r}")
     for part in text.split(","):
         part = part.strip()
         try:
             if "-" in part:
                 lo, hi = (int(v) for v in part.split("-", 1))
-                if hi - lo >= MAX_SEEDS:
-                    raise ValueError(f"--seeds: at most {MAX_SEEDS} seeds, got the range {part!r}")
+                if hi - lo >= MAX_SEEDS or len(seeds) + hi - lo >= MAX_SEEDS:
+                    raise ValueError(f"--seeds: at most {MAX_SEEDS} seeds, got {shown!r}")
                 seeds.extend(range(lo, hi + 1))
             elif part:
                 seeds.append(int(part))
@@ -509,6 +511,7 @@ class _Parser(argparse.ArgumentParser):
     away), with exit status 2."""
 
     def error(self, message: str) -> NoReturn:
+        message = message.replace("\n", "\\n")
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
@@ -643,7 +646,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         # shows where.
         if os.environ.get("ADAPTMPC_TRACEBACK"):
             raise
-        parser.exit(2, f"adaptmpc {args.command}: error: {err} (ADAPTMPC_TRACEBACK=1 shows where)\n")
+        text = str(err).replace("\n", "\\n")  # one line, whatever a path holds
+        parser.exit(2, f"adaptmpc {args.command}: error: {text} (ADAPTMPC_TRACEBACK=1 shows where)\n")
     except KeyboardInterrupt:
         if os.environ.get("ADAPTMPC_TRACEBACK"):
             raise

@@ -17,6 +17,7 @@ priors are built on demand.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -51,6 +52,12 @@ HONEST_FORGETTING = ForgettingOptions(order="predict-first", beta_bounds=(0.5, 0
 OURS = AdaptiveOptions(forgetting=HONEST_FORGETTING, guard=3.0, horizon_model="along-plan", kinematic_rows=True)
 # Its non-adaptive twin: the same plan's models, from the prior alone.
 OURS_TWIN = AdaptiveOptions(adapt=False, horizon_model="along-plan", kinematic_rows=True)
+# Offset-free MPC, the peer for dynamics the prior cannot know: the twin with
+# an input-disturbance estimate integrated from its model's residual on the
+# joint velocities (adaptmpc.controllers.offset_free). The gain was chosen on
+# development seeds with a payload (docs/notebook.md, 2026-12-17).
+OFFSET_FREE_GAIN = 0.01
+OFFSET_FREE = dataclasses.replace(OURS_TWIN, offset_free=OFFSET_FREE_GAIN)
 
 GROUPS = {"paper": "the paper's", "ours": "ours", "reference": "references", "variant": "variants"}
 
@@ -175,11 +182,14 @@ METHODS: dict[str, Method] = {m.name: m for m in (
            aliases=("adapt-nn2-tvk",)),
     Method("ours-nn2-only", "ours: the same plan without adaptation (ours-adapt-nn2's twin)", "ours", prior="nn2",
            options=OURS_TWIN, aliases=("nn2-tvk-only",)),
+    Method("offset-free", "offset-free MPC: ours-nn2-only with an online estimate of a constant input disturbance "
+           "added to its plan's models", "reference", prior="nn2", options=OFFSET_FREE),
     Method("oracle", "oracle (the simulator's own model)", "reference", build=_oracle),
     Method("zero", "zero torque", "reference", build=_zero),
 )}
-# The rows of ``adaptmpc table`` by default: every method but zero torque.
-TABLE_METHODS = tuple(name for name in METHODS if name != "zero")
+# The rows of ``adaptmpc table`` by default: every method but zero torque and
+# offset-free MPC (a peer for the dynamics shifts, not a row of the paper's table).
+TABLE_METHODS = tuple(name for name in METHODS if name not in ("zero", "offset-free"))
 
 
 def aliases_of(methods: Mapping[str, Method]) -> dict[str, str]:
@@ -227,5 +237,5 @@ def make_controller(name: str | Method, env: ArmTaskEnv, data: Path | None = Non
                                               None if priors is None else Path(priors)))
 
 
-__all__ = ["GROUPS", "HONEST_FORGETTING", "METHODS", "OURS", "OURS_TWIN", "TABLE_METHODS", "Method", "PriorSources",
+__all__ = ["GROUPS", "HONEST_FORGETTING", "METHODS", "OFFSET_FREE", "OURS", "OURS_TWIN", "TABLE_METHODS", "Method", "PriorSources",
            "TaskAdaptiveMPC", "aliases_of", "canonical", "known_methods", "make_controller", "method"]

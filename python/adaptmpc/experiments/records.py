@@ -49,6 +49,29 @@ def _numbers(v: object, low: float = -math.inf) -> bool:
     return isinstance(v, list) and all(_is_number(e, low) for e in v)
 
 
+def _numbers_or_nan(v: object) -> bool:
+    """A list of JSON numbers (NaN, which the writer uses for "not measured", included)."""
+    return isinstance(v, list) and all(isinstance(e, (int, float)) and not isinstance(e, bool) for e in v)
+
+
+# The diagnostics the episode plot draws.
+_PLOTTED = ("beta", "N", "rho")
+# The deepest nesting of a record (an object of lists of lists: the actions).
+MAX_RECORD_DEPTH = 4
+
+
+def _depth(value: object) -> int:
+    """How deeply JSON containers nest in ``value`` (without recursion)."""
+    deepest, stack = 0, [(value, 1)]
+    while stack:
+        item, level = stack.pop()
+        if isinstance(item, (list, dict)):
+            deepest = max(deepest, level)
+            stack.extend((e, level + 1) for e in (item.values() if isinstance(item, dict) else item)
+                         if isinstance(e, (list, dict)))
+    return deepest
+
+
 # What each field of a record must be, when it is there (the fields of
 # REQUIRED must be): the readers (the tallies, the plots, resuming) use them
 # without looking again. Long lists of per-step numbers that only the
@@ -64,15 +87,16 @@ _FIELD_CHECKS: dict[str, tuple[Callable[[Any], bool], str]] = {
     "time_to_success": (lambda v: v is None or _is_number(v, 0.0), "null or seconds >= 0"),
     "distances": (lambda v: _numbers(v, 0.0) and len(v) > 0, "a list of finite distances >= 0"),
     "contacts": (lambda v: isinstance(v, list) and all(isinstance(e, bool) for e in v), "a list of true/false"),
-    "dt": (lambda v: _is_number(v) and v > 0, "a control step > 0 (s)"),
+    "dt": (lambda v: _is_number(v) and 0 < v <= 10, "a control step in (0, 10] s"),
     "target_error": (lambda v: _is_number(v, 0.0), "a finite target error >= 0 (m)"),
     "task_spec": (lambda v: isinstance(v, str), "a task fingerprint"),
     "prior": (lambda v: v is None or isinstance(v, str), "null or a prior's digest"),
     "robot": (lambda v: isinstance(v, str), "a robot's fingerprint"),
     "versions": (lambda v: isinstance(v, dict) and all(isinstance(e, str) for e in v.values()),
                  "an object of version strings"),
-    "diagnostics": (lambda v: isinstance(v, dict) and all(isinstance(e, list) for e in v.values()),
-                    "an object of lists"),
+    "diagnostics": (lambda v: isinstance(v, dict) and all(isinstance(e, list) for e in v.values())
+                    and all(_numbers_or_nan(v[k]) for k in _PLOTTED if k in v),
+                    "an object of lists (beta, N and rho lists of numbers)"),
     "costs": (lambda v: isinstance(v, list), "a list"),
     "actions": (lambda v: isinstance(v, list), "a list"),
     "step_times": (lambda v: isinstance(v, list), "a list"),
@@ -104,6 +128,8 @@ def record_problem(rec: object) -> str | None:
     for name, (ok, what) in _FIELD_CHECKS.items():
         if name in rec and not ok(rec[name]):
             return f"{name} must be {what}, got {str(rec[name])[:40]}"
+    if _depth(rec) > MAX_RECORD_DEPTH:  # the same answer at any depth, whatever the parser's stack allows
+        return f"values nested deeper than {MAX_RECORD_DEPTH} levels"
     return None
 
 
@@ -158,7 +184,7 @@ def read_records(path: Path) -> list[Record]:
 
 # What a field that differs says about the records (for the refusal's message).
 _DIFFERS = {
-    "target_error": "another target error (--offsets)",
+    "target_error": "another target error",
     "task_spec": "another task under the same name (other values, or a corrected geometry)",
     "prior": "other priors (another --priors folder, other --data, or a prior fitted again)",
     "versions.adaptmpc": "another version of adaptmpc",
@@ -230,6 +256,8 @@ class RecordLog:
 
     def __enter__(self) -> RecordLog:
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        if self.path.is_symlink():  # the file it names: its lock, its rewrite, beside it
+            self.path = self.path.resolve()
         check_regular(self.path)
         self._lock = self._take_lock()
         try:  # whatever goes wrong from here on, the lock is released
@@ -248,6 +276,8 @@ class RecordLog:
         path = self.lock_path
         while True:
             check_regular(path, "the records' lock file")
+            if path.is_symlink():
+                raise ValueError(f"{path}: the records' lock file is a symbolic link; remove it")
             fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK, 0o644)
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -311,11 +341,21 @@ class RecordLog:
         # step, so an interruption here loses nothing.
         rejected = self.path.with_name(REJECTED_FILE)
         check_regular(rejected, "the file of lines set aside")
-        with rejected.open("ab") as fh:
-            fh.write(b"".join(b + b"\n" for b in bad))
         tmp = self.path.with_name(self.path.name + ".tmp")
-        tmp.write_bytes(b"".join(g + b"\n" for g in good))
-        os.replace(tmp, self.path)
+        before = rejected.stat().st_size if rejected.exists() else 0
+        try:
+            with rejected.open("ab") as fh:
+                fh.write(b"".join(b + b"\n" for b in bad))
+            if tmp.is_symlink() or tmp.exists():  # a leftover: never written through
+                tmp.unlink()
+            with tmp.open("xb") as fh:
+                fh.write(b"".join(g + b"\n" for g in good))
+            os.replace(tmp, self.path)
+        except OSError as err:  # a full disk, say: the records stay as they were, nothing set aside twice
+            tmp.unlink(missing_ok=True)
+            if rejected.exists() and rejected.stat().st_size > before:
+                os.truncate(rejected, before)
+            raise OSError(err.errno, f"cannot set aside the bad lines of {self.path} ({err.strerror})") from None
         log.warning("set aside %d line(s) of %s that are not records or repeat an episode, in %s", len(bad),
                     self.path, rejected)
 
@@ -338,8 +378,9 @@ class RecordLog:
         finally:
             self._fh = None
             if self._lock is not None:
-                try:  # removed while still held: a writer waiting on it opens the path again
-                    self.lock_path.unlink()
+                try:  # removed while still held (a writer waiting on it opens the path again), if still ours
+                    if os.path.samestat(os.fstat(self._lock), os.stat(self.lock_path)):
+                        self.lock_path.unlink()
                 except OSError:
                     pass
                 try:  # unlocked explicitly: forked workers may still hold the descriptor

@@ -24,19 +24,14 @@ and the variant named; a variant may not take a registry method's id.
 from __future__ import annotations
 
 import dataclasses
-import sys
 from pathlib import Path
 from typing import Any
 
+from adaptmpc import _toml
 from adaptmpc.controllers.adaptive import AdaptiveOptions
 from adaptmpc.core import ForgettingOptions
 from adaptmpc.experiments import methods as _methods
 from adaptmpc.experiments.methods import HONEST_FORGETTING, METHODS, Method
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover - Python 3.10
-    import tomli as tomllib
 
 MAX_FILE_BYTES = 1 << 20
 FORGETTING_RULES = {"paper": ForgettingOptions(), "honest": HONEST_FORGETTING}
@@ -105,9 +100,11 @@ def load_variants(path: str | Path) -> dict[str, Method]:
     if path.stat().st_size > MAX_FILE_BYTES:
         raise VariantFileError(f"{path}: a variants file must be under {MAX_FILE_BYTES} bytes")
     try:
-        tables = tomllib.loads(path.read_text())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError, RecursionError) as err:
+        tables = _toml.loads(path.read_text(encoding="utf-8"), str(path))
+    except UnicodeDecodeError as err:
         raise VariantFileError(f"{path}: not a TOML file ({err})") from None
+    except ValueError as err:
+        raise VariantFileError(str(err)) from None
     out: dict[str, Method] = {}
     taken = set(METHODS) | set(_methods.aliases_of(METHODS))
     for name, table in tables.items():
