@@ -347,3 +347,25 @@ def test_offset_free_options_are_checked():
             AdaptiveOptions(offset_free=bad)
     with pytest.raises(TypeError, match="offset_free must be a real number"):
         AdaptiveOptions(offset_free="0.2")
+
+
+def test_collecting_on_a_robot_records_it_and_a_folder_holds_one_robot(tmp_path):
+    import json
+
+    import numpy as np
+
+    from adaptmpc.data import TransitionDataset
+    from adaptmpc.experiments.collect import collect
+
+    info = _ur5e_info()
+    out = tmp_path / "data"
+    counts = collect(out, episodes_per_task=1, free_motion=1, max_steps=4, tasks=("stack-square",), progress=False,
+                     robot=info)
+    assert counts == {"stack-square": 4, "free": 4}
+    record = json.loads((out / "collection.json").read_text())
+    assert record["robot"] == info.digest and record["substeps"] == 25 and record["dt"] == pytest.approx(0.05)
+    data = TransitionDataset.load(out)
+    assert data.x.shape[1] == 30 and data.u.shape[1] == 6
+    assert np.all(np.abs(data.u) <= np.array(info.u_upper) + 1e-12)  # servo offsets within their bounds
+    with pytest.raises(ValueError, match="holds data of robot ur5e .*this collection is on the package's arm"):
+        collect(out, episodes_per_task=1, free_motion=0, max_steps=4, tasks=("stack-square",), progress=False)

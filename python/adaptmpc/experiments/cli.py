@@ -263,17 +263,21 @@ def _table(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     from adaptmpc.experiments.table import write_table
 
     tasks = [TASKS_SPECS[t] for t in SUITES[args.suite]]
-    _say_priors(methods, tasks, args.priors)
+    robot = _robot_of(args)
+    if robot is None:
+        _say_priors(methods, tasks, args.priors)
 
     if any(method(m).needs_data for m in methods) and not any(Path(args.data).rglob("*.npz")):
         from adaptmpc.experiments.collect import main_collect
 
         print(f"no prior data in {args.data}: collecting the standard set first")
-        main_collect(Path(args.data), EPISODES_PER_TASK, FREE_MOTION_EPISODES, workers, 10_000)
+        main_collect(Path(args.data), EPISODES_PER_TASK, FREE_MOTION_EPISODES, workers, 10_000, robot)
     for _ in evaluate(tasks, methods, seeds, args.out, workers=workers, progress=not args.quiet, data=args.data,
-                      priors=args.priors, backend=args.backend, address=args.address):
+                      priors=args.priors, backend=args.backend, address=args.address, robot=robot):
         pass
     source = f"{len(seeds)} trials per task (seeds {seeds[0]}..{seeds[-1]}), from {args.out / 'episodes.jsonl'}; "
+    if robot is not None:
+        source += f"on the robot {robot.name} (fingerprint {robot.digest}, {robot.path.name}); "
     if args.suite == "paper":
         note = source + "paper: Fu, Levine & Abbeel 2016, Table I (simulated, of 25 per task)."
         written = [args.out / "table.md", args.out / "table.png"]
@@ -286,7 +290,7 @@ def _table(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     print(written[0].read_text())
     print(f"wrote {' and '.join(map(str, written))}")
     if args.video:
-        _write_videos(tasks, methods, seeds[0], args.out, args.data, args.priors)
+        _write_videos(tasks, methods, seeds[0], args.out, args.data, args.priors, robot)
     return 0
 
 
@@ -585,6 +589,8 @@ def build_parser() -> argparse.ArgumentParser:
     tb.add_argument("--video", action="store_true",
                     help="also write a video (MP4, or GIF without the video extra) of the first trial of each task "
                          "and method")
+    tb.add_argument("--robot", type=Path, default=None,
+                    help="a robot file (examples/robots/): the table on that robot (its own --data and --priors)")
     _add_executor(tb, 0, "processes (default: all cores)")
     rb = sub.add_parser("robustness", help="targets offset by a fixed error: the networks with and without adaptation")
     rb.add_argument("--offsets", default="0.005,0.01,0.015", help="target errors in metres, comma-separated")
