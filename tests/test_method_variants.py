@@ -25,7 +25,7 @@ def _no_variants_left_loaded():
 
 
 def test_the_registry_holds_what_a_user_runs_and_old_ids_still_name_them():
-    assert len(methods.METHODS) <= 10
+    assert len(methods.METHODS) <= 11  # the paper's six, ours two, offset-free MPC, oracle, zero
     assert {m.group for m in methods.METHODS.values()} == {"paper", "ours", "reference"}
     assert methods.method("adapt-nn2-tvk") is methods.METHODS["ours-adapt-nn2"]
     assert methods.method("nn2-tvk-only").options == methods.OURS_TWIN
@@ -88,7 +88,7 @@ def test_methods_lists_the_registry_by_group_and_the_variants_on_request():
     plain = _cli("methods")
     assert plain.returncode == 0, plain.stderr
     listed = [line.split()[0] for line in plain.stdout.splitlines() if line.startswith("  ")]
-    assert listed == list(methods.METHODS) and len(listed) <= 10
+    assert listed == list(methods.METHODS) and len(listed) <= 11
     assert "the paper's:" in plain.stdout and "ours:" in plain.stdout and "(was adapt-nn2-tvk)" in plain.stdout
     with_variants = _cli("methods", "--variants", str(PROJECT_VARIANTS))
     assert "variants:" in with_variants.stdout and "adapt-nn2-honest-along-plan" in with_variants.stdout

@@ -72,7 +72,7 @@ def test_the_registry_is_what_the_command_line_and_the_table_read():
     eval_parser = build_parser()._subparsers._group_actions[0].choices["eval"]  # type: ignore[union-attr]
     assert any(a.dest == "method" for a in eval_parser._actions)  # any id, old id or loaded variant
     assert "zero" not in TABLE_METHODS and set(TABLE_METHODS) <= set(METHODS)
-    assert len(METHODS) <= 10  # what a user runs; variants live in a file
+    assert len(METHODS) <= 11  # what a user runs (offset-free MPC: the peer for shifts); variants live in a file
     for m in METHODS.values():
         assert m.prior is None or m.prior in PRIOR_KINDS
         assert m.needs_data == (m.prior in ("linear", "gmm", "gp"))
