@@ -325,3 +325,38 @@ def test_linearize_along_checks_its_arguments_before_any_work():
             prior.linearize_along(*args)
     f, J = prior.linearize_along(X, U, X, U)
     assert f.shape == (15, 32) and J.shape == (15, 32, 39)
+
+
+def test_a_decoupled_network_gives_each_row_its_acceleration_and_the_core_agrees():
+    """A robot of six joints driven by servos (dX = 30): positions and
+    velocities each take their own output; the closed-form Jacobian equals
+    autograd's, and the core's evaluator equals the module."""
+    from adaptmpc.priors.network import _core_network
+
+    torch.manual_seed(0)
+    pos, vel = arm_layout(30)
+    assert pos == [0, 1, 2, 3, 4, 5, *range(12, 21)] and vel == [6, 7, 8, 9, 10, 11, *range(21, 30)]
+    net = DynamicsNet(30, 6, True, pos, vel, substeps=25, decoupled=True).double()
+    net.rebuild_integration()
+    assert net.n_acc == 30
+    g = torch.Generator().manual_seed(1)
+    net.set_normalisation(torch.randn(72, generator=g, dtype=torch.float64),
+                          0.5 + torch.rand(72, generator=g, dtype=torch.float64),
+                          torch.randn(30, generator=g, dtype=torch.float64),
+                          0.5 + torch.rand(30, generator=g, dtype=torch.float64))
+    net.eval()
+    x = torch.randn(30, dtype=torch.float64)
+    a = torch.randn(30, dtype=torch.float64)
+    out = net.integrate(x, a)
+    p, v = torch.tensor(pos), torch.tensor(vel)
+    torch.testing.assert_close(out[v], x[v] + a[:15] * net.dt)
+    torch.testing.assert_close(out[p], x[p] + x[v] * net.dt + a[15:] * net.c * net.dt ** 2)
+    xp, up, x, u = (torch.randn(n, dtype=torch.float64) for n in (30, 6, 30, 6))
+    f, J = net.linearize(xp, up, x, u)
+    J_auto = torch.autograd.functional.jacobian(lambda xu: net.linearize(xp, up, xu[:30], xu[30:])[0],
+                                                torch.cat([x, u]))
+    torch.testing.assert_close(J, J_auto, rtol=1e-10, atol=1e-12)
+    core = _core_network(net, 30, 6, "relu")
+    fc, Jc = core.linearize(xp.numpy()[None], up.numpy()[None], x.numpy()[None], u.numpy()[None])
+    np.testing.assert_allclose(fc[0], f.detach().numpy(), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(Jc[0], J.detach().numpy(), rtol=1e-12, atol=1e-12)

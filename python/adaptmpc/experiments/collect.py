@@ -120,7 +120,7 @@ def _robot_record(robot: RobotInfo | None) -> dict[str, object]:
     if robot is None:
         return {}
     return {"robot": robot.digest, "robot_name": robot.name, "dt": robot.substeps * robot.timestep,
-            "substeps": robot.substeps}
+            "substeps": robot.substeps, "actuation": robot.actuation}
 
 
 def _machine(digest: object, name: object) -> str:

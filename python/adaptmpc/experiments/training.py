@@ -49,6 +49,8 @@ def train_prior(data: Path | TransitionDataset, arch: str, exclude: str, out: Pa
         for key in ("dt", "substeps"):
             if key in record and key not in options:
                 options[key] = record[key]
+        # Position servos change a joint's acceleration within a step: a row each.
+        options.setdefault("decoupled", record.get("actuation") == "position")
     result = train_network(split, arch, seed=seed, progress=progress, **options)
     mean, cov = tuple_gaussian(split.tuples())
     out = Path(out)
@@ -58,7 +60,7 @@ def train_prior(data: Path | TransitionDataset, arch: str, exclude: str, out: Pa
         "data_hash": data_hash(split.x, split.u, split.x_next, split.task),
         "dx": int(split.x.shape[1]), "du": int(split.u.shape[1]), "dt": result.model.dt,
         "hidden": [int(result.model.l1.out_features), int(result.model.l2.out_features)],
-        "activation": result.model.activation,
+        "activation": result.model.activation, "decoupled": result.model.decoupled,
         "n_train": result.n_train, "n_val": result.n_val, "epochs": len(result.val_loss),
         "best_epoch": result.best_epoch + 1, "val_rmse_normalised": result.val_rmse,
         "weight_decay": result.weight_decay,

@@ -14,6 +14,14 @@ The arm's simulator takes n = 5 semi-implicit substeps per control step
 position, which no single acceleration can reconcile with the velocity, and
 it doubled the networks' one-step position errors.
 
+``decoupled`` networks output an acceleration per state row instead, one for
+each velocity and one for each position (p' = p + v dt + c a_p dt^2,
+v' = v + a_v dt): a robot driven by stiff position servos changes its
+acceleration within a control step (the servo acts through the substeps),
+so no single acceleration per joint explains both its angle and its
+velocity (on Menagerie's UR5e the held-acceleration integration misses the
+angle's step by 41 % r.m.s., on the package's torque-driven arm by 10 %).
+
 * network #1 ("nn1") reads (x_t, u_t);
 * network #2 ("nn2", contextual) reads (x_{t-1}, u_{t-1}, x_t, u_t): the
   previous torque against the acceleration it produced tells a contact from
@@ -138,7 +146,7 @@ class DynamicsNet(nn.Module):
 
     def __init__(self, dx: int, du: int, context: bool, pos_index: list[int], vel_index: list[int],
                  dt: float = 0.05, substeps: int = 1, hidden: tuple[int, int] = HIDDEN,
-                 activation: str = "relu") -> None:
+                 activation: str = "relu", decoupled: bool = False) -> None:
         super().__init__()
         if activation not in ACTIVATIONS:
             raise ValueError(f"activation must be one of {ACTIVATIONS}, got {activation!r}")
@@ -151,7 +159,10 @@ class DynamicsNet(nn.Module):
             raise ValueError(f"substeps must be >= 1, got {substeps}")
         self.dx, self.du, self.context, self.dt = dx, du, context, float(dt)
         self.c = (substeps + 1) / (2.0 * substeps)
-        self.n_acc = len(pos_index)
+        self.decoupled = bool(decoupled)
+        # The outputs: an acceleration per joint (or point coordinate), or
+        # (decoupled) one per velocity row, then one per position row.
+        self.n_acc = (2 if decoupled else 1) * len(pos_index)
         self.n_in = (2 if context else 1) * (dx + du)
         self.l1 = nn.Linear(self.n_in, hidden[0])
         self.l2 = nn.Linear(hidden[0], hidden[1])
@@ -177,12 +188,13 @@ class DynamicsNet(nn.Module):
         with torch.no_grad():
             self.base.zero_()
             self.gain.zero_()
+            shift = len(pos) if self.decoupled else 0
             for k, (p, v) in enumerate(zip(pos, vel)):
                 self.base[v, v] = 1.0
                 self.base[p, p] = 1.0
                 self.base[p, v] = self.dt
                 self.gain[v, k] = self.dt
-                self.gain[p, k] = self.c * self.dt * self.dt
+                self.gain[p, k + shift] = self.c * self.dt * self.dt
 
     def set_normalisation(self, in_mean: Tensor, in_std: Tensor, acc_mean: Tensor, acc_std: Tensor) -> None:
         with torch.no_grad():
@@ -206,7 +218,11 @@ class DynamicsNet(nn.Module):
         return a
 
     def integrate(self, x: Tensor, a: Tensor) -> Tensor:
-        """v' = v + a dt, p' = p + v dt + c a dt^2 (x: (..., dx))."""
+        """v' = v + a dt, p' = p + v dt + c a dt^2 (x: (..., dx)); decoupled:
+        x' = base_x x + gain a, each row its own acceleration."""
+        if self.decoupled:
+            out: Tensor = x @ self.base.narrow(1, 0, self.dx).t() + a @ self.gain.t()
+            return out
         v0 = x.index_select(-1, self.vel_index)
         v = v0 + a * self.dt
         p = x.index_select(-1, self.pos_index) + v0 * self.dt + a * (self.c * self.dt * self.dt)
@@ -271,7 +287,7 @@ def train_network(data: TransitionDataset, arch: str, *, pos_index: list[int] | 
                   patience: int = 15, batch_size: int = 512, lr: float = 2e-3, val_fraction: float = 0.1,
                   time_limit: float = 240.0, progress: bool = True, hidden: tuple[int, int] | None = None,
                   activation: str | None = None, schedule: str = "constant", weight_decay: float | None = None,
-                  log: Callable[[str], None] | None = None) -> TrainResult:
+                  log: Callable[[str], None] | None = None, decoupled: bool = False) -> TrainResult:
     """Trains network ``arch`` (one of :data:`ARCHS`) on ``data``.
 
     Episodes (not single tuples) are split into training and validation, so
@@ -281,7 +297,8 @@ def train_network(data: TransitionDataset, arch: str, *, pos_index: list[int] | 
     validation epoch's weights. ``hidden`` and ``activation`` override the
     architecture's (:data:`ARCH_SPECS`); ``schedule`` "cosine" anneals
     the learning rate to 0 over ``max_epochs``; ``weight_decay`` (default:
-    the architecture's) > 0 uses AdamW, 0 Adam.
+    the architecture's) > 0 uses AdamW, 0 Adam; ``decoupled`` gives each
+    state row its own acceleration (see the module docstring).
     """
     if arch not in ARCHS:
         raise ValueError(f"arch must be one of {ARCHS}, got {arch!r}")
@@ -321,12 +338,17 @@ def train_network(data: TransitionDataset, arch: str, *, pos_index: list[int] | 
 
     vel = np.asarray(vel_index)
     acc = (data.x_next[:, vel] - data.x[:, vel]) / dt
+    if decoupled:  # the positions' own accelerations: p' = p + v dt + c a_p dt^2
+        pos = np.asarray(pos_index)
+        c = (substeps + 1) / (2.0 * substeps)
+        acc_p = (data.x_next[:, pos] - data.x[:, pos] - data.x[:, vel] * dt) / (c * dt * dt)
+        acc = np.hstack([acc, acc_p])
     in_mean, in_std = inputs[tr].mean(0), inputs[tr].std(0) + 1e-6
     acc_mean, acc_std = acc[tr].mean(0), acc[tr].std(0) + 1e-6
     delta_std = (data.x_next - data.x)[tr].std(0) + 1e-6
 
     model = DynamicsNet(dx, du, context, pos_index, vel_index, dt=dt, substeps=substeps, hidden=hidden,
-                        activation=activation)
+                        activation=activation, decoupled=decoupled)
 
     def as_t(a: np.ndarray) -> Tensor:
         return torch.as_tensor(a, dtype=torch.float32)
