@@ -197,12 +197,13 @@ def test_the_example_task_files_are_the_new_tasks(name):
     assert resolve_task(str(path)) == TASKS_SPECS[name]
 
 
+@pytest.mark.parametrize("mass", ["1", "1.5", "2", "3"])
 @pytest.mark.parametrize("name", TASKS)
-def test_the_payload_examples_are_the_paper_tasks_with_a_heavy_object(name):
+def test_the_payload_examples_are_the_paper_tasks_with_a_heavy_object(name, mass):
     from adaptmpc.experiments.prior_cache import prior_task
 
-    spec = load_task(EXAMPLES / "payload" / f"{name}-1.5kg.toml")
-    assert spec == TASKS_SPECS[name].replace(name=f"{name}-1.5kg", object_mass=1.5)
+    spec = load_task(EXAMPLES / "payload" / f"{name}-{mass}kg.toml", check_reach=mass == "1.5")
+    assert spec == TASKS_SPECS[name].replace(name=f"{name}-{mass}kg", object_mass=float(mass))
     assert prior_task(spec) == name  # its hold-one-out priors, which never saw the task (nor a payload)
 
 

@@ -369,3 +369,36 @@ def test_collecting_on_a_robot_records_it_and_a_folder_holds_one_robot(tmp_path)
     assert np.all(np.abs(data.u) <= np.array(info.u_upper) + 1e-12)  # servo offsets within their bounds
     with pytest.raises(ValueError, match="holds data of robot ur5e .*this collection is on the package's arm"):
         collect(out, episodes_per_task=1, free_motion=0, max_steps=4, tasks=("stack-square",), progress=False)
+
+
+def test_the_learned_methods_run_end_to_end_on_a_robot(tmp_path, capsys):
+    """Data collected on the UR5e, a network trained on it (one epoch:
+    nothing is asserted about its quality), then the shipped variant and its
+    twin on the robot, from the command line."""
+    from adaptmpc.experiments.collect import collect
+    from adaptmpc.experiments.records import read_records
+    from adaptmpc.experiments.training import train_prior
+    from adaptmpc.priors.serialization import load_manifest
+
+    info = _ur5e_info()
+    data = tmp_path / "data"
+    collect(data, episodes_per_task=2, free_motion=2, max_steps=20, progress=False, robot=info)
+    path = train_prior(data, "nn2", "stack-square", tmp_path / "priors", progress=False, max_epochs=1)
+    manifest = load_manifest(path)
+    assert manifest["dx"] == 30 and manifest["du"] == 6 and manifest["decoupled"] is True
+    assert manifest["dt"] == pytest.approx(0.05)
+    robot = os.path.join(EXAMPLES, "ur5e.toml")
+    for method in ("ours-adapt-nn2", "offset-free"):
+        assert main(["eval", "--robot", robot, "--method", method, "--task", "stack-square", "--seeds", "0",
+                     "--priors", str(tmp_path / "priors"), "--out", str(tmp_path / "run"), "--quiet"]) == 0
+    records = read_records(tmp_path / "run" / "episodes.jsonl")
+    assert {r["method"] for r in records} == {"ours-adapt-nn2", "offset-free"}
+    assert all(r["robot"] == info.digest and r["prior"].startswith("nn2:") and len(r["actions"][0]) == 6
+               for r in records)
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exit_info:  # the demo on a robot needs its priors
+        main(["demo", "--robot", robot, "--no-video", "--task", "stack-square", "--out", str(tmp_path / "demo")])
+    assert exit_info.value.code == 2 and "the shipped network priors are the package arm's" in capsys.readouterr().err
+    assert main(["demo", "--robot", robot, "--priors", str(tmp_path / "priors"), "--no-video", "--task",
+                 "stack-square", "--out", str(tmp_path / "demo")]) == 0
+    assert "robot ur5e" in capsys.readouterr().out

@@ -393,7 +393,7 @@ def _demo(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         parser.error(f"--task: the demo runs one task, got {len(tasks)}")
     from adaptmpc.experiments.demos import run_one_shot_demo
 
-    run_one_shot_demo(tasks[0], args.seed, args.out, video=args.video)
+    run_one_shot_demo(tasks[0], args.seed, args.out, video=args.video, robot=_robot_of(args), priors=args.priors)
     return 0
 
 
@@ -530,6 +530,9 @@ def build_parser() -> argparse.ArgumentParser:
                       help="write the episode's video (MP4, or GIF without the video extra; default: yes)")
     demo.add_argument("--core", action="store_true", help="the core demo: iLQR MPC of a point mass")
     demo.add_argument("--steps", type=int, default=60, help="steps of the core demo")
+    demo.add_argument("--robot", type=Path, default=None,
+                      help="a robot file (examples/robots/): the demo on that robot (with --priors trained on it)")
+    demo.add_argument("--priors", type=Path, default=None, help="network priors (default: the shipped ones)")
     ev = sub.add_parser("eval", help="evaluate a method on a task; one JSON line per episode in OUT/episodes.jsonl")
     ev.add_argument("--method", required=True,
                     help="a method's id (adaptmpc methods; an old id names the method it became) or a variant's "

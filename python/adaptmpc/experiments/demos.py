@@ -26,16 +26,21 @@ from adaptmpc._checks import boolean
 from adaptmpc.core import ILQR, EndEffectorCost
 
 if TYPE_CHECKING:
+    from adaptmpc.envs.robot import RobotInfo
     from adaptmpc.envs.specs import TaskSpec
 
 DEMO_METHOD = "ours-adapt-nn2"
 
 
 def run_one_shot_demo(task: str | TaskSpec = "insert-cylinder", seed: int = 0, out: Path = Path("runs/demo"),
-                      method: str = DEMO_METHOD, video: bool = True) -> dict[str, Any]:
+                      method: str = DEMO_METHOD, video: bool = True, robot: RobotInfo | None = None,
+                      priors: Path | None = None) -> dict[str, Any]:
     """Runs one episode of ``method`` on ``task`` (a task's name, a
     :class:`~adaptmpc.envs.TaskSpec` or a task file) from scratch and
-    returns its record."""
+    returns its record; on ``robot`` (a robot file's
+    :func:`~adaptmpc.envs.robot.inspect_robot`) with the network priors in
+    ``priors`` (trained on that robot's data: the shipped ones are the
+    package arm's)."""
     boolean("video", video)
     if video:
         os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen; before mujoco is imported
@@ -60,12 +65,17 @@ def run_one_shot_demo(task: str | TaskSpec = "insert-cylinder", seed: int = 0, o
     start = time.perf_counter()
     spec = resolve_task(task)
     task = spec.name
-    single_threaded(method_spec(method).prior in NETWORK_PRIORS)
-    env = make(spec, render_mode="rgb_array" if video else None)
-    controller = make_controller(method, env)
     arch = method_spec(method).prior
+    if robot is not None and arch in NETWORK_PRIORS and priors is None:
+        raise ValueError(f"{method} on the robot {robot.name}: the shipped network priors are the package arm's; "
+                         "give priors trained on its own data (--priors)")
+    single_threaded(arch in NETWORK_PRIORS)
+    env = make(spec, render_mode="rgb_array" if video else None, robot=robot)
+    if robot is not None:
+        print(f"robot {robot.name} ({robot.digest}): {robot.dof} joints, {robot.actuation} actuation")
+    controller = make_controller(method, env, None, priors)
     if arch in NETWORK_PRIORS:
-        prior = network_prior(arch, prior_task(spec))  # the controller's own (loaded once per process)
+        prior = network_prior(arch, prior_task(spec), priors)  # the controller's own (loaded once per process)
         every = ("" if prior.excluded_task is not None else
                  " (no prior was trained without this task: the one trained on every task of the prior data)")
         print(f"prior: {Path(prior.path).name}, trained on {', '.join(prior.manifest['trained_on'])} "
@@ -78,10 +88,14 @@ def run_one_shot_demo(task: str | TaskSpec = "insert-cylinder", seed: int = 0, o
     print(f"{method} on {task}, seed {seed}, first attempt: {outcome}; final distance "
           f"{100 * result.final_distance:.2f} cm{first}")
     print(f"{result.step_latency().line()} (bench/bench_latency.py: 10,000 steps)")
-    found = [(rate, which) for path, which in ((MEASURED_RATES, "the README's table"),
-                                               (MEASURED_RATES_NEW, "the README's new-task table"))
-             if (rate := measured_rate(method, task, path)) is not None]
-    if not found:
+    found = [] if robot is not None else [
+        (rate, which) for path, which in ((MEASURED_RATES, "the README's table"),
+                                          (MEASURED_RATES_NEW, "the README's new-task table"))
+        if (rate := measured_rate(method, task, path)) is not None]
+    if robot is not None:
+        print(f"(no measured success rate of {method} on {task} is shipped for the robot {robot.name}: "
+              "'adaptmpc table --robot' measures one)")
+    elif not found:
         print(f"(no measured success rate of {method} on {task} is shipped)")
     else:
         (k, n, seeds), which = found[0]
