@@ -383,8 +383,11 @@ def test_the_learned_methods_run_end_to_end_on_a_robot(tmp_path, capsys):
     info = _ur5e_info()
     data = tmp_path / "data"
     collect(data, episodes_per_task=2, free_motion=2, max_steps=20, progress=False, robot=info)
-    path = train_prior(data, "nn2", "stack-square", tmp_path / "priors", progress=False, max_epochs=1)
-    manifest = load_manifest(path)
+    path = train_prior(data, "nn2", "stack-square", tmp_path / "api", progress=False, max_epochs=1)
+    assert load_manifest(path)["decoupled"] is True  # from the data's record
+    assert main(["train-prior", "--arch", "nn2", "--exclude", "stack-square", "--data", str(data), "--out",
+                 str(tmp_path / "priors"), "--epochs", "1", "--quiet"]) == 0
+    manifest = load_manifest(tmp_path / "priors" / "nn2-without-stack-square.pt")
     assert manifest["dx"] == 30 and manifest["du"] == 6 and manifest["decoupled"] is True
     assert manifest["dt"] == pytest.approx(0.05)
     robot = os.path.join(EXAMPLES, "ur5e.toml")

@@ -347,7 +347,7 @@ def _train_prior(args: argparse.Namespace, parser: argparse.ArgumentParser) -> i
         parser.error(f"--exclude must be one of {', '.join(TASKS)}, all, none; got {args.exclude!r}")
     require("train-prior", "learn")
     from adaptmpc.data import TransitionDataset
-    from adaptmpc.experiments.training import train_prior
+    from adaptmpc.experiments.training import data_physics, train_prior
     from adaptmpc.priors.serialization import load_manifest
 
     _data_folder(args, parser, True)
@@ -356,8 +356,10 @@ def _train_prior(args: argparse.Namespace, parser: argparse.ArgumentParser) -> i
     if missing:
         parser.error(f"--exclude {args.exclude}: the data in {args.data} have no transitions of {', '.join(missing)} "
                      f"(they have {', '.join(data.tasks)})")
+    physics = data_physics(args.data)  # a robot's control step, substeps and decoupled networks
     for task in tasks:
-        path = train_prior(data, args.arch, task, args.out, seed=args.seed, progress=not args.quiet, **options)
+        path = train_prior(data, args.arch, task, args.out, seed=args.seed, progress=not args.quiet,
+                           **{**physics, **options})
         meta = load_manifest(path)
         print(f"wrote {path} ({path.stat().st_size / 1024:.0f} kB): {meta['epochs']} epochs in {meta['seconds']} s, "
               f"validation RMSE {meta['val_rmse_normalised']:.3f} (normalised), trained on {', '.join(meta['trained_on'])}")

@@ -24,10 +24,26 @@ from adaptmpc.priors.base import tuple_gaussian
 from adaptmpc.priors.serialization import EVERY_TASK, prior_name
 
 
+def data_physics(folder: Path) -> dict[str, Any]:
+    """The training options a data folder's collection record implies: a
+    robot's control step and substeps, and, for position servos, decoupled
+    networks (a servo changes a joint's acceleration within a step: each
+    state row its own); nothing for the package's arm (the defaults)."""
+    from adaptmpc.experiments.collect import collection_record
+
+    record = collection_record(Path(folder)) or {}
+    options: dict[str, Any] = {key: record[key] for key in ("dt", "substeps") if key in record}
+    if record.get("actuation") == "position":
+        options["decoupled"] = True
+    return options
+
+
 def train_prior(data: Path | TransitionDataset, arch: str, exclude: str, out: Path, *, seed: int = 0,
                 progress: bool = True, **options: Any) -> Path:
     """Trains, checks the split and writes the three files; returns the .pt
-    path. ``exclude`` is one of the data's tasks, or ``"none"``."""
+    path. ``exclude`` is one of the data's tasks, or ``"none"``. Given a
+    data folder, the options its collection record implies
+    (:func:`data_physics`) come first; for a loaded dataset, pass them."""
     boolean("progress", progress)
     import torch
 
@@ -43,14 +59,7 @@ def train_prior(data: Path | TransitionDataset, arch: str, exclude: str, out: Pa
     if not every and exclude in set(split.task.tolist()):
         raise AssertionError("the hold-one-out split contains the held-out task")
     if not isinstance(data, TransitionDataset):  # a robot's data: its control step and substeps
-        from adaptmpc.experiments.collect import collection_record
-
-        record = collection_record(Path(data)) or {}
-        for key in ("dt", "substeps"):
-            if key in record and key not in options:
-                options[key] = record[key]
-        # Position servos change a joint's acceleration within a step: a row each.
-        options.setdefault("decoupled", record.get("actuation") == "position")
+        options = {**data_physics(Path(data)), **options}
     result = train_network(split, arch, seed=seed, progress=progress, **options)
     mean, cov = tuple_gaussian(split.tuples())
     out = Path(out)
