@@ -195,6 +195,26 @@ def _ik_seeds(robot: RobotInfo | None) -> list[np.ndarray]:
     return ([np.array(robot.home)] if robot.home is not None else []) + draws
 
 
+def _near_reference(robot: RobotInfo, q_seat: np.ndarray, q_start: np.ndarray,
+                    bounds: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """The two poses with each joint that turns a full circle or more taken
+    to the turn nearest the robot's home pose (its first keyframe, else
+    zero): the same physical pose, so that every task's start lies where the
+    others' do (the inverse kinematics may land a turn apart from one task
+    to the next, which a prior learning from joint angles would see as
+    another pose)."""
+    ref = np.zeros(robot.dof) if robot.home is None else np.array(robot.home)
+    q_seat, q_start = q_seat.copy(), q_start.copy()
+    for j in range(robot.dof):
+        if bounds[1][j] - bounds[0][j] < 2 * np.pi:
+            continue
+        turn = 2 * np.pi * np.round((q_seat[j] - ref[j]) / (2 * np.pi))
+        moved = q_seat[j] - turn, q_start[j] - turn
+        if all(bounds[0][j] <= v <= bounds[1][j] for v in moved):
+            q_seat[j], q_start[j] = moved
+    return q_seat, q_start
+
+
 def task_configurations(built: arm.BuiltModel, task: TaskSpec,
                         robot: RobotInfo | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Joint angles of the seated pose and of the start pose (the object
@@ -212,6 +232,8 @@ def task_configurations(built: arm.BuiltModel, task: TaskSpec,
         margin = float(np.min(np.minimum(both - bounds[0], bounds[1] - both)))
         if best is None or margin > best[0]:
             best = (margin, q_seat, q_start)
+    if best is not None and robot is not None:
+        best = (best[0], *_near_reference(robot, best[1], best[2], bounds))
     if best is None:
         where = "move target_xy or table_z" if robot is None else "move the robot file's workspace"
         raise ValueError(f"task {task.name}: the arm cannot reach the seated and start poses; {where}")
