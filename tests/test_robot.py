@@ -405,3 +405,19 @@ def test_the_learned_methods_run_end_to_end_on_a_robot(tmp_path, capsys):
     assert main(["demo", "--robot", robot, "--priors", str(tmp_path / "priors"), "--no-video", "--task",
                  "stack-square", "--out", str(tmp_path / "demo")]) == 0
     assert "robot ur5e" in capsys.readouterr().out
+
+
+def test_every_task_on_a_robot_starts_on_the_same_turn_of_its_joints():
+    """The inverse kinematics may land a full turn apart from one task to the
+    next (the UR5e's joints turn ±2π): the poses are taken to the turn
+    nearest the home keyframe, so that the tasks' start poses lie together."""
+    import numpy as np
+
+    from adaptmpc.envs import TASKS, make
+
+    info = _ur5e_info()
+    envs = [make(task, robot=info) for task in TASKS]
+    starts = np.array([env.q_start for env in envs])
+    assert np.all(np.ptp(starts, axis=0) < 0.5)
+    seated = np.array([env.q_seated for env in envs])  # the turn is chosen for the seated pose
+    assert np.all(np.abs(seated - np.array(info.home)) <= np.pi + 1e-6)
