@@ -284,6 +284,9 @@ class ArmTaskEnv(gymnasium.Env):
             self.dt = robot.substeps * robot.timestep
             # Torques, or a servo's target offsets (see adaptmpc.envs.robot); symmetric.
             self.torque_limits = np.minimum(-np.array(robot.u_lower), np.array(robot.u_upper))
+            # What ctrl_of divides by or clips to, made once.
+            self._gear = np.array(robot.gear)
+            self._ctrl_lower, self._ctrl_upper = np.array(robot.ctrl_lower), np.array(robot.ctrl_upper)
         self.joint_lower, self.joint_upper = joint_bounds(robot)
         self.observation_space = gymnasium.spaces.Box(-np.inf, np.inf, (self.obs_dim,), np.float64)
         self.action_space = gymnasium.spaces.Box(-self.torque_limits, self.torque_limits, (n,), np.float64)
@@ -322,8 +325,8 @@ class ArmTaskEnv(gymnasium.Env):
         robot = self.robot
         if robot is None:
             return u
-        ctrl: np.ndarray = (u / np.array(robot.gear) if robot.actuation == "torque" else
-                            np.clip(q + u, np.array(robot.ctrl_lower), np.array(robot.ctrl_upper)))
+        ctrl: np.ndarray = (u / self._gear if robot.actuation == "torque" else
+                            np.clip(q + u, self._ctrl_lower, self._ctrl_upper))
         return ctrl
 
     def distances(self, x: np.ndarray | None = None) -> np.ndarray:

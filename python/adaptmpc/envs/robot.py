@@ -438,17 +438,19 @@ def inspect_robot(robot: RobotSpec) -> RobotInfo:
         spec=robot,
         timestep=dt, substeps=int(round(steps)), control_rate=robot.control_rate,
         gravity=(float(m.opt.gravity[0]), float(m.opt.gravity[1]), float(m.opt.gravity[2])),
-        reach=reach, site=robot.site, digest=robot_digest(robot, path),
+        reach=reach, site=robot.site, digest=robot_digest(robot, path, spec),
     )
 
 
-def robot_digest(robot: RobotSpec, path: Path | None = None) -> str:
+def robot_digest(robot: RobotSpec, path: Path | None = None, spec: mujoco.MjSpec | None = None) -> str:
     """A short fingerprint of the robot: the file's fields (not where it
     lies), the model as MuJoCo reads it (its MJCF with any includes) and the
     bytes of the mesh, texture, height-field and skin files it names, so
-    that records of two robots, or of one robot's two versions, never mix."""
+    that records of two robots, or of one robot's two versions, never mix.
+    ``path`` and ``spec`` (the model's file and its parsed spec, when the
+    caller has them) spare reading the model again."""
     path = model_path(robot) if path is None else path
-    spec = robot_mjspec(robot)
+    spec = robot_mjspec(robot) if spec is None else spec
     h = hashlib.sha256()
     fields = {k: v for k, v in dataclasses.asdict(robot).items() if k not in ("folder", "source", "mjcf")}
     h.update(repr(sorted(fields.items())).encode() + b"\0")
