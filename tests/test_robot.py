@@ -404,7 +404,13 @@ def test_the_learned_methods_run_end_to_end_on_a_robot(tmp_path, capsys):
     assert exit_info.value.code == 2 and "the shipped network priors are the package arm's" in capsys.readouterr().err
     assert main(["demo", "--robot", robot, "--priors", str(tmp_path / "priors"), "--no-video", "--task",
                  "stack-square", "--out", str(tmp_path / "demo")]) == 0
-    assert "robot ur5e" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "robot ur5e" in out
+    # The shipped variant's measured rate on the robot, from the README's table of it.
+    from adaptmpc.experiments.table import measured_rate, robot_rates
+
+    k, n, seeds = measured_rate("ours-adapt-nn2", "stack-square", robot_rates(info.digest))
+    assert n == 25 and f"in {k} of {n} first attempts" in out and "for the robot ur5e" in out
 
 
 def test_every_task_on_a_robot_starts_on_the_same_turn_of_its_joints():
@@ -421,3 +427,31 @@ def test_every_task_on_a_robot_starts_on_the_same_turn_of_its_joints():
     assert np.all(np.ptp(starts, axis=0) < 0.5)
     seated = np.array([env.q_seated for env in envs])  # the turn is chosen for the seated pose
     assert np.all(np.abs(seated - np.array(info.home)) <= np.pi + 1e-6)
+
+
+def test_the_exploration_noise_is_in_the_units_of_the_robots_action_cost():
+    import dataclasses
+
+    import numpy as np
+
+    from adaptmpc.controllers.adaptive import AdaptiveOptions
+    from adaptmpc.controllers.mpc import DEFAULT_EXPLORE_SCALE
+    from adaptmpc.envs import make
+    from adaptmpc.experiments.methods import OURS, TaskAdaptiveMPC, exploration_for
+    from adaptmpc.priors.gaussian import LinearPrior
+
+    arm = make("insert-cylinder")
+    assert exploration_for(arm, OURS) is OURS  # the package's arm: as tuned
+    info = _ur5e_info()
+    env = make("insert-cylinder", robot=info)
+    scaled = exploration_for(env, OURS)
+    assert scaled.planner.explore_scale == pytest.approx(DEFAULT_EXPLORE_SCALE * info.spec.action_weight / 1e-3)
+    assert dataclasses.replace(scaled, planner=OURS.planner) == OURS  # nothing else changes
+    # A robot file's other action weight scales it in proportion.
+    heavier = dataclasses.replace(info, spec=dataclasses.replace(info.spec, action_weight=4e-6))
+    env4 = make("insert-cylinder", robot=heavier)
+    assert exploration_for(env4, OURS).planner.explore_scale == pytest.approx(4 * scaled.planner.explore_scale)
+    # The controller built for the task uses it (the paper's options: a linear prior, one model).
+    dim = 2 * env.obs_dim + env.act_dim
+    ctrl = TaskAdaptiveMPC(env, LinearPrior(np.zeros(dim), np.eye(dim)), AdaptiveOptions())
+    assert ctrl.mpc.planner.options.explore_scale == pytest.approx(scaled.planner.explore_scale)

@@ -485,6 +485,18 @@ def make(name_or_spec: str | TaskSpec, seed: int | None = None, target_error: fl
     return env
 
 
+# The torque weight of the package's arm's cost; a robot file states its own
+# (``action_weight``).
+ARM_ACTION_WEIGHT = 1e-3
+
+
+def action_weight(env: ArmTaskEnv) -> float:
+    """The weight of the actions' cost (per torque squared) in the task's
+    cost: :data:`ARM_ACTION_WEIGHT` on the package's arm, the robot file's
+    ``action_weight`` on a robot."""
+    return ARM_ACTION_WEIGHT if env.robot is None else float(env.robot.spec.action_weight)
+
+
 def task_cost(env: ArmTaskEnv, targets: np.ndarray | None = None, *, torque_weight: float | None = None,
               velocity_weight: float = 1e-2, joint_velocity_weight: float | None = None) -> EndEffectorCost:
     """The task's cost (SPEC section 3) for the controller: the paper's
@@ -501,8 +513,8 @@ def task_cost(env: ArmTaskEnv, targets: np.ndarray | None = None, *, torque_weig
     from adaptmpc.core import EndEffectorCost
 
     tgt = env.targets_given if targets is None else np.asarray(targets, dtype=float)
-    if torque_weight is None:  # 1e-3 on the package's arm, a robot file's own on a robot
-        torque_weight = 1e-3 if env.robot is None else env.robot.spec.action_weight
+    if torque_weight is None:
+        torque_weight = action_weight(env)
     n = env.n_joints
     q_diag = np.zeros(env.obs_dim)
     q_diag[n:2 * n] = velocity_weight if joint_velocity_weight is None else joint_velocity_weight

@@ -60,6 +60,7 @@ def run_one_shot_demo(task: str | TaskSpec = "insert-cylinder", seed: int = 0, o
         MEASURED_RATES,
         MEASURED_RATES_NEW,
         measured_rate,
+        robot_rates,
     )
 
     start = time.perf_counter()
@@ -88,15 +89,16 @@ def run_one_shot_demo(task: str | TaskSpec = "insert-cylinder", seed: int = 0, o
     print(f"{method} on {task}, seed {seed}, first attempt: {outcome}; final distance "
           f"{100 * result.final_distance:.2f} cm{first}")
     print(f"{result.step_latency().line()} (bench/bench_latency.py: 10,000 steps)")
-    found = [] if robot is not None else [
-        (rate, which) for path, which in ((MEASURED_RATES, "the README's table"),
-                                          (MEASURED_RATES_NEW, "the README's new-task table"))
-        if (rate := measured_rate(method, task, path)) is not None]
     if robot is not None:
-        print(f"(no measured success rate of {method} on {task} is shipped for the robot {robot.name}: "
-              "'adaptmpc table --robot' measures one)")
-    elif not found:
-        print(f"(no measured success rate of {method} on {task} is shipped)")
+        found = [(rate, f"the README's table for the robot {robot.name}, its priors made by the commands there")
+                 for rate in [measured_rate(method, task, robot_rates(robot.digest))] if rate is not None]
+    else:
+        found = [(rate, which) for path, which in ((MEASURED_RATES, "the README's table"),
+                                                   (MEASURED_RATES_NEW, "the README's new-task table"))
+                 if (rate := measured_rate(method, task, path)) is not None]
+    if not found:
+        where = "" if robot is None else f" for the robot {robot.name} ('adaptmpc table --robot' measures one)"
+        print(f"(no measured success rate of {method} on {task} is shipped{where})")
     else:
         (k, n, seeds), which = found[0]
         print(f"measured: {method} succeeds on {task} in {k} of {n} first attempts ({100 * k / n:.0f} %; trial "

@@ -72,17 +72,44 @@ class PriorSources:
     priors: Path | None = None
 
 
+def exploration_for(env: ArmTaskEnv, options: AdaptiveOptions) -> AdaptiveOptions:
+    """``options`` with the planner's exploration scale in the units of
+    ``env``'s action cost: multiplied by the task cost's action weight over
+    the package's arm's (so unchanged there).
+
+    The exploration draw is N(u_plan, s Quu^{-1}), and Quu holds the action
+    weight w times the actuator scale squared (kp^2 for a position servo):
+    for the same s, a robot file that weighs the actions a thousand times
+    less (the UR5e's 1e-6, for its links' gravity load) explores thirty times
+    wider. Measured along an episode (insert-cylinder, development seed
+    100): the arm's noise has a standard deviation of 4-8 % of its torque
+    limits; the UR5e's would be 35 % of the shoulders' offset bounds and
+    150 % of the wrists', and with s scaled by w it is 1.1 % and 4.7 %. On
+    the UR5e's development seeds the scaled noise doubled the successes of
+    the shipped variant and of its twin (docs/notebook.md, 2026-12-17).
+    """
+    from adaptmpc.envs.env import ARM_ACTION_WEIGHT, action_weight
+
+    ratio = action_weight(env) / ARM_ACTION_WEIGHT
+    if ratio == 1.0:
+        return options
+    planner = dataclasses.replace(options.planner, explore_scale=options.planner.explore_scale * ratio)
+    return dataclasses.replace(options, planner=planner)
+
+
 class TaskAdaptiveMPC:
     """An :class:`~adaptmpc.controllers.AdaptiveMPC` for one task
-    environment: the task's cost and torque limits, the arm's kinematics
-    when the options ask for the kinematic rows, and at every reset the
-    targets the environment gives for the new episode."""
+    environment: the task's cost and torque limits, the exploration scale in
+    that cost's units (:func:`exploration_for`), the arm's kinematics when
+    the options ask for the kinematic rows, and at every reset the targets
+    the environment gives for the new episode."""
 
     def __init__(self, env: ArmTaskEnv, prior: DynamicsPrior, options: AdaptiveOptions = AdaptiveOptions()) -> None:
         from adaptmpc.controllers.adaptive import AdaptiveMPC
         from adaptmpc.envs.env import ArmKinematics, task_cost
 
         self.env = env
+        options = exploration_for(env, options)
         self.mpc: AdaptiveMPC = AdaptiveMPC(prior, task_cost(env), options, u_min=-env.torque_limits,
                                             u_max=env.torque_limits,
                                             kinematics=ArmKinematics(env) if options.kinematic_rows else None)
@@ -238,4 +265,4 @@ def make_controller(name: str | Method, env: ArmTaskEnv, data: Path | None = Non
 
 
 __all__ = ["GROUPS", "HONEST_FORGETTING", "METHODS", "OFFSET_FREE", "OURS", "OURS_TWIN", "TABLE_METHODS", "Method", "PriorSources",
-           "TaskAdaptiveMPC", "aliases_of", "canonical", "known_methods", "make_controller", "method"]
+           "TaskAdaptiveMPC", "aliases_of", "canonical", "exploration_for", "known_methods", "make_controller", "method"]

@@ -134,6 +134,16 @@ SUITES: dict[str, tuple[str, ...]] = {"paper": TASKS, "new": NEW_TASKS}
 # and of the rates-new.json of its new-task table (``--suite new``).
 MEASURED_RATES = Path(__file__).with_name("measured_rates.json")
 MEASURED_RATES_NEW = Path(__file__).with_name("measured_rates_new.json")
+# A robot's rates, by its fingerprint (``adaptmpc table --robot``'s rates.json).
+MEASURED_RATES_ROBOTS = Path(__file__).with_name("measured_rates_robots")
+
+
+def robot_rates(digest: str) -> Path:
+    """The shipped rates file of the robot with fingerprint ``digest`` (which
+    may not exist: rates are shipped for the README's robots only)."""
+    if not (isinstance(digest, str) and digest.isalnum()):
+        raise ValueError(f"digest must be a robot's fingerprint (letters and digits), got {digest!r}")
+    return MEASURED_RATES_ROBOTS / f"{digest}.json"
 
 
 def measured_rate(method: str, task: str, path: Path = MEASURED_RATES) -> tuple[int, int, str] | None:
@@ -208,5 +218,5 @@ def render_robustness(counts_by_offset: dict[float, Tally], methods: Iterable[st
     return "\n".join(lines) + "\n" + (f"\n{note}\n" if note else "")
 
 
-__all__ = ["MEASURED_RATES", "MEASURED_RATES_NEW", "NEW_SUITE_METHODS", "ROBOT_PAPER", "SUITES", "format_successes", "measured_rate",
+__all__ = ["MEASURED_RATES", "MEASURED_RATES_NEW", "MEASURED_RATES_ROBOTS", "robot_rates", "NEW_SUITE_METHODS", "ROBOT_PAPER", "SUITES", "format_successes", "measured_rate",
            "render_markdown", "render_method_groups", "render_methods", "render_robot_markdown", "render_robustness", "write_table"]
