@@ -1,0 +1,92 @@
+"""Dynamics the prior cannot know: the paper's four tasks on a robot holding a
+payload of 0 / 1 / 2 / 3 kg (the task files in ``examples/tasks/payload/``;
+0 kg is the suite's massless object), for the shipped adaptive variant, its
+twin, offset-free MPC and the oracle. Runs what ``--out`` does not hold yet
+(resumable: one JSON line per episode, as ``adaptmpc eval`` writes them),
+then prints, per payload row and method, the successes and the median time
+to success (of the successful episodes).
+
+    python bench/bench_shifts.py --robot examples/robots/ur5e.toml --priors priors-ur5e \\
+        --out runs/ur5e-shifts --seeds 0-24 --oracle-seeds 0-4 --workers 2
+
+The oracle costs about 40 s an episode on the UR5e (2 cores): give it fewer
+seeds with ``--oracle-seeds``; its row then says over how many episodes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+from pathlib import Path
+
+from adaptmpc.envs.robot import inspect_robot, load_robot
+from adaptmpc.experiments.evaluate import evaluate
+from adaptmpc.experiments.records import read_records
+
+TASKS = ("insert-cylinder", "insert-cross", "stack-cylinder", "stack-square")
+PAYLOADS = Path(__file__).resolve().parent.parent / "examples" / "tasks" / "payload"
+METHODS = ("ours-adapt-nn2", "ours-nn2-only", "offset-free", "oracle")
+
+
+def seeds_of(text: str) -> list[int]:
+    first, _, last = text.partition("-")
+    return list(range(int(first), int(last or first) + 1))
+
+
+def row_tasks(mass: str) -> list[str]:
+    """The task names (0 kg) or payload task files of one row."""
+    if float(mass) == 0:
+        return list(TASKS)
+    files = [PAYLOADS / f"{task}-{mass}kg.toml" for task in TASKS]
+    if missing := [str(f) for f in files if not f.is_file()]:
+        raise SystemExit(f"no payload task files for {mass} kg: {', '.join(missing)}")
+    return [str(f) for f in files]
+
+
+def task_name(task: str) -> str:
+    return Path(task).stem if task.endswith(".toml") else task
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--robot", required=True, help="a robot file")
+    ap.add_argument("--priors", required=True, help="network priors trained on that robot's data")
+    ap.add_argument("--out", required=True, type=Path)
+    ap.add_argument("--seeds", default="0-24")
+    ap.add_argument("--oracle-seeds", default=None, help="the oracle's seeds (default: --seeds)")
+    ap.add_argument("--masses", default="0,1,2,3", help="payload rows in kg (task files must exist)")
+    ap.add_argument("--methods", default=",".join(METHODS))
+    ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--summary-only", action="store_true", help="print the table of what --out holds; run nothing")
+    args = ap.parse_args()
+    robot = inspect_robot(load_robot(args.robot))
+    seeds = seeds_of(args.seeds)
+    oracle_seeds = seeds if args.oracle_seeds is None else seeds_of(args.oracle_seeds)
+    methods = args.methods.split(",")
+    rows = {mass: row_tasks(mass) for mass in args.masses.split(",")}
+    if not args.summary_only:
+        tasks = [t for ts in rows.values() for t in ts]
+        for m in methods:
+            for _ in evaluate(tasks, [m], oracle_seeds if m == "oracle" else seeds, args.out, workers=args.workers,
+                              progress=False, priors=Path(args.priors), robot=robot):
+                pass
+    records = read_records(args.out / "episodes.jsonl")
+    print(f"robot {robot.name} ({robot.digest}); seeds {args.seeds} (oracle {args.oracle_seeds or args.seeds}); "
+          f"successes of the four tasks' episodes, median time to success (s)\n")
+    print("| payload | " + " | ".join(methods) + " |")
+    print("|---|" + "---|" * len(methods))
+    for mass, tasks in rows.items():
+        names = {task_name(t) for t in tasks}
+        cells = []
+        for m in methods:
+            want = set(oracle_seeds if m == "oracle" else seeds)
+            mine = [r for r in records if r["method"] == m and r["task"] in names and r["seed"] in want]
+            wins = [r for r in mine if r["success"]]
+            times = [r["time_to_success"] for r in wins if r.get("time_to_success") is not None]
+            median = f", {statistics.median(times):.1f} s" if times else ""
+            cells.append(f"{len(wins)}/{len(mine)}{median}")
+        print(f"| {mass} kg | " + " | ".join(cells) + " |")
+
+
+if __name__ == "__main__":
+    main()
