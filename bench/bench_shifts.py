@@ -20,6 +20,7 @@ import statistics
 from pathlib import Path
 
 from adaptmpc.envs.robot import inspect_robot, load_robot
+from adaptmpc.envs.taskfile import resolve_task
 from adaptmpc.experiments.evaluate import evaluate
 from adaptmpc.experiments.records import read_records
 
@@ -29,8 +30,27 @@ METHODS = ("ours-adapt-nn2", "ours-nn2-only", "offset-free", "oracle")
 
 
 def seeds_of(text: str) -> list[int]:
+    """'A-B' or 'A' as a list of seeds (argparse's type: a bad value is a usage error)."""
     first, _, last = text.partition("-")
-    return list(range(int(first), int(last or first) + 1))
+    try:
+        seeds = list(range(int(first), int(last or first) + 1))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"seeds must be 'A-B' or 'A', got {text!r}") from None
+    if not seeds or seeds[0] < 0:
+        raise argparse.ArgumentTypeError(f"seeds must be 'A-B' with 0 <= A <= B, got {text!r}")
+    return seeds
+
+
+def masses_of(text: str) -> list[str]:
+    """Comma-separated payloads in kg, each a number >= 0."""
+    out = [m.strip() for m in text.split(",")]
+    try:
+        ok = all(float(m) >= 0 for m in out)
+    except ValueError:
+        ok = False
+    if not ok:
+        raise argparse.ArgumentTypeError(f"masses must be numbers >= 0 separated by commas, got {text!r}")
+    return out
 
 
 def row_tasks(mass: str) -> list[str]:
@@ -44,7 +64,8 @@ def row_tasks(mass: str) -> list[str]:
 
 
 def task_name(task: str) -> str:
-    return Path(task).stem if task.endswith(".toml") else task
+    """The name the records give a task (a task file's own ``name``)."""
+    return resolve_task(task).name
 
 
 def main() -> None:
@@ -52,26 +73,30 @@ def main() -> None:
     ap.add_argument("--robot", required=True, help="a robot file")
     ap.add_argument("--priors", required=True, help="network priors trained on that robot's data")
     ap.add_argument("--out", required=True, type=Path)
-    ap.add_argument("--seeds", default="0-24")
-    ap.add_argument("--oracle-seeds", default=None, help="the oracle's seeds (default: --seeds)")
-    ap.add_argument("--masses", default="0,1,2,3", help="payload rows in kg (task files must exist)")
+    ap.add_argument("--seeds", type=seeds_of, default="0-24")
+    ap.add_argument("--oracle-seeds", type=seeds_of, default=None, help="the oracle's seeds (default: --seeds)")
+    ap.add_argument("--masses", type=masses_of, default="0,1,2,3", help="payload rows in kg (task files must exist)")
     ap.add_argument("--methods", default=",".join(METHODS))
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--summary-only", action="store_true", help="print the table of what --out holds; run nothing")
     args = ap.parse_args()
     robot = inspect_robot(load_robot(args.robot))
-    seeds = seeds_of(args.seeds)
-    oracle_seeds = seeds if args.oracle_seeds is None else seeds_of(args.oracle_seeds)
+    seeds = args.seeds
+    oracle_seeds = seeds if args.oracle_seeds is None else args.oracle_seeds
     methods = args.methods.split(",")
-    rows = {mass: row_tasks(mass) for mass in args.masses.split(",")}
+    rows = {mass: row_tasks(mass) for mass in args.masses}
     if not args.summary_only:
         tasks = [t for ts in rows.values() for t in ts]
         for m in methods:
             for _ in evaluate(tasks, [m], oracle_seeds if m == "oracle" else seeds, args.out, workers=args.workers,
                               progress=False, priors=Path(args.priors), robot=robot):
                 pass
-    records = read_records(args.out / "episodes.jsonl")
-    print(f"robot {robot.name} ({robot.digest}); seeds {args.seeds} (oracle {args.oracle_seeds or args.seeds}); "
+    records = [r for r in read_records(args.out / "episodes.jsonl") if r.get("robot") == robot.digest]
+
+    def span(s: list[int]) -> str:
+        return f"{s[0]}-{s[-1]}"
+
+    print(f"robot {robot.name} ({robot.digest}); seeds {span(seeds)} (oracle {span(oracle_seeds)}); "
           f"successes of the four tasks' episodes, median time to success (s)\n")
     print("| payload | " + " | ".join(methods) + " |")
     print("|---|" + "---|" * len(methods))

@@ -74,3 +74,25 @@ def test_the_readme_new_task_table_is_the_shipped_measured_rates():
     assert all(set(row) == set(NEW_TASKS) for row in rates["successes"].values())
     table = render_robot_markdown(rates["successes"], list(NEW_SUITE_METHODS))
     assert table.strip() in README.read_text()
+
+
+def test_the_readme_ur5e_table_is_the_shipped_robot_rates():
+    """The README's UR5e table and the rates ``demo --robot`` prints come from
+    the same run (runs/ur5e/rates.json, copied into the package)."""
+    import json
+
+    from adaptmpc.envs.specs import TASKS
+    from adaptmpc.experiments.table import MEASURED_RATES_ROBOTS
+
+    files = sorted(MEASURED_RATES_ROBOTS.glob("*.json"))
+    assert files, "no robot's rates are shipped"
+    text = README.read_text()
+    section = text[text.index("## Using the controller on your own robot"):]
+    for path in files:
+        rates = json.loads(path.read_text())
+        assert rates["seeds"] == list(range(25))
+        for method, row in rates["successes"].items():
+            line = next((ln for ln in section.splitlines() if ln.startswith(f"| {method} (")), None)
+            assert line is not None, f"{method} has no row in the README's robot table"
+            cells = [c.strip() for c in line.strip("|").split("|")][1:5]
+            assert cells == [f"{row[t][0]}/{row[t][1]}" for t in TASKS], (method, cells)

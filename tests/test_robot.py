@@ -409,8 +409,13 @@ def test_the_learned_methods_run_end_to_end_on_a_robot(tmp_path, capsys):
     # The shipped variant's measured rate on the robot, from the README's table of it.
     from adaptmpc.experiments.table import measured_rate, robot_rates
 
-    k, n, seeds = measured_rate("ours-adapt-nn2", "stack-square", robot_rates(info.digest))
-    assert n == 25 and f"in {k} of {n} first attempts" in out and "for the robot ur5e" in out
+    rate = measured_rate("ours-adapt-nn2", "stack-square", robot_rates(info.digest))
+    assert rate is not None, f"no rates shipped for the UR5e's fingerprint {info.digest} (the model changed?)"
+    k, n, _ = rate
+    assert n == 25 and f"in {k} of {n} first attempts" in out and "the README's table for the robot ur5e" in out
+    for bad, error in ((None, TypeError), ("../x", ValueError), ("8B42EC852B8FBCAA", ValueError)):
+        with pytest.raises(error, match="digest"):
+            robot_rates(bad)
 
 
 def test_every_task_on_a_robot_starts_on_the_same_turn_of_its_joints():
@@ -440,8 +445,16 @@ def test_the_exploration_noise_is_in_the_units_of_the_robots_action_cost():
     from adaptmpc.experiments.methods import OURS, TaskAdaptiveMPC, exploration_for
     from adaptmpc.priors.gaussian import LinearPrior
 
+    from adaptmpc.controllers.mpc import MPCOptions
+    from adaptmpc.envs.env import ARM_ACTION_WEIGHT
+    from adaptmpc.envs.robot import RobotSpec
+
     arm = make("insert-cylinder")
     assert exploration_for(arm, OURS) is OURS  # the package's arm: as tuned
+    # A robot file without action_weight weighs and explores as the arm does.
+    assert RobotSpec.__dataclass_fields__["action_weight"].default == ARM_ACTION_WEIGHT
+    with pytest.raises(TypeError, match="options must be AdaptiveOptions.*planner="):
+        exploration_for(arm, MPCOptions())
     info = _ur5e_info()
     env = make("insert-cylinder", robot=info)
     scaled = exploration_for(env, OURS)

@@ -7,7 +7,7 @@ errors A (state) and B (torque) of prior_report, and the one-step prediction
 error of x_{t+1} per state group, split by whether the object touches the
 fixture. Scales come from REPORT (prior data never trained on).
 
-    python bench/research/closed_loop_models.py --method adapt-nn2 --seeds 100-103 [--report DIR]
+    python bench/research/closed_loop_models.py --method adapt-nn2 --seeds 100-103 --report DIR
 """
 from __future__ import annotations
 
@@ -77,7 +77,7 @@ def main() -> int:
     ap.add_argument("--seeds", default="100-103")
     ap.add_argument("--tasks", default=",".join(TASKS))
     ap.add_argument("--data", type=Path, default=None)
-    ap.add_argument("--report", type=Path, default=Path("/work/data-report"))
+    ap.add_argument("--report", type=Path, required=True, help="a report data folder (adaptmpc collect --seed 90000 ...)")
     args = ap.parse_args()
     logging.disable(logging.WARNING)
     lo, hi = (int(v) for v in args.seeds.split("-"))

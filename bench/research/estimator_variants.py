@@ -28,6 +28,7 @@ from adaptmpc.envs import TASKS, make
 from adaptmpc.experiments.episodes import run_episode
 from adaptmpc.experiments.evaluate import single_threaded
 from adaptmpc.experiments.methods import TaskAdaptiveMPC, make_controller
+from adaptmpc.experiments.methods import method as method_spec
 from adaptmpc.experiments.variants import use_variants
 
 use_variants(Path(__file__).with_name("variants.toml"))  # the project's variants, by name
@@ -114,13 +115,14 @@ def job(args: tuple[str, str, str, int, str | None]) -> tuple[str, str, bool]:
     opts = parse(spec)
     env = make(task)
     base = make_controller(method, env, None if data is None else Path(data))
+    base_method = method_spec(method)
     kw: dict = {k: float(v) for k, v in opts.items() if k in ("eta0", "nu0")}
     if "nmax" in opts or "nmin" in opts:
         kw["n_bounds"] = (float(opts.get("nmin", 0.1)), float(opts.get("nmax", 1e4)))
     if "bmin" in opts or "bmax" in opts:
         kw["beta_bounds"] = (float(opts.get("bmin", 0.1)), float(opts.get("bmax", 0.99)))
         kw["beta_init"] = min(max(0.9, kw["beta_bounds"][0]), kw["beta_bounds"][1])
-    options = base.mpc.options
+    options = base_method.options  # unscaled: TaskAdaptiveMPC applies exploration_for once
     fo = ForgettingOptions(**kw) if kw else options.forgetting  # the method's own rule unless an option changes it
     options = dataclasses.replace(options, forgetting=fo)
     if "guard" in opts:  # the divergence guard's ratio ("none": off)

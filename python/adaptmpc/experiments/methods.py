@@ -27,6 +27,7 @@ from numpy.typing import ArrayLike
 
 from adaptmpc.controllers.adaptive import AdaptiveOptions
 from adaptmpc.controllers.base import Controller, ZeroController
+from adaptmpc.controllers.mpc import MPCOptions
 from adaptmpc.core import FloatArray, ForgettingOptions
 from adaptmpc.experiments.prior_cache import FITTED_PRIORS, PRIOR_KINDS, load_prior, prior_task
 
@@ -90,6 +91,9 @@ def exploration_for(env: ArmTaskEnv, options: AdaptiveOptions) -> AdaptiveOption
     """
     from adaptmpc.envs.env import ARM_ACTION_WEIGHT, action_weight
 
+    if not isinstance(options, AdaptiveOptions):
+        hint = " (the planner's MPCOptions go in AdaptiveOptions(planner=...))" if isinstance(options, MPCOptions) else ""
+        raise TypeError(f"options must be AdaptiveOptions, got {type(options).__name__}{hint}")
     ratio = action_weight(env) / ARM_ACTION_WEIGHT
     if ratio == 1.0:
         return options

@@ -12,6 +12,7 @@ is always rendered from those lines: ``OUT/table.md`` in the paper's layout
 from __future__ import annotations
 
 import json
+import re
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -141,8 +142,10 @@ MEASURED_RATES_ROBOTS = Path(__file__).with_name("measured_rates_robots")
 def robot_rates(digest: str) -> Path:
     """The shipped rates file of the robot with fingerprint ``digest`` (which
     may not exist: rates are shipped for the README's robots only)."""
-    if not (isinstance(digest, str) and digest.isalnum()):
-        raise ValueError(f"digest must be a robot's fingerprint (letters and digits), got {digest!r}")
+    if not isinstance(digest, str):
+        raise TypeError(f"digest must be a robot's fingerprint (a str), got {type(digest).__name__}")
+    if re.fullmatch(r"[0-9a-f]{16}", digest) is None:
+        raise ValueError(f"digest must be a robot's fingerprint (16 hexadecimal digits), got {digest!r}")
     return MEASURED_RATES_ROBOTS / f"{digest}.json"
 
 
