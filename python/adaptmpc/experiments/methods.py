@@ -92,8 +92,9 @@ def exploration_for(env: ArmTaskEnv, options: AdaptiveOptions) -> AdaptiveOption
     from adaptmpc.envs.env import ARM_ACTION_WEIGHT, action_weight
 
     if not isinstance(options, AdaptiveOptions):
-        hint = " (the planner's MPCOptions go in AdaptiveOptions(planner=...))" if isinstance(options, MPCOptions) else ""
-        raise TypeError(f"options must be AdaptiveOptions, got {type(options).__name__}{hint}")
+        raise TypeError(f"options must be AdaptiveOptions, got {type(options).__name__}"
+                        + (" (the planner's MPCOptions go in AdaptiveOptions(planner=...))"
+                           if isinstance(options, MPCOptions) else ""))
     ratio = action_weight(env) / ARM_ACTION_WEIGHT
     if ratio == 1.0:
         return options
