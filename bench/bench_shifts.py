@@ -21,6 +21,7 @@ from pathlib import Path
 
 from adaptmpc.envs.robot import inspect_robot, load_robot
 from adaptmpc.envs.taskfile import resolve_task
+from adaptmpc.experiments.cli import _parse_seeds, _seed_text
 from adaptmpc.experiments.evaluate import evaluate
 from adaptmpc.experiments.records import read_records
 
@@ -30,15 +31,11 @@ METHODS = ("ours-adapt-nn2", "ours-nn2-only", "offset-free", "oracle")
 
 
 def seeds_of(text: str) -> list[int]:
-    """'A-B' or 'A' as a list of seeds (argparse's type: a bad value is a usage error)."""
-    first, _, last = text.partition("-")
+    """Seeds as ``adaptmpc eval --seeds`` reads them (argparse's type: a bad value is a usage error)."""
     try:
-        seeds = list(range(int(first), int(last or first) + 1))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"seeds must be 'A-B' or 'A', got {text!r}") from None
-    if not seeds or seeds[0] < 0:
-        raise argparse.ArgumentTypeError(f"seeds must be 'A-B' with 0 <= A <= B, got {text!r}")
-    return seeds
+        return _parse_seeds(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
 
 
 def masses_of(text: str) -> list[str]:
@@ -92,11 +89,7 @@ def main() -> None:
                               progress=False, priors=Path(args.priors), robot=robot):
                 pass
     records = [r for r in read_records(args.out / "episodes.jsonl") if r.get("robot") == robot.digest]
-
-    def span(s: list[int]) -> str:
-        return f"{s[0]}-{s[-1]}"
-
-    print(f"robot {robot.name} ({robot.digest}); seeds {span(seeds)} (oracle {span(oracle_seeds)}); "
+    print(f"robot {robot.name} ({robot.digest}); {_seed_text(seeds)} (oracle: {_seed_text(oracle_seeds)}); "
           f"successes of the four tasks' episodes, median time to success (s)\n")
     print("| payload | " + " | ".join(methods) + " |")
     print("|---|" + "---|" * len(methods))

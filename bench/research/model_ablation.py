@@ -3,7 +3,8 @@ pipeline (``ours-nn2-only``: its options, stages, cost and bounds) with the
 plan's models taken, in part or whole, from the simulator instead of the
 network prior:
 
-* ``network``: the twin as shipped (the network prior);
+* ``network``: the twin as shipped (the network prior; ``--method`` names
+  another method of the nn2 prior whose pipeline to use);
 * ``sim-local-nominal``: the simulator's finite-difference linearisation,
   along the nominal the plan stage rolls out under the one local model;
 * ``sim``: the simulator's linearisation along its own rollout of the warm
@@ -30,13 +31,13 @@ only in their models. The simulator's variants run MuJoCo at every plan step
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 from pathlib import Path
 from typing import Any
 
 import mujoco
 import numpy as np
+from _common import dev_args, dev_parser
 
 from adaptmpc.envs import make
 from adaptmpc.envs.robot import inspect_robot, load_robot
@@ -111,27 +112,20 @@ class SimulatorPrior(LinearisedPrior):
         return np.stack(fs), np.stack(Js)
 
 
-def seeds_of(text: str) -> list[int]:
-    first, _, last = text.partition("-")
-    return list(range(int(first), int(last or first) + 1))
-
-
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap = dev_parser(__doc__, method="ours-nn2-only", tasks="insert-cylinder,stack-square", seeds="100-103")
     ap.add_argument("--robot", default=None, help="a robot file (default: the package's arm)")
     ap.add_argument("--priors", default=None, help="network priors (default: the shipped ones)")
-    ap.add_argument("--tasks", default="insert-cylinder,stack-square")
-    ap.add_argument("--seeds", default="100-103", help="development seeds, e.g. 100-103")
     ap.add_argument("--variants", default=",".join(VARIANTS))
-    args = ap.parse_args()
+    args, seeds = dev_args(ap)
     variants = args.variants.split(",")
     if unknown := [v for v in variants if v not in VARIANTS]:
         ap.error(f"unknown variants {unknown}; known: {', '.join(VARIANTS)}")
     robot = None if args.robot is None else inspect_robot(load_robot(args.robot))
-    twin = method("ours-nn2-only")
-    assert twin.options is not None
-    options = dataclasses.replace(twin.options, planner=dataclasses.replace(twin.options.planner, explore_scale=0.0))
-    seeds = seeds_of(args.seeds)
+    base = method(args.method)
+    if base.options is None or base.prior != "nn2":
+        ap.error(f"--method must be a method with the nn2 prior (its pipeline is what is ablated), got {args.method}")
+    options = dataclasses.replace(base.options, planner=dataclasses.replace(base.options.planner, explore_scale=0.0))
     for variant in variants:
         row = []
         for task in args.tasks.split(","):

@@ -34,6 +34,7 @@ from adaptmpc import _core
 from adaptmpc._checks import float64
 from adaptmpc.envs import arm
 from adaptmpc.envs.geometry import build
+from adaptmpc.envs.robot import ARM_ACTION_WEIGHT
 from adaptmpc.envs.specs import TASKS_SPECS, TaskSpec, seated_points
 
 if TYPE_CHECKING:
@@ -483,11 +484,6 @@ def make(name_or_spec: str | TaskSpec, seed: int | None = None, target_error: fl
     if seed is not None:
         env.reset(seed=seed)
     return env
-
-
-# The torque weight of the package's arm's cost; a robot file states its own
-# (``action_weight``).
-ARM_ACTION_WEIGHT = 1e-3
 
 
 def action_weight(env: ArmTaskEnv) -> float:

@@ -76,6 +76,10 @@ class RobotFileError(ValueError):
         self.field = field
 
 
+# The package arm's weight on the torques in the task cost, and a robot file's
+# when it names none (adaptmpc.envs.env.task_cost).
+ARM_ACTION_WEIGHT = 1e-3
+
 @dataclass(frozen=True)
 class RobotSpec:
     """The fields of a robot file (see the module docstring), checked for
@@ -90,7 +94,7 @@ class RobotSpec:
     joints: tuple[str, ...] | None = None
     actuation: str | None = None
     workspace: tuple[float, float, float] | None = None
-    action_weight: float = 1e-3
+    action_weight: float = ARM_ACTION_WEIGHT
     folder: Path = Path(".")
     source: str = "the robot"
 

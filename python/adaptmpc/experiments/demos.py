@@ -89,13 +89,10 @@ def run_one_shot_demo(task: str | TaskSpec = "insert-cylinder", seed: int = 0, o
     print(f"{method} on {task}, seed {seed}, first attempt: {outcome}; final distance "
           f"{100 * result.final_distance:.2f} cm{first}")
     print(f"{result.step_latency().line()} (bench/bench_latency.py: 10,000 steps)")
-    if robot is not None:
-        found = [(rate, f"the README's table for the robot {robot.name}, its priors made by the commands there")
-                 for rate in [measured_rate(method, task, robot_rates(robot.digest))] if rate is not None]
-    else:
-        found = [(rate, which) for path, which in ((MEASURED_RATES, "the README's table"),
-                                                   (MEASURED_RATES_NEW, "the README's new-task table"))
-                 if (rate := measured_rate(method, task, path)) is not None]
+    sources = ([(robot_rates(robot.digest), f"the README's table for the robot {robot.name}, its priors made by "
+                                            "the commands there")] if robot is not None else
+               [(MEASURED_RATES, "the README's table"), (MEASURED_RATES_NEW, "the README's new-task table")])
+    found = [(rate, which) for path, which in sources if (rate := measured_rate(method, task, path)) is not None]
     if not found:
         where = "" if robot is None else f" for the robot {robot.name} ('adaptmpc table --robot' measures one)"
         print(f"(no measured success rate of {method} on {task} is shipped{where})")

@@ -25,9 +25,8 @@ from typing import TYPE_CHECKING
 
 from numpy.typing import ArrayLike
 
-from adaptmpc.controllers.adaptive import AdaptiveOptions
+from adaptmpc.controllers.adaptive import AdaptiveOptions, _not_options
 from adaptmpc.controllers.base import Controller, ZeroController
-from adaptmpc.controllers.mpc import MPCOptions
 from adaptmpc.core import FloatArray, ForgettingOptions
 from adaptmpc.experiments.prior_cache import FITTED_PRIORS, PRIOR_KINDS, load_prior, prior_task
 
@@ -92,9 +91,7 @@ def exploration_for(env: ArmTaskEnv, options: AdaptiveOptions) -> AdaptiveOption
     from adaptmpc.envs.env import ARM_ACTION_WEIGHT, action_weight
 
     if not isinstance(options, AdaptiveOptions):
-        raise TypeError(f"options must be AdaptiveOptions, got {type(options).__name__}"
-                        + (" (the planner's MPCOptions go in AdaptiveOptions(planner=...))"
-                           if isinstance(options, MPCOptions) else ""))
+        raise TypeError(_not_options(options))
     ratio = action_weight(env) / ARM_ACTION_WEIGHT
     if ratio == 1.0:
         return options

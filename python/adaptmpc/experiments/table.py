@@ -221,5 +221,6 @@ def render_robustness(counts_by_offset: dict[float, Tally], methods: Iterable[st
     return "\n".join(lines) + "\n" + (f"\n{note}\n" if note else "")
 
 
-__all__ = ["MEASURED_RATES", "MEASURED_RATES_NEW", "MEASURED_RATES_ROBOTS", "robot_rates", "NEW_SUITE_METHODS", "ROBOT_PAPER", "SUITES", "format_successes", "measured_rate",
-           "render_markdown", "render_method_groups", "render_methods", "render_robot_markdown", "render_robustness", "write_table"]
+__all__ = ["MEASURED_RATES", "MEASURED_RATES_NEW", "MEASURED_RATES_ROBOTS", "NEW_SUITE_METHODS", "ROBOT_PAPER", "SUITES", "format_successes",
+           "measured_rate", "render_markdown", "render_method_groups", "render_methods", "render_robot_markdown", "render_robustness",
+           "robot_rates", "write_table"]

@@ -336,19 +336,17 @@ def train_network(data: TransitionDataset, arch: str, *, pos_index: list[int] | 
         val = np.array([k in val_eps for k in keys])
     tr = ~val
 
+    model = DynamicsNet(dx, du, context, pos_index, vel_index, dt=dt, substeps=substeps, hidden=hidden,
+                        activation=activation, decoupled=decoupled)
     vel = np.asarray(vel_index)
     acc = (data.x_next[:, vel] - data.x[:, vel]) / dt
     if decoupled:  # the positions' own accelerations: p' = p + v dt + c a_p dt^2
         pos = np.asarray(pos_index)
-        c = (substeps + 1) / (2.0 * substeps)
-        acc_p = (data.x_next[:, pos] - data.x[:, pos] - data.x[:, vel] * dt) / (c * dt * dt)
+        acc_p = (data.x_next[:, pos] - data.x[:, pos] - data.x[:, vel] * dt) / (model.c * dt * dt)
         acc = np.hstack([acc, acc_p])
     in_mean, in_std = inputs[tr].mean(0), inputs[tr].std(0) + 1e-6
     acc_mean, acc_std = acc[tr].mean(0), acc[tr].std(0) + 1e-6
     delta_std = (data.x_next - data.x)[tr].std(0) + 1e-6
-
-    model = DynamicsNet(dx, du, context, pos_index, vel_index, dt=dt, substeps=substeps, hidden=hidden,
-                        activation=activation, decoupled=decoupled)
 
     def as_t(a: np.ndarray) -> Tensor:
         return torch.as_tensor(a, dtype=torch.float32)
