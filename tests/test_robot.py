@@ -446,7 +446,7 @@ def test_the_exploration_noise_is_in_the_units_of_the_robots_action_cost():
     from adaptmpc.priors.gaussian import LinearPrior
 
     from adaptmpc.controllers.mpc import MPCOptions
-    from adaptmpc.envs.env import ARM_ACTION_WEIGHT
+    from adaptmpc.envs.robot import ARM_ACTION_WEIGHT
     from adaptmpc.envs.robot import RobotSpec
 
     arm = make("insert-cylinder")

@@ -88,7 +88,8 @@ def exploration_for(env: ArmTaskEnv, options: AdaptiveOptions) -> AdaptiveOption
     the UR5e's development seeds the scaled noise doubled the successes of
     the shipped variant and of its twin (docs/notebook.md, 2026-12-17).
     """
-    from adaptmpc.envs.env import ARM_ACTION_WEIGHT, action_weight
+    from adaptmpc.envs.env import action_weight
+    from adaptmpc.envs.robot import ARM_ACTION_WEIGHT
 
     if not isinstance(options, AdaptiveOptions):
         raise TypeError(_not_options(options))
