@@ -10,13 +10,18 @@ PIP := $(PY) -m pip
 STAMPS := $(VENV)/.stamps
 CPP_SOURCES := $(shell find cpp -name '*.cpp' -o -name '*.hpp') CMakeLists.txt
 
-.PHONY: demo test setup bench priors clean typecheck
+.PHONY: demo test setup bench priors clean typecheck docs
 
 demo: setup
 	$(PY) -m adaptmpc demo
 
-test: setup cpp-tests typecheck
+test: setup cpp-tests typecheck docs
 	$(PY) -m pytest
+
+# The documentation site (mkdocs.yml; docs/ and the API reference from the
+# docstrings) into build/site, every warning an error.
+docs: setup
+	NO_MKDOCS_2_WARNING=1 $(PY) -m mkdocs build --strict --quiet
 
 # mypy --strict over the whole package, against the extension's stubs
 # (configured in pyproject.toml).
@@ -27,8 +32,8 @@ bench: setup
 	$(PY) bench/bench_core.py
 
 # The shipped network priors (python/adaptmpc/priors/shipped): the standard
-# prior data (collection policy 2, 960 000 transitions: about 17 minutes on 2
-# cores), then the three networks for each of the four hold-one-out splits
+# prior data (collection policy 2, 960 000 transitions; its time is in
+# docs/priors.md), then the three networks for each of the four hold-one-out splits
 # (30 epochs, cosine schedule, no early stop or time limit, so the result does
 # not depend on the machine's speed; 2-3 minutes per network), and nn1 and nn2
 # on every task (nn1-all, nn2-all: the priors for tasks no hold-one-out prior
@@ -70,7 +75,7 @@ $(STAMPS)/deps: $(STAMPS)/system pyproject.toml
 	[ -x $(PY) ] || $(PYTHON) -m venv $(VENV)
 	$(PIP) install -q --upgrade pip
 	$(PIP) install -q scikit-build-core pybind11 cmake ninja
-	$(PIP) install -q --no-build-isolation -e '.[all,test]'
+	$(PIP) install -q --no-build-isolation -e '.[all,test,docs]'
 	@mkdir -p $(STAMPS) && touch $@
 
 # The extension, rebuilt incrementally (build/) when a C++ source changes.

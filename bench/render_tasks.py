@@ -1,4 +1,4 @@
-"""The picture of the task suite in the README (docs/tasks.png): every
+"""The picture of the task suite in the documentation (docs/tasks.png): every
 registered task, the paper's four then the six modelled on its robot's,
 each object 6 cm above its seated pose.
 

@@ -90,7 +90,7 @@ def test_integration_is_exact_for_constant_acceleration(substeps):
     out = net.integrate(x, a)
     torch.testing.assert_close(out[vel], v)
     torch.testing.assert_close(out[pos], p)
-    if substeps == 1:  # SPEC's form: v' = v + a dt, p' = p + v' dt
+    if substeps == 1:  # the plain semi-implicit step: v' = v + a dt, p' = p + v' dt
         torch.testing.assert_close(out[pos], x[pos] + out[vel] * net.dt)
 
 

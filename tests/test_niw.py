@@ -1,4 +1,4 @@
-"""The online NIW estimator (SPEC section 1 steps 2, 4-6): agreement with its
+"""The online NIW estimator (steps 3-6 of the control loop in docs/method.md): agreement with its
 twin and the limits that pin its conventions down."""
 
 from __future__ import annotations

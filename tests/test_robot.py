@@ -406,13 +406,13 @@ def test_the_learned_methods_run_end_to_end_on_a_robot(tmp_path, capsys):
                  "stack-square", "--out", str(tmp_path / "demo")]) == 0
     out = capsys.readouterr().out
     assert "robot ur5e" in out
-    # The shipped variant's measured rate on the robot, from the README's table of it.
+    # The shipped variant's measured rate on the robot, from the published table of it.
     from adaptmpc.experiments.table import measured_rate, robot_rates
 
     rate = measured_rate("ours-adapt-nn2", "stack-square", robot_rates(info.digest))
     assert rate is not None, f"no rates shipped for the UR5e's fingerprint {info.digest} (the model changed?)"
     k, n, _ = rate
-    assert n == 25 and f"in {k} of {n} first attempts" in out and "the README's table for the robot ur5e" in out
+    assert n == 25 and f"in {k} of {n} first attempts" in out and "the published table for the robot ur5e" in out
     for bad, error in ((None, TypeError), ("../x", ValueError), ("8B42EC852B8FBCAA", ValueError)):
         with pytest.raises(error, match="digest"):
             robot_rates(bad)

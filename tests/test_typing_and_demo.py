@@ -60,5 +60,5 @@ def test_the_demo_on_a_task_file_uses_the_all_task_prior_and_the_new_task_rates(
     rates = json.loads((Path(adaptmpc.__file__).parent / "experiments" / "measured_rates_new.json").read_text())
     k, n = rates["successes"]["ours-adapt-nn2"]["gear-shaft"]
     assert f"succeeds on gear-shaft in {k} of {n} first attempts" in result.stdout
-    assert "the README's new-task table" in result.stdout
+    assert "the published new-task table" in result.stdout
     assert not list(tmp_path.glob("*.mp4")) and (tmp_path / "gear-shaft-ours-adapt-nn2-seed0.png").is_file()

@@ -44,7 +44,7 @@ def main() -> int:
     ap.add_argument("report")
     ap.add_argument("--exclude", default="stack-square")
     ap.add_argument("--variant", action="append", required=True)
-    ap.add_argument("--out", default="/tmp/variants")
+    ap.add_argument("--out", default="runs/variants")
     ap.add_argument("--jacobians", type=int, default=100)
     ap.add_argument("--threads", type=int, default=1)
     args = ap.parse_args()

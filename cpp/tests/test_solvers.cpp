@@ -1,6 +1,6 @@
 // Checks the core's solvers against plain Eigen transcriptions of their
 // formulas on random problems at the controller's sizes and at odd ones:
-// the LQR backward pass (SPEC section 2), the NIW posterior and the
+// the LQR backward pass (docs/method.md), the NIW posterior and the
 // conditioning of a Gaussian (section 1). The Python tests hold the core to
 // its NumPy twins for the build that Python loads; this test holds every
 // build to the same formulas without Python, the cross-compiled aarch64
@@ -82,7 +82,7 @@ void check_lqr(int T, int dx, int du) {
     std::printf("lqr_backward (dX %d, dU %d): accepted a stack of T - 1 models\n", dx, du);
     ++failures;
   }
-  // The recursion as SPEC section 2 writes it.
+  // The recursion as docs/method.md ("LQR in absolute coordinates") writes it.
   Mat V = Mat::Zero(dx, dx);
   Vec v = Vec::Zero(dx);
   for (int t = T - 1; t >= 0; --t) {

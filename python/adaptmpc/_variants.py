@@ -60,8 +60,8 @@ def choose(built: Mapping[str, Sequence[str]], features: Collection[str], forced
     needs = "; ".join(f"{v} needs {', '.join(missing_features(built[v], features))}" for v in order)
     raise CoreVariantError(
         f"no variant of adaptmpc's core in this install runs on this CPU ({needs}): it was built for another "
-        f"machine. Build it here (pip install .) or install a portable build (ADAPTMPC_NATIVE=OFF; see the "
-        f"README's 'Installing')")
+        f"machine. Build it here (pip install .) or install a portable build (ADAPTMPC_NATIVE=OFF; see "
+        f"docs/installation.md)")
 
 
 def load() -> ModuleType:

@@ -1,5 +1,5 @@
 // Finite-horizon discounted LQR backward pass in absolute coordinates
-// (SPEC section 2) and the Q-function block it shares with the iLQR solver.
+// (docs/method.md) and the Q-function block it shares with the iLQR solver.
 #pragma once
 
 #include <Eigen/Cholesky>

@@ -1,8 +1,8 @@
-// The online dynamics estimator of SPEC section 1: recursive moments with a
-// forgetting factor (steps 2), the normal-inverse-Wishart MAP posterior
-// (step 5), conditioning the joint Gaussian over [x; u; x'] into linear
-// dynamics (step 6), and the adaptive forgetting rule of the paper's Eq. 5
-// (step 4). Every object is sized once; the per-step calls allocate nothing.
+// The online dynamics estimator of the control loop in docs/method.md:
+// recursive moments with a forgetting factor (step 4), the
+// normal-inverse-Wishart MAP posterior (step 5), conditioning the joint
+// Gaussian over [x; u; x'] into linear dynamics (step 6), and the adaptive
+// forgetting rule of the paper's Eq. 5 (step 3). Every object is sized once; the per-step calls allocate nothing.
 #pragma once
 
 #include <Eigen/Cholesky>
@@ -145,8 +145,8 @@ enum class EstimatorStatus : int {
   kDegenerate = 2,          // the posterior over [x; u] could not be conditioned
 };
 
-// The whole online estimator of one episode (SPEC section 1 steps 2, 4, 5, 6),
-// one allocation-free call per control step. It owns the moments, the
+// The whole online estimator of one episode (steps 3-6 of the control loop in
+// docs/method.md), one allocation-free call per control step. It owns the moments, the
 // forgetting factor beta and the weight N of the moments against the prior,
 // and every buffer it needs, sized once for (dX, dU):
 //   step(p, prior):  fold p = [x_{t-1}; u_{t-1}; x_t] into the moments with

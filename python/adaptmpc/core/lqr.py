@@ -51,7 +51,7 @@ def lqr_backward(
 
     Dynamics x_{t+1} = F_t z_t + f_t with z_t = [x_t; u_t]; stage cost
     1/2 z^T C_t z + z^T c_t; objective sum_t gamma^t cost_t; V_T = 0. The
-    recursion (SPEC section 2) is::
+    recursion (docs/method.md, LQR in absolute coordinates) is::
 
         Q_t = C_t + gamma F_t^T Vxx_{t+1} F_t
         q_t = c_t + gamma F_t^T (Vx_{t+1} + Vxx_{t+1} f_t)

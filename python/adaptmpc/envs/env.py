@@ -1,8 +1,8 @@
 """The Gymnasium environment of the task suite.
 
-Observation (32, SPEC section 5, in this order): joint angles q (7), joint
-velocities (7), the three end-effector points on the held object in world
-coordinates (9) and their world-frame linear velocities (9). Action: the 7
+Observation (32 numbers, in this order; docs/method.md, "The state
+layout"): joint angles q (7), joint velocities (7), the three end-effector
+points on the held object in world coordinates (9) and their world-frame linear velocities (9). Action: the 7
 joint torques, clipped to the torque limits. One step is 0.05 s (5 physics
 steps of 0.01 s); an episode is truncated after 200 steps (10 s).
 
@@ -495,7 +495,7 @@ def action_weight(env: ArmTaskEnv) -> float:
 
 def task_cost(env: ArmTaskEnv, targets: np.ndarray | None = None, *, torque_weight: float | None = None,
               velocity_weight: float = 1e-2, joint_velocity_weight: float | None = None) -> EndEffectorCost:
-    """The task's cost (SPEC section 3) for the controller: the paper's
+    """The task's cost (docs/method.md, the cost) for the controller: the paper's
     r(d) = w d^2 + v log(d^2 + alpha) (w = 1, v = 0.01, alpha = 1e-5) over the
     three points against ``targets`` (default: the targets given to the
     controller), 1/2 torque_weight |u|^2, and 1/2 velocity_weight |v|^2 on

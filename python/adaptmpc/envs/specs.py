@@ -44,7 +44,7 @@ Modelled on the paper's physical tasks (its Tables II and III):
   the block's top filled around them) of a block: the pose is fully
   constrained.
 
-A new task is a new ``TaskSpec`` (see the README), in Python or in a TOML
+A new task is a new ``TaskSpec`` (see docs/tasks.md), in Python or in a TOML
 file (:mod:`adaptmpc.envs.taskfile`): choose ``kind``, ``object_shape`` and
 ``fixture_shape`` from the shapes below (an object that goes into a hole for
 ``insert``, over a post for ``stack``), the dimensions, the friction, and

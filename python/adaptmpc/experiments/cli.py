@@ -479,6 +479,53 @@ def _robot(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     return 0
 
 
+def _results(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    """results summarize | render: the published tables' episode summaries
+    (results/*.csv) and the tables rendered from them."""
+    from adaptmpc.experiments import results
+
+    root = args.root.resolve()
+    if not (root / "results").is_dir():
+        parser.error(f"--root must be the repository's root (with a results/ folder), got {args.root}")
+    if args.action == "summarize":
+        if args.table is None or args.run is None:
+            parser.error("results summarize needs --table NAME and --run FOLDER")
+        if args.table not in results.TABLES:
+            parser.error(f"--table must be one of {', '.join(results.TABLES)}, got {args.table!r}")
+        from adaptmpc.experiments.methods import aliases_of, known_methods
+        from adaptmpc.experiments.records import read_records, records_path
+        from adaptmpc.experiments.variants import use_variants
+
+        table = results.TABLES[args.table]
+        paths = [records_path(run) for run in args.run]
+        for path in paths:
+            if not path.is_file():
+                parser.error(f"--run: no records at {path}")
+        use_variants(root / "bench" / "research" / "variants.toml")
+        try:
+            renamed = aliases_of(known_methods())
+        finally:
+            use_variants(None)
+        out = root / "results" / table.source
+        n = results.summarize(table, [r for path in paths for r in read_records(path)], out, renamed)
+        print(f"wrote {n} episodes to {out}")
+        return 0
+    if args.table is not None or args.run is not None:
+        parser.error("--table and --run are for 'results summarize'")
+    if args.check:
+        stale = results.stale_files(root)
+        for p in stale:
+            print(f"differs from results/: {p.relative_to(root)}")
+        if stale:
+            print("run 'adaptmpc results render' to rewrite them")
+            return 1
+        print("every table equals what results/ gives")
+        return 0
+    changed = results.write_all(root)
+    print("\n".join(f"rewrote {p.relative_to(root)}" for p in changed) or "nothing to change")
+    return 0
+
+
 def _methods(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     from adaptmpc.experiments.methods import METHODS, known_methods
     from adaptmpc.experiments.table import render_method_groups
@@ -622,6 +669,14 @@ def build_parser() -> argparse.ArgumentParser:
                                       "it gives, or why it cannot be driven")
     ro.add_argument("action", choices=["check"])
     ro.add_argument("file", type=Path, help="a robot file (.toml; see examples/robots/)")
+    rs = sub.add_parser("results", help="the published tables: summarize an evaluation's records into results/, "
+                                        "or render every table of the README and docs/ from results/")
+    rs.add_argument("action", choices=["summarize", "render"])
+    rs.add_argument("--table", default=None, help="summarize: the published table (see adaptmpc.experiments.results)")
+    rs.add_argument("--run", type=Path, action="append", default=None,
+                    help="summarize: an evaluation's output folder (repeat for several)")
+    rs.add_argument("--check", action="store_true", help="render: change nothing; exit 1 if a file differs")
+    rs.add_argument("--root", type=Path, default=Path("."), help="the repository's root (default: .)")
     pe = sub.add_parser("plot-episode", help="plot distance, beta, N and rho of a recorded episode")
     pe.add_argument("--run", type=Path, required=True, help="an eval output folder or its episodes.jsonl")
     pe.add_argument("--task", required=True)
@@ -644,7 +699,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(f"--out must be a folder, but {out} is a file")
     commands = {"demo": _demo, "eval": _eval, "collect": _collect, "train-prior": _train_prior, "table": _table,
                 "robustness": _robustness, "plot-episode": _plot_episode, "methods": _methods,
-                "prior-report": _prior_report, "robot": _robot}
+                "prior-report": _prior_report, "robot": _robot, "results": _results}
     from adaptmpc.experiments.records import RecordsInUseError
 
     try:

@@ -6,7 +6,7 @@ kinematics: the best adaptive method on development seeds), with the
 shipped prior that was trained without any insertion of that peg (on a task
 that no hold-one-out prior lists, the prior trained on every task); it prints
 the outcome beside the method's measured success rate on the task (the
-README's trial-seed tables) and writes a video of the episode (MP4, or an
+published trial-seed tables, docs/results.md) and writes a video of the episode (MP4, or an
 animated GIF without the video extra) and a plot of distance, beta, N and
 rho with the contact steps. The
 core one (``adaptmpc demo --core``): iLQR MPC of a 3-D point mass with
@@ -89,9 +89,10 @@ def run_one_shot_demo(task: str | TaskSpec = "insert-cylinder", seed: int = 0, o
     print(f"{method} on {task}, seed {seed}, first attempt: {outcome}; final distance "
           f"{100 * result.final_distance:.2f} cm{first}")
     print(f"{result.step_latency().line()} (bench/bench_latency.py: 10,000 steps)")
-    sources = ([(robot_rates(robot.digest), f"the README's table for the robot {robot.name}, its priors made by "
-                                            "the commands there")] if robot is not None else
-               [(MEASURED_RATES, "the README's table"), (MEASURED_RATES_NEW, "the README's new-task table")])
+    sources = ([(robot_rates(robot.digest), f"the published table for the robot {robot.name} (docs/results.md), "
+                                            "its priors made by the commands of docs/robot.md")] if robot is not None else
+               [(MEASURED_RATES, "the published Table I (docs/results.md)"),
+                (MEASURED_RATES_NEW, "the published new-task table (docs/results.md)")])
     found = [(rate, which) for path, which in sources if (rate := measured_rate(method, task, path)) is not None]
     if not found:
         where = "" if robot is None else f" for the robot {robot.name} ('adaptmpc table --robot' measures one)"

@@ -169,7 +169,7 @@ def plot_episode(record: dict[str, Any], out: Path) -> Path:
     axes[-1, 0].set_xlabel("time (s)")
     outcome = "success" if record["success"] else "failure"
     axes[0, 0].set_title(f"{record['method']} on {record['task']}, seed {record['seed']}: {outcome}, "
-                         f"final distance {100 * record['final_distance']:.1f} cm")
+                         f"final distance {100 * record['final_distance']:.2f} cm")
     fig.tight_layout()
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)

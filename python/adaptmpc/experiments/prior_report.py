@@ -36,7 +36,7 @@ from adaptmpc.core import condition_gaussian
 from adaptmpc.data import TransitionDataset
 from adaptmpc.priors.base import DynamicsPrior, PriorContext
 
-# The arm tasks' state groups (SPEC section 5).
+# The arm tasks' state groups (docs/method.md, the state layout).
 ARM_GROUPS: dict[str, slice] = {"q": slice(0, 7), "dq": slice(7, 14), "points": slice(14, 23),
                                 "point vel.": slice(23, 32)}
 

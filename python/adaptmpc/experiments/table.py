@@ -130,18 +130,18 @@ def write_table(out: Path, methods: list[str], seeds: list[int], note: str = "",
 SUITES: dict[str, tuple[str, ...]] = {"paper": TASKS, "new": NEW_TASKS}
 
 
-# The success rates the demo prints beside its outcome: a copy of the
-# rates.json of the README's trial-seed table (``adaptmpc table --seeds 0-24``)
-# and of the rates-new.json of its new-task table (``--suite new``).
+# The success rates the demo prints beside its outcome, written by
+# ``adaptmpc results render`` from the published tables' summaries
+# (results/arm-table.csv, arm-new-tasks.csv and the robots' tables).
 MEASURED_RATES = Path(__file__).with_name("measured_rates.json")
 MEASURED_RATES_NEW = Path(__file__).with_name("measured_rates_new.json")
-# A robot's rates, by its fingerprint (``adaptmpc table --robot``'s rates.json).
+# A robot's rates, by its fingerprint (from its published table).
 MEASURED_RATES_ROBOTS = Path(__file__).with_name("measured_rates_robots")
 
 
 def robot_rates(digest: str) -> Path:
     """The shipped rates file of the robot with fingerprint ``digest`` (which
-    may not exist: rates are shipped for the README's robots only)."""
+    may not exist: rates are shipped for the published robots only)."""
     if not isinstance(digest, str):
         raise TypeError(f"digest must be a robot's fingerprint (a str), got {type(digest).__name__}")
     if re.fullmatch(r"[0-9a-f]{16}", digest) is None:
@@ -175,7 +175,7 @@ def measured_rate(method: str, task: str, path: Path = MEASURED_RATES) -> tuple[
 
 def render_methods(methods: dict[str, Method] | None = None) -> str:
     """The methods (default: the registry) as a markdown table, by group
-    (the README shows the registry's)."""
+    (docs/evaluation.md shows the registry's)."""
     methods = known_methods() if methods is None else methods
     lines = ["| method | prior | adapts online | prior fitted to `--data` | paper, Table I (of 25 per task) |",
              "|---|---|---|---|---|"]

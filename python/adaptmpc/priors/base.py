@@ -1,4 +1,5 @@
-"""What a dynamics prior is (SPEC section 4): a global model of other tasks'
+"""What a dynamics prior is (docs/method.md, "Priors as NIW parameters"): a
+global model of other tasks'
 experience that gives, at every control step, the normal-inverse-Wishart
 parameters (Phi, mu0, m, n0) of the local dynamics over [x; u; x']
 (:class:`NIWParams`) from what it may look at (:class:`PriorContext`); the
@@ -82,7 +83,8 @@ def tuple_gaussian(tuples: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def niw_from_linearization(x: np.ndarray, u: np.ndarray, f: np.ndarray, J: np.ndarray, alpha: float,
                            S_res: np.ndarray, n0: float = 1.0, m: float = 1.0) -> NIWParams:
-    """SPEC section 4's NIW parameters of a model linearised at (x, u):
+    """The NIW parameters of a model linearised at (x, u) (docs/method.md,
+    "Priors as NIW parameters"):
     mu_bar = [x; u; f], Sigma_bar = [[alpha I, alpha J^T], [alpha J,
     alpha J J^T + S']], Phi = n0 Sigma_bar, mu0 = mu_bar. A huge J overflows
     into inf entries, without a warning: the controller checks the

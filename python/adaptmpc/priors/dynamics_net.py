@@ -1,4 +1,5 @@
-"""Neural-network dynamics models for the network priors (SPEC section 4).
+"""Neural-network dynamics models for the network priors (docs/method.md,
+"Priors as NIW parameters").
 
 Three architectures (``ARCH_SPECS``): the paper's two, with two ReLU hidden
 layers of 60 and 40 units, and ours, nn2s, with two SiLU layers of 128; each
@@ -8,7 +9,8 @@ simulator substeps, with the acceleration held over the step::
 
     v' = v + a dt,   p' = p + v dt + c a dt^2,   c = (n + 1) / (2 n)
 
-With n = 1 this is SPEC section 4's v' = v + a dt, p' = p + v' dt (c = 1).
+With n = 1 this is the plain semi-implicit step v' = v + a dt, p' = p + v' dt
+(c = 1).
 The arm's simulator takes n = 5 semi-implicit substeps per control step
 (c = 0.6); the one-substep form would contradict it by 0.4 a dt^2 in every
 position, which no single acceleration can reconcile with the velocity, and

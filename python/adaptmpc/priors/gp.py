@@ -13,7 +13,7 @@ from adaptmpc.priors.base import DEFAULT_NETWORK_ALPHA, LinearisedPrior, PriorCo
 class GPPrior(LinearisedPrior):
     """Gaussian-process regression of the one-step change x' - x on [x; u]
     (scikit-learn), the paper's GP baseline: used as a prior (linearised at
-    the current (x_t, u_t) like a network, SPEC section 4) or directly.
+    the current (x_t, u_t) like a network; docs/method.md) or directly.
 
     Inputs and outputs are standardised; the kernel is a constant times an
     isotropic RBF plus white noise, its hyperparameters fitted by maximum

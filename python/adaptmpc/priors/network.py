@@ -1,4 +1,5 @@
-"""The neural-network prior (SPEC section 4): a trained dynamics network
+"""The neural-network prior (docs/method.md, "Priors as NIW parameters"): a
+trained dynamics network
 (:mod:`adaptmpc.priors.dynamics_net`, saved as TorchScript) linearised at every
 step. torch is imported when a prior is loaded."""
 
@@ -28,8 +29,8 @@ def _core_network(module: Any, dx: int, du: int, activation: str) -> Any:
 
 
 class NetworkPrior(LinearisedPrior):
-    """A neural-network dynamics model as the prior (SPEC section 4): at
-    every step the network is linearised at the current (x_t, u_t) (network
+    """A neural-network dynamics model as the prior (docs/method.md): at every
+    step the network is linearised at the current (x_t, u_t) (network
     #2 also reads x_{t-1}, u_{t-1}), x' ~ f + J ([x; u] - [x_t; u_t]), and
 
         mu_bar    = [x_t; u_t; f],

@@ -1,0 +1,382 @@
+"""The published results: one line per episode behind every table the
+documentation shows, and the tables rendered from those lines.
+
+An evaluation's records (``OUT/episodes.jsonl``) hold everything about an
+episode, per-step traces included: tens of megabytes for a table. What a
+table needs of them is one line per episode, which ``adaptmpc results
+summarize`` writes as CSV under ``results/`` of the repository:
+
+    method,task,seed,success,final_distance,time_to_success,task_spec,prior,robot,target_error,adaptmpc
+
+(``final_distance`` in metres, ``time_to_success`` in seconds or empty,
+``task_spec``/``prior``/``robot`` the records' fingerprints, empty where a
+record has none: the package's arm has no robot fingerprint). ``adaptmpc
+results render`` rewrites every table of the README and of ``docs/`` between
+its markers, ``<!-- results:NAME -->`` and ``<!-- /results:NAME -->``, and
+the rates files the demo prints (``measured_rates*.json``) from those files
+alone; ``--check`` changes nothing and fails when a file differs from what
+the summaries give (the test suite runs it). A figure of a table therefore
+lives in one place, its summary, and the command that made the episodes is
+printed with the table.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import re
+import statistics
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from adaptmpc.envs.specs import NEW_TASKS, TASKS
+from adaptmpc.experiments.records import Record, Tally
+
+COLUMNS = ("method", "task", "seed", "success", "final_distance", "time_to_success", "task_spec", "prior",
+           "robot", "target_error", "adaptmpc")
+_FINGERPRINT = re.compile(r"[0-9A-Za-z:_.+-]*")
+
+
+@dataclass(frozen=True)
+class Episode:
+    """One line of a summary: what a table needs of an episode's record."""
+
+    method: str
+    task: str
+    seed: int
+    success: bool
+    final_distance: float
+    time_to_success: float | None
+    task_spec: str = ""
+    prior: str = ""
+    robot: str = ""
+    target_error: float = 0.0
+    adaptmpc: str = ""
+
+    def row(self) -> list[str]:
+        return [self.method, self.task, str(self.seed), str(int(self.success)), f"{self.final_distance:.6f}",
+                "" if self.time_to_success is None else f"{self.time_to_success:.2f}", self.task_spec,
+                self.prior, self.robot, f"{self.target_error:g}", self.adaptmpc]
+
+
+def episode_of(record: Record) -> Episode:
+    """The summary line of one (already validated) record."""
+    tts = record.get("time_to_success")
+    return Episode(
+        method=str(record["method"]), task=str(record["task"]), seed=int(record["seed"]),
+        success=bool(record["success"]), final_distance=float(record["final_distance"]),
+        time_to_success=None if tts is None else float(tts),
+        task_spec=str(record.get("task_spec") or ""), prior=str(record.get("prior") or ""),
+        robot=str(record.get("robot") or ""), target_error=float(record.get("target_error") or 0.0),
+        adaptmpc=str((record.get("versions") or {}).get("adaptmpc", "")))
+
+
+def write_summary(episodes: Iterable[Episode], path: Path) -> int:
+    """Writes the episodes as CSV, sorted by (method, task, target error,
+    seed); returns how many."""
+    rows = sorted(episodes, key=lambda e: (e.method, e.task, e.target_error, e.seed))
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(COLUMNS)
+    writer.writerows(e.row() for e in rows)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(buffer.getvalue())
+    return len(rows)
+
+
+def read_summary(path: Path) -> list[Episode]:
+    """The episodes of a summary file. A file that is not one (another header,
+    a line of the wrong length, a value that does not parse, an episode listed
+    twice) is refused with a ``ValueError`` naming the file and the line."""
+    text = path.read_text()
+    lines = list(csv.reader(io.StringIO(text)))
+    if not lines or tuple(lines[0]) != COLUMNS:
+        raise ValueError(f"{path}: not a results summary (the first line must be {','.join(COLUMNS)})")
+    out: list[Episode] = []
+    seen: set[tuple[str, str, float, int]] = set()
+    for number, cells in enumerate(lines[1:], start=2):
+        where = f"{path}, line {number}"
+        if len(cells) != len(COLUMNS):
+            raise ValueError(f"{where}: {len(cells)} fields, expected {len(COLUMNS)}")
+        method, task, seed, success, dist, tts, spec, prior, robot, error, version = cells
+        try:
+            ep = Episode(method=method, task=task, seed=int(seed), success={"0": False, "1": True}[success],
+                         final_distance=float(dist), time_to_success=None if tts == "" else float(tts),
+                         task_spec=spec, prior=prior, robot=robot, target_error=float(error), adaptmpc=version)
+        except (KeyError, ValueError):
+            raise ValueError(f"{where}: a field does not parse (seed an integer, success 0 or 1, "
+                             f"distances and times numbers): {','.join(cells)}") from None
+        if not method or not task or ep.seed < 0 or not math.isfinite(ep.final_distance) or ep.final_distance < 0 \
+                or (ep.time_to_success is not None and not (ep.success and ep.time_to_success >= 0)) \
+                or not all(_FINGERPRINT.fullmatch(v) for v in (spec, prior, robot, version)):
+            raise ValueError(f"{where}: not a valid episode (a method and task, a seed >= 0, a finite distance "
+                             f">= 0, a time to success only for a success): {','.join(cells)}")
+        key = (method, task, ep.target_error, ep.seed)
+        if key in seen:
+            raise ValueError(f"{where}: the episode {method} / {task} / seed {ep.seed} is listed twice")
+        seen.add(key)
+        out.append(ep)
+    return out
+
+
+def counts_of(episodes: Iterable[Episode]) -> Tally:
+    """{method: {task: [successes, episodes]}}."""
+    out: Tally = {}
+    for e in episodes:
+        cell = out.setdefault(e.method, {}).setdefault(e.task, [0, 0])
+        cell[0] += int(e.success)
+        cell[1] += 1
+    return out
+
+
+# --- the published tables ---------------------------------------------------
+
+
+@dataclass(frozen=True)
+class PublishedTable:
+    """A table of the documentation: which episodes it shows (its summary
+    file, methods, tasks and seeds), how it is rendered, and the command that
+    made its episodes.
+
+    ``seeds`` applies to every method but those in ``seeds_of`` (the oracle
+    of a slow robot may run fewer). ``robot`` keeps only one robot's
+    episodes ("" the package's arm). ``rates``, if set, is the rates file of
+    the demo (relative to ``adaptmpc/experiments/``) that the render writes
+    from the same episodes."""
+
+    name: str
+    source: str
+    kind: str
+    methods: tuple[str, ...]
+    tasks: tuple[str, ...]
+    command: str
+    seeds: tuple[int, ...] = tuple(range(25))
+    seeds_of: Mapping[str, tuple[int, ...]] = field(default_factory=dict)
+    robot: str = ""
+    target_errors: tuple[float, ...] = (0.0,)
+    rates: str | None = None
+
+    def seeds_for(self, method: str) -> tuple[int, ...]:
+        return self.seeds_of.get(method, self.seeds)
+
+    def selects(self, e: Episode) -> bool:
+        return (e.method in self.methods and e.task in self.tasks and e.seed in self.seeds_for(e.method)
+                and e.robot == self.robot and e.target_error in self.target_errors)
+
+
+# The rows of Table I as published: the registry's table methods and the
+# project's variants of them (bench/research/variants.toml), in this order.
+ARM_TABLE_METHODS = ("adapt-linear", "adapt-gmm", "nn2-only", "adapt-nn1", "adapt-nn2", "adapt-nn2-honest",
+                     "adapt-nn2-honest-along-plan", "ours-adapt-nn2", "ours-nn2-only", "nn2s-only",
+                     "adapt-nn2s-honest-along-plan", "gp-only", "adapt-gp", "adapt-gp-honest", "oracle")
+UR5E = "8b42ec852b8fbcaa"  # examples/robots/ur5e.toml's fingerprint
+UR5E_METHODS = ("ours-adapt-nn2", "ours-nn2-only", "offset-free", "adapt-nn2", "oracle")
+SHIFT_METHODS = ("ours-adapt-nn2", "ours-nn2-only", "offset-free", "oracle")
+ROBUSTNESS_METHODS = ("nn2-only", "adapt-nn2", "ours-nn2-only", "ours-adapt-nn2")
+ROBUSTNESS_OFFSETS = (0.005, 0.01, 0.015)
+PAYLOAD_MASSES = ("0", "1", "2", "3")
+
+TABLES: dict[str, PublishedTable] = {t.name: t for t in (
+    PublishedTable(
+        "arm-table", "arm-table.csv", "paper", ARM_TABLE_METHODS, TASKS,
+        "adaptmpc table --seeds 0-24 --out runs/table --workers 2 --variants bench/research/variants.toml "
+        "--methods " + ",".join(ARM_TABLE_METHODS),
+        rates="measured_rates.json"),
+    PublishedTable(
+        "arm-new-tasks", "arm-new-tasks.csv", "new", ("ours-adapt-nn2", "ours-nn2-only", "adapt-nn2", "nn2-only",
+                                                       "oracle"), NEW_TASKS,
+        "adaptmpc table --suite new --seeds 0-24 --out runs/table-new --workers 2",
+        rates="measured_rates_new.json"),
+    PublishedTable(
+        "arm-robustness", "arm-robustness.csv", "robustness", ROBUSTNESS_METHODS, TASKS,
+        "adaptmpc robustness --offsets 0.005,0.01,0.015 --seeds 0-24 --out runs/robust --workers 2",
+        target_errors=ROBUSTNESS_OFFSETS),
+    PublishedTable(
+        "arm-payload", "arm-payload.csv", "tasks", SHIFT_METHODS, tuple(f"{t}-1.5kg" for t in TASKS),
+        "adaptmpc eval --method M --task $(ls examples/tasks/payload/*-1.5kg.toml | paste -sd,) --seeds 0-24 "
+        "--out runs/payload-1.5kg --workers 2  # for each method M"),
+    PublishedTable(
+        "ur5e-table", "ur5e-table.csv", "tasks", UR5E_METHODS, TASKS,
+        "adaptmpc eval --robot examples/robots/ur5e.toml --method M --task all --seeds 0-24 --priors priors-ur5e "
+        "--out runs/ur5e --workers 2  # for each method M",
+        robot=UR5E, rates=f"measured_rates_robots/{UR5E}.json"),
+    PublishedTable(
+        "ur5e-payload", "ur5e-payload.csv", "payload", SHIFT_METHODS,
+        tuple(t if m == "0" else f"{t}-{m}kg" for m in PAYLOAD_MASSES for t in TASKS),
+        "python bench/bench_shifts.py --robot examples/robots/ur5e.toml --priors priors-ur5e "
+        "--out runs/ur5e-shifts --seeds 0-24 --oracle-seeds 0-4 --workers 2",
+        seeds_of={"oracle": tuple(range(5))}, robot=UR5E),
+)}
+
+
+def _median_time(episodes: Sequence[Episode]) -> str:
+    times = [e.time_to_success for e in episodes if e.success and e.time_to_success is not None]
+    return f", {statistics.median(times):.1f} s" if times else ""
+
+
+def _tasks_table(counts: Tally, methods: Sequence[str], tasks: Sequence[str], label: Callable[[str], str]) -> str:
+    lines = ["| method | " + " | ".join(tasks) + " | total |", "|" + "---|" * (len(tasks) + 2)]
+    for m in methods:
+        per = [counts.get(m, {}).get(t, [0, 0]) for t in tasks]
+        lines.append(f"| {label(m)} | " + " | ".join(f"{k}/{n}" for k, n in per)
+                     + f" | {sum(c[0] for c in per)}/{sum(c[1] for c in per)} |")
+    return "\n".join(lines) + "\n"
+
+
+def _payload_table(table: PublishedTable, episodes: Sequence[Episode]) -> str:
+    lines = ["| payload | " + " | ".join(f"`{m}`" for m in table.methods) + " |",
+             "|---|" + "---|" * len(table.methods)]
+    for mass in PAYLOAD_MASSES:
+        names = {t if mass == "0" else f"{t}-{mass}kg" for t in TASKS}
+        cells = []
+        for m in table.methods:
+            mine = [e for e in episodes if e.method == m and e.task in names]
+            cells.append(f"{sum(e.success for e in mine)}/{len(mine)}{_median_time(mine)}")
+        lines.append(f"| {mass} kg | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def _headline(arm: Sequence[Episode], robot: Sequence[Episode]) -> str:
+    """The README's first table: the paper's method, the shipped variant,
+    its twin and the oracle on the package's arm (beside the paper's Table I)
+    and on the UR5e."""
+    from adaptmpc.experiments.table import _paper
+
+    rows = (("the paper's method", "adapt-nn2"), ("shipped variant", "ours-adapt-nn2"),
+            ("its twin, without adaptation", "ours-nn2-only"), ("oracle (the simulator's model)", "oracle"))
+    arm_c, robot_c = counts_of(arm), counts_of(robot)
+
+    def total(c: Tally, m: str) -> str:
+        k, n = (sum(v[i] for v in c.get(m, {}).values()) for i in (0, 1))
+        return f"{k}/{n}" if n else "—"
+
+    lines = ["| method | paper, Table I | the package's arm | Menagerie's UR5e |", "|---|---|---|---|"]
+    for what, m in rows:
+        paper = _paper(m)
+        lines.append(f"| {what} (`{m}`) | {'—' if paper is None else f'{sum(paper)}/100'} | {total(arm_c, m)} "
+                     f"| {total(robot_c, m)} |")
+    return "\n".join(lines) + "\n"
+
+
+def render_table(table: PublishedTable, episodes: Sequence[Episode]) -> str:
+    """The markdown of one table (its rows, then the line that says where its
+    episodes come from)."""
+    from adaptmpc.experiments.table import _label, render_markdown, render_robot_markdown
+
+    chosen = [e for e in episodes if table.selects(e)]
+    counts = counts_of(chosen)
+    if table.kind == "paper":
+        body = render_markdown(counts, table.methods)
+    elif table.kind == "new":
+        body = render_robot_markdown(counts, table.methods, tasks=table.tasks)
+    elif table.kind == "tasks":
+        body = _tasks_table(counts, table.methods, table.tasks, _label)
+    elif table.kind == "robustness":
+        from adaptmpc.experiments.table import render_robustness
+
+        by_offset = {err: counts_of(e for e in chosen if e.target_error == err) for err in table.target_errors}
+        body = render_robustness(by_offset, table.methods)
+    elif table.kind == "payload":
+        body = _payload_table(table, chosen)
+    else:
+        raise ValueError(f"table {table.name}: unknown kind {table.kind!r}")
+    return body + f"\n<sub>{len(chosen)} episodes, `results/{table.source}`; made by `{table.command}`</sub>\n"
+
+
+def rates_of(table: PublishedTable, episodes: Sequence[Episode]) -> str:
+    """The demo's rates file of a table (the format of ``adaptmpc table``'s
+    rates.json)."""
+    counts = counts_of(e for e in episodes if table.selects(e))
+    rates = {"seeds": list(table.seeds),
+             "successes": {m: {t: counts[m][t] for t in table.tasks if t in counts[m]}
+                           for m in table.methods if m in counts}}
+    return json.dumps(rates, indent=1) + "\n"
+
+
+_MARKER = re.compile(r"(<!-- results:([a-z0-9-]+) -->\n)(.*?)(<!-- /results:\2 -->)", re.S)
+
+
+def _documents(root: Path) -> list[Path]:
+    files = [root / "README.md"] if (root / "README.md").is_file() else []
+    return files + sorted((root / "docs").rglob("*.md"))
+
+
+def render_all(root: Path) -> dict[Path, str]:
+    """{file: its text with every table rendered}, for the documents with a
+    marker and the rates files, from ``root/results/*.csv``."""
+    from adaptmpc.experiments.variants import use_variants
+
+    results = root / "results"
+    cache: dict[str, list[Episode]] = {}
+
+    def episodes(source: str) -> list[Episode]:
+        if source not in cache:
+            cache[source] = read_summary(results / source)
+        return cache[source]
+
+    variants = root / "bench" / "research" / "variants.toml"
+    use_variants(variants if variants.is_file() else None)  # the labels of the project's variants
+    try:
+        blocks = {name: render_table(t, episodes(t.source)) for name, t in TABLES.items()}
+        arm, ur5e = TABLES["arm-table"], TABLES["ur5e-table"]
+        blocks["headline"] = _headline([e for e in episodes(arm.source) if arm.selects(e)],
+                                       [e for e in episodes(ur5e.source) if ur5e.selects(e)])
+    finally:
+        use_variants(None)
+    out: dict[Path, str] = {}
+    for path in _documents(root):
+        text = path.read_text()
+
+        def fill(match: re.Match[str], where: Path = path) -> str:
+            if match.group(2) not in blocks:
+                raise ValueError(f"{where}: unknown table {match.group(2)!r} (known: {', '.join(sorted(blocks))})")
+            return match.group(1) + blocks[match.group(2)] + match.group(4)
+
+        new = _MARKER.sub(fill, text)
+        if new != text or _MARKER.search(text):
+            out[path] = new
+    package = root / "python" / "adaptmpc" / "experiments"
+    for t in TABLES.values():
+        if t.rates is not None:
+            out[package / t.rates] = rates_of(t, episodes(t.source))
+    return out
+
+
+def stale_files(root: Path) -> list[Path]:
+    """The files whose tables differ from what ``root/results`` gives."""
+    return [p for p, text in render_all(root).items() if not p.is_file() or p.read_text() != text]
+
+
+def write_all(root: Path) -> list[Path]:
+    """Renders every table into its files; returns the files changed."""
+    changed = []
+    for path, text in render_all(root).items():
+        if not path.is_file() or path.read_text() != text:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(text)
+            changed.append(path)
+    return changed
+
+
+def summarize(table: PublishedTable, records: Iterable[Record], out: Path,
+              renamed: Mapping[str, str] | None = None) -> int:
+    """Writes the summary of the records ``table`` shows (each episode once;
+    ``renamed`` maps a method's old ids to its id) to ``out``; returns how
+    many."""
+    import dataclasses
+
+    renamed = renamed or {}
+    chosen: dict[tuple[str, str, float, int], Episode] = {}
+    for r in records:
+        e = episode_of(r)
+        e = dataclasses.replace(e, method=renamed.get(e.method, e.method))
+        if table.selects(e):
+            chosen.setdefault((e.method, e.task, e.target_error, e.seed), e)
+    return write_summary(chosen.values(), out)
+
+
+__all__ = ["COLUMNS", "TABLES", "Episode", "PublishedTable", "counts_of", "episode_of", "read_summary",
+           "render_all", "render_table", "rates_of", "stale_files", "summarize", "write_all", "write_summary"]

@@ -1,0 +1,111 @@
+"""The published results: episode summaries (results/*.csv) and the tables
+rendered from them (adaptmpc.experiments.results, ``adaptmpc results``)."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+
+from adaptmpc.experiments import results as R
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def record(method: str, task: str, seed: int, success: bool, **extra) -> dict:
+    rec = {"method": method, "task": task, "seed": seed, "success": success, "final_distance": 0.01 if success else 0.2,
+           "time_to_success": 2.5 if success else None, "task_spec": "51632691f704e128", "prior": "nn2:ddd5ca733fcae85d",
+           "versions": {"adaptmpc": "0.1.0"}, "target_error": 0.0}
+    rec.update(extra)
+    return rec
+
+
+def test_a_summary_round_trips(tmp_path):
+    eps = [R.episode_of(record("oracle", "insert-cross", s, s % 2 == 0)) for s in range(4)]
+    path = tmp_path / "s.csv"
+    assert R.write_summary(reversed(eps), path) == 4
+    assert R.read_summary(path) == sorted(eps, key=lambda e: e.seed)
+    assert R.counts_of(R.read_summary(path)) == {"oracle": {"insert-cross": [2, 4]}}
+
+
+@pytest.mark.parametrize("line, what", [
+    ("oracle,insert-cross,x,1,0.01,2.5,a,b,,0,0.1.0", "does not parse"),
+    ("oracle,insert-cross,0,2,0.01,2.5,a,b,,0,0.1.0", "does not parse"),
+    ("oracle,insert-cross,0,0,0.2,2.5,a,b,,0,0.1.0", "not a valid episode"),  # a time to success for a failure
+    ("oracle,insert-cross,0,1,nan,2.5,a,b,,0,0.1.0", "not a valid episode"),
+    ("oracle,insert-cross,0,1,0.01", "fields, expected"),
+    ("oracle,insert-cross,0,1,0.01,2.5,a b,b,,0,0.1.0", "not a valid episode"),
+])
+def test_a_bad_summary_line_is_refused_naming_the_line(tmp_path, line, what):
+    path = tmp_path / "s.csv"
+    path.write_text(",".join(R.COLUMNS) + "\n" + line + "\n")
+    with pytest.raises(ValueError, match=rf"s\.csv, line 2: .*{what}"):
+        R.read_summary(path)
+
+
+def test_a_summary_refuses_another_header_and_an_episode_twice(tmp_path):
+    path = tmp_path / "s.csv"
+    path.write_text("method,task\n")
+    with pytest.raises(ValueError, match="not a results summary"):
+        R.read_summary(path)
+    line = "oracle,insert-cross,0,1,0.010000,2.50,a,b,,0,0.1.0\n"
+    path.write_text(",".join(R.COLUMNS) + "\n" + line + line)
+    with pytest.raises(ValueError, match="line 3: .*listed twice"):
+        R.read_summary(path)
+
+
+def test_summarize_keeps_what_the_table_shows_once_each(tmp_path):
+    table = R.TABLES["ur5e-payload"]
+    robot = table.robot
+    recs = [record("oracle", "insert-cylinder", 3, True, robot=robot),
+            record("oracle", "insert-cylinder", 3, False, robot=robot),  # the same episode again: the first counts
+            record("oracle", "insert-cylinder", 7, True, robot=robot),   # the oracle's seeds are 0-4 there
+            record("ours-adapt-nn2", "insert-cylinder-2kg", 7, True, robot=robot),
+            record("ours-adapt-nn2", "insert-cylinder-2kg", 8, True),    # another robot (the arm)
+            record("zero", "insert-cylinder", 1, False, robot=robot),    # not one of the table's methods
+            record("adapt-nn2-tvk", "insert-cylinder", 1, True, robot=robot)]  # an old id, renamed
+    out = tmp_path / "p.csv"
+    assert R.summarize(table, recs, out, renamed={"adapt-nn2-tvk": "ours-adapt-nn2"}) == 3
+    eps = R.read_summary(out)
+    assert {(e.method, e.task, e.seed, e.success) for e in eps} == {
+        ("oracle", "insert-cylinder", 3, True), ("ours-adapt-nn2", "insert-cylinder-2kg", 7, True),
+        ("ours-adapt-nn2", "insert-cylinder", 1, True)}
+    text = R.render_table(table, eps)
+    assert "| 2 kg | 1/1, 2.5 s |" in text and "| 0 kg | 1/1, 2.5 s | 0/0 | 0/0 | 1/1, 2.5 s |" in text
+    assert "results/ur5e-payload.csv" in text and "bench_shifts.py" in text
+
+
+def test_the_render_rewrites_only_between_markers_and_check_sees_a_change(tmp_path):
+    root = tmp_path / "repo"
+    shutil.copytree(ROOT / "results", root / "results")
+    shutil.copytree(ROOT / "bench" / "research", root / "bench" / "research")
+    (root / "docs").mkdir()
+    page = root / "docs" / "page.md"
+    page.write_text("before\n<!-- results:ur5e-table -->\nold figures\n<!-- /results:ur5e-table -->\nafter\n")
+    assert page in R.stale_files(root)
+    changed = R.write_all(root)
+    assert page in changed and R.stale_files(root) == []
+    text = page.read_text()
+    assert text.startswith("before\n<!-- results:ur5e-table -->\n| method |") and text.endswith("after\n")
+    assert "old figures" not in text
+    rates = root / "python" / "adaptmpc" / "experiments" / "measured_rates.json"
+    assert rates.is_file()  # the demo's rates come from the same summaries
+    rates.write_text("{}")
+    assert R.stale_files(root) == [rates]
+    page.write_text("<!-- results:no-such-table -->\n<!-- /results:no-such-table -->\n")
+    with pytest.raises(ValueError, match="unknown table 'no-such-table'"):
+        R.render_all(root)
+
+
+def test_the_command_line(tmp_path, capsys):
+    from adaptmpc.experiments.cli import main
+
+    with pytest.raises(SystemExit):
+        main(["results", "summarize", "--root", str(ROOT), "--run", str(tmp_path)])  # no --table
+    assert "--table" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["results", "render", "--root", str(tmp_path)])  # not the repository
+    assert "--root must be the repository's root" in capsys.readouterr().err
+    assert main(["results", "render", "--check", "--root", str(ROOT)]) == 0
+    assert "every table equals" in capsys.readouterr().out
