@@ -32,8 +32,10 @@ def test_a_summary_round_trips(tmp_path):
 @pytest.mark.parametrize("line, what", [
     ("oracle,insert-cross,x,1,0.01,2.5,a,b,,0,0.1.0", "does not parse"),
     ("oracle,insert-cross,0,2,0.01,2.5,a,b,,0,0.1.0", "does not parse"),
-    ("oracle,insert-cross,0,0,0.2,2.5,a,b,,0,0.1.0", "not a valid episode"),  # a time to success for a failure
     ("oracle,insert-cross,0,1,nan,2.5,a,b,,0,0.1.0", "not a valid episode"),
+    ("oracle,insert-cross,0,1,0.01,inf,a,b,,0,0.1.0", "not a valid episode"),
+    ("oracle,insert-cross,0,1,0.01,2.5,a,b,,nan,0.1.0", "not a valid episode"),
+    ("oracle,insert-cross,+0,1,0.01,2.5,a,b,,0,0.1.0", "not a valid episode"),
     ("oracle,insert-cross,0,1,0.01", "fields, expected"),
     ("oracle,insert-cross,0,1,0.01,2.5,a b,b,,0,0.1.0", "not a valid episode"),
 ])
@@ -41,6 +43,23 @@ def test_a_bad_summary_line_is_refused_naming_the_line(tmp_path, line, what):
     path = tmp_path / "s.csv"
     path.write_text(",".join(R.COLUMNS) + "\n" + line + "\n")
     with pytest.raises(ValueError, match=rf"s\.csv, line 2: .*{what}"):
+        R.read_summary(path)
+
+
+def test_a_failed_episode_may_have_been_within_the_threshold_once(tmp_path):
+    path = tmp_path / "s.csv"
+    path.write_text(",".join(R.COLUMNS) + "\nadapt-nn2,block-stack,19,0,0.134935,1.00,a,b,,0,0.1.0\n")
+    (ep,) = R.read_summary(path)
+    assert not ep.success and ep.time_to_success == 1.0
+
+
+def test_a_summary_that_is_not_text_is_refused_naming_it(tmp_path):
+    path = tmp_path / "s.csv"
+    path.write_bytes(",".join(R.COLUMNS).encode() + b"\n\xff\xfe\n")
+    with pytest.raises(ValueError, match=r"s\.csv: not a results summary"):
+        R.read_summary(path)
+    path.write_text(",".join(R.COLUMNS) + "\n" + "x" * 200_000 + "\n")
+    with pytest.raises(ValueError, match=r"s\.csv: not a results summary"):
         R.read_summary(path)
 
 
@@ -59,7 +78,7 @@ def test_summarize_keeps_what_the_table_shows_once_each(tmp_path):
     table = R.TABLES["ur5e-payload"]
     robot = table.robot
     recs = [record("oracle", "insert-cylinder", 3, True, robot=robot),
-            record("oracle", "insert-cylinder", 3, False, robot=robot),  # the same episode again: the first counts
+            record("oracle", "insert-cylinder", 3, True, robot=robot),   # the same episode again (another run): once
             record("oracle", "insert-cylinder", 7, True, robot=robot),   # the oracle's seeds are 0-4 there
             record("ours-adapt-nn2", "insert-cylinder-2kg", 7, True, robot=robot),
             record("ours-adapt-nn2", "insert-cylinder-2kg", 8, True),    # another robot (the arm)
@@ -71,6 +90,12 @@ def test_summarize_keeps_what_the_table_shows_once_each(tmp_path):
     assert {(e.method, e.task, e.seed, e.success) for e in eps} == {
         ("oracle", "insert-cylinder", 3, True), ("ours-adapt-nn2", "insert-cylinder-2kg", 7, True),
         ("ours-adapt-nn2", "insert-cylinder", 1, True)}
+    with pytest.raises(ValueError, match="no episode of the table ur5e-payload"):
+        R.summarize(table, [record("zero", "insert-cylinder", 1, False, robot=robot)], tmp_path / "none.csv")
+    assert not (tmp_path / "none.csv").exists()
+    with pytest.raises(ValueError, match="two records of oracle on insert-cylinder, seed 3, differ"):
+        R.summarize(table, [record("oracle", "insert-cylinder", 3, True, robot=robot),
+                            record("oracle", "insert-cylinder", 3, True, robot=robot, prior="other")], out)
     text = R.render_table(table, eps)
     assert "| 2 kg | 1/1, 2.5 s |" in text and "| 0 kg | 1/1, 2.5 s | 0/0 | 0/0 | 1/1, 2.5 s |" in text
     assert "results/ur5e-payload.csv" in text and "bench_shifts.py" in text
@@ -78,6 +103,7 @@ def test_summarize_keeps_what_the_table_shows_once_each(tmp_path):
 
 def test_the_render_rewrites_only_between_markers_and_check_sees_a_change(tmp_path):
     root = tmp_path / "repo"
+    (root / "python" / "adaptmpc" / "experiments").mkdir(parents=True)
     shutil.copytree(ROOT / "results", root / "results")
     shutil.copytree(ROOT / "bench" / "research", root / "bench" / "research")
     (root / "docs").mkdir()
@@ -95,6 +121,19 @@ def test_the_render_rewrites_only_between_markers_and_check_sees_a_change(tmp_pa
     assert R.stale_files(root) == [rates]
     page.write_text("<!-- results:no-such-table -->\n<!-- /results:no-such-table -->\n")
     with pytest.raises(ValueError, match="unknown table 'no-such-table'"):
+        R.render_all(root)
+    for text, what in (("<!-- results:ur5e-table -->\n", "never closed"),
+                       ("<!-- results:ur5e-table -->\n<!-- results:headline -->\n<!-- /results:headline -->\n"
+                        "<!-- /results:ur5e-table -->\n", "inside the table 'ur5e-table'"),
+                       ("<!-- /results:headline -->\n", "closes no open table"),
+                       ("<!--results:headline-->\n<!-- /results:headline -->\n", "must read"),
+                       ("<!-- results:Headline -->\n<!-- /results:Headline -->\n", "must read")):
+        page.write_text(text)
+        with pytest.raises(ValueError, match=what):
+            R.render_all(root)
+    (root / "results" / "ur5e-table.csv").unlink()
+    page.write_text("")
+    with pytest.raises(ValueError, match="ur5e-table.csv is missing: make its episodes"):
         R.render_all(root)
 
 

@@ -34,7 +34,8 @@ class ForgettingOptions:
 
     Attributes:
         eta0, nu0: the paper's 8 and 1 (for the paper's order; see
-            :data:`FIXED_FORGETTING` for eta0 with honest predictions).
+            :data:`~adaptmpc.experiments.methods.HONEST_FORGETTING` for
+            eta0 with honest predictions).
         beta_bounds: the paper gives none; [0.1, 0.99] keeps at least a tenth
             of the old statistics and forgets at least 1 % per step.
         n_bounds: N is the weight of the empirical moments against the

@@ -485,15 +485,17 @@ def _results(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     from adaptmpc.experiments import results
 
     root = args.root.resolve()
-    if not (root / "results").is_dir():
-        parser.error(f"--root must be the repository's root (with a results/ folder), got {args.root}")
+    if not (root / "results").is_dir() or not (root / "python" / "adaptmpc" / "experiments").is_dir():
+        parser.error(f"--root must be the repository's root (with results/ and python/adaptmpc/), got {args.root}")
     if args.action == "summarize":
         if args.table is None or args.run is None:
             parser.error("results summarize needs --table NAME and --run FOLDER")
+        if args.check:
+            parser.error("--check is for 'results render'")
         if args.table not in results.TABLES:
             parser.error(f"--table must be one of {', '.join(results.TABLES)}, got {args.table!r}")
         from adaptmpc.experiments.methods import aliases_of, known_methods
-        from adaptmpc.experiments.records import read_records, records_path
+        from adaptmpc.experiments.records import RecordsInUseError, being_written, read_records, records_path
         from adaptmpc.experiments.variants import use_variants
 
         table = results.TABLES[args.table]
@@ -501,6 +503,8 @@ def _results(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         for path in paths:
             if not path.is_file():
                 parser.error(f"--run: no records at {path}")
+            if being_written(path):
+                raise RecordsInUseError(f"{path} is being written by an evaluation: summarize it when it is done")
         use_variants(root / "bench" / "research" / "variants.toml")
         try:
             renamed = aliases_of(known_methods())

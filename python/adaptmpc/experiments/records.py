@@ -390,6 +390,23 @@ class RecordLog:
                     self._lock = None
 
 
+def being_written(path: Path) -> bool:
+    """Whether an evaluation holds the lock of the records file ``path``
+    (its records are then not yet all there)."""
+    lock = Path(path).with_name(Path(path).name + ".lock")
+    try:
+        fd = os.open(lock, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK)
+    except OSError:
+        return False  # no lock file: nobody writes
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+    except OSError:
+        return True
+    finally:
+        os.close(fd)
+    return False
+
+
 def tally(records: Iterable[Record], seeds: Iterable[int] | None = None,
           renamed: Mapping[str, str] | None = None) -> Tally:
     """{method: {task: [successes, trials]}} over the records (of ``seeds``

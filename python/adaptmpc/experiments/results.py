@@ -91,8 +91,13 @@ def read_summary(path: Path) -> list[Episode]:
     """The episodes of a summary file. A file that is not one (another header,
     a line of the wrong length, a value that does not parse, an episode listed
     twice) is refused with a ``ValueError`` naming the file and the line."""
-    text = path.read_text()
-    lines = list(csv.reader(io.StringIO(text)))
+    try:
+        text = path.read_text(encoding="utf-8")
+        lines = list(csv.reader(io.StringIO(text)))
+    except FileNotFoundError:
+        raise
+    except (UnicodeDecodeError, csv.Error) as err:
+        raise ValueError(f"{path}: not a results summary ({err})") from None
     if not lines or tuple(lines[0]) != COLUMNS:
         raise ValueError(f"{path}: not a results summary (the first line must be {','.join(COLUMNS)})")
     out: list[Episode] = []
@@ -109,11 +114,14 @@ def read_summary(path: Path) -> list[Episode]:
         except (KeyError, ValueError):
             raise ValueError(f"{where}: a field does not parse (seed an integer, success 0 or 1, "
                              f"distances and times numbers): {','.join(cells)}") from None
-        if not method or not task or ep.seed < 0 or not math.isfinite(ep.final_distance) or ep.final_distance < 0 \
-                or (ep.time_to_success is not None and not (ep.success and ep.time_to_success >= 0)) \
-                or not all(_FINGERPRINT.fullmatch(v) for v in (spec, prior, robot, version)):
-            raise ValueError(f"{where}: not a valid episode (a method and task, a seed >= 0, a finite distance "
-                             f">= 0, a time to success only for a success): {','.join(cells)}")
+        # (a failed episode may have a time to success: within the threshold once, then out again)
+        if not method or not task or not seed.isdigit() or not math.isfinite(ep.final_distance) \
+                or ep.final_distance < 0 or not math.isfinite(ep.target_error) or ep.target_error < 0 \
+                or (ep.time_to_success is not None and not (math.isfinite(ep.time_to_success)
+                                                            and ep.time_to_success >= 0)) \
+                or not all(_FINGERPRINT.fullmatch(v) for v in (method, task, spec, prior, robot, version)):
+            raise ValueError(f"{where}: not a valid episode (a method and task, a seed >= 0, finite distances, "
+                             f"target error and time to success >= 0): {','.join(cells)}")
         key = (method, task, ep.target_error, ep.seed)
         if key in seen:
             raise ValueError(f"{where}: the episode {method} / {task} / seed {ep.seed} is listed twice")
@@ -258,7 +266,9 @@ def _headline(arm: Sequence[Episode], robot: Sequence[Episode]) -> str:
         paper = _paper(m)
         lines.append(f"| {what} (`{m}`) | {'—' if paper is None else f'{sum(paper)}/100'} | {total(arm_c, m)} "
                      f"| {total(robot_c, m)} |")
-    return "\n".join(lines) + "\n"
+    arm, ur5e = TABLES["arm-table"], TABLES["ur5e-table"]
+    return ("\n".join(lines) + f"\n\n<sub>From `results/{arm.source}` (made by `{arm.command}`) and "
+            f"`results/{ur5e.source}` (made by `{ur5e.command}`), the tables of docs/results.md.</sub>\n")
 
 
 def render_table(table: PublishedTable, episodes: Sequence[Episode]) -> str:
@@ -267,6 +277,8 @@ def render_table(table: PublishedTable, episodes: Sequence[Episode]) -> str:
     from adaptmpc.experiments.table import _label, render_markdown, render_robot_markdown
 
     chosen = [e for e in episodes if table.selects(e)]
+    if not chosen:
+        raise ValueError(f"results/{table.source} holds no episode of the table {table.name}")
     counts = counts_of(chosen)
     if table.kind == "paper":
         body = render_markdown(counts, table.methods)
@@ -299,6 +311,31 @@ def rates_of(table: PublishedTable, episodes: Sequence[Episode]) -> str:
 _MARKER = re.compile(r"(<!-- results:([a-z0-9-]+) -->\n)(.*?)(<!-- /results:\2 -->)", re.S)
 
 
+_ANY_MARKER = re.compile(r"<!--\s*(/?)\s*results:([^\s>]*)\s*-->")
+
+
+def _check_markers(path: Path, text: str) -> None:
+    """Every marker opens and closes once, in that order, one table at a
+    time, written exactly as ``<!-- results:NAME -->`` on its own line."""
+    open_name: str | None = None
+    for m in _ANY_MARKER.finditer(text):
+        closing, name = m.group(1) == "/", m.group(2)
+        line = text.count("\n", 0, m.start()) + 1
+        exact = f"<!-- {'/' if closing else ''}results:{name} -->"
+        if m.group(0) != exact or not re.fullmatch(r"[a-z0-9-]+", name):
+            raise ValueError(f"{path}, line {line}: a table's marker must read {exact!r}, got {m.group(0)!r}")
+        if not closing and not text.startswith(exact + "\n", m.start()):
+            raise ValueError(f"{path}, line {line}: {exact} must end its line")
+        if not closing and open_name is not None:
+            raise ValueError(f"{path}, line {line}: {exact} inside the table {open_name!r} (close it first)")
+        if closing and open_name != name:
+            raise ValueError(f"{path}, line {line}: {exact} closes no open table"
+                             + ("" if open_name is None else f" ({open_name!r} is open)"))
+        open_name = None if closing else name
+    if open_name is not None:
+        raise ValueError(f"{path}: the table {open_name!r} is never closed (<!-- /results:{open_name} -->)")
+
+
 def _documents(root: Path) -> list[Path]:
     files = [root / "README.md"] if (root / "README.md").is_file() else []
     return files + sorted((root / "docs").rglob("*.md"))
@@ -312,9 +349,17 @@ def render_all(root: Path) -> dict[Path, str]:
     results = root / "results"
     cache: dict[str, list[Episode]] = {}
 
+    if not (root / "python" / "adaptmpc" / "experiments").is_dir():
+        raise ValueError(f"{root} is not the repository's root (no python/adaptmpc/experiments/ beside results/)")
+
     def episodes(source: str) -> list[Episode]:
         if source not in cache:
-            cache[source] = read_summary(results / source)
+            path = results / source
+            if not path.is_file():
+                table = next(t for t in TABLES.values() if t.source == source)
+                raise ValueError(f"{path} is missing: make its episodes ({table.command}), then "
+                                 f"'adaptmpc results summarize --table {table.name} --run FOLDER'")
+            cache[source] = read_summary(path)
         return cache[source]
 
     variants = root / "bench" / "research" / "variants.toml"
@@ -329,6 +374,7 @@ def render_all(root: Path) -> dict[Path, str]:
     out: dict[Path, str] = {}
     for path in _documents(root):
         text = path.read_text()
+        _check_markers(path, text)
 
         def fill(match: re.Match[str], where: Path = path) -> str:
             if match.group(2) not in blocks:
@@ -373,8 +419,16 @@ def summarize(table: PublishedTable, records: Iterable[Record], out: Path,
     for r in records:
         e = episode_of(r)
         e = dataclasses.replace(e, method=renamed.get(e.method, e.method))
-        if table.selects(e):
-            chosen.setdefault((e.method, e.task, e.target_error, e.seed), e)
+        if not table.selects(e):
+            continue
+        key = (e.method, e.task, e.target_error, e.seed)
+        first = chosen.setdefault(key, e)
+        if first != e:
+            raise ValueError(f"two records of {e.method} on {e.task}, seed {e.seed}, differ ({first} against {e}): "
+                             "give the runs of one set-up")
+    if not chosen:
+        raise ValueError(f"no episode of the table {table.name} in the records given (its methods "
+                         f"{', '.join(table.methods)}; its robot {table.robot or 'the package arm'}): nothing written")
     return write_summary(chosen.values(), out)
 
 
