@@ -266,9 +266,9 @@ def _headline(arm: Sequence[Episode], robot: Sequence[Episode]) -> str:
         paper = _paper(m)
         lines.append(f"| {what} (`{m}`) | {'—' if paper is None else f'{sum(paper)}/100'} | {total(arm_c, m)} "
                      f"| {total(robot_c, m)} |")
-    arm, ur5e = TABLES["arm-table"], TABLES["ur5e-table"]
-    return ("\n".join(lines) + f"\n\n<sub>From `results/{arm.source}` (made by `{arm.command}`) and "
-            f"`results/{ur5e.source}` (made by `{ur5e.command}`), the tables of docs/results.md.</sub>\n")
+    on_arm, on_ur5e = TABLES["arm-table"], TABLES["ur5e-table"]
+    return ("\n".join(lines) + f"\n\n<sub>From `results/{on_arm.source}` (made by `{on_arm.command}`) and "
+            f"`results/{on_ur5e.source}` (made by `{on_ur5e.command}`), the tables of docs/results.md.</sub>\n")
 
 
 def render_table(table: PublishedTable, episodes: Sequence[Episode]) -> str:
