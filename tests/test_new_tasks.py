@@ -207,6 +207,87 @@ def test_the_payload_examples_are_the_paper_tasks_with_a_heavy_object(name, mass
     assert prior_task(spec) == name  # its hold-one-out priors, which never saw the task (nor a payload)
 
 
+@pytest.mark.parametrize("name", TASKS)
+def test_the_approach_examples_are_the_paper_tasks_with_a_pre_insertion_pose(name):
+    from adaptmpc.envs.taskfile import task_digest
+    from adaptmpc.experiments.prior_cache import prior_task
+
+    spec = load_task(EXAMPLES / "approach" / f"{name}-approach.toml")
+    assert spec == TASKS_SPECS[name].replace(name=f"{name}-approach", approach_height=0.12, approach_tolerance=0.002)
+    assert prior_task(spec) == name
+    # the new fields' defaults leave every earlier task's fingerprint (and so its records) as it was
+    assert task_digest(TASKS_SPECS["insert-cylinder"]) == "51632691f704e128"
+
+
+@pytest.mark.parametrize("field, value", [("approach_height", -0.01), ("approach_height", 0.5),
+                                          ("approach_height", float("nan")), ("approach_tolerance", 0.0),
+                                          ("approach_tolerance", 0.05)])
+def test_a_bad_approach_is_refused_naming_the_field(field, value):
+    with pytest.raises(ValueError, match=field):
+        TASKS_SPECS["insert-cylinder"].replace(**{field: value})
+
+
+class _Recorder:
+    """A controller that records what it is asked."""
+
+    def __init__(self):
+        self.resets, self.acts = 0, 0
+
+    def reset(self, x0, *, seed=None):
+        self.resets += 1
+
+    def act(self, x):
+        self.acts += 1
+        return np.zeros(7)
+
+
+def test_the_approach_aims_above_the_targets_until_lined_up_then_at_them():
+    from adaptmpc.envs.env import task_cost
+    from adaptmpc.experiments.methods import Approach
+
+    env = make(TASKS_SPECS["insert-cylinder"].replace(name="insert-cylinder-approach", approach_height=0.1,
+                                                      approach_tolerance=0.002))
+    x, _ = env.reset(seed=0)
+    cost, inner = task_cost(env), _Recorder()
+    ctrl = Approach(inner, env, cost)
+    ctrl.reset(x, seed=1)
+    assert inner.resets == 1
+
+    def at(points):
+        y = x.copy()
+        y[env.points_slice] = np.asarray(points).ravel()
+        return y
+
+    above = env.approach_targets()
+    assert np.allclose(above - env.targets_given, [0.0, 0.0, 0.1])
+    assert cost.distance(at(above)) == pytest.approx(0.0, abs=1e-12)  # the plan aims above the seat
+    off = above + np.array([0.003, 0.0, 0.0])                         # 3 mm to the side: not lined up
+    ctrl.act(at(off))
+    assert not ctrl.descending and cost.distance(at(above)) == pytest.approx(0.0, abs=1e-12)
+    ctrl.act(at(above + np.array([0.0015, 0.0, 0.05])))                # within 2 mm in x and y, at any height
+    assert ctrl.descending and cost.distance(at(env.targets_given)) == pytest.approx(0.0, abs=1e-12)
+    ctrl.act(at(off))                                                  # the phase does not return
+    assert ctrl.descending and cost.distance(at(env.targets_given)) == pytest.approx(0.0, abs=1e-12)
+    assert inner.acts == 3
+    ctrl.reset(x, seed=2)                                              # a new episode approaches again
+    assert not ctrl.descending and cost.distance(at(above)) == pytest.approx(0.0, abs=1e-12)
+
+
+def test_only_a_task_with_an_approach_gets_one():
+    from adaptmpc.experiments.methods import Approach, make_controller
+
+    plain = make("insert-cylinder")
+    assert not isinstance(make_controller("ours-nn2-only", plain), Approach)
+    assert not isinstance(make_controller("oracle", plain), Approach)
+    staged = make(load_task(EXAMPLES / "approach" / "insert-cylinder-approach.toml"))
+    for method in ("ours-nn2-only", "oracle"):
+        ctrl = make_controller(method, staged)
+        assert isinstance(ctrl, Approach)
+        x, _ = staged.reset(seed=0)
+        ctrl.reset(x, seed=0)
+        assert np.isfinite(np.asarray(ctrl.act(x))).all()
+
+
 def test_a_minimal_task_file_takes_the_defaults_and_its_stem(tmp_path):
     path = tmp_path / "my-peg.toml"
     path.write_text('kind = "insert"\nobject_shape = "cylinder"\nfixture_shape = "round_hole"\nhalf_width = 0.02\n'

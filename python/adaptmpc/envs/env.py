@@ -300,6 +300,21 @@ class ArmTaskEnv(gymnasium.Env):
         self.targets_given = self.targets_true.copy()
         self._renderer: mujoco.Renderer | None = None
 
+    # --------------------------------------------------------------- approach
+
+    def approach_targets(self) -> np.ndarray:
+        """The points' targets of the approach phase: the given targets raised
+        by the task's ``approach_height`` (:class:`~adaptmpc.envs.TaskSpec`)."""
+        raised: np.ndarray = self.targets_given + np.array([0.0, 0.0, self.task.approach_height])
+        return raised
+
+    def lined_up(self, x: np.ndarray) -> bool:
+        """Whether every point of state ``x`` is within the task's
+        ``approach_tolerance`` of its given target in x and y."""
+        points = np.asarray(x, dtype=float)[self.points_slice].reshape(3, 3)
+        lateral = np.linalg.norm((points - self.targets_given)[:, :2], axis=1)
+        return bool(lateral.max() <= self.task.approach_tolerance)
+
     # ------------------------------------------------------------------ state
 
     def state(self) -> np.ndarray:

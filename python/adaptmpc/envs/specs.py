@@ -148,6 +148,17 @@ class TaskSpec:
             links stay gravity-compensated (the PR2's counterbalance): an
             unknown payload, which no prior trained on massless objects
             knows.
+        approach_height: a pre-insertion pose (m; 0: none, the paper's
+            tasks). When above 0, the controllers of
+            :mod:`adaptmpc.experiments.methods` first aim the points this far
+            above their targets, and the targets themselves once every
+            point is within ``approach_tolerance`` of its target in x and y
+            (the phase does not return). On a stiff position-servo robot the
+            object otherwise meets the fixture's top before it is lined up,
+            and friction holds it there (docs/notebook.md, 2026-12-17).
+        approach_tolerance: how closely (m, in x and y) the points must be
+            lined up before the descent; within the clearance, so that the
+            object does not land on the rim.
     """
 
     name: str
@@ -170,6 +181,8 @@ class TaskSpec:
     pin_offset: float = 0.04
     chamfer: float = 0.0
     object_mass: float = 0.0
+    approach_height: float = 0.0
+    approach_tolerance: float = 0.002
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
@@ -211,6 +224,10 @@ class TaskSpec:
             raise ValueError(f"chamfer must be 0 or in [{MIN_LENGTH:g}, min(0.02, depth / 2)] m, got {self.chamfer!r}")
         if not 0 <= _real("object_mass", self.object_mass) <= 5.0:
             raise ValueError(f"object_mass must be in [0, 5] kg, got {self.object_mass!r}")
+        if not 0 <= _real("approach_height", self.approach_height) <= 0.3:
+            raise ValueError(f"approach_height must be in [0, 0.3] m (0: no approach), got {self.approach_height!r}")
+        if not MIN_LENGTH <= _real("approach_tolerance", self.approach_tolerance) <= 0.02:
+            raise ValueError(f"approach_tolerance must be in [{MIN_LENGTH:g}, 0.02] m, got {self.approach_tolerance!r}")
         if self.chamfer > 0 and self.fixture_shape != "square_hole":
             raise ValueError(f"chamfer is for fixture_shape 'square_hole' only, got {self.fixture_shape!r}")
         if self.object_shape == "two_pin_plate" and self.pin_offset < self.half_width + self.clearance + 0.012:

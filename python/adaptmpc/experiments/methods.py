@@ -23,11 +23,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+import numpy as np
 from numpy.typing import ArrayLike
 
 from adaptmpc.controllers.adaptive import AdaptiveOptions, _not_options
 from adaptmpc.controllers.base import Controller, ZeroController
-from adaptmpc.core import FloatArray, ForgettingOptions
+from adaptmpc.core import EndEffectorCost, FloatArray, ForgettingOptions
 from adaptmpc.experiments.prior_cache import FITTED_PRIORS, PRIOR_KINDS, load_prior, prior_task
 
 if TYPE_CHECKING:
@@ -128,16 +129,46 @@ class TaskAdaptiveMPC:
         return list(self.mpc.records)
 
 
+class Approach:
+    """A controller of ``env`` through the task's approach
+    (``TaskSpec.approach_height`` above 0): each episode starts with the
+    plan's targets raised by that height, and the true targets take over,
+    for the rest of the episode, at the first state whose points are lined
+    up with them within ``approach_tolerance`` (x and y). ``cost`` is the
+    cost the controller plans with; its targets are the only thing changed."""
+
+    def __init__(self, controller: Controller, env: ArmTaskEnv, cost: EndEffectorCost) -> None:
+        self.controller, self.env, self.cost = controller, env, cost
+        self.descending = False
+
+    def reset(self, x0: FloatArray, *, seed: int | None = None) -> None:
+        self.controller.reset(x0, seed=seed)  # the environment's targets for the episode
+        self.descending = False
+        self.cost.set_targets(self.env.approach_targets())
+
+    def act(self, x: FloatArray) -> ArrayLike:
+        if not self.descending and self.env.lined_up(np.asarray(x)):
+            self.descending = True
+            self.cost.set_targets(self.env.targets_given)
+        return self.controller.act(x)
+
+    @property
+    def records(self) -> list[object]:
+        return list(getattr(self.controller, "records", []))
+
+
 def _adaptive(method: Method, env: ArmTaskEnv, sources: PriorSources) -> Controller:
     assert method.prior is not None and method.options is not None
     prior = load_prior(method.prior, prior_task(env.task), sources.data, sources.priors)
-    return TaskAdaptiveMPC(env, prior, method.options)
+    controller = TaskAdaptiveMPC(env, prior, method.options)
+    return Approach(controller, env, controller.mpc.planner.cost) if env.task.approach_height > 0 else controller
 
 
 def _oracle(method: Method, env: ArmTaskEnv, sources: PriorSources) -> Controller:
     from adaptmpc.controllers.oracle import OracleMPC
 
-    return OracleMPC(env)
+    controller = OracleMPC(env)
+    return Approach(controller, env, controller.planner.cost) if env.task.approach_height > 0 else controller
 
 
 def _zero(method: Method, env: ArmTaskEnv, sources: PriorSources) -> Controller:
@@ -267,5 +298,5 @@ def make_controller(name: str | Method, env: ArmTaskEnv, data: Path | None = Non
                                               None if priors is None else Path(priors)))
 
 
-__all__ = ["GROUPS", "HONEST_FORGETTING", "METHODS", "OFFSET_FREE", "OURS", "OURS_TWIN", "TABLE_METHODS", "Method", "PriorSources",
+__all__ = ["GROUPS", "Approach", "HONEST_FORGETTING", "METHODS", "OFFSET_FREE", "OURS", "OURS_TWIN", "TABLE_METHODS", "Method", "PriorSources",
            "TaskAdaptiveMPC", "aliases_of", "canonical", "exploration_for", "known_methods", "make_controller", "method"]

@@ -212,6 +212,11 @@ TABLES: dict[str, PublishedTable] = {t.name: t for t in (
         "--out runs/ur5e --workers 2  # for each method M",
         robot=UR5E, rates=f"measured_rates_robots/{UR5E}.json"),
     PublishedTable(
+        "ur5e-approach", "ur5e-approach.csv", "tasks", UR5E_METHODS, tuple(f"{t}-approach" for t in TASKS),
+        "adaptmpc eval --robot examples/robots/ur5e.toml --method M --task $(ls examples/tasks/approach/*.toml | "
+        "paste -sd,) --seeds 0-24 --priors priors-ur5e --out runs/ur5e-approach --workers 2  # for each method M",
+        robot=UR5E),
+    PublishedTable(
         "ur5e-payload", "ur5e-payload.csv", "payload", SHIFT_METHODS,
         tuple(t if m == "0" else f"{t}-{m}kg" for m in PAYLOAD_MASSES for t in TASKS),
         "python bench/bench_shifts.py --robot examples/robots/ur5e.toml --priors priors-ur5e "
@@ -247,28 +252,32 @@ def _payload_table(table: PublishedTable, episodes: Sequence[Episode]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _headline(arm: Sequence[Episode], robot: Sequence[Episode]) -> str:
+def _headline(arm: Sequence[Episode], payload: Sequence[Episode], robot: Sequence[Episode]) -> str:
     """The README's first table: the paper's method, the shipped variant,
-    its twin and the oracle on the package's arm (beside the paper's Table I)
-    and on the UR5e."""
+    its twin, offset-free MPC and the oracle on the package's arm (beside
+    the paper's Table I), on the arm holding a payload, and on the UR5e."""
     from adaptmpc.experiments.table import _paper
 
     rows = (("the paper's method", "adapt-nn2"), ("shipped variant", "ours-adapt-nn2"),
-            ("its twin, without adaptation", "ours-nn2-only"), ("oracle (the simulator's model)", "oracle"))
-    arm_c, robot_c = counts_of(arm), counts_of(robot)
+            ("its twin, without adaptation", "ours-nn2-only"), ("offset-free MPC", "offset-free"),
+            ("oracle (the simulator's model)", "oracle"))
+    counts = [counts_of(arm), counts_of(payload), counts_of(robot)]
 
     def total(c: Tally, m: str) -> str:
         k, n = (sum(v[i] for v in c.get(m, {}).values()) for i in (0, 1))
         return f"{k}/{n}" if n else "—"
 
-    lines = ["| method | paper, Table I | the package's arm | Menagerie's UR5e |", "|---|---|---|---|"]
+    lines = ["| method | paper, Table I | the package's arm | the arm, 1.5 kg payload | Menagerie's UR5e |",
+             "|---|---|---|---|---|"]
     for what, m in rows:
         paper = _paper(m)
-        lines.append(f"| {what} (`{m}`) | {'—' if paper is None else f'{sum(paper)}/100'} | {total(arm_c, m)} "
-                     f"| {total(robot_c, m)} |")
-    on_arm, on_ur5e = TABLES["arm-table"], TABLES["ur5e-table"]
-    return ("\n".join(lines) + f"\n\n<sub>From `results/{on_arm.source}` (made by `{on_arm.command}`) and "
-            f"`results/{on_ur5e.source}` (made by `{on_ur5e.command}`), the tables of docs/results.md.</sub>\n")
+        lines.append(f"| {what} (`{m}`) | {'—' if paper is None else f'{sum(paper)}/100'} | "
+                     + " | ".join(total(c, m) for c in counts) + " |")
+    sources = [TABLES[n] for n in ("arm-table", "arm-payload", "ur5e-table")]
+    methods = ",".join(m for _, m in rows if m != "offset-free")
+    return ("\n".join(lines) + "\n\n<sub>From " + ", ".join(f"`results/{t.source}`" for t in sources)
+            + f" (the tables of docs/results.md): `adaptmpc table --seeds 0-24 --methods {methods} --out runs/table "
+            f"--workers 2`; `{sources[1].command}`; `{sources[2].command}`.</sub>\n")
 
 
 def render_table(table: PublishedTable, episodes: Sequence[Episode]) -> str:
@@ -366,9 +375,9 @@ def render_all(root: Path) -> dict[Path, str]:
     use_variants(variants if variants.is_file() else None)  # the labels of the project's variants
     try:
         blocks = {name: render_table(t, episodes(t.source)) for name, t in TABLES.items()}
-        arm, ur5e = TABLES["arm-table"], TABLES["ur5e-table"]
-        blocks["headline"] = _headline([e for e in episodes(arm.source) if arm.selects(e)],
-                                       [e for e in episodes(ur5e.source) if ur5e.selects(e)])
+        chosen = {n: [e for e in episodes(TABLES[n].source) if TABLES[n].selects(e)]
+                  for n in ("arm-table", "arm-payload", "ur5e-table")}
+        blocks["headline"] = _headline(chosen["arm-table"], chosen["arm-payload"], chosen["ur5e-table"])
     finally:
         use_variants(None)
     out: dict[Path, str] = {}
