@@ -252,32 +252,34 @@ def _payload_table(table: PublishedTable, episodes: Sequence[Episode]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _headline(arm: Sequence[Episode], payload: Sequence[Episode], robot: Sequence[Episode]) -> str:
+def _headline(arm: Sequence[Episode], payload: Sequence[Episode], robot: Sequence[Episode],
+              approach: Sequence[Episode]) -> str:
     """The README's first table: the paper's method, the shipped variant,
     its twin, offset-free MPC and the oracle on the package's arm (beside
-    the paper's Table I), on the arm holding a payload, and on the UR5e."""
+    the paper's Table I), on the arm holding a payload, and on the UR5e
+    (without and with a pre-insertion pose)."""
     from adaptmpc.experiments.table import _paper
 
     rows = (("the paper's method", "adapt-nn2"), ("shipped variant", "ours-adapt-nn2"),
             ("its twin, without adaptation", "ours-nn2-only"), ("offset-free MPC", "offset-free"),
             ("oracle (the simulator's model)", "oracle"))
-    counts = [counts_of(arm), counts_of(payload), counts_of(robot)]
+    counts = [counts_of(arm), counts_of(payload), counts_of(robot), counts_of(approach)]
 
     def total(c: Tally, m: str) -> str:
         k, n = (sum(v[i] for v in c.get(m, {}).values()) for i in (0, 1))
         return f"{k}/{n}" if n else "—"
 
-    lines = ["| method | paper, Table I | the package's arm | the arm, 1.5 kg payload | Menagerie's UR5e |",
-             "|---|---|---|---|---|"]
+    lines = ["| method | paper, Table I | the package's arm | the arm, 1.5 kg payload | Menagerie's UR5e | the UR5e, "
+             "approaching from above |", "|---|---|---|---|---|---|"]
     for what, m in rows:
         paper = _paper(m)
         lines.append(f"| {what} (`{m}`) | {'—' if paper is None else f'{sum(paper)}/100'} | "
                      + " | ".join(total(c, m) for c in counts) + " |")
-    sources = [TABLES[n] for n in ("arm-table", "arm-payload", "ur5e-table")]
+    sources = [TABLES[n] for n in ("arm-table", "arm-payload", "ur5e-table", "ur5e-approach")]
     methods = ",".join(m for _, m in rows if m != "offset-free")
     return ("\n".join(lines) + "\n\n<sub>From " + ", ".join(f"`results/{t.source}`" for t in sources)
             + f" (the tables of docs/results.md): `adaptmpc table --seeds 0-24 --methods {methods} --out runs/table "
-            f"--workers 2`; `{sources[1].command}`; `{sources[2].command}`.</sub>\n")
+            f"--workers 2`; " + "; ".join(f"`{t.command}`" for t in sources[1:]) + ".</sub>\n")
 
 
 def render_table(table: PublishedTable, episodes: Sequence[Episode]) -> str:
@@ -376,8 +378,9 @@ def render_all(root: Path) -> dict[Path, str]:
     try:
         blocks = {name: render_table(t, episodes(t.source)) for name, t in TABLES.items()}
         chosen = {n: [e for e in episodes(TABLES[n].source) if TABLES[n].selects(e)]
-                  for n in ("arm-table", "arm-payload", "ur5e-table")}
-        blocks["headline"] = _headline(chosen["arm-table"], chosen["arm-payload"], chosen["ur5e-table"])
+                  for n in ("arm-table", "arm-payload", "ur5e-table", "ur5e-approach")}
+        blocks["headline"] = _headline(chosen["arm-table"], chosen["arm-payload"], chosen["ur5e-table"],
+                                       chosen["ur5e-approach"])
     finally:
         use_variants(None)
     out: dict[Path, str] = {}
