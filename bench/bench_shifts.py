@@ -11,6 +11,8 @@ to success (of the successful episodes).
 
 The oracle costs about 40 s an episode on the UR5e (2 cores): give it fewer
 seeds with ``--oracle-seeds``; its row then says over how many episodes.
+``--approach`` runs the tasks with the pre-insertion pose instead
+(``examples/tasks/approach/`` at 0 kg, ``examples/tasks/payload-approach/``).
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from adaptmpc.experiments.evaluate import evaluate
 from adaptmpc.experiments.records import read_records
 
 TASKS = ("insert-cylinder", "insert-cross", "stack-cylinder", "stack-square")
-PAYLOADS = Path(__file__).resolve().parent.parent / "examples" / "tasks" / "payload"
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples" / "tasks"
 METHODS = ("ours-adapt-nn2", "ours-nn2-only", "offset-free", "oracle")
 
 
@@ -50,11 +52,16 @@ def masses_of(text: str) -> list[str]:
     return out
 
 
-def row_tasks(mass: str) -> list[str]:
-    """The task names (0 kg) or payload task files of one row."""
-    if float(mass) == 0:
+def row_tasks(mass: str, approach: bool = False) -> list[str]:
+    """The task names (0 kg) or payload task files of one row (with the
+    pre-insertion pose: the approach files)."""
+    if float(mass) == 0 and not approach:
         return list(TASKS)
-    files = [PAYLOADS / f"{task}-{mass}kg.toml" for task in TASKS]
+    if float(mass) == 0:
+        files = [EXAMPLES / "approach" / f"{task}-approach.toml" for task in TASKS]
+    else:
+        files = [EXAMPLES / ("payload-approach" if approach else "payload") / f"{task}-{mass}kg"
+                 f"{'-approach' if approach else ''}.toml" for task in TASKS]
     if missing := [str(f) for f in files if not f.is_file()]:
         raise SystemExit(f"no payload task files for {mass} kg: {', '.join(missing)}")
     return [str(f) for f in files]
@@ -76,12 +83,13 @@ def main() -> None:
     ap.add_argument("--methods", default=",".join(METHODS))
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--summary-only", action="store_true", help="print the table of what --out holds; run nothing")
+    ap.add_argument("--approach", action="store_true", help="the tasks with the pre-insertion pose")
     args = ap.parse_args()
     robot = inspect_robot(load_robot(args.robot))
     seeds = args.seeds
     oracle_seeds = seeds if args.oracle_seeds is None else args.oracle_seeds
     methods = args.methods.split(",")
-    rows = {mass: row_tasks(mass) for mass in args.masses}
+    rows = {mass: row_tasks(mass, args.approach) for mass in args.masses}
     if not args.summary_only:
         tasks = [t for ts in rows.values() for t in ts]
         for m in methods:

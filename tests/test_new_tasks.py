@@ -213,7 +213,8 @@ def test_the_approach_examples_are_the_paper_tasks_with_a_pre_insertion_pose(nam
     from adaptmpc.experiments.prior_cache import prior_task
 
     spec = load_task(EXAMPLES / "approach" / f"{name}-approach.toml")
-    assert spec == TASKS_SPECS[name].replace(name=f"{name}-approach", approach_height=0.12, approach_tolerance=0.002)
+    assert spec == TASKS_SPECS[name].replace(name=f"{name}-approach", approach_height=0.12, approach_tolerance=0.002,
+                                             approach_speed=0.04)
     assert prior_task(spec) == name
     # the new fields' defaults leave every earlier task's fingerprint (and so its records) as it was
     assert task_digest(TASKS_SPECS["insert-cylinder"]) == "51632691f704e128"
@@ -221,7 +222,8 @@ def test_the_approach_examples_are_the_paper_tasks_with_a_pre_insertion_pose(nam
 
 @pytest.mark.parametrize("field, value", [("approach_height", -0.01), ("approach_height", 0.5),
                                           ("approach_height", float("nan")), ("approach_tolerance", 0.0),
-                                          ("approach_tolerance", 0.05)])
+                                          ("approach_tolerance", 0.05), ("approach_speed", 0.0),
+                                          ("approach_speed", float("inf"))])
 def test_a_bad_approach_is_refused_naming_the_field(field, value):
     with pytest.raises(ValueError, match=field):
         TASKS_SPECS["insert-cylinder"].replace(**{field: value})
@@ -241,12 +243,13 @@ class _Recorder:
         return np.zeros(7)
 
 
-def test_the_approach_aims_above_the_targets_until_lined_up_then_at_them():
+def test_the_approach_aims_above_the_targets_until_lined_up_then_descends_at_its_speed():
     from adaptmpc.envs.env import task_cost
     from adaptmpc.experiments.methods import Approach
 
     env = make(TASKS_SPECS["insert-cylinder"].replace(name="insert-cylinder-approach", approach_height=0.1,
-                                                      approach_tolerance=0.002))
+                                                      approach_tolerance=0.002, approach_speed=0.4))
+    step = 0.4 * env.dt  # 2 cm of descent per control step
     x, _ = env.reset(seed=0)
     cost, inner = task_cost(env), _Recorder()
     ctrl = Approach(inner, env, cost)
@@ -258,19 +261,25 @@ def test_the_approach_aims_above_the_targets_until_lined_up_then_at_them():
         y[env.points_slice] = np.asarray(points).ravel()
         return y
 
+    def aim_is(height):
+        return cost.distance(at(env.approach_targets(height))) == pytest.approx(0.0, abs=1e-12)
+
     above = env.approach_targets()
     assert np.allclose(above - env.targets_given, [0.0, 0.0, 0.1])
-    assert cost.distance(at(above)) == pytest.approx(0.0, abs=1e-12)  # the plan aims above the seat
-    off = above + np.array([0.003, 0.0, 0.0])                         # 3 mm to the side: not lined up
+    assert aim_is(0.1)                                                  # the plan aims above the seat
+    off = above + np.array([0.003, 0.0, 0.0])                           # 3 mm to the side: not lined up
     ctrl.act(at(off))
-    assert not ctrl.descending and cost.distance(at(above)) == pytest.approx(0.0, abs=1e-12)
-    ctrl.act(at(above + np.array([0.0015, 0.0, 0.05])))                # within 2 mm in x and y, at any height
-    assert ctrl.descending and cost.distance(at(env.targets_given)) == pytest.approx(0.0, abs=1e-12)
-    ctrl.act(at(off))                                                  # the phase does not return
-    assert ctrl.descending and cost.distance(at(env.targets_given)) == pytest.approx(0.0, abs=1e-12)
-    assert inner.acts == 3
-    ctrl.reset(x, seed=2)                                              # a new episode approaches again
-    assert not ctrl.descending and cost.distance(at(above)) == pytest.approx(0.0, abs=1e-12)
+    assert not ctrl.descending and aim_is(0.1)
+    ctrl.act(at(above + np.array([0.0015, 0.0, 0.05])))                 # within 2 mm in x and y, at any height
+    assert ctrl.descending and aim_is(0.1 - step)                       # the aim starts down
+    ctrl.act(at(off))                                                   # the phase does not return
+    assert ctrl.descending and aim_is(0.1 - 2 * step)
+    for _ in range(10):
+        ctrl.act(at(off))
+    assert aim_is(0.0)                                                  # at the targets, and no lower
+    assert inner.acts == 13
+    ctrl.reset(x, seed=2)                                               # a new episode approaches again
+    assert not ctrl.descending and aim_is(0.1)
 
 
 def test_only_a_task_with_an_approach_gets_one():

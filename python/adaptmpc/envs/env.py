@@ -302,10 +302,12 @@ class ArmTaskEnv(gymnasium.Env):
 
     # --------------------------------------------------------------- approach
 
-    def approach_targets(self) -> np.ndarray:
+    def approach_targets(self, height: float | None = None) -> np.ndarray:
         """The points' targets of the approach phase: the given targets raised
-        by the task's ``approach_height`` (:class:`~adaptmpc.envs.TaskSpec`)."""
-        raised: np.ndarray = self.targets_given + np.array([0.0, 0.0, self.task.approach_height])
+        by ``height`` (default: the task's ``approach_height``,
+        :class:`~adaptmpc.envs.TaskSpec`)."""
+        lift = self.task.approach_height if height is None else float(height)
+        raised: np.ndarray = self.targets_given + np.array([0.0, 0.0, lift])
         return raised
 
     def lined_up(self, x: np.ndarray) -> bool:

@@ -151,14 +151,21 @@ class TaskSpec:
         approach_height: a pre-insertion pose (m; 0: none, the paper's
             tasks). When above 0, the controllers of
             :mod:`adaptmpc.experiments.methods` first aim the points this far
-            above their targets, and the targets themselves once every
-            point is within ``approach_tolerance`` of its target in x and y
-            (the phase does not return). On a stiff position-servo robot the
-            object otherwise meets the fixture's top before it is lined up,
-            and friction holds it there (docs/notebook.md, 2026-12-17).
+            above their targets; once every point is within
+            ``approach_tolerance`` of its target in x and y, the aim descends
+            to the targets at ``approach_speed`` (the phase does not
+            return). On a stiff position-servo robot the object otherwise
+            meets the fixture's top before it is lined up, and friction
+            holds it there (docs/notebook.md, 2026-12-17).
         approach_tolerance: how closely (m, in x and y) the points must be
             lined up before the descent; within the clearance, so that the
             object does not land on the rim.
+        approach_speed: how fast (m/s) the aim descends from the approach
+            pose to the targets. A plan aimed at once at targets 12 cm below
+            trades the few millimetres of lateral error, small beside the
+            vertical one in its cost, for speed, and the object meets the
+            rim; an aim a few millimetres below the object keeps the lateral
+            error the larger part of the cost all the way down.
     """
 
     name: str
@@ -183,6 +190,7 @@ class TaskSpec:
     object_mass: float = 0.0
     approach_height: float = 0.0
     approach_tolerance: float = 0.002
+    approach_speed: float = 0.04
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
@@ -228,6 +236,8 @@ class TaskSpec:
             raise ValueError(f"approach_height must be in [0, 0.3] m (0: no approach), got {self.approach_height!r}")
         if not MIN_LENGTH <= _real("approach_tolerance", self.approach_tolerance) <= 0.02:
             raise ValueError(f"approach_tolerance must be in [{MIN_LENGTH:g}, 0.02] m, got {self.approach_tolerance!r}")
+        if not 0.001 <= _real("approach_speed", self.approach_speed) <= 1.0:
+            raise ValueError(f"approach_speed must be in [0.001, 1] m/s, got {self.approach_speed!r}")
         if self.chamfer > 0 and self.fixture_shape != "square_hole":
             raise ValueError(f"chamfer is for fixture_shape 'square_hole' only, got {self.fixture_shape!r}")
         if self.object_shape == "two_pin_plate" and self.pin_offset < self.half_width + self.clearance + 0.012:

@@ -132,24 +132,30 @@ class TaskAdaptiveMPC:
 class Approach:
     """A controller of ``env`` through the task's approach
     (``TaskSpec.approach_height`` above 0): each episode starts with the
-    plan's targets raised by that height, and the true targets take over,
-    for the rest of the episode, at the first state whose points are lined
-    up with them within ``approach_tolerance`` (x and y). ``cost`` is the
-    cost the controller plans with; its targets are the only thing changed."""
+    plan's targets raised by that height; at the first state whose points
+    are lined up with the targets within ``approach_tolerance`` (x and y)
+    the descent begins, and the aim comes down by ``approach_speed`` times
+    the control step at every step until it is at the targets (the phase
+    does not return). ``cost`` is the cost the controller plans with; its
+    targets are the only thing changed."""
 
     def __init__(self, controller: Controller, env: ArmTaskEnv, cost: EndEffectorCost) -> None:
         self.controller, self.env, self.cost = controller, env, cost
         self.descending = False
+        self.height = env.task.approach_height
 
     def reset(self, x0: FloatArray, *, seed: int | None = None) -> None:
         self.controller.reset(x0, seed=seed)  # the environment's targets for the episode
         self.descending = False
+        self.height = self.env.task.approach_height
         self.cost.set_targets(self.env.approach_targets())
 
     def act(self, x: FloatArray) -> ArrayLike:
         if not self.descending and self.env.lined_up(np.asarray(x)):
             self.descending = True
-            self.cost.set_targets(self.env.targets_given)
+        if self.descending and self.height > 0:
+            self.height = max(0.0, self.height - self.env.task.approach_speed * self.env.dt)
+            self.cost.set_targets(self.env.approach_targets(self.height))
         return self.controller.act(x)
 
     @property

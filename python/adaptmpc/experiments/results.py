@@ -153,7 +153,8 @@ class PublishedTable:
     of a slow robot may run fewer). ``robot`` keeps only one robot's
     episodes ("" the package's arm). ``rates``, if set, is the rates file of
     the demo (relative to ``adaptmpc/experiments/``) that the render writes
-    from the same episodes."""
+    from the same episodes; tables that name the same file (a robot's plain
+    and approach tasks) share it, by task."""
 
     name: str
     source: str
@@ -166,6 +167,7 @@ class PublishedTable:
     robot: str = ""
     target_errors: tuple[float, ...] = (0.0,)
     rates: str | None = None
+    suffix: str = ""  # a payload table's task names end with it ("-approach")
 
     def seeds_for(self, method: str) -> tuple[int, ...]:
         return self.seeds_of.get(method, self.seeds)
@@ -214,8 +216,15 @@ TABLES: dict[str, PublishedTable] = {t.name: t for t in (
     PublishedTable(
         "ur5e-approach", "ur5e-approach.csv", "tasks", UR5E_METHODS, tuple(f"{t}-approach" for t in TASKS),
         "adaptmpc eval --robot examples/robots/ur5e.toml --method M --task $(ls examples/tasks/approach/*.toml | "
-        "paste -sd,) --seeds 0-24 --priors priors-ur5e --out runs/ur5e-approach --workers 2  # for each method M",
-        robot=UR5E),
+        "paste -sd,) --seeds 0-24 --priors priors-ur5e --out runs/ur5e-approach --workers 2  # for each method M "
+        "but the oracle, which runs --seeds 0-4",
+        seeds_of={"oracle": tuple(range(5))}, robot=UR5E, rates=f"measured_rates_robots/{UR5E}.json"),
+    PublishedTable(
+        "ur5e-payload-approach", "ur5e-payload-approach.csv", "payload", SHIFT_METHODS,
+        tuple((t if m == "0" else f"{t}-{m}kg") + "-approach" for m in PAYLOAD_MASSES for t in TASKS),
+        "python bench/bench_shifts.py --approach --robot examples/robots/ur5e.toml --priors priors-ur5e "
+        "--out runs/ur5e-approach --seeds 0-24 --oracle-seeds 0-4 --workers 2",
+        seeds_of={"oracle": tuple(range(5))}, robot=UR5E, suffix="-approach"),
     PublishedTable(
         "ur5e-payload", "ur5e-payload.csv", "payload", SHIFT_METHODS,
         tuple(t if m == "0" else f"{t}-{m}kg" for m in PAYLOAD_MASSES for t in TASKS),
@@ -243,7 +252,7 @@ def _payload_table(table: PublishedTable, episodes: Sequence[Episode]) -> str:
     lines = ["| payload | " + " | ".join(f"`{m}`" for m in table.methods) + " |",
              "|---|" + "---|" * len(table.methods)]
     for mass in PAYLOAD_MASSES:
-        names = {t if mass == "0" else f"{t}-{mass}kg" for t in TASKS}
+        names = {(t if mass == "0" else f"{t}-{mass}kg") + table.suffix for t in TASKS}
         cells = []
         for m in table.methods:
             mine = [e for e in episodes if e.method == m and e.task in names]
@@ -309,14 +318,21 @@ def render_table(table: PublishedTable, episodes: Sequence[Episode]) -> str:
     return body + f"\n<sub>{len(chosen)} episodes, `results/{table.source}`; made by `{table.command}`</sub>\n"
 
 
-def rates_of(table: PublishedTable, episodes: Sequence[Episode]) -> str:
-    """The demo's rates file of a table (the format of ``adaptmpc table``'s
-    rates.json)."""
-    counts = counts_of(e for e in episodes if table.selects(e))
-    rates = {"seeds": list(table.seeds),
-             "successes": {m: {t: counts[m][t] for t in table.tasks if t in counts[m]}
-                           for m in table.methods if m in counts}}
-    return json.dumps(rates, indent=1) + "\n"
+def rates_of(tables: Sequence[tuple[PublishedTable, Sequence[Episode]]]) -> str:
+    """The demo's rates file of one or more tables of the same seeds (the
+    format of ``adaptmpc table``'s rates.json: successes by method, then by
+    task, over every table given; a method run on fewer seeds is left out,
+    since the file states one set of seeds)."""
+    if len({t.seeds for t, _ in tables}) != 1:
+        raise ValueError(f"one rates file takes tables of the same seeds, got {', '.join(t.name for t, _ in tables)}")
+    successes: dict[str, dict[str, list[int]]] = {}
+    for table, episodes in tables:
+        counts = counts_of(e for e in episodes if table.selects(e))
+        for m in (m for m in table.methods if table.seeds_for(m) == table.seeds):
+            for t in table.tasks:
+                if t in counts.get(m, {}):
+                    successes.setdefault(m, {})[t] = counts[m][t]
+    return json.dumps({"seeds": list(tables[0][0].seeds), "successes": successes}, indent=1) + "\n"
 
 
 _MARKER = re.compile(r"(<!-- results:([a-z0-9-]+) -->\n)(.*?)(<!-- /results:\2 -->)", re.S)
@@ -397,9 +413,8 @@ def render_all(root: Path) -> dict[Path, str]:
         if new != text or _MARKER.search(text):
             out[path] = new
     package = root / "python" / "adaptmpc" / "experiments"
-    for t in TABLES.values():
-        if t.rates is not None:
-            out[package / t.rates] = rates_of(t, episodes(t.source))
+    for rates in dict.fromkeys(t.rates for t in TABLES.values() if t.rates is not None):
+        out[package / rates] = rates_of([(t, episodes(t.source)) for t in TABLES.values() if t.rates == rates])
     return out
 
 
