@@ -1,7 +1,7 @@
 """The receding-horizon part that every model-predictive controller here
 shares (steps 7-8 of the control loop in docs/method.md): one iLQR solver
-sized once, warm-started at every step from the previous plan shifted by one, the action drawn from
-u ~ N(u_plan, s Quu^{-1}) and clipped to the torque limits, and the options
+sized once, warm-started at every step from the previous plan shifted by
+one, the action drawn from u ~ N(u_plan, s Quu^{-1}) and clipped to the torque limits, and the options
 that set it (:class:`MPCOptions`). The controllers differ only in where the
 local dynamics come from (:mod:`~adaptmpc.controllers.adaptive`,
 :mod:`~adaptmpc.controllers.oracle`).

@@ -180,7 +180,8 @@ def _estimator_step(out: tuple[FloatArray, FloatArray, FloatArray, tuple[float, 
 
 class AdaptiveEstimator:
     """The online dynamics estimator of one episode (steps 3-6 of the control
-    loop in docs/method.md), one call per control step, in C++ without allocation.
+    loop in docs/method.md), one call per control step, in C++ without
+    allocation.
 
     It owns the moments (mu_hat, D) of the tuples p = [x_{t-1}; u_{t-1}; x_t],
     the forgetting factor beta and the weight N of the moments against the

@@ -1,8 +1,8 @@
 """The simulated 7-DoF arm: a PR2-like right arm written with ``mujoco.MjSpec``,
 holding a task object rigidly in its gripper, above a task fixture.
 
-Facts taken from the PR2 model used in earlier open-source work: joint order, ranges, damping and armature; upper arm 0.4 m, forearm
-0.321 m; no gravity (the PR2 counterbalances its arm); physics step 0.01 s
+Facts taken from the PR2 model used in earlier open-source work: joint
+order, ranges, damping and armature; upper arm 0.4 m, forearm 0.321 m; no gravity (the PR2 counterbalances its arm); physics step 0.01 s
 with 5 steps per 20 Hz control step. Our own choices, documented here:
 
 * Link masses (kg): shoulder pan 5.0, shoulder lift 2.0, upper arm 3.0,

@@ -2,7 +2,8 @@
 
 Observation (32 numbers, in this order; docs/method.md, "The state
 layout"): joint angles q (7), joint velocities (7), the three end-effector
-points on the held object in world coordinates (9) and their world-frame linear velocities (9). Action: the 7
+points on the held object in world coordinates (9) and their world-frame
+linear velocities (9). Action: the 7
 joint torques, clipped to the torque limits. One step is 0.05 s (5 physics
 steps of 0.01 s); an episode is truncated after 200 steps (10 s).
 

@@ -6,9 +6,9 @@ kinematics: the best adaptive method on development seeds), with the
 shipped prior that was trained without any insertion of that peg (on a task
 that no hold-one-out prior lists, the prior trained on every task); it prints
 the outcome beside the method's measured success rate on the task (the
-published trial-seed tables, docs/results.md) and writes a video of the episode (MP4, or an
-animated GIF without the video extra) and a plot of distance, beta, N and
-rho with the contact steps. The
+published trial-seed tables, docs/results.md) and writes a video of the
+episode (MP4, or an animated GIF without the video extra) and a plot of
+distance, beta, N and rho with the contact steps. The
 core one (``adaptmpc demo --core``): iLQR MPC of a 3-D point mass with
 torque limits, the solver alone.
 """

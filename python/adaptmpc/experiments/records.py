@@ -252,7 +252,7 @@ class RecordLog:
 
     @property
     def lock_path(self) -> Path:
-        return self.path.with_name(self.path.name + ".lock")
+        return lock_path_of(self.path)
 
     def __enter__(self) -> RecordLog:
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -390,12 +390,16 @@ class RecordLog:
                     self._lock = None
 
 
+def lock_path_of(path: Path) -> Path:
+    """The lock file of the records file ``path`` (its writer holds it)."""
+    return Path(path).with_name(Path(path).name + ".lock")
+
+
 def being_written(path: Path) -> bool:
     """Whether an evaluation holds the lock of the records file ``path``
     (its records are then not yet all there)."""
-    lock = Path(path).with_name(Path(path).name + ".lock")
     try:
-        fd = os.open(lock, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK)
+        fd = os.open(lock_path_of(path), os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK)
     except OSError:
         return False  # no lock file: nobody writes
     try:

@@ -23,6 +23,7 @@ printed with the table.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import json
 import math
@@ -94,8 +95,6 @@ def read_summary(path: Path) -> list[Episode]:
     try:
         text = path.read_text(encoding="utf-8")
         lines = list(csv.reader(io.StringIO(text)))
-    except FileNotFoundError:
-        raise
     except (UnicodeDecodeError, csv.Error) as err:
         raise ValueError(f"{path}: not a results summary ({err})") from None
     if not lines or tuple(lines[0]) != COLUMNS:
@@ -439,8 +438,6 @@ def summarize(table: PublishedTable, records: Iterable[Record], out: Path,
     """Writes the summary of the records ``table`` shows (each episode once;
     ``renamed`` maps a method's old ids to its id) to ``out``; returns how
     many."""
-    import dataclasses
-
     renamed = renamed or {}
     chosen: dict[tuple[str, str, float, int], Episode] = {}
     for r in records:
