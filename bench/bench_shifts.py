@@ -13,6 +13,12 @@ The oracle costs about 40 s an episode on the UR5e (2 cores): give it fewer
 seeds with ``--oracle-seeds``; its row then says over how many episodes.
 ``--approach`` runs the tasks with the pre-insertion pose instead
 (``examples/tasks/approach/`` at 0 kg, ``examples/tasks/payload-approach/``).
+``--cables 10,20`` adds rows of a cable pulling on the tool with that tension
+in N (``examples/tasks/cable-approach/``, with ``--approach``); ``--masses ''``
+leaves out the payload rows:
+
+    python bench/bench_shifts.py --approach --masses '' --cables 20,40 --robot examples/robots/ur5e.toml \
+        --priors priors-ur5e --out runs/ur5e-cable --seeds 0-24 --oracle-seeds 0-4 --workers 2
 """
 
 from __future__ import annotations
@@ -40,15 +46,32 @@ def seeds_of(text: str) -> list[int]:
         raise argparse.ArgumentTypeError(str(err)) from None
 
 
-def masses_of(text: str) -> list[str]:
-    """Comma-separated payloads in kg, each a number >= 0."""
+def levels_of(what: str, unit: str, text: str) -> list[str]:
+    """Comma-separated levels of a shift (payloads in kg, tensions in N),
+    each a number >= 0; '' is none."""
+    if not text.strip():
+        return []
     out = [m.strip() for m in text.split(",")]
     try:
         ok = all(float(m) >= 0 for m in out)
     except ValueError:
         ok = False
     if not ok:
-        raise argparse.ArgumentTypeError(f"masses must be numbers >= 0 separated by commas, got {text!r}")
+        raise argparse.ArgumentTypeError(f"{what} must be numbers >= 0 ({unit}) separated by commas, got {text!r}")
+    return out
+
+
+def masses_of(text: str) -> list[str]:
+    """Comma-separated payloads in kg, each a number >= 0."""
+    return levels_of("masses", "kg", text)
+
+
+def cables_of(text: str) -> list[str]:
+    """Comma-separated cable tensions in N, each a number > 0."""
+    out = levels_of("cables", "N", text)
+    if any(float(t) == 0 for t in out):
+        raise argparse.ArgumentTypeError(f"cables must be tensions > 0 N (the 0 kg payload row has no cable), "
+                                         f"got {text!r}")
     return out
 
 
@@ -67,6 +90,16 @@ def row_tasks(mass: str, approach: bool = False) -> list[str]:
     return [str(f) for f in files]
 
 
+def cable_tasks(tension: str, approach: bool = False) -> list[str]:
+    """The cable task files of one row: the paper's tasks with a cable of
+    that tension (N) pulling on the tool."""
+    folder = EXAMPLES / ("cable-approach" if approach else "cable")
+    files = [folder / f"{task}-cable-{tension}N{'-approach' if approach else ''}.toml" for task in TASKS]
+    if missing := [str(f) for f in files if not f.is_file()]:
+        raise SystemExit(f"no cable task files for {tension} N: {', '.join(missing)}")
+    return [str(f) for f in files]
+
+
 def task_name(task: str) -> str:
     """The name the records give a task (a task file's own ``name``)."""
     return resolve_task(task).name
@@ -79,7 +112,9 @@ def main() -> None:
     ap.add_argument("--out", required=True, type=Path)
     ap.add_argument("--seeds", type=seeds_of, default="0-24")
     ap.add_argument("--oracle-seeds", type=seeds_of, default=None, help="the oracle's seeds (default: --seeds)")
-    ap.add_argument("--masses", type=masses_of, default="0,1,2,3", help="payload rows in kg (task files must exist)")
+    ap.add_argument("--masses", type=masses_of, default="0,1,2,3",
+                    help="payload rows in kg (task files must exist; '' for none)")
+    ap.add_argument("--cables", type=cables_of, default="", help="cable rows, tensions in N (task files must exist)")
     ap.add_argument("--methods", default=",".join(METHODS))
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--summary-only", action="store_true", help="print the table of what --out holds; run nothing")
@@ -89,7 +124,10 @@ def main() -> None:
     seeds = args.seeds
     oracle_seeds = seeds if args.oracle_seeds is None else args.oracle_seeds
     methods = args.methods.split(",")
-    rows = {mass: row_tasks(mass, args.approach) for mass in args.masses}
+    rows = {f"{mass} kg": row_tasks(mass, args.approach) for mass in args.masses}
+    rows |= {f"cable {tension} N": cable_tasks(tension, args.approach) for tension in args.cables}
+    if not rows:
+        ap.error("no rows: give --masses or --cables")
     if not args.summary_only:
         tasks = [t for ts in rows.values() for t in ts]
         for m in methods:
@@ -99,9 +137,9 @@ def main() -> None:
     records = [r for r in read_records(args.out / "episodes.jsonl") if r.get("robot") == robot.digest]
     print(f"robot {robot.name} ({robot.digest}); {_seed_text(seeds)} (oracle: {_seed_text(oracle_seeds)}); "
           f"successes of the four tasks' episodes, median time to success (s)\n")
-    print("| payload | " + " | ".join(methods) + " |")
+    print("| shift | " + " | ".join(methods) + " |")
     print("|---|" + "---|" * len(methods))
-    for mass, tasks in rows.items():
+    for row, tasks in rows.items():
         names = {task_name(t) for t in tasks}
         cells = []
         for m in methods:
@@ -111,7 +149,7 @@ def main() -> None:
             times = [r["time_to_success"] for r in wins if r.get("time_to_success") is not None]
             median = f", {statistics.median(times):.1f} s" if times else ""
             cells.append(f"{len(wins)}/{len(mine)}{median}")
-        print(f"| {mass} kg | " + " | ".join(cells) + " |")
+        print(f"| {row} | " + " | ".join(cells) + " |")
 
 
 if __name__ == "__main__":

@@ -571,3 +571,67 @@ def test_a_payload_s_weight_is_the_only_gravity_on_the_arm():
                                                                      for i in range(plain.model.nbody)]
     with pytest.raises(ValueError, match="object_mass must be in"):
         spec.replace(object_mass=-1.0)
+
+
+def test_a_cable_pulls_the_grip_point_toward_its_anchor_with_its_tension():
+    """The cable is a zero-length spring from the grip point to the anchor:
+    at the seated pose its pull is cable_tension along the cable (the joint
+    forces J^T F), a few per cent less 5 cm nearer the anchor, and a task
+    without one has no tendon."""
+    spec = TASKS_SPECS["insert-cylinder"].replace(cable_tension=20.0, cable_anchor=(0.0, 0.8, 0.4))
+    env = make(spec, seed=0)
+    m, d = env.model, env.data
+    env.set_joint_state(env.q_seated, np.zeros(7))
+    clip, anchor = d.site("cable_clip").xpos.copy(), d.site("cable_anchor").xpos.copy()
+    np.testing.assert_allclose(anchor, [*spec.target_xy, spec.table_z] + np.array([0.0, 0.8, 0.4]))
+    np.testing.assert_allclose(clip[:2], spec.target_xy, atol=1e-6)  # the nominal seat (reset offset not applied)
+    force = 20.0 * (anchor - clip) / np.linalg.norm(anchor - clip)
+    jac = np.zeros((3, m.nv))
+    mujoco.mj_jacSite(m, d, jac, None, m.site("cable_clip").id)
+    np.testing.assert_allclose(d.qfrc_passive, jac.T @ force, atol=1e-6)
+    tendon = m.tendon("cable").id
+    assert m.tendon_stiffness[tendon] * d.ten_length[tendon] == pytest.approx(20.0, rel=1e-6)
+    nearer = _rotated_seat(env, 0.0, shift=0.05)
+    env.set_joint_state(nearer, np.zeros(7))
+    pull = m.tendon_stiffness[tendon] * d.ten_length[tendon]
+    assert 18.0 < pull < 20.0
+    plain = make("insert-cylinder")
+    assert plain.model.ntendon == 0 and np.all(plain.model.tendon_stiffness == 0)
+
+
+@pytest.mark.parametrize("field, value, error", [("cable_tension", -1.0, ValueError),
+                                                 ("cable_tension", 500.0, ValueError),
+                                                 ("cable_tension", float("nan"), ValueError),
+                                                 ("cable_anchor", (0.0, 1.0), TypeError),
+                                                 ("cable_anchor", (0.0, 0.1, 0.1), ValueError),
+                                                 ("cable_anchor", (0.0, 3.0, 0.0), ValueError),
+                                                 ("cable_anchor", (0.0, float("inf"), 0.0), ValueError)])
+def test_a_bad_cable_is_refused_naming_the_field(field, value, error):
+    with pytest.raises(error, match=field):
+        TASKS_SPECS["insert-cylinder"].replace(**{field: value})
+
+
+def test_a_cable_in_a_task_file_round_trips(tmp_path):
+    from adaptmpc.envs.taskfile import task_digest
+
+    spec = TASKS_SPECS["insert-cylinder"].replace(name="insert-cylinder-cable", cable_tension=15.0,
+                                                  cable_anchor=(0.2, 1.0, 0.3))
+    path = tmp_path / "insert-cylinder-cable.toml"
+    path.write_text(dump_task(spec))
+    assert load_task(path) == spec
+    assert task_digest(spec) != task_digest(spec.replace(cable_tension=16.0))
+    path.write_text(dump_task(spec).replace("cable_anchor = [0.2, 1.0, 0.3]", "cable_anchor = [0.2, 1.0]"))
+    with pytest.raises(TypeError, match="cable_anchor"):
+        load_task(path)
+
+
+@pytest.mark.parametrize("tension", ["30", "60", "90"])
+@pytest.mark.parametrize("name", TASKS)
+def test_the_cable_examples_are_the_approach_tasks_with_a_cable(name, tension):
+    from adaptmpc.experiments.prior_cache import prior_task
+
+    spec = load_task(EXAMPLES / "cable-approach" / f"{name}-cable-{tension}N-approach.toml")
+    approach = load_task(EXAMPLES / "approach" / f"{name}-approach.toml")
+    assert spec == approach.replace(name=f"{name}-cable-{tension}N-approach", cable_tension=float(tension),
+                                    cable_anchor=(0.0, 1.0, 0.3))
+    assert prior_task(spec) == name  # its hold-one-out priors, which never saw the task (nor a cable)

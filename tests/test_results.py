@@ -148,3 +148,29 @@ def test_the_command_line(tmp_path, capsys):
     assert "--root must be the repository's root" in capsys.readouterr().err
     assert main(["results", "render", "--check", "--root", str(ROOT)]) == 0
     assert "every table equals" in capsys.readouterr().out
+
+
+def test_a_table_may_take_its_baseline_row_from_another_summary(tmp_path):
+    """The cable table's 0 N row is the approach table's episodes: summarize
+    takes a summary's episodes beside an evaluation's records (each once)."""
+    from adaptmpc.experiments.cli import main
+
+    table = R.TABLES["ur5e-cable-approach"]
+    baseline = [e for e in R.read_summary(ROOT / "results" / "ur5e-approach.csv") if table.selects(e)]
+    assert len(baseline) == 320  # three learned methods on 100 episodes, the oracle on 20
+    rec = record("ours-adapt-nn2", "insert-cross-cable-60N-approach", 4, True, robot=table.robot)
+    out = tmp_path / "cable.csv"
+    assert R.summarize(table, [*R.read_summary(ROOT / "results" / "ur5e-approach.csv"), rec, rec], out) == 321
+    text = R.render_table(table, R.read_summary(out))
+    assert "| 0 N | 100/100, 4.6 s | 100/100, 4.1 s | 100/100, 4.2 s | 20/20, 4.3 s |" in text
+    assert "| 60 N | 1/1, 2.5 s | 0/0 | 0/0 | 0/0 |" in text
+    root = tmp_path / "repo"
+    shutil.copytree(ROOT / "results", root / "results")
+    shutil.copytree(ROOT / "python" / "adaptmpc" / "experiments", root / "python" / "adaptmpc" / "experiments")
+    (root / "bench" / "research").mkdir(parents=True)
+    shutil.copy(ROOT / "bench" / "research" / "variants.toml", root / "bench" / "research")
+    assert main(["results", "summarize", "--root", str(root), "--table", table.name,
+                 "--run", str(root / "results" / "ur5e-approach.csv")]) == 0
+    assert len(R.read_summary(root / "results" / "ur5e-cable-approach.csv")) == 320
+    with pytest.raises(SystemExit):
+        main(["results", "summarize", "--root", str(root), "--table", table.name, "--run", str(tmp_path / "no.csv")])

@@ -8,6 +8,7 @@ from __future__ import annotations
 import os
 import shutil
 import textwrap
+from pathlib import Path
 
 import pytest
 
@@ -286,10 +287,12 @@ def test_eval_on_a_robot_records_its_fingerprint_and_never_mixes_robots(tmp_path
     with pytest.raises(SystemExit):
         main([*base, "--robot", robot, "--out", str(tmp_path / "arm")])
     assert "another robot" in capsys.readouterr().err
-    with pytest.raises(SystemExit):  # the shipped networks are the package arm's
-        main(["eval", "--method", "ours-adapt-nn2", "--task", "stack-square", "--robot", robot, "--out",
+    mine = tmp_path / "my-ur5e.toml"  # a robot of one's own (another control rate): no priors are shipped for it
+    mine.write_text(Path(robot).read_text().replace("control_rate = 20.0", "control_rate = 25.0"))
+    with pytest.raises(SystemExit):
+        main(["eval", "--method", "ours-adapt-nn2", "--task", "stack-square", "--robot", str(mine), "--out",
               str(tmp_path / "nn")])
-    assert "the shipped network priors are the package arm's" in capsys.readouterr().err
+    assert "no network priors are shipped for the robot ur5e" in capsys.readouterr().err
 
 
 # ---------------------------------------------------------------- offset-free MPC
@@ -399,9 +402,11 @@ def test_the_learned_methods_run_end_to_end_on_a_robot(tmp_path, capsys):
     assert all(r["robot"] == info.digest and r["prior"].startswith("nn2:") and len(r["actions"][0]) == 6
                for r in records)
     capsys.readouterr()
-    with pytest.raises(SystemExit) as exit_info:  # the demo on a robot needs its priors
-        main(["demo", "--robot", robot, "--no-video", "--task", "stack-square", "--out", str(tmp_path / "demo")])
-    assert exit_info.value.code == 2 and "the shipped network priors are the package arm's" in capsys.readouterr().err
+    mine = tmp_path / "my-ur5e.toml"  # a robot of one's own: its demo needs its priors
+    mine.write_text(Path(robot).read_text().replace("control_rate = 20.0", "control_rate = 25.0"))
+    with pytest.raises(SystemExit) as exit_info:
+        main(["demo", "--robot", str(mine), "--no-video", "--task", "stack-square", "--out", str(tmp_path / "demo")])
+    assert exit_info.value.code == 2 and "no network priors are shipped for it" in capsys.readouterr().err
     assert main(["demo", "--robot", robot, "--priors", str(tmp_path / "priors"), "--no-video", "--task",
                  "stack-square", "--out", str(tmp_path / "demo")]) == 0
     out = capsys.readouterr().out

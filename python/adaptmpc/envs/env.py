@@ -340,7 +340,7 @@ class ArmTaskEnv(gymnasium.Env):
         q (..., n): the torques clipped to their limits (over a robot's
         gears); for position servos, the targets q + u, u clipped to its
         bound and the targets to the servos' control ranges."""
-        u = np.clip(u, -self.torque_limits, self.torque_limits)
+        u = np.asarray(np.clip(u, -self.torque_limits, self.torque_limits), dtype=float)
         robot = self.robot
         if robot is None:
             return u

@@ -285,6 +285,28 @@ def _add_payload(gripper: mujoco.MjsBody, task: TaskSpec) -> None:
     body.inertia = [m * task.half_width ** 2 / 2, across, across]
 
 
+def _add_cable(spec: mujoco.MjSpec, gripper: mujoco.MjsBody, task: TaskSpec) -> None:
+    """The task's cable (``TaskSpec.cable_tension``): a spatial tendon from
+    the grip point to the anchor, a spring of rest length 0 whose stiffness
+    gives ``cable_tension`` at the seated pose (the grip point the object's
+    length above its seated tip). A passive force of the model: MuJoCo adds
+    it at every physics step, in the environment and in the oracle's
+    rollouts alike; the cable does not collide."""
+    import numpy as np
+
+    x, y = task.target_xy
+    anchor = np.array([x, y, task.table_z]) + np.array(task.cable_anchor)
+    grip = np.array([x, y, task.seated_tip_height() + task.object_length])
+    length = float(np.linalg.norm(anchor - grip))
+    gripper.add_site(name="cable_clip", pos=[arm.GRIPPER_LENGTH, 0, 0], size=[0.004, 0, 0])
+    spec.worldbody.add_site(name="cable_anchor", pos=anchor.tolist(), size=[0.01, 0, 0])
+    cable = spec.add_tendon(name="cable", rgba=[0.1, 0.1, 0.1, 1], width=0.003)
+    cable.stiffness = [task.cable_tension / length, 0.0, 0.0]  # MuJoCo 4: linear term first
+    cable.springlength = [0.0, 0.0]
+    cable.wrap_site("cable_clip")
+    cable.wrap_site("cable_anchor")
+
+
 def _mount(spec: mujoco.MjSpec, robot: RobotInfo) -> mujoco.MjsBody:
     """A body on the robot's site whose +x is the site's +z (out of the
     flange), its origin ``GRIPPER_LENGTH`` behind the site, so that the
@@ -334,6 +356,8 @@ def build(task: TaskSpec, robot: RobotInfo | None = None) -> arm.BuiltModel:
         _add_payload(gripper, task)
         if robot is None:
             spec.option.gravity = [0.0, 0.0, -arm.GRAVITY]
+    if task.cable_tension > 0:
+        _add_cable(spec, gripper, task)
     _add_fixture(spec, task)
     _add_point_sensors(spec)
     try:

@@ -166,6 +166,16 @@ class TaskSpec:
             vertical one in its cost, for speed, and the object meets the
             rim; an aim a few millimetres below the object keeps the lateral
             error the larger part of the cost all the way down.
+        cable_tension: a cable pulling on the tool (N at the seated pose;
+            0: none): a hose or power cable clipped at the grip point and run
+            to a spring balancer at ``cable_anchor``, its pull along the
+            cable. It is a zero-length spring (stiffness ``cable_tension``
+            over the cable's seated length), so the pull changes by a few per
+            cent over the task's motion, and it is part of the MuJoCo model:
+            the oracle knows it, no prior does.
+        cable_anchor: where the cable's balancer hangs (m, x y z), from the
+            fixture's nominal centre on the table (so it moves with the
+            robot file's workspace); at least 0.3 m from it.
     """
 
     name: str
@@ -191,6 +201,8 @@ class TaskSpec:
     approach_height: float = 0.0
     approach_tolerance: float = 0.002
     approach_speed: float = 0.04
+    cable_tension: float = 0.0
+    cable_anchor: tuple[float, float, float] = (0.0, 1.0, 0.3)
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not self.name:
@@ -238,6 +250,17 @@ class TaskSpec:
             raise ValueError(f"approach_tolerance must be in [{MIN_LENGTH:g}, 0.02] m, got {self.approach_tolerance!r}")
         if not 0.001 <= _real("approach_speed", self.approach_speed) <= 1.0:
             raise ValueError(f"approach_speed must be in [0.001, 1] m/s, got {self.approach_speed!r}")
+        if not 0 <= _real("cable_tension", self.cable_tension) <= 100.0:
+            raise ValueError(f"cable_tension must be in [0, 100] N (0: no cable), got {self.cable_tension!r}")
+        anchor = self.cable_anchor
+        if not isinstance(anchor, (tuple, list)) or len(anchor) != 3:
+            raise TypeError(f"cable_anchor must be a point (x, y, z) in metres, got {anchor!r}")
+        for v in anchor:
+            if abs(_real("cable_anchor", v)) > 2.0:
+                raise ValueError(f"cable_anchor must be within 2 m of the fixture, got {anchor!r}")
+        if math.hypot(*anchor) < 0.3:
+            raise ValueError(f"cable_anchor must be at least 0.3 m from the fixture's centre, got {anchor!r}")
+        object.__setattr__(self, "cable_anchor", tuple(float(v) for v in anchor))
         if self.chamfer > 0 and self.fixture_shape != "square_hole":
             raise ValueError(f"chamfer is for fixture_shape 'square_hole' only, got {self.fixture_shape!r}")
         if self.object_shape == "two_pin_plate" and self.pin_offset < self.half_width + self.clearance + 0.012:

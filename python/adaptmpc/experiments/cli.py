@@ -495,14 +495,18 @@ def _results(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         if args.table not in results.TABLES:
             parser.error(f"--table must be one of {', '.join(results.TABLES)}, got {args.table!r}")
         from adaptmpc.experiments.methods import aliases_of, known_methods
-        from adaptmpc.experiments.records import RecordsInUseError, being_written, read_records, records_path
+        from adaptmpc.experiments.records import Record, RecordsInUseError, being_written, read_records, records_path
         from adaptmpc.experiments.variants import use_variants
 
         table = results.TABLES[args.table]
-        paths = [records_path(run) for run in args.run]
-        for path in paths:
+        # An evaluation's folder (its records), or a published summary
+        # (results/*.csv: a table may show episodes another one holds).
+        summaries = [run for run in args.run if run.suffix == ".csv"]
+        paths = [records_path(run) for run in args.run if run.suffix != ".csv"]
+        for path in summaries + paths:
             if not path.is_file():
-                parser.error(f"--run: no records at {path}")
+                parser.error(f"--run: no {'summary' if path.suffix == '.csv' else 'records'} at {path}")
+        for path in paths:
             if being_written(path):
                 raise RecordsInUseError(f"{path} is being written by an evaluation: summarize it when it is done")
         use_variants(root / "bench" / "research" / "variants.toml")
@@ -511,7 +515,9 @@ def _results(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         finally:
             use_variants(None)
         out = root / "results" / table.source
-        n = results.summarize(table, [r for path in paths for r in read_records(path)], out, renamed)
+        found: list[Record | results.Episode] = [r for path in paths for r in read_records(path)]
+        found += [e for path in summaries for e in results.read_summary(path)]
+        n = results.summarize(table, found, out, renamed)
         print(f"wrote {n} episodes to {out}")
         return 0
     if args.table is not None or args.run is not None:
@@ -678,7 +684,7 @@ def build_parser() -> argparse.ArgumentParser:
     rs.add_argument("action", choices=["summarize", "render"])
     rs.add_argument("--table", default=None, help="summarize: the published table (see adaptmpc.experiments.results)")
     rs.add_argument("--run", type=Path, action="append", default=None,
-                    help="summarize: an evaluation's output folder (repeat for several)")
+                    help="summarize: an evaluation's output folder, or a summary in results/ (repeat for several)")
     rs.add_argument("--check", action="store_true", help="render: change nothing; exit 1 if a file differs")
     rs.add_argument("--root", type=Path, default=Path("."), help="the repository's root (default: .)")
     pe = sub.add_parser("plot-episode", help="plot distance, beta, N and rho of a recorded episode")

@@ -39,8 +39,8 @@ def run_one_shot_demo(task: str | TaskSpec = "insert-cylinder", seed: int = 0, o
     :class:`~adaptmpc.envs.TaskSpec` or a task file) from scratch and
     returns its record; on ``robot`` (a robot file's
     :func:`~adaptmpc.envs.robot.inspect_robot`) with the network priors in
-    ``priors`` (trained on that robot's data: the shipped ones are the
-    package arm's)."""
+    ``priors`` (trained on that robot's data; default: those shipped for
+    it, if any)."""
     boolean("video", video)
     if video:
         os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen; before mujoco is imported
@@ -68,8 +68,12 @@ def run_one_shot_demo(task: str | TaskSpec = "insert-cylinder", seed: int = 0, o
     task = spec.name
     arch = method_spec(method).prior
     if robot is not None and arch in NETWORK_PRIORS and priors is None:
-        raise ValueError(f"{method} on the robot {robot.name}: the shipped network priors are the package arm's; "
-                         "give priors trained on its own data (--priors)")
+        from adaptmpc.priors.serialization import shipped_robot_priors
+
+        priors = shipped_robot_priors(robot.digest)
+        if priors is None:
+            raise ValueError(f"{method} on the robot {robot.name}: no network priors are shipped for it "
+                             f"({robot.digest}); give priors trained on its own data (--priors)")
     single_threaded(arch in NETWORK_PRIORS)
     env = make(spec, render_mode="rgb_array" if video else None, robot=robot)
     if robot is not None:

@@ -160,10 +160,14 @@ def evaluate(tasks: Iterable[str | TaskSpec], methods: Iterable[str], seeds: Ite
         if not isinstance(robot, RobotInfo):
             raise TypeError(f"robot must be None or a RobotInfo (inspect_robot of a robot file), got "
                             f"{type(robot).__name__}")
-        shipped = [name for name, spec in specs.items() if spec.prior in NETWORK_PRIORS and priors is None]
-        if shipped:
-            raise ValueError(f"{', '.join(shipped)}: the shipped network priors are the package arm's; on the robot "
-                             f"{robot.name} give priors trained on its own data (--priors)")
+        networks = [name for name, spec in specs.items() if spec.prior in NETWORK_PRIORS]
+        if networks and priors is None:
+            from adaptmpc.priors.serialization import shipped_robot_priors
+
+            priors = shipped_robot_priors(robot.digest)
+            if priors is None:
+                raise ValueError(f"{', '.join(networks)}: no network priors are shipped for the robot {robot.name} "
+                                 f"({robot.digest}); give priors trained on its own data (--priors)")
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise NotADirectoryError(f"out must be a folder for {records.RECORDS_FILE}, but {out} is a file")

@@ -153,7 +153,11 @@ class PublishedTable:
     episodes ("" the package's arm). ``rates``, if set, is the rates file of
     the demo (relative to ``adaptmpc/experiments/``) that the render writes
     from the same episodes; tables that name the same file (a robot's plain
-    and approach tasks) share it, by task."""
+    and approach tasks) share it, by task. ``kind`` is how it is rendered:
+    "paper" (the paper's Table I beside ours), "new" (the six new tasks),
+    "tasks" (methods by task), "robustness" (by target error) or "shifts"
+    (methods by ``rows``, each a shift of the dynamics: successes and the
+    median time to success)."""
 
     name: str
     source: str
@@ -166,7 +170,10 @@ class PublishedTable:
     robot: str = ""
     target_errors: tuple[float, ...] = (0.0,)
     rates: str | None = None
-    suffix: str = ""  # a payload table's task names end with it ("-approach")
+    # A shifts table's rows: (label, the task names' pattern, "{task}" the
+    # paper's task), under the header ``shift``.
+    rows: tuple[tuple[str, str], ...] = ()
+    shift: str = ""
 
     def seeds_for(self, method: str) -> tuple[int, ...]:
         return self.seeds_of.get(method, self.seeds)
@@ -187,6 +194,21 @@ SHIFT_METHODS = ("ours-adapt-nn2", "ours-nn2-only", "offset-free", "oracle")
 ROBUSTNESS_METHODS = ("nn2-only", "adapt-nn2", "ours-nn2-only", "ours-adapt-nn2")
 ROBUSTNESS_OFFSETS = (0.005, 0.01, 0.015)
 PAYLOAD_MASSES = ("0", "1", "2", "3")
+
+
+def _payload_rows(suffix: str = "") -> tuple[tuple[str, str], ...]:
+    return tuple((f"{m} kg", ("{task}" if m == "0" else f"{{task}}-{m}kg") + suffix) for m in PAYLOAD_MASSES)
+
+
+def _row_tasks(rows: tuple[tuple[str, str], ...]) -> tuple[str, ...]:
+    return tuple(pattern.format(task=t) for _, pattern in rows for t in TASKS)
+
+
+UR5E_PAYLOAD_APPROACH = _payload_rows("-approach")
+UR5E_PAYLOAD = _payload_rows()
+CABLE_TENSIONS = ("30", "60", "90")
+UR5E_CABLE_APPROACH = (("0 N", "{task}-approach"),) + tuple((f"{t} N", f"{{task}}-cable-{t}N-approach")
+                                                            for t in CABLE_TENSIONS)
 
 TABLES: dict[str, PublishedTable] = {t.name: t for t in (
     PublishedTable(
@@ -219,17 +241,21 @@ TABLES: dict[str, PublishedTable] = {t.name: t for t in (
         "but the oracle, which runs --seeds 0-4",
         seeds_of={"oracle": tuple(range(5))}, robot=UR5E, rates=f"measured_rates_robots/{UR5E}.json"),
     PublishedTable(
-        "ur5e-payload-approach", "ur5e-payload-approach.csv", "payload", SHIFT_METHODS,
-        tuple((t if m == "0" else f"{t}-{m}kg") + "-approach" for m in PAYLOAD_MASSES for t in TASKS),
+        "ur5e-payload-approach", "ur5e-payload-approach.csv", "shifts", SHIFT_METHODS, _row_tasks(UR5E_PAYLOAD_APPROACH),
         "python bench/bench_shifts.py --approach --robot examples/robots/ur5e.toml --priors priors-ur5e "
         "--out runs/ur5e-approach --seeds 0-24 --oracle-seeds 0-4 --workers 2",
-        seeds_of={"oracle": tuple(range(5))}, robot=UR5E, suffix="-approach"),
+        seeds_of={"oracle": tuple(range(5))}, robot=UR5E, rows=UR5E_PAYLOAD_APPROACH, shift="payload"),
     PublishedTable(
-        "ur5e-payload", "ur5e-payload.csv", "payload", SHIFT_METHODS,
-        tuple(t if m == "0" else f"{t}-{m}kg" for m in PAYLOAD_MASSES for t in TASKS),
+        "ur5e-payload", "ur5e-payload.csv", "shifts", SHIFT_METHODS, _row_tasks(UR5E_PAYLOAD),
         "python bench/bench_shifts.py --robot examples/robots/ur5e.toml --priors priors-ur5e "
         "--out runs/ur5e-shifts --seeds 0-24 --oracle-seeds 0-4 --workers 2",
-        seeds_of={"oracle": tuple(range(5))}, robot=UR5E),
+        seeds_of={"oracle": tuple(range(5))}, robot=UR5E, rows=UR5E_PAYLOAD, shift="payload"),
+    PublishedTable(
+        "ur5e-cable-approach", "ur5e-cable-approach.csv", "shifts", SHIFT_METHODS, _row_tasks(UR5E_CABLE_APPROACH),
+        "python bench/bench_shifts.py --approach --masses 0 --cables " + ",".join(CABLE_TENSIONS)
+        + " --robot examples/robots/ur5e.toml --priors priors-ur5e --out runs/ur5e-approach --seeds 0-24 "
+        "--oracle-seeds 0-4 --workers 2",
+        seeds_of={"oracle": tuple(range(5))}, robot=UR5E, rows=UR5E_CABLE_APPROACH, shift="cable"),
 )}
 
 
@@ -247,16 +273,16 @@ def _tasks_table(counts: Tally, methods: Sequence[str], tasks: Sequence[str], la
     return "\n".join(lines) + "\n"
 
 
-def _payload_table(table: PublishedTable, episodes: Sequence[Episode]) -> str:
-    lines = ["| payload | " + " | ".join(f"`{m}`" for m in table.methods) + " |",
+def _shifts_table(table: PublishedTable, episodes: Sequence[Episode]) -> str:
+    lines = [f"| {table.shift} | " + " | ".join(f"`{m}`" for m in table.methods) + " |",
              "|---|" + "---|" * len(table.methods)]
-    for mass in PAYLOAD_MASSES:
-        names = {(t if mass == "0" else f"{t}-{mass}kg") + table.suffix for t in TASKS}
+    for label, pattern in table.rows:
+        names = {pattern.format(task=t) for t in TASKS}
         cells = []
         for m in table.methods:
             mine = [e for e in episodes if e.method == m and e.task in names]
             cells.append(f"{sum(e.success for e in mine)}/{len(mine)}{_median_time(mine)}")
-        lines.append(f"| {mass} kg | " + " | ".join(cells) + " |")
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -310,8 +336,8 @@ def render_table(table: PublishedTable, episodes: Sequence[Episode]) -> str:
 
         by_offset = {err: counts_of(e for e in chosen if e.target_error == err) for err in table.target_errors}
         body = render_robustness(by_offset, table.methods)
-    elif table.kind == "payload":
-        body = _payload_table(table, chosen)
+    elif table.kind == "shifts":
+        body = _shifts_table(table, chosen)
     else:
         raise ValueError(f"table {table.name}: unknown kind {table.kind!r}")
     return body + f"\n<sub>{len(chosen)} episodes, `results/{table.source}`; made by `{table.command}`</sub>\n"
@@ -433,15 +459,15 @@ def write_all(root: Path) -> list[Path]:
     return changed
 
 
-def summarize(table: PublishedTable, records: Iterable[Record], out: Path,
+def summarize(table: PublishedTable, records: Iterable[Record | Episode], out: Path,
               renamed: Mapping[str, str] | None = None) -> int:
-    """Writes the summary of the records ``table`` shows (each episode once;
-    ``renamed`` maps a method's old ids to its id) to ``out``; returns how
-    many."""
+    """Writes the summary of the records (or episodes of other summaries)
+    ``table`` shows (each episode once; ``renamed`` maps a method's old ids
+    to its id) to ``out``; returns how many."""
     renamed = renamed or {}
     chosen: dict[tuple[str, str, float, int], Episode] = {}
     for r in records:
-        e = episode_of(r)
+        e = r if isinstance(r, Episode) else episode_of(r)
         e = dataclasses.replace(e, method=renamed.get(e.method, e.method))
         if not table.selects(e):
             continue

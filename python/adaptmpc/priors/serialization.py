@@ -121,6 +121,19 @@ def shipped_prior(arch: str, task: str, folder: Path | None = None) -> Path:
     return path
 
 
+# Network priors shipped for robots of robot files (examples/robots/), one
+# folder per robot's fingerprint (adaptmpc.envs.robot.RobotInfo.digest).
+SHIPPED_ROBOTS = SHIPPED / "robots"
+
+
+def shipped_robot_priors(digest: str) -> Path | None:
+    """The folder of the network priors shipped for the robot of fingerprint
+    ``digest`` (trained on that robot's data, as docs/robot.md makes them),
+    or None: a robot file of your own (or a changed one) has none."""
+    folder = SHIPPED_ROBOTS / str(digest)
+    return folder if folder.is_dir() else None
+
+
 def manifest_path(path: Path) -> Path:
     return Path(path).with_suffix(".json")
 
@@ -211,4 +224,4 @@ def load_network(path: str | Path) -> tuple[Any, dict[str, Any]]:
 
 
 __all__ = ["FORMAT", "SHIPPED", "data_hash", "file_sha256", "load_manifest", "load_network", "manifest_path", "prior_name",
-           "save_network", "shipped_prior"]
+           "save_network", "shipped_prior", "shipped_robot_priors", "SHIPPED_ROBOTS"]
