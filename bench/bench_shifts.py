@@ -13,17 +13,19 @@ The oracle costs about 40 s an episode on the UR5e (2 cores): give it fewer
 seeds with ``--oracle-seeds``; its row then says over how many episodes.
 ``--approach`` runs the tasks with the pre-insertion pose instead
 (``examples/tasks/approach/`` at 0 kg, ``examples/tasks/payload-approach/``).
-``--cables 10,20`` adds rows of a cable pulling on the tool with that tension
-in N (``examples/tasks/cable-approach/``, with ``--approach``); ``--masses ''``
-leaves out the payload rows:
+``--cables 30,60,90`` gives rows of a cable pulling on the tool with that
+tension in N instead (``examples/tasks/cable-approach/``: with ``--approach``
+only), beside the payload rows that ``--masses`` names (default with
+``--cables``: none; ``--masses 0`` adds the row without either):
 
-    python bench/bench_shifts.py --approach --masses '' --cables 20,40 --robot examples/robots/ur5e.toml \
-        --priors priors-ur5e --out runs/ur5e-cable --seeds 0-24 --oracle-seeds 0-4 --workers 2
+    python bench/bench_shifts.py --approach --masses 0 --cables 30,60,90 --robot examples/robots/ur5e.toml \\
+        --priors priors-ur5e --out runs/ur5e-approach --seeds 0-24 --oracle-seeds 0-4 --workers 2
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import statistics
 from pathlib import Path
 
@@ -51,14 +53,14 @@ def levels_of(what: str, unit: str, text: str) -> list[str]:
     each a number >= 0; '' is none."""
     if not text.strip():
         return []
-    out = [m.strip() for m in text.split(",")]
     try:
-        ok = all(float(m) >= 0 for m in out)
+        values = [float(m) for m in text.split(",")]
+        ok = all(math.isfinite(v) and v >= 0 for v in values)
     except ValueError:
         ok = False
     if not ok:
         raise argparse.ArgumentTypeError(f"{what} must be numbers >= 0 ({unit}) separated by commas, got {text!r}")
-    return out
+    return [f"{v:g}" for v in values]  # as the task files name them: 30.0 and 3e1 are 30
 
 
 def masses_of(text: str) -> list[str]:
@@ -70,8 +72,8 @@ def cables_of(text: str) -> list[str]:
     """Comma-separated cable tensions in N, each a number > 0."""
     out = levels_of("cables", "N", text)
     if any(float(t) == 0 for t in out):
-        raise argparse.ArgumentTypeError(f"cables must be tensions > 0 N (the 0 kg payload row has no cable), "
-                                         f"got {text!r}")
+        raise argparse.ArgumentTypeError(f"cables must be tensions > 0 N (--masses 0 gives the row without a "
+                                         f"cable), got {text!r}")
     return out
 
 
@@ -93,10 +95,15 @@ def row_tasks(mass: str, approach: bool = False) -> list[str]:
 def cable_tasks(tension: str, approach: bool = False) -> list[str]:
     """The cable task files of one row: the paper's tasks with a cable of
     that tension (N) pulling on the tool."""
-    folder = EXAMPLES / ("cable-approach" if approach else "cable")
-    files = [folder / f"{task}-cable-{tension}N{'-approach' if approach else ''}.toml" for task in TASKS]
+    if not approach:
+        raise SystemExit("the cable task files have the pre-insertion pose: add --approach")
+    folder = EXAMPLES / "cable-approach"
+    files = [folder / f"{task}-cable-{tension}N-approach.toml" for task in TASKS]
     if missing := [str(f) for f in files if not f.is_file()]:
-        raise SystemExit(f"no cable task files for {tension} N: {', '.join(missing)}")
+        have = sorted({f.name.split("-cable-")[1].split("N-")[0] for f in folder.glob("*-cable-*N-approach.toml")},
+                      key=float)
+        raise SystemExit(f"no cable task files for {tension} N ({', '.join(missing)}); {folder} has "
+                         f"{', '.join(have) or 'none'} N")
     return [str(f) for f in files]
 
 
@@ -112,8 +119,9 @@ def main() -> None:
     ap.add_argument("--out", required=True, type=Path)
     ap.add_argument("--seeds", type=seeds_of, default="0-24")
     ap.add_argument("--oracle-seeds", type=seeds_of, default=None, help="the oracle's seeds (default: --seeds)")
-    ap.add_argument("--masses", type=masses_of, default="0,1,2,3",
-                    help="payload rows in kg (task files must exist; '' for none)")
+    ap.add_argument("--masses", type=masses_of, default=None,
+                    help="payload rows in kg (task files must exist; '' for none; default 0,1,2,3, or none with "
+                         "--cables)")
     ap.add_argument("--cables", type=cables_of, default="", help="cable rows, tensions in N (task files must exist)")
     ap.add_argument("--methods", default=",".join(METHODS))
     ap.add_argument("--workers", type=int, default=1)
@@ -124,7 +132,11 @@ def main() -> None:
     seeds = args.seeds
     oracle_seeds = seeds if args.oracle_seeds is None else args.oracle_seeds
     methods = args.methods.split(",")
-    rows = {f"{mass} kg": row_tasks(mass, args.approach) for mass in args.masses}
+    if args.masses is None:
+        args.masses = [] if args.cables else masses_of("0,1,2,3")
+    # The row without a shift is "0 kg" beside payloads, "0 N" beside cables only.
+    unshifted = "0 N" if args.cables and all(float(m) == 0 for m in args.masses) else "0 kg"
+    rows = {unshifted if float(mass) == 0 else f"{mass} kg": row_tasks(mass, args.approach) for mass in args.masses}
     rows |= {f"cable {tension} N": cable_tasks(tension, args.approach) for tension in args.cables}
     if not rows:
         ap.error("no rows: give --masses or --cables")

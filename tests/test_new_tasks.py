@@ -605,6 +605,8 @@ def test_a_cable_pulls_the_grip_point_toward_its_anchor_with_its_tension():
                                                  ("cable_anchor", (0.0, 1.0), TypeError),
                                                  ("cable_anchor", (0.0, 0.1, 0.1), ValueError),
                                                  ("cable_anchor", (0.0, 3.0, 0.0), ValueError),
+                                                 ("cable_anchor", (0.0, 1.0, -0.1), ValueError),  # below the table
+                                                 ("cable_anchor", (0.0, 0.0, 0.6), ValueError),   # 0.27 m above the grip
                                                  ("cable_anchor", (0.0, float("inf"), 0.0), ValueError)])
 def test_a_bad_cable_is_refused_naming_the_field(field, value, error):
     with pytest.raises(error, match=field):

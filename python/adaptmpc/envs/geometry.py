@@ -301,7 +301,7 @@ def _add_cable(spec: mujoco.MjSpec, gripper: mujoco.MjsBody, task: TaskSpec) -> 
     gripper.add_site(name="cable_clip", pos=[arm.GRIPPER_LENGTH, 0, 0], size=[0.004, 0, 0])
     spec.worldbody.add_site(name="cable_anchor", pos=anchor.tolist(), size=[0.01, 0, 0])
     cable = spec.add_tendon(name="cable", rgba=[0.1, 0.1, 0.1, 1], width=0.003)
-    cable.stiffness = [task.cable_tension / length, 0.0, 0.0]  # MuJoCo 4: linear term first
+    cable.stiffness = [task.cable_tension / length, 0.0, 0.0]  # the linear term first (MuJoCo 4)
     cable.springlength = [0.0, 0.0]
     cable.wrap_site("cable_clip")
     cable.wrap_site("cable_anchor")

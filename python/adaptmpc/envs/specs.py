@@ -86,6 +86,9 @@ BLOCK_LENGTH = 0.06
 KEY_PROUD = 0.009
 # How far below the shaft's top the key ends.
 KEY_SHORT = 0.03
+# A cable's anchor is at least this far (m) from the seated grip point: its
+# pull (a zero-length spring) then changes by a few per cent over a task.
+MIN_CABLE = 0.5
 # Task names go into file names and records; these words mean something else
 # where a task name is expected (the free-motion data, the command line's
 # task sets, the prior trained on every task).
@@ -173,9 +176,12 @@ class TaskSpec:
             over the cable's seated length), so the pull changes by a few per
             cent over the task's motion, and it is part of the MuJoCo model:
             the oracle knows it, no prior does.
-        cable_anchor: where the cable's balancer hangs (m, x y z), from the
+        cable_anchor: where the cable's balancer is (m, x y z), from the
             fixture's nominal centre on the table (so it moves with the
-            robot file's workspace); at least 0.3 m from it.
+            robot file's workspace): above the table, at least 0.5 m from
+            the seated grip point. The default, 1 m to the side and 0.3 m
+            above the table (a little below the grip point), pulls the tool
+            sideways, across the direction of insertion.
     """
 
     name: str
@@ -257,9 +263,7 @@ class TaskSpec:
             raise TypeError(f"cable_anchor must be a point (x, y, z) in metres, got {anchor!r}")
         for v in anchor:
             if abs(_real("cable_anchor", v)) > 2.0:
-                raise ValueError(f"cable_anchor must be within 2 m of the fixture, got {anchor!r}")
-        if math.hypot(*anchor) < 0.3:
-            raise ValueError(f"cable_anchor must be at least 0.3 m from the fixture's centre, got {anchor!r}")
+                raise ValueError(f"cable_anchor must have each coordinate within 2 m of the fixture, got {anchor!r}")
         object.__setattr__(self, "cable_anchor", tuple(float(v) for v in anchor))
         if self.chamfer > 0 and self.fixture_shape != "square_hole":
             raise ValueError(f"chamfer is for fixture_shape 'square_hole' only, got {self.fixture_shape!r}")
@@ -278,6 +282,13 @@ class TaskSpec:
         if self.depth > self.fixture_height:
             raise ValueError("depth must not exceed fixture_height")
         self._check_shape_sizes()
+        if self.cable_anchor[2] < 0:
+            raise ValueError(f"cable_anchor must be above the table (z >= 0), got {self.cable_anchor!r}")
+        grip = self.seated_tip_height() - self.table_z + self.object_length  # the grip point's height, seated
+        if math.dist(self.cable_anchor, (0.0, 0.0, grip)) < MIN_CABLE:
+            raise ValueError(f"cable_anchor must be at least {MIN_CABLE:g} m from the seated grip point (0, 0, "
+                             f"{grip:.3g}) (nearer, the pull would change by more than a few per cent over the "
+                             f"task's motion), got {self.cable_anchor!r}")
         if self.success_threshold >= self.start_height:
             raise ValueError(f"success_threshold ({self.success_threshold}) must be below start_height "
                              f"({self.start_height}): the start pose would count as seated")

@@ -216,12 +216,19 @@ def _eval(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
 
 
 def _robot_of(args: argparse.Namespace) -> RobotInfo | None:
-    """--robot FILE, inspected (None: the package's arm)."""
+    """--robot FILE, inspected (None: the package's arm). Without --priors,
+    the command's priors become those shipped for that robot (None where
+    none are: the evaluation then says so), for every use of them (the
+    evaluation, its videos, the demo)."""
     if getattr(args, "robot", None) is None:
         return None
     from adaptmpc.envs.robot import inspect_robot, load_robot
+    from adaptmpc.priors.serialization import shipped_robot_priors
 
-    return inspect_robot(load_robot(args.robot))
+    robot = inspect_robot(load_robot(args.robot))
+    if hasattr(args, "priors") and args.priors is None:
+        args.priors = shipped_robot_priors(robot.digest)
+    return robot
 
 
 def _write_videos(tasks: Sequence[TaskSpec], methods: Sequence[str], seed: int, out: Path, data: Path | None,
@@ -489,7 +496,7 @@ def _results(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         parser.error(f"--root must be the repository's root (with results/ and python/adaptmpc/), got {args.root}")
     if args.action == "summarize":
         if args.table is None or args.run is None:
-            parser.error("results summarize needs --table NAME and --run FOLDER")
+            parser.error("results summarize needs --table NAME and --run FOLDER (or a summary, results/NAME.csv)")
         if args.check:
             parser.error("--check is for 'results render'")
         if args.table not in results.TABLES:
@@ -591,7 +598,8 @@ def build_parser() -> argparse.ArgumentParser:
     demo.add_argument("--steps", type=int, default=60, help="steps of the core demo")
     demo.add_argument("--robot", type=Path, default=None,
                       help="a robot file (examples/robots/): the demo on that robot (with --priors trained on it)")
-    demo.add_argument("--priors", type=Path, default=None, help="network priors (default: the shipped ones)")
+    demo.add_argument("--priors", type=Path, default=None,
+                      help="network priors (default: the shipped ones; with --robot, those shipped for it)")
     ev = sub.add_parser("eval", help="evaluate a method on a task; one JSON line per episode in OUT/episodes.jsonl")
     ev.add_argument("--method", required=True,
                     help="a method's id (adaptmpc methods; an old id names the method it became) or a variant's "
@@ -601,7 +609,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="prior data (from 'adaptmpc collect') for the methods whose prior is fitted to it: "
                          + ", ".join(m for m in METHODS if method(m).needs_data))
     ev.add_argument("--priors", type=Path, default=None,
-                    help="folder of network priors (default: the shipped ones)")
+                    help="folder of network priors (default: the shipped ones; with --robot, those shipped for it)")
     ev.add_argument("--task", required=True,
                     help="task names or task files (.toml), comma-separated; 'all' (the paper's four) or 'new'")
     _add_trials(ev)
@@ -643,7 +651,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_variants(tb)
     tb.add_argument("--out", type=Path, required=True)
     tb.add_argument("--data", type=Path, default=Path("data"), help="prior data (collected first if empty)")
-    tb.add_argument("--priors", type=Path, default=None, help="network priors (default: the shipped ones)")
+    tb.add_argument("--priors", type=Path, default=None,
+                    help="network priors (default: the shipped ones; with --robot, those shipped for it)")
     tb.add_argument("--suite", choices=["paper", "new"], default="paper",
                     help="'paper': the four simulated tasks (Table I); 'new': the six modelled on the paper's robot "
                          "tasks (Tables II and III), by default with our best adaptive method and its twin, the "

@@ -241,7 +241,8 @@ TABLES: dict[str, PublishedTable] = {t.name: t for t in (
         "but the oracle, which runs --seeds 0-4",
         seeds_of={"oracle": tuple(range(5))}, robot=UR5E, rates=f"measured_rates_robots/{UR5E}.json"),
     PublishedTable(
-        "ur5e-payload-approach", "ur5e-payload-approach.csv", "shifts", SHIFT_METHODS, _row_tasks(UR5E_PAYLOAD_APPROACH),
+        "ur5e-payload-approach", "ur5e-payload-approach.csv", "shifts", SHIFT_METHODS,
+        _row_tasks(UR5E_PAYLOAD_APPROACH),
         "python bench/bench_shifts.py --approach --robot examples/robots/ur5e.toml --priors priors-ur5e "
         "--out runs/ur5e-approach --seeds 0-24 --oracle-seeds 0-4 --workers 2",
         seeds_of={"oracle": tuple(range(5))}, robot=UR5E, rows=UR5E_PAYLOAD_APPROACH, shift="payload"),
@@ -473,7 +474,7 @@ def summarize(table: PublishedTable, records: Iterable[Record | Episode], out: P
             continue
         key = (e.method, e.task, e.target_error, e.seed)
         first = chosen.setdefault(key, e)
-        if first != e:
+        if first.row() != e.row():  # as a summary holds it: a record and a summary of one episode agree
             raise ValueError(f"two records of {e.method} on {e.task}, seed {e.seed}, differ ({first} against {e}): "
                              "give the runs of one set-up")
     if not chosen:
