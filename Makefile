@@ -53,13 +53,15 @@ priors: setup
 # The UR5e's hold-one-out nn2 priors (priors-ur5e, from data-ur5e): the
 # prior data on Menagerie's UR5e (the 'robots' extra, which setup installs),
 # half the paper's scale, then one network per held-out task and one on every
-# task (nn2-all, for the new tasks), as docs/robot.md gives them (about 100
-# minutes on 2 cores, most of it the data).
+# task (nn2-all, for the new tasks), as docs/robot.md gives them (about an
+# hour on 2 cores, most of it the data). The shipped ones
+# (python/adaptmpc/priors/shipped/robots/<the robot's fingerprint>) were made
+# so; copy them there to make new ones the robot's default.
 UR5E := examples/robots/ur5e.toml
 priors-ur5e: setup
 	$(PY) -m adaptmpc collect --robot $(UR5E) --out data-ur5e --episodes-per-task 300 --free-motion 1200 --workers 2
 	for split in all none; do \
-	  OMP_NUM_THREADS=1 $(PY) -m adaptmpc train-prior --arch nn2 --exclude $$split --data data-ur5e --out priors-ur5e \
+	  $(PY) -m adaptmpc train-prior --arch nn2 --exclude $$split --data data-ur5e --out priors-ur5e \
 	    $(TRAIN) || exit 1; \
 	done
 

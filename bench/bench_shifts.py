@@ -6,7 +6,7 @@ twin, offset-free MPC and the oracle. Runs what ``--out`` does not hold yet
 then prints, per payload row and method, the successes and the median time
 to success (of the successful episodes).
 
-    python bench/bench_shifts.py --robot examples/robots/ur5e.toml --priors priors-ur5e \\
+    python bench/bench_shifts.py --robot examples/robots/ur5e.toml \\
         --out runs/ur5e-shifts --seeds 0-24 --oracle-seeds 0-4 --workers 2
 
 The oracle costs about 40 s an episode on the UR5e (2 cores): give it fewer
@@ -19,7 +19,7 @@ only), beside the payload rows that ``--masses`` names (default with
 ``--cables``: none; ``--masses 0`` adds the row without either):
 
     python bench/bench_shifts.py --approach --masses 0 --cables 30,60,90 --robot examples/robots/ur5e.toml \\
-        --priors priors-ur5e --out runs/ur5e-approach --seeds 0-24 --oracle-seeds 0-4 --workers 2
+        --out runs/ur5e-approach --seeds 0-24 --oracle-seeds 0-4 --workers 2
 """
 
 from __future__ import annotations
@@ -115,7 +115,8 @@ def task_name(task: str) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--robot", required=True, help="a robot file")
-    ap.add_argument("--priors", required=True, help="network priors trained on that robot's data")
+    ap.add_argument("--priors", type=Path, default=None,
+                    help="network priors trained on that robot's data (default: those shipped for it)")
     ap.add_argument("--out", required=True, type=Path)
     ap.add_argument("--seeds", type=seeds_of, default="0-24")
     ap.add_argument("--oracle-seeds", type=seeds_of, default=None, help="the oracle's seeds (default: --seeds)")
@@ -144,7 +145,7 @@ def main() -> None:
         tasks = [t for ts in rows.values() for t in ts]
         for m in methods:
             for _ in evaluate(tasks, [m], oracle_seeds if m == "oracle" else seeds, args.out, workers=args.workers,
-                              progress=False, priors=Path(args.priors), robot=robot):
+                              progress=False, priors=args.priors, robot=robot):
                 pass
     records = [r for r in read_records(args.out / "episodes.jsonl") if r.get("robot") == robot.digest]
     print(f"robot {robot.name} ({robot.digest}); {_seed_text(seeds)} (oracle: {_seed_text(oracle_seeds)}); "

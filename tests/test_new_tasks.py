@@ -637,3 +637,13 @@ def test_the_cable_examples_are_the_approach_tasks_with_a_cable(name, tension):
     assert spec == approach.replace(name=f"{name}-cable-{tension}N-approach", cable_tension=float(tension),
                                     cable_anchor=(0.0, 1.0, 0.3))
     assert prior_task(spec) == name  # its hold-one-out priors, which never saw the task (nor a cable)
+
+
+@pytest.mark.parametrize("name", NEW_TASKS)
+def test_the_new_approach_examples_are_the_new_tasks_with_a_pre_insertion_pose(name):
+    from adaptmpc.experiments.prior_cache import prior_task
+
+    spec = load_task(EXAMPLES / "approach-new" / f"{name}-approach.toml")
+    assert spec == TASKS_SPECS[name].replace(name=f"{name}-approach", approach_height=0.12, approach_tolerance=0.002,
+                                             approach_speed=0.04)
+    assert prior_task(spec) == spec.name  # no hold-one-out prior lists it: the priors trained on every task

@@ -174,3 +174,18 @@ def test_a_table_may_take_its_baseline_row_from_another_summary(tmp_path):
     assert len(R.read_summary(root / "results" / "ur5e-cable-approach.csv")) == 320
     with pytest.raises(SystemExit):
         main(["results", "summarize", "--root", str(root), "--table", table.name, "--run", str(tmp_path / "no.csv")])
+
+
+def test_a_record_and_its_summary_line_are_one_episode(tmp_path):
+    """An evaluation's record keeps full precision, a summary six decimals
+    of the distance and two of the time: given both, summarize keeps one."""
+    table = R.TABLES["ur5e-approach"]
+    (line,) = [e for e in R.read_summary(ROOT / "results" / "ur5e-approach.csv")
+               if (e.method, e.task, e.seed) == ("ours-adapt-nn2", "insert-cross-approach", 3)]
+    rec = record(line.method, line.task, line.seed, line.success, robot=line.robot, task_spec=line.task_spec,
+                 prior=line.prior, final_distance=line.final_distance + 1e-9,
+                 time_to_success=line.time_to_success + 1e-4, versions={"adaptmpc": line.adaptmpc})
+    assert R.summarize(table, [line, rec], tmp_path / "one.csv") == 1
+    worse = dict(rec, final_distance=line.final_distance + 1e-3)
+    with pytest.raises(ValueError, match="differ"):
+        R.summarize(table, [line, worse], tmp_path / "two.csv")

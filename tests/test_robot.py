@@ -473,3 +473,35 @@ def test_the_exploration_noise_is_in_the_units_of_the_robots_action_cost():
     dim = 2 * env.obs_dim + env.act_dim
     ctrl = TaskAdaptiveMPC(env, LinearPrior(np.zeros(dim), np.eye(dim)), AdaptiveOptions())
     assert ctrl.mpc.planner.options.explore_scale == pytest.approx(scaled.planner.explore_scale)
+
+
+# ---------------------------------------------------------------- the UR5e's shipped priors
+
+def test_the_ur5e_s_hold_one_out_priors_ship_with_the_package():
+    """One nn2 per held-out task, trained on the UR5e's data (30 states, 6
+    actions, its 20 Hz step) without that task, in the folder of its
+    fingerprint: the robot's default priors."""
+    from adaptmpc.envs import TASKS
+    from adaptmpc.priors.serialization import SHIPPED_ROBOTS, load_manifest, shipped_robot_priors
+
+    info = _ur5e_info()
+    folder = shipped_robot_priors(info.digest)
+    assert folder == SHIPPED_ROBOTS / info.digest
+    for task in TASKS:
+        manifest = load_manifest(folder / f"nn2-without-{task}.pt")
+        assert manifest["dx"] == 30 and manifest["du"] == 6 and manifest["dt"] == pytest.approx(0.05)
+        assert manifest["excluded_task"] == task and task not in manifest["trained_on"]
+        assert set(manifest["trained_on"]) == {"free", *TASKS} - {task}
+    assert shipped_robot_priors("0123456789abcdef") is None
+
+
+def test_eval_on_the_ur5e_takes_its_shipped_priors_by_default(tmp_path):
+    from adaptmpc.experiments.prior_cache import prior_digest
+    from adaptmpc.experiments.records import read_records
+    from adaptmpc.priors.serialization import shipped_robot_priors
+
+    robot = os.path.join(EXAMPLES, "ur5e.toml")
+    assert main(["eval", "--robot", robot, "--method", "ours-nn2-only", "--task", "stack-square", "--seeds", "0",
+                 "--out", str(tmp_path), "--quiet"]) == 0
+    (rec,) = read_records(tmp_path / "episodes.jsonl")
+    assert rec["prior"] == prior_digest("nn2", "stack-square", None, shipped_robot_priors(_ur5e_info().digest))

@@ -231,30 +231,37 @@ TABLES: dict[str, PublishedTable] = {t.name: t for t in (
         "--out runs/payload-1.5kg --workers 2  # for each method M"),
     PublishedTable(
         "ur5e-table", "ur5e-table.csv", "tasks", UR5E_METHODS, TASKS,
-        "adaptmpc eval --robot examples/robots/ur5e.toml --method M --task all --seeds 0-24 --priors priors-ur5e "
+        "adaptmpc eval --robot examples/robots/ur5e.toml --method M --task all --seeds 0-24 "
         "--out runs/ur5e --workers 2  # for each method M",
         robot=UR5E, rates=f"measured_rates_robots/{UR5E}.json"),
     PublishedTable(
         "ur5e-approach", "ur5e-approach.csv", "tasks", UR5E_METHODS, tuple(f"{t}-approach" for t in TASKS),
         "adaptmpc eval --robot examples/robots/ur5e.toml --method M --task $(ls examples/tasks/approach/*.toml | "
-        "paste -sd,) --seeds 0-24 --priors priors-ur5e --out runs/ur5e-approach --workers 2  # for each method M "
+        "paste -sd,) --seeds 0-24 --out runs/ur5e-approach --workers 2  # for each method M "
         "but the oracle, which runs --seeds 0-4",
         seeds_of={"oracle": tuple(range(5))}, robot=UR5E, rates=f"measured_rates_robots/{UR5E}.json"),
     PublishedTable(
         "ur5e-payload-approach", "ur5e-payload-approach.csv", "shifts", SHIFT_METHODS,
         _row_tasks(UR5E_PAYLOAD_APPROACH),
-        "python bench/bench_shifts.py --approach --robot examples/robots/ur5e.toml --priors priors-ur5e "
+        "python bench/bench_shifts.py --approach --robot examples/robots/ur5e.toml "
         "--out runs/ur5e-approach --seeds 0-24 --oracle-seeds 0-4 --workers 2",
         seeds_of={"oracle": tuple(range(5))}, robot=UR5E, rows=UR5E_PAYLOAD_APPROACH, shift="payload"),
     PublishedTable(
         "ur5e-payload", "ur5e-payload.csv", "shifts", SHIFT_METHODS, _row_tasks(UR5E_PAYLOAD),
-        "python bench/bench_shifts.py --robot examples/robots/ur5e.toml --priors priors-ur5e "
+        "python bench/bench_shifts.py --robot examples/robots/ur5e.toml "
         "--out runs/ur5e-shifts --seeds 0-24 --oracle-seeds 0-4 --workers 2",
         seeds_of={"oracle": tuple(range(5))}, robot=UR5E, rows=UR5E_PAYLOAD, shift="payload"),
     PublishedTable(
+        "ur5e-new-approach", "ur5e-new-approach.csv", "tasks", SHIFT_METHODS,
+        tuple(f"{t}-approach" for t in NEW_TASKS),
+        "adaptmpc eval --robot examples/robots/ur5e.toml --method M --task $(ls examples/tasks/approach-new/*.toml | "
+        "paste -sd,) --seeds 0-24 --out runs/ur5e-approach-new --workers 2  # for each method M but the oracle, "
+        "which runs --seeds 0-4",
+        seeds_of={"oracle": tuple(range(5))}, robot=UR5E),
+    PublishedTable(
         "ur5e-cable-approach", "ur5e-cable-approach.csv", "shifts", SHIFT_METHODS, _row_tasks(UR5E_CABLE_APPROACH),
         "python bench/bench_shifts.py --approach --masses 0 --cables " + ",".join(CABLE_TENSIONS)
-        + " --robot examples/robots/ur5e.toml --priors priors-ur5e --out runs/ur5e-approach --seeds 0-24 "
+        + " --robot examples/robots/ur5e.toml --out runs/ur5e-approach --seeds 0-24 "
         "--oracle-seeds 0-4 --workers 2",
         seeds_of={"oracle": tuple(range(5))}, robot=UR5E, rows=UR5E_CABLE_APPROACH, shift="cable"),
 )}
