@@ -162,7 +162,10 @@ def test_a_table_may_take_its_baseline_row_from_another_summary(tmp_path):
     out = tmp_path / "cable.csv"
     assert R.summarize(table, [*R.read_summary(ROOT / "results" / "ur5e-approach.csv"), rec, rec], out) == 321
     text = R.render_table(table, R.read_summary(out))
-    assert "| 0 N | 100/100, 4.6 s | 100/100, 4.1 s | 100/100, 4.2 s | 20/20, 4.3 s |" in text
+    payload = R.render_table(R.TABLES["ur5e-payload-approach"],
+                             R.read_summary(ROOT / "results" / "ur5e-payload-approach.csv"))
+    (unloaded,) = [line for line in payload.splitlines() if line.startswith("| 0 kg |")]
+    assert unloaded.replace("| 0 kg |", "| 0 N |") in text  # the same episodes: the approach table's
     assert "| 60 N | 1/1, 2.5 s | 0/0 | 0/0 | 0/0 |" in text
     root = tmp_path / "repo"
     shutil.copytree(ROOT / "results", root / "results")

@@ -231,7 +231,7 @@ def test_the_package_arm_is_unchanged_by_the_robot_option():
     np.testing.assert_allclose(first, [[2.4918801224026237, -0.2511831015695161, 0.06773850284211536],
                                        [2.2973205647053216, 0.09785526334685862, 0.008742338207673735],
                                        [1.9045374518382676, 0.6753503864466096, 0.06318885478745487]],
-                               rtol=1e-7, atol=1e-9)
+                               rtol=1e-6, atol=1e-9)  # MuJoCo 4.2's stepping moves the third step's by 3e-7
     assert env.obs_dim == 32 and env.dt == 0.05 and env.robot is None
 
 

@@ -94,7 +94,7 @@ def run_one_shot_demo(task: str | TaskSpec = "insert-cylinder", seed: int = 0, o
           f"{100 * result.final_distance:.2f} cm{first}")
     print(f"{result.step_latency().line()} (bench/bench_latency.py: 10,000 steps)")
     sources = ([(robot_rates(robot.digest), f"the published table for the robot {robot.name} (docs/results.md), "
-                                            "its priors made by the commands of docs/robot.md")] if robot is not None else
+                                            "with the priors shipped for it")] if robot is not None else
                [(MEASURED_RATES, "the published Table I (docs/results.md)"),
                 (MEASURED_RATES_NEW, "the published new-task table (docs/results.md)")])
     found = [(rate, which) for path, which in sources if (rate := measured_rate(method, task, path)) is not None]

@@ -237,9 +237,8 @@ TABLES: dict[str, PublishedTable] = {t.name: t for t in (
     PublishedTable(
         "ur5e-approach", "ur5e-approach.csv", "tasks", UR5E_METHODS, tuple(f"{t}-approach" for t in TASKS),
         "adaptmpc eval --robot examples/robots/ur5e.toml --method M --task $(ls examples/tasks/approach/*.toml | "
-        "paste -sd,) --seeds 0-24 --out runs/ur5e-approach --workers 2  # for each method M "
-        "but the oracle, which runs --seeds 0-4",
-        seeds_of={"oracle": tuple(range(5))}, robot=UR5E, rates=f"measured_rates_robots/{UR5E}.json"),
+        "paste -sd,) --seeds 0-24 --out runs/ur5e-approach --workers 2  # for each method M",
+        robot=UR5E, rates=f"measured_rates_robots/{UR5E}.json"),
     PublishedTable(
         "ur5e-payload-approach", "ur5e-payload-approach.csv", "shifts", SHIFT_METHODS,
         _row_tasks(UR5E_PAYLOAD_APPROACH),
