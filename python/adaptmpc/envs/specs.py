@@ -118,6 +118,18 @@ FIXTURE_SHAPES = ("round_hole", "cross_hole", "cylinder_post", "square_post", "s
 _real = functools.partial(real, finite=True)  # the fields are finite real numbers
 
 
+def _point(name: str, value: object, size: int, what: str, within: str) -> tuple[float, ...]:
+    """A point field of ``size`` coordinates as a tuple of floats, one form
+    that is hashable and comparable; each coordinate at most 2 m (``within``
+    says from what)."""
+    if not isinstance(value, (tuple, list)) or len(value) != size:
+        raise TypeError(f"{name} must be {what}, got {value!r}")
+    for v in value:
+        if abs(_real(name, v)) > 2.0:
+            raise ValueError(f"{name} must {within}, got {value!r}")
+    return tuple(float(v) for v in value)
+
+
 @dataclass(frozen=True)
 class TaskSpec:
     """Everything that defines a task.
@@ -258,25 +270,16 @@ class TaskSpec:
             raise ValueError(f"approach_speed must be in [0.001, 1] m/s, got {self.approach_speed!r}")
         if not 0 <= _real("cable_tension", self.cable_tension) <= 100.0:
             raise ValueError(f"cable_tension must be in [0, 100] N (0: no cable), got {self.cable_tension!r}")
-        anchor = self.cable_anchor
-        if not isinstance(anchor, (tuple, list)) or len(anchor) != 3:
-            raise TypeError(f"cable_anchor must be a point (x, y, z) in metres, got {anchor!r}")
-        for v in anchor:
-            if abs(_real("cable_anchor", v)) > 2.0:
-                raise ValueError(f"cable_anchor must have each coordinate within 2 m of the fixture, got {anchor!r}")
-        object.__setattr__(self, "cable_anchor", tuple(float(v) for v in anchor))
+        anchor = _point("cable_anchor", self.cable_anchor, 3, "a point (x, y, z) in metres",
+                        "have each coordinate within 2 m of the fixture")
+        object.__setattr__(self, "cable_anchor", anchor)
         if self.chamfer > 0 and self.fixture_shape != "square_hole":
             raise ValueError(f"chamfer is for fixture_shape 'square_hole' only, got {self.fixture_shape!r}")
         if self.object_shape == "two_pin_plate" and self.pin_offset < self.half_width + self.clearance + 0.012:
             raise ValueError(f"pin_offset ({self.pin_offset}) must leave at least 12 mm of wall between the two "
                              f"holes of radius half_width + clearance = {self.half_width + self.clearance:g}")
-        xy = self.target_xy
-        if not isinstance(xy, (tuple, list)) or len(xy) != 2:
-            raise TypeError(f"target_xy must be a pair (x, y) of metres, got {xy!r}")
-        for v in xy:
-            if abs(_real("target_xy", v)) > 2.0:
-                raise ValueError(f"target_xy must be within 2 m of the shoulder, got {xy!r}")
-        object.__setattr__(self, "target_xy", (float(xy[0]), float(xy[1])))  # one form: hashable, comparable
+        xy = _point("target_xy", self.target_xy, 2, "a pair (x, y) of metres", "be within 2 m of the shoulder")
+        object.__setattr__(self, "target_xy", xy)
         if not MIN_CLEARANCE <= self.clearance <= 0.003:
             raise ValueError(f"clearance must be in [{MIN_CLEARANCE:g}, 0.003] m, got {self.clearance}")
         if self.depth > self.fixture_height:

@@ -60,17 +60,13 @@ def task_from_dict(values: dict[str, Any], *, source: str = "the task", default_
         raise ValueError(f"{source}: missing field{'s' if len(missing) > 1 else ''} {', '.join(missing)}")
     fields = dict(values)
     fields.setdefault("name", default_name)
-    if "target_xy" in fields:
-        xy = fields["target_xy"]
-        if not isinstance(xy, list) or len(xy) != 2:
-            raise TypeError(f"{source}: target_xy must be an array of two numbers [x, y] (metres), got {xy!r}")
-        fields["target_xy"] = tuple(xy)
-    if "cable_anchor" in fields:
-        anchor = fields["cable_anchor"]
-        if not isinstance(anchor, list) or len(anchor) != 3:
-            raise TypeError(f"{source}: cable_anchor must be an array of three numbers [x, y, z] (metres), "
-                            f"got {anchor!r}")
-        fields["cable_anchor"] = tuple(anchor)
+    points = (("target_xy", 2, "two numbers [x, y]"), ("cable_anchor", 3, "three numbers [x, y, z]"))
+    for name, size, coordinates in points:
+        if name in fields:
+            point = fields[name]
+            if not isinstance(point, list) or len(point) != size:
+                raise TypeError(f"{source}: {name} must be an array of {coordinates} (metres), got {point!r}")
+            fields[name] = tuple(point)
     for name in ("name", "kind", "object_shape", "fixture_shape"):
         if not isinstance(fields[name], str):
             raise TypeError(f"{source}: {name} must be a string, got {type(fields[name]).__name__} {fields[name]!r}")
