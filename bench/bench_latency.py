@@ -7,7 +7,10 @@ it is and with the set-up's objects frozen out of it
 and the full collections that fell inside a step are counted and timed.
 
     python bench/bench_latency.py [--method ours-adapt-nn2] [--task insert-cylinder]
-        [--episodes 50] [--deadline 50] [--first-seed 100]
+        [--episodes 50] [--deadline 50] [--first-seed 100] [--robot FILE [--priors DIR]]
+
+``--robot`` runs on a robot from a robot file (its shipped network priors
+unless ``--priors`` names others); ``--task`` takes a task file too.
 
 Development seeds (100 on), never the evaluation seeds.
 """
@@ -20,6 +23,7 @@ import os
 import sys
 import time
 from contextlib import nullcontext
+from pathlib import Path
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -40,6 +44,8 @@ def main() -> int:
     parser.add_argument("--episodes", type=int, default=50, help="episodes per mode (200 steps each)")
     parser.add_argument("--deadline", type=float, default=50.0, help="deadline in milliseconds")
     parser.add_argument("--first-seed", type=int, default=100)
+    parser.add_argument("--robot", default=None, help="a robot file (default: the package's arm)")
+    parser.add_argument("--priors", default=None, help="network priors (default: those shipped, for the robot too)")
     args = parser.parse_args()
     if args.episodes < 1 or not args.deadline > 0:
         parser.error("--episodes must be >= 1 and --deadline > 0")
@@ -60,10 +66,20 @@ def main() -> int:
     single_threaded(method_spec(args.method).prior in NETWORK_PRIORS)
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
-    env = make(args.task)
-    controller = make_controller(args.method, env)
+    from adaptmpc.envs.taskfile import resolve_task
+
+    robot, priors = None, args.priors
+    if args.robot is not None:
+        from adaptmpc.envs.robot import inspect_robot, load_robot
+        from adaptmpc.priors.serialization import shipped_robot_priors
+
+        robot = inspect_robot(load_robot(args.robot))
+        priors = shipped_robot_priors(robot.digest) if priors is None else priors
+    env = make(resolve_task(args.task), robot=robot)
+    controller = make_controller(args.method, env, priors=None if priors is None else Path(priors))
+    where = "" if robot is None else f" of robot {robot.name} ({robot.digest})"
     print(f"adaptmpc {__version__}: {build_info().summary()}")
-    print(f"{args.method} on {args.task}, {args.episodes} episodes of {env.max_steps} steps per "
+    print(f"{args.method} on {env.task.name}{where}, {args.episodes} episodes of {env.max_steps} steps per "
           f"mode, seeds {args.first_seed}-{args.first_seed + args.episodes - 1}, one thread")
 
     collections: list[tuple[int, float]] = []  # (generation, seconds) of collections inside act

@@ -4,7 +4,11 @@ thread), median and 90th percentile, with the estimator / prior / planner
 split from the controller's records.
 
     python bench/bench_step.py [--data data] [--methods adapt-linear,adapt-nn2] [--seeds 100,101,102,103]
-        [--breakdown]
+        [--breakdown] [--task NAME|FILE] [--robot FILE [--priors DIR]]
+
+``--robot`` times the controller on a robot from a robot file (its shipped
+network priors unless ``--priors`` names others), ``--task`` takes a task
+file too (e.g. ``examples/tasks/approach/insert-cylinder-approach.toml``).
 
 ``--breakdown`` also times the parts of each step of an adaptive
 controller (the prior at the current step, the estimator, the prior's
@@ -82,6 +86,9 @@ def main() -> int:
     parser.add_argument("--task", default="insert-cylinder")
     parser.add_argument("--seeds", default="100,101,102,103")
     parser.add_argument("--breakdown", action="store_true")
+    parser.add_argument("--robot", type=Path, default=None, help="a robot file (default: the package's arm)")
+    parser.add_argument("--priors", type=Path, default=None,
+                        help="network priors (default: those shipped, for the robot too)")
     args = parser.parse_args()
     threadpool_limits(1)
     import adaptmpc
@@ -94,14 +101,31 @@ def main() -> int:
     except ImportError:  # a build from before the variants file
         pass
 
-    env = make(args.task)
-    print(f"adaptmpc {adaptmpc.__file__}, task {args.task}, seeds {args.seeds}")
+    robot, priors = None, args.priors
+    if args.robot is not None:
+        from adaptmpc.envs.robot import inspect_robot, load_robot
+        from adaptmpc.priors.serialization import shipped_robot_priors
+
+        robot = inspect_robot(load_robot(args.robot))
+        priors = shipped_robot_priors(robot.digest) if priors is None else priors
+        from adaptmpc.envs.taskfile import resolve_task
+
+        env = make(resolve_task(args.task), robot=robot)
+    elif args.task.endswith(".toml"):
+        from adaptmpc.envs.taskfile import resolve_task
+
+        env = make(resolve_task(args.task))
+    else:
+        env = make(args.task)
+    where = "the package's arm" if robot is None else f"robot {robot.name} ({robot.digest})"
+    print(f"adaptmpc {adaptmpc.__file__}, {where}, task {env.task.name}, seeds {args.seeds}")
     for method in args.methods.split(","):
         if "nn" in method:  # the network priors: torch on one thread too
             import torch
 
             torch.set_num_threads(1)
-        controller = make_controller(method, env, args.data)
+        controller = make_controller(method, env, args.data) if priors is None else \
+            make_controller(method, env, args.data, priors)
         parts = wrap_parts(getattr(controller, "mpc", None)) if args.breakdown else None
         per_step: dict[str, list[float]] = {name: [] for name in (parts or {})}
         steps, estimator, prior, planner = [], [], [], []

@@ -130,6 +130,15 @@ def test_bad_actions_and_arguments_are_rejected():
         make("insert-cylinder", target_error=-0.01)
     with pytest.raises(ValueError, match=r"clearance must be in \[1e-05, 0.003\]"):
         envs.TASKS_SPECS["insert-cylinder"].replace(clearance=0.005)
+    # the environment's own arguments, by type, before any model is built
+    for kwargs, error, match in [({"robot": "examples/robots/ur5e.toml"}, TypeError, r"inspect_robot\(load_robot"),
+                                 ({"robot": {"name": "ur5e"}}, TypeError, "robot must be a RobotInfo"),
+                                 ({"target_error": "a"}, TypeError, "target_error must be a real number"),
+                                 ({"max_steps": 1.5}, TypeError, "max_steps must be an integer"),
+                                 ({"max_steps": 0}, ValueError, "max_steps must be"),
+                                 ({"render_mode": "human"}, ValueError, "render_mode must be")]:
+        with pytest.raises(error, match=match):
+            make("insert-cylinder", **kwargs)
 
 
 def test_task_cost_gradient_matches_finite_differences():

@@ -324,6 +324,9 @@ BASE = dump_task(TASKS_SPECS["nail-bench"]).replace('name = "nail-bench"', 'name
      "'nail-bench' is a registered task with other values"),
     (BASE.replace('name = "my-nail"', 'name = "all"'), ValueError, "name must be"),
     ("kind = \n", ValueError, "not a TOML file"),
+    (BASE.replace("depth = 0.08", "depth = 8" + "0" * 400), ValueError, "depth must be a real number within"),
+    (BASE.replace("approach_speed = 0.04", "approach_speed = 0.1"), ValueError,
+     "approach_tolerance and approach_speed are for an approach"),
 ])
 def test_bad_task_files_are_refused_with_the_field_named(tmp_path, text, error, match):
     path = tmp_path / "bad.toml"
@@ -331,6 +334,31 @@ def test_bad_task_files_are_refused_with_the_field_named(tmp_path, text, error, 
     with pytest.raises(error, match=match) as err:
         load_task(path)
     assert str(path) in str(err.value)
+
+
+def test_every_number_of_a_task_is_stored_as_a_float():
+    """A NumPy float32 (or an int) is stored as the float it is, so that it
+    neither passes for a registered task's value nor builds another geometry
+    under the same fingerprint."""
+    spec = TASKS_SPECS["insert-cylinder"].replace(half_width=np.float32(0.028), friction=1)
+    assert type(spec.half_width) is float and type(spec.friction) is float
+    assert spec.half_width == float(np.float32(0.028)) != 0.028
+    with pytest.raises(ValueError, match="registered task's name, with other values"):
+        resolve_task(spec.replace(friction=0.2))
+
+
+def test_a_task_file_is_checked_for_reach_on_the_robot_that_runs_it(tmp_path):
+    """On a robot the fixture sits at the robot file's workspace, so a
+    target_xy the package's arm cannot reach is no reason to refuse the file
+    there."""
+    from adaptmpc.envs.robot import inspect_robot, load_robot
+
+    path = tmp_path / "far.toml"
+    path.write_text(dump_task(TASKS_SPECS["insert-cylinder"].replace(name="far", target_xy=(1.9, 1.9))))
+    with pytest.raises(ValueError, match="the arm cannot reach"):
+        resolve_task(str(path))
+    robot = inspect_robot(load_robot(EXAMPLES.parent / "robots" / "ur5e.toml"))
+    assert resolve_task(str(path), robot=robot).target_xy == (1.9, 1.9)
 
 
 def test_a_task_file_must_be_a_small_regular_file(tmp_path):

@@ -88,6 +88,21 @@ def test_position_servos_are_read_with_their_gains(tmp_path):
     ({"actuators": '<motor joint="j1"/><motor joint="j2" ctrlrange="-5 5"/>'}, "", "actuation",
      "finite control range"),
     ({"actuators": _MOTORS + '<motor joint="j2" ctrlrange="-1 1"/>'}, "", "actuation", "several actuators"),
+    # an actuator that moves nothing, or only one way, or by nothing measurable
+    ({"actuators": _MOTORS.replace('gear="2"', 'gear="0"')}, "", "actuation", "gear 0"),
+    ({"actuators": _MOTORS.replace('ctrlrange="-20 20"', 'ctrlrange="0 20"')}, "", "actuation",
+     "u's limits must reach"),
+    ({"actuators": '<position joint="j1" kp="1e12" forcerange="-150 150" ctrlrange="-2 2"/>'
+                   '<position joint="j2" kp="100" forcerange="-7 7" ctrlrange="-3 3"/>'}, "", "actuation",
+     "u's limits must reach"),
+    # a rate that makes one control step a long simulation
+    ({}, "control_rate = 0.001", "control_rate", "at most 1000"),
+    # what no simulation can run: a NaN, an element named as one the package adds
+    ({"joint2": '<joint name="j2" axis="0 1 0" damping="nan"/>'}, "", "mjcf", r"damping is NaN or inf"),
+    ({"branch": '<site name="ee_tip"/>'}, "", "mjcf", "a site is named 'ee_tip'"),
+    ({"branch": '<body name="fixture"><geom size="0.01"/></body>'}, "", "mjcf", "a body is named 'fixture'"),
+    ({"joint2": '<joint axis="0 1 0"/>', "actuators": '<motor joint="j1" ctrlrange="-1 1"/>'}, "", "joints",
+     "joints without a name"),
 ])
 def test_what_cannot_be_driven_is_refused_with_the_field_named(tmp_path, parts, fields, field, message):
     path = _robot_file(tmp_path, fields=fields, **parts)
@@ -111,14 +126,81 @@ def test_what_cannot_be_driven_is_refused_with_the_field_named(tmp_path, parts, 
     ('name = "arm"\nmjcf = "arm.xml"\nsite = "tool"\ncontrol_rate = 20\nactuation = "velocity"\n', "actuation"),
     ('name = "arm"\nmjcf = "arm.xml"\nsite = "tool"\ncontrol_rate = 20\njoints = ["a", "a"]\n', "joints"),
     ('name = "arm"\nmjcf = "missing.xml"\nsite = "tool"\ncontrol_rate = 20\n', "mjcf"),
+    ('name = "arm"\nmjcf = "."\nsite = "tool"\ncontrol_rate = 20\n', "mjcf"),  # a folder
+    ('name = "arm"\nmjcf = "arm.xml"\nsite = "tool"\ncontrol_rate = 1' + "0" * 400 + "\n", "control_rate"),
+    ('name = "arm"\nmjcf = "arm.xml"\nsite = "tool"\ncontrol_rate = 20\naction_weight = 1e300\n', "action_weight"),
+    ('name = "arm"\nmjcf = "arm.xml"\nsite = "tool"\ncontrol_rate = 20\nworkspace = [2.9, 0, 0]\n', "workspace"),
+    ('name = "arm"\nmjcf = "arm.xml"\nsite = "tool"\ncontrol_rate = 20\nentry = "arm"\n', "entry"),
+    ('name = "  "\nmjcf = "arm.xml"\nsite = "tool"\ncontrol_rate = 20\n', "name"),
     ('z = ' + "[" * 500 + "]" * 500 + "\n", "(file)"),
 ])
 def test_bad_robot_files_name_the_field(tmp_path, text, field):
+    (tmp_path / "arm.xml").write_text(_ARM.format(**_HINGES, branch="", actuators=_MOTORS))
     path = tmp_path / "bad.toml"
     path.write_text(text)
     with pytest.raises(RobotFileError) as err:
         inspect_robot(load_robot(path))
     assert err.value.field == field
+
+
+def test_a_model_with_no_physics_step_is_refused(tmp_path):
+    for step in ("0", "-0.002"):
+        path = _robot_file(tmp_path, mjcf=_ARM.format(**_HINGES, branch="", actuators=_MOTORS)
+                           .replace('timestep="0.01"', f'timestep="{step}"'))
+        with pytest.raises(RobotFileError, match="physics step") as err:
+            inspect_robot(load_robot(path))
+        assert err.value.field == "mjcf"
+
+
+def test_a_robot_file_may_begin_with_a_byte_order_mark(tmp_path):
+    path = _robot_file(tmp_path)
+    path.write_text("\ufeff" + path.read_text(), encoding="utf-8")
+    assert inspect_robot(load_robot(path)).joints == ("j1", "j2")
+
+
+def _mount_quat(tmp_path, name, mjcf):
+    """The orientation of the body the held object is built on, in the
+    robot's model built for a task."""
+    from adaptmpc.envs.geometry import build
+    from adaptmpc.envs.specs import TASKS_SPECS
+
+    (tmp_path / name).mkdir()
+    info = inspect_robot(load_robot(_robot_file(tmp_path / name, mjcf=mjcf)))
+    built = build(TASKS_SPECS["insert-cylinder"], info)
+    return built.model.body_quat[built.model.body("mount").id].copy(), built.model
+
+
+def test_the_object_is_mounted_along_the_site_however_the_file_orients_it(tmp_path):
+    """A site turned by quat, by euler (in radians or, MuJoCo's default, in
+    degrees), by axisangle or by zaxis: the same frame, so the same mount;
+    a model in degrees keeps its joint ranges as MuJoCo reads them."""
+    import numpy as np
+
+    base = _ARM.format(**_HINGES, branch="", actuators=_MOTORS)
+    site = '<site name="tool" pos="0.25 0 0"/>'
+    forms = {"quat": '<site name="tool" pos="0.25 0 0" quat="1 1 0 0"/>',
+             "euler": '<site name="tool" pos="0.25 0 0" euler="1.5707963267948966 0 0"/>',
+             "axisangle": '<site name="tool" pos="0.25 0 0" axisangle="1 0 0 1.5707963267948966"/>',
+             "zaxis": '<site name="tool" pos="0.25 0 0" zaxis="0 -1 0"/>'}
+    quats = {k: _mount_quat(tmp_path, k, base.replace(site, v))[0] for k, v in forms.items()}
+    degrees = (base.replace('<compiler angle="radian"/>', "").replace('range="-2 2"', 'range="-90 90"')
+               .replace(site, '<site name="tool" pos="0.25 0 0" euler="90 0 0"/>'))
+    quats["degrees"], model = _mount_quat(tmp_path, "degrees", degrees)
+    for k, q in quats.items():
+        np.testing.assert_allclose(q, quats["quat"], atol=1e-9, err_msg=k)
+    np.testing.assert_allclose(model.jnt_range[model.joint("j1").id], [-np.pi / 2, np.pi / 2], atol=1e-12)
+    plain = _mount_quat(tmp_path, "plain", base)[0]
+    assert not np.allclose(plain, quats["quat"])  # the turn matters: the test could fail
+
+
+def test_the_robots_own_sensors_are_dropped_so_the_points_are_the_sensordata(tmp_path):
+    from adaptmpc.envs.geometry import build
+    from adaptmpc.envs.specs import TASKS_SPECS
+
+    mjcf = _ARM.format(**_HINGES, branch="", actuators=_MOTORS).replace(
+        "</mujoco>", '<sensor><jointpos joint="j1"/><jointvel joint="j2"/></sensor></mujoco>')
+    built = build(TASKS_SPECS["insert-cylinder"], inspect_robot(load_robot(_robot_file(tmp_path, mjcf=mjcf))))
+    assert built.model.nsensordata == 18 and built.model.sensor(0).name == "ee_tip_pos"
 
 
 def test_the_check_command_prints_the_report_or_one_line(tmp_path, capsys):

@@ -24,7 +24,11 @@ def real(name: str, value: object, *, finite: bool = False) -> float:
     elif isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise TypeError(f"{name} must be a real number, got {type(value).__name__}")
     else:
-        result = float(value)
+        try:
+            result = float(value)
+        except OverflowError:  # an int of hundreds of digits
+            raise ValueError(f"{name} must be a real number within the float range, got an integer of "
+                             f"{len(str(abs(int(value))))} digits") from None
     if finite and not math.isfinite(result):
         raise ValueError(f"{name} must be finite, got {value!r}")
     return result

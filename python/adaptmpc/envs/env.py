@@ -238,16 +238,25 @@ def task_configurations(built: arm.BuiltModel, task: TaskSpec,
         best = (best[0], *_near_reference(robot, best[1], best[2], bounds))
     if best is None:
         where = "move target_xy or table_z" if robot is None else "move the robot file's workspace"
-        raise ValueError(f"task {task.name}: the arm cannot reach the seated and start poses; {where}")
+        raise ValueError(f"task {task.name}: the {'arm' if robot is None else 'robot'} cannot reach the seated and "
+                         f"start poses; {where}")
     # The fixture moves up to target_range in x and y: every corner of that
     # square must be reachable too.
     for corner in ((1, 1), (1, -1), (-1, 1), (-1, -1)):
         xy = np.asarray(task.target_xy, dtype=float) + task.target_range * np.asarray(corner, dtype=float)
         if solve_ik(built, seated_points(task, xy), best[1], 500, bounds)[1] > 1e-5:
-            raise ValueError(f"task {task.name}: the arm cannot reach the seated pose with the fixture moved by "
-                             f"target_range = {task.target_range} m (at x, y = {xy[0]:.3f}, {xy[1]:.3f}); reduce target_range "
-                             "or move target_xy")
+            where = "target_xy" if robot is None else "the robot file's workspace"
+            raise ValueError(f"task {task.name}: the {'arm' if robot is None else 'robot'} cannot reach the seated pose "
+                             f"with the fixture moved by target_range = {task.target_range} m (at x, y = {xy[0]:.3f}, "
+                             f"{xy[1]:.3f}); reduce target_range or move {where}")
     return best[1], best[2]
+
+
+def robot_task(task: TaskSpec, robot: RobotInfo) -> TaskSpec:
+    """``task`` as ``robot`` runs it: its fixture at the robot file's
+    workspace (x, y and the table's height) instead of ``target_xy`` and
+    ``table_z``."""
+    return task.replace(target_xy=robot.workspace[:2], table_z=robot.workspace[2])
 
 
 class ArmTaskEnv(gymnasium.Env):
@@ -257,14 +266,22 @@ class ArmTaskEnv(gymnasium.Env):
 
     def __init__(self, task: TaskSpec, target_error: float = 0.0, max_steps: int = 200,
                  render_mode: str | None = None, robot: RobotInfo | None = None) -> None:
+        from adaptmpc._checks import positive_int, real
+        from adaptmpc.envs.robot import RobotInfo
+
         if not isinstance(task, TaskSpec):
             raise TypeError(f"task must be a TaskSpec, got {type(task).__name__}")
+        if robot is not None and not isinstance(robot, RobotInfo):
+            raise TypeError(f"robot must be a RobotInfo (inspect_robot(load_robot(path)) of a robot file) or None, got "
+                            f"{type(robot).__name__}")
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         if robot is not None:  # the fixture where the robot file puts it
-            task = task.replace(target_xy=robot.workspace[:2], table_z=robot.workspace[2])
+            task = robot_task(task, robot)
+        target_error = real("target_error", target_error)
         if not (np.isfinite(target_error) and target_error >= 0):
             raise ValueError(f"target_error must be finite and >= 0 (metres), got {target_error}")
-        if max_steps < 1:
-            raise ValueError(f"max_steps must be >= 1, got {max_steps}")
+        max_steps = positive_int("max_steps", max_steps)
         self.task = task
         self.target_error = float(target_error)
         self.max_steps = int(max_steps)

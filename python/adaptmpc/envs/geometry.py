@@ -310,12 +310,19 @@ def _add_cable(spec: mujoco.MjSpec, gripper: mujoco.MjsBody, task: TaskSpec) -> 
 def _mount(spec: mujoco.MjSpec, robot: RobotInfo) -> mujoco.MjsBody:
     """A body on the robot's site whose +x is the site's +z (out of the
     flange), its origin ``GRIPPER_LENGTH`` behind the site, so that the
-    object built along the arm's gripper x starts at the site."""
+    object built along the arm's gripper x starts at the site. The site's
+    frame in its body is the one MuJoCo compiles: a site oriented by
+    ``euler``, ``axisangle``, ``xyaxes`` or ``zaxis`` (in the file's angle
+    unit) is read as MuJoCo reads it, a ``quat`` as given (normalised)."""
     import numpy as np
 
     site = spec.site(robot.site)
-    site_quat = np.array(site.quat, dtype=float)
-    site_quat /= np.linalg.norm(site_quat)  # a file may give it unnormalised
+    if site.alt.type == mujoco.mjtOrientation.mjORIENTATION_QUAT:
+        site_quat = np.array(site.quat, dtype=float)
+        site_quat /= np.linalg.norm(site_quat)  # a file may give it unnormalised
+    else:  # another form of orientation: the compiled model's quaternion
+        m = spec.compile()
+        site_quat = np.array(m.site_quat[m.site(robot.site).id], dtype=float)
     turn = np.array([math.cos(-math.pi / 4), 0.0, math.sin(-math.pi / 4), 0.0])  # x onto z: -90 degrees about y
     quat = np.zeros(4)
     mujoco.mju_mulQuat(quat, site_quat, turn)
@@ -327,10 +334,15 @@ def _mount(spec: mujoco.MjSpec, robot: RobotInfo) -> mujoco.MjsBody:
 
 def _robot_spec(robot: RobotInfo) -> mujoco.MjSpec:
     """The robot's model as it ships (inertias, actuators, limits, gravity,
-    physics step), its own geoms drawn only: as on the package's arm, only
-    the held object and the fixture collide."""
+    physics step, its angle unit), its own geoms drawn only: as on the
+    package's arm, only the held object and the fixture collide. Its own
+    sensors are dropped: the state is read from the simulator, and the
+    point sensors added here must be the whole of ``sensordata``. Every
+    orientation the package adds is a quaternion, so the file's angle unit
+    (MuJoCo's default is degrees) applies to its own angles only."""
     spec = robot_mjspec(robot.spec)
-    spec.compiler.degree = False
+    for sensor in list(spec.sensors):
+        spec.delete(sensor)
     for geom in spec.geoms:
         geom.contype = 0
         geom.conaffinity = 0

@@ -77,8 +77,20 @@ class RobotFileError(ValueError):
 
 
 # The package arm's weight on the torques in the task cost, and a robot file's
-# when it names none (adaptmpc.envs.env.task_cost).
+# when it names none (adaptmpc.envs.env.task_cost); the range a file may give
+# (beyond it the cost's terms overflow or vanish beside the distance's).
 ARM_ACTION_WEIGHT = 1e-3
+MIN_ACTION_WEIGHT, MAX_ACTION_WEIGHT = 1e-12, 1e3
+# The most physics steps one control step may take (a slower rate would
+# make one control step a long simulation), and the smallest motion a
+# joint's actuator must allow (rad or N m: below it, it cannot move it).
+MAX_SUBSTEPS = 1000
+MIN_U_BOUND = 1e-6
+# What the package adds to a robot's model (adaptmpc.envs.geometry): the
+# robot's own elements must not take these names.
+RESERVED_NAMES = ("mount", "payload", "fixture", "ee_tip", "ee_axis", "ee_side", "cable", "cable_anchor",
+                  "cable_clip", "ee_tip_pos", "ee_axis_pos", "ee_side_pos", "ee_tip_vel", "ee_axis_vel",
+                  "ee_side_vel")
 
 @dataclass(frozen=True)
 class RobotSpec:
@@ -126,11 +138,20 @@ def robot_from_dict(values: dict[str, Any], *, source: str = "the robot", folder
         if want is float:
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise RobotFileError(source, key, f"must be a number, got {value!r}")
-            value = float(value)
+            try:
+                value = float(value)
+            except OverflowError:
+                raise RobotFileError(source, key, "must be a number within the float range, got an integer of "
+                                                  f"{len(str(abs(value)))} digits") from None
         elif not isinstance(value, want) or (want is str and not value):
             raise RobotFileError(source, key, f"must be a {'non-empty string' if want is str else 'list'}, "
                                               f"got {value!r}")
         fields[key] = value
+    if fields["name"].strip() != fields["name"] or not fields["name"].isprintable():
+        raise RobotFileError(source, "name", f"must be printable, without leading or trailing spaces, got "
+                                             f"{fields['name']!r}")
+    if "entry" in fields and "menagerie" not in fields:
+        raise RobotFileError(source, "entry", "names a file of a Menagerie model: give it with menagerie, not mjcf")
     if not (math.isfinite(fields["control_rate"]) and 0 < fields["control_rate"] <= 1000):
         raise RobotFileError(source, "control_rate", f"must be in (0, 1000] Hz, got {fields['control_rate']!r}")
     if "joints" in fields:
@@ -138,14 +159,17 @@ def robot_from_dict(values: dict[str, Any], *, source: str = "the robot", folder
         if not joints or not all(isinstance(j, str) and j for j in joints) or len(set(joints)) != len(joints):
             raise RobotFileError(source, "joints", f"must be a list of distinct joint names, got {joints!r}")
         fields["joints"] = tuple(joints)
-    if "action_weight" in fields and not (math.isfinite(fields["action_weight"]) and fields["action_weight"] > 0):
-        raise RobotFileError(source, "action_weight", f"must be a finite number > 0, got {fields['action_weight']!r}")
+    if "action_weight" in fields and not (math.isfinite(fields["action_weight"])
+                                          and MIN_ACTION_WEIGHT <= fields["action_weight"] <= MAX_ACTION_WEIGHT):
+        raise RobotFileError(source, "action_weight", f"must be a number in [{MIN_ACTION_WEIGHT:g}, "
+                                                      f"{MAX_ACTION_WEIGHT:g}] (per N m squared), got "
+                                                      f"{fields['action_weight']!r}")
     if "workspace" in fields:
         w = fields["workspace"]
-        if len(w) != 3 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-                                  and abs(v) <= 3 for v in w):
+        if len(w) != 3 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and abs(v) <= 2
+                                  and math.isfinite(v) for v in w):
             raise RobotFileError(source, "workspace", f"must be [x, y, z]: the fixture's nominal position and the "
-                                                      f"table's height, metres within 3 m of the origin; got {w!r}")
+                                                      f"table's height, metres within 2 m of the origin; got {w!r}")
         fields["workspace"] = tuple(float(v) for v in w)
     if fields.get("actuation") not in (None, *ACTUATIONS):
         raise RobotFileError(source, "actuation", f"must be one of {', '.join(ACTUATIONS)}, got "
@@ -161,7 +185,7 @@ def load_robot(path: str | Path) -> RobotSpec:
     if path.stat().st_size > MAX_FILE_BYTES:
         raise RobotFileError(str(path), "(file)", f"{path.stat().st_size} bytes; a robot file is a few lines")
     try:
-        values = _toml.loads(path.read_text(encoding="utf-8"), str(path))
+        values = _toml.loads(path.read_text(encoding="utf-8-sig"), str(path))  # a byte-order mark is not TOML
     except UnicodeDecodeError as err:
         raise RobotFileError(str(path), "(file)", f"not a TOML file ({err})") from None
     except ValueError as err:
@@ -214,6 +238,8 @@ def model_path(robot: RobotSpec) -> Path:
     if robot.mjcf is not None:
         path = Path(robot.mjcf)
         path = path if path.is_absolute() else robot.folder / path
+        if path.is_dir():
+            raise robot.error("mjcf", f"{path} is a folder; give the model's MJCF file in it")
         if not path.is_file():
             raise robot.error("mjcf", f"no such file {path}")
         return path
@@ -231,7 +257,50 @@ def robot_mjspec(robot: RobotSpec) -> mujoco.MjSpec:
         return spec
     except ValueError as err:
         raise robot.error("mjcf" if robot.mjcf else "menagerie", f"MuJoCo cannot read {path}: "
-                          f"{str(err).splitlines()[0]}") from None
+                          f"{_mujoco_message(err)}") from None
+
+
+def _mujoco_message(err: Exception) -> str:
+    """MuJoCo's message on one line (its parser puts the detail, such as
+    the line number, on the lines after the first)."""
+    text = " ".join(line.strip() for line in str(err).splitlines() if line.strip())
+    return text if len(text) <= 400 else text[:397] + "..."
+
+
+# The compiled model's arrays that must be finite, as the MJCF names them.
+_FINITE = {"opt.gravity": "option gravity", "body_pos": "a body's pos", "body_quat": "a body's orientation",
+           "body_mass": "a body's mass", "body_inertia": "a body's inertia", "jnt_pos": "a joint's pos",
+           "jnt_axis": "a joint's axis", "jnt_range": "a joint's range", "dof_damping": "a joint's damping",
+           "dof_armature": "a joint's armature", "dof_frictionloss": "a joint's frictionloss",
+           "jnt_stiffness": "a joint's stiffness", "site_pos": "a site's pos", "site_quat": "a site's orientation",
+           "actuator_gear": "an actuator's gear", "actuator_gainprm": "an actuator's gain",
+           "actuator_biasprm": "an actuator's bias", "actuator_forcerange": "an actuator's forcerange",
+           "key_qpos": "a keyframe's qpos"}
+
+
+def _check_model(robot: RobotSpec, m: mujoco.MjModel, path: Path) -> None:
+    """Refuses a compiled model that no controller can run: a physics step
+    that is not a positive number, a NaN or inf where MuJoCo would integrate
+    it, or an element named as one the package adds."""
+    import mujoco
+
+    field = "mjcf" if robot.mjcf else "menagerie"
+    dt = float(m.opt.timestep)
+    if not (math.isfinite(dt) and dt > 0):
+        raise robot.error(field, f"{path.name}: the physics step (option timestep) must be > 0 s, got {dt:g}")
+    for attr, what in _FINITE.items():
+        obj, name = (m.opt, attr[4:]) if attr.startswith("opt.") else (m, attr)
+        values = np.asarray(getattr(obj, name), dtype=float)
+        if values.size and not np.all(np.isfinite(values)):
+            raise robot.error(field, f"{path.name}: {what} is NaN or inf ({attr})")
+    kinds = {"body": (m.nbody, mujoco.mjtObj.mjOBJ_BODY), "site": (m.nsite, mujoco.mjtObj.mjOBJ_SITE),
+             "geom": (m.ngeom, mujoco.mjtObj.mjOBJ_GEOM), "tendon": (m.ntendon, mujoco.mjtObj.mjOBJ_TENDON)}
+    for kind, (count, obj) in kinds.items():  # (the model's own sensors are dropped when it is built)
+        for i in range(count):
+            name = mujoco.mj_id2name(m, obj, i)
+            if name in RESERVED_NAMES:
+                raise robot.error(field, f"{path.name}: a {kind} is named {name!r}, a name the package gives what "
+                                         f"it adds to the model ({', '.join(RESERVED_NAMES)}); rename it")
 
 
 @dataclass(frozen=True)
@@ -349,7 +418,8 @@ def inspect_robot(robot: RobotSpec) -> RobotInfo:
         m = spec.compile()
     except ValueError as err:
         raise robot.error("mjcf" if robot.mjcf else "menagerie", f"MuJoCo cannot compile {path}: "
-                          f"{str(err).splitlines()[0]}") from None
+                          f"{_mujoco_message(err)}") from None
+    _check_model(robot, m, path)
     names = [m.site(i).name for i in range(m.nsite)]
     if robot.site not in names:
         raise robot.error("site", f"no site {robot.site!r} in {path.name}; its sites: {', '.join(names) or 'none'}")
@@ -363,11 +433,22 @@ def inspect_robot(robot: RobotSpec) -> RobotInfo:
                                   "hinge and slide joints are driven")
     if not chain:
         raise robot.error("site", f"no joint moves {robot.site!r}: it is fixed to the world")
+    unnamed = [f"#{j}" for j, n in zip(chain, chain_names) if not n]
+    if unnamed:
+        raise robot.error("joints", f"the chain to {robot.site!r} has joints without a name ({', '.join(unnamed)}); "
+                                    "name them in the model (the records and the state layout go by name)")
     if robot.joints is not None and tuple(robot.joints) != tuple(chain_names):
         unknown = [j for j in robot.joints if j not in [m.joint(i).name for i in range(m.njnt)]]
-        what = (f"no joint {', '.join(map(repr, unknown))} in the model" if unknown else
-                f"{', '.join(j for j in robot.joints if j not in chain_names) or 'their order'} "
-                f"{'is' if len(robot.joints) == 1 else 'are'} not the chain")
+        off = [j for j in robot.joints if j not in chain_names]
+        left_out = [j for j in chain_names if j not in robot.joints]
+        if unknown:
+            what = f"no joint {', '.join(map(repr, unknown))} in the model"
+        elif off:
+            what = f"{', '.join(off)} {'is' if len(off) == 1 else 'are'} not on the chain"
+        elif left_out:
+            what = f"{', '.join(left_out)} {'is' if len(left_out) == 1 else 'are'} left out"
+        else:
+            what = "their order is not the chain's"
         raise robot.error("joints", f"{what}: the joints must be the chain from the base to {robot.site!r}, base "
                                     f"first: {chain_names}")
     others = [m.joint(j).name or f"#{j}" for j in range(m.njnt) if j not in chain]
@@ -383,11 +464,11 @@ def inspect_robot(robot: RobotSpec) -> RobotInfo:
         else:
             raise robot.error("actuation", f"actuator {m.actuator(a).name or a} does not drive a joint of the chain "
                                            "directly (a tendon, site or another joint)")
-    passive = [m.joint(j).name for j, acts in by_joint.items() if not acts]
+    passive = [m.joint(j).name or f"#{j}" for j, acts in by_joint.items() if not acts]
     if passive:
         raise robot.error("joints", f"{', '.join(passive)} {'has' if len(passive) == 1 else 'have'} no actuator: a "
                                     "passive joint in the chain cannot be driven")
-    several = [m.joint(j).name for j, acts in by_joint.items() if len(acts) > 1]
+    several = [m.joint(j).name or f"#{j}" for j, acts in by_joint.items() if len(acts) > 1]
     if several:
         raise robot.error("actuation", f"{', '.join(several)} {'has' if len(several) == 1 else 'have'} several "
                                        "actuators; give each joint one")
@@ -408,6 +489,10 @@ def inspect_robot(robot: RobotSpec) -> RobotInfo:
     if abs(steps - round(steps)) > 1e-6 * steps or round(steps) < 1:
         raise robot.error("control_rate", f"{robot.control_rate:g} Hz is not a whole number of physics steps of "
                                           f"{dt:g} s")
+    if round(steps) > MAX_SUBSTEPS:
+        raise robot.error("control_rate", f"{robot.control_rate:g} Hz is {steps:.4g} physics steps of {dt:g} s a "
+                                          f"control step; at most {MAX_SUBSTEPS} (a rate of at least "
+                                          f"{1.0 / (MAX_SUBSTEPS * dt):g} Hz)")
     ranges = [(float(m.jnt_range[j, 0]), float(m.jnt_range[j, 1])) if m.jnt_limited[j] else None for j in chain]
     ctrl = [(float(m.actuator_ctrlrange[a, 0]), float(m.actuator_ctrlrange[a, 1])) if m.actuator_ctrllimited[a]
             else (-math.inf, math.inf) for a in acts]
@@ -417,6 +502,10 @@ def inspect_robot(robot: RobotSpec) -> RobotInfo:
     if not all(math.isfinite(v) for c in ctrl for v in c):
         raise robot.error("actuation", "every actuator needs a finite control range (ctrlrange): the planner's "
                                        "actions are bounded")
+    label = [m.actuator(a).name or f"#{a}" for a in acts]
+    zero_gear = [n for n, g in zip(label, gear) if g == 0]
+    if zero_gear:
+        raise robot.error("actuation", f"{', '.join(zero_gear)}: gear 0, the actuator moves nothing")
     if kind == "torque":  # u is the torque: ctrl times the gear
         lower = [min(g * c[0], g * c[1]) for g, c in zip(gear, ctrl)]
         upper = [max(g * c[0], g * c[1]) for g, c in zip(gear, ctrl)]
@@ -424,16 +513,28 @@ def inspect_robot(robot: RobotSpec) -> RobotInfo:
         upper = [(f if f is not None else math.nan) / float(m.actuator_gainprm[a, 0]) for f, a in zip(force, acts)]
         upper = [u if math.isfinite(u) else SERVO_OFFSET for u in upper]
         lower = [-u for u in upper]
+    stuck = [f"{n} [{lo:.3g}, {hi:.3g}]" for n, lo, hi in zip(label, lower, upper)
+             if not (lo <= -MIN_U_BOUND and hi >= MIN_U_BOUND)]
+    if stuck:
+        what = "N m (ctrlrange times gear)" if kind == "torque" else "rad (force limit over kp)"
+        raise robot.error("actuation", f"u's limits must reach at least {MIN_U_BOUND:g} {what} either side of 0 "
+                                       f"(0 holds the arm, and both directions must move it): {', '.join(stuck)}")
     qpos = [int(m.jnt_qposadr[j]) for j in chain]
     home = None
     if m.nkey > 0:
         home = tuple(float(m.key_qpos[0, a]) for a in qpos)
     anchor = _anchor(m, chain[0])
     reach = _reach(m, qpos, ranges, site, chain[0])
+    if robot.workspace is not None:
+        far = math.dist(robot.workspace[:2], (float(anchor[0]), float(anchor[1])))
+        if far > reach:
+            raise robot.error("workspace", f"the fixture's place ({robot.workspace[0]:g}, {robot.workspace[1]:g}) is "
+                                           f"{far:.3f} m from the first joint's axis, beyond the reach of "
+                                           f"{reach:.3f} m")
     return RobotInfo(
         name=robot.name, path=path, joints=tuple(chain_names), joint_qpos=tuple(qpos),
         joint_dof=tuple(int(m.jnt_dofadr[j]) for j in chain), joint_ranges=tuple(ranges),
-        actuators=tuple(m.actuator(a).name for a in acts), actuator_ids=tuple(acts), actuation=kind,
+        actuators=tuple(label), actuator_ids=tuple(acts), actuation=kind,
         u_lower=tuple(lower), u_upper=tuple(upper), force_limits=tuple(force),
         kp=tuple(float(m.actuator_gainprm[a, 0]) for a in acts) if kind == "position" else None,
         kv=tuple(float(-m.actuator_biasprm[a, 2]) for a in acts) if kind == "position" else None,

@@ -57,6 +57,7 @@ import dataclasses
 import functools
 import math
 import re
+import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
@@ -180,7 +181,9 @@ class TaskSpec:
             trades the few millimetres of lateral error, small beside the
             vertical one in its cost, for speed, and the object meets the
             rim; an aim a few millimetres below the object keeps the lateral
-            error the larger part of the cost all the way down.
+            error the larger part of the cost all the way down. Both
+            (``approach_tolerance`` too) other than their defaults only with
+            an ``approach_height`` above 0: without it they would do nothing.
         cable_tension: a cable pulling on the tool (N at the seated pose;
             0: none): a hose or power cable clipped at the grip point and run
             to a spring balancer at ``cable_anchor``, its pull along the
@@ -242,6 +245,11 @@ class TaskSpec:
         if self.fixture_shape not in FITS[self.object_shape]:
             raise ValueError(f"object_shape {self.object_shape!r} fits fixture_shape in {FITS[self.object_shape]}, "
                              f"got {self.fixture_shape!r}")
+        # Every number stored as a float (a NumPy float32 would compare equal to
+        # a registered task's value and build another geometry).
+        for f in dataclasses.fields(self):
+            if f.type in ("float", float):
+                object.__setattr__(self, f.name, _real(f.name, getattr(self, f.name)))
         # Lengths in metres, at most MAX_LENGTH (the arm reaches about a metre:
         # a larger value is most likely millimetres).
         for name in _POSITIVE:
@@ -268,6 +276,12 @@ class TaskSpec:
             raise ValueError(f"approach_tolerance must be in [{MIN_LENGTH:g}, 0.02] m, got {self.approach_tolerance!r}")
         if not 0.001 <= _real("approach_speed", self.approach_speed) <= 1.0:
             raise ValueError(f"approach_speed must be in [0.001, 1] m/s, got {self.approach_speed!r}")
+        defaults = {f.name: f.default for f in dataclasses.fields(self)}
+        if self.approach_height == 0 and (self.approach_tolerance != defaults["approach_tolerance"]
+                                          or self.approach_speed != defaults["approach_speed"]):
+            raise ValueError("approach_tolerance and approach_speed are for an approach: give approach_height > 0 "
+                             f"too, got approach_height 0 with approach_tolerance {self.approach_tolerance!r} and "
+                             f"approach_speed {self.approach_speed!r}")
         if not 0 <= _real("cable_tension", self.cable_tension) <= 100.0:
             raise ValueError(f"cable_tension must be in [0, 100] N (0: no cable), got {self.cable_tension!r}")
         anchor = _point("cable_anchor", self.cable_anchor, 3, "a point (x, y, z) in metres",

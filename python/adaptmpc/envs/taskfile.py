@@ -33,11 +33,14 @@ import hashlib
 import math
 from collections.abc import Iterable
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from adaptmpc import _toml
 from adaptmpc._checks import boolean
 from adaptmpc.envs.specs import TASKS_SPECS, TaskSpec
+
+if TYPE_CHECKING:
+    from adaptmpc.envs.robot import RobotInfo
 
 _FIELDS = {f.name: f for f in dataclasses.fields(TaskSpec)}
 _REQUIRED = [name for name, f in _FIELDS.items()
@@ -84,10 +87,11 @@ def task_from_dict(values: dict[str, Any], *, source: str = "the task", default_
 MAX_FILE_BYTES = 100_000
 
 
-def load_task(path: str | Path, *, check_reach: bool = True) -> TaskSpec:
+def load_task(path: str | Path, *, check_reach: bool = True, robot: RobotInfo | None = None) -> TaskSpec:
     """The :class:`TaskSpec` in TOML file ``path`` (see the module docstring);
-    with ``check_reach`` also refuses a task whose poses the arm cannot reach
-    (this builds the MuJoCo model)."""
+    with ``check_reach`` also refuses a task whose poses the arm (or
+    ``robot``, a robot file's :func:`~adaptmpc.envs.robot.inspect_robot`)
+    cannot reach (this builds the MuJoCo model)."""
     boolean("check_reach", check_reach)
     path = Path(path)
     if not path.exists():
@@ -97,25 +101,30 @@ def load_task(path: str | Path, *, check_reach: bool = True) -> TaskSpec:
     if path.stat().st_size > MAX_FILE_BYTES:
         raise ValueError(f"{path}: {path.stat().st_size} bytes; a task file is a few hundred")
     try:
-        text = path.read_text(encoding="utf-8")
+        text = path.read_text(encoding="utf-8-sig")  # a byte-order mark is not TOML
     except (OSError, UnicodeDecodeError) as err:
         raise ValueError(f"{path}: cannot read the task file ({err})") from None
     values = _toml.loads(text, str(path))
     source = str(path) if "name" in values else f"{path} (named by its stem {path.stem!r})"
     spec = task_from_dict(values, source=source, default_name=path.stem)
     if check_reach:
-        check_reachable(spec, source=str(path))
+        check_reachable(spec, source=str(path), robot=robot)
     return spec
 
 
-def check_reachable(spec: TaskSpec, *, source: str = "the task") -> None:
+def check_reachable(spec: TaskSpec, *, source: str = "the task", robot: RobotInfo | None = None) -> None:
     """Refuses (ValueError naming ``source``) a task whose seated or start
-    pose the arm cannot reach anywhere within its target range."""
-    from adaptmpc.envs.env import task_configurations
+    pose the arm (or ``robot``, whose workspace places the fixture) cannot
+    reach anywhere within its target range."""
+    from adaptmpc.envs.env import robot_task, task_configurations
     from adaptmpc.envs.geometry import build
 
     try:
-        task_configurations(build(spec), spec)
+        if robot is None:
+            task_configurations(build(spec), spec)
+        else:
+            placed = robot_task(spec, robot)
+            task_configurations(build(placed, robot), placed, robot)
     except ValueError as err:
         raise ValueError(f"{source}: {err}") from None
 
@@ -139,7 +148,7 @@ def dump_task(spec: TaskSpec) -> str:
     return "".join(f"{name} = {_toml_value(getattr(spec, name))}\n" for name in _FIELDS)
 
 
-def resolve_task(text: str | Path | TaskSpec) -> TaskSpec:
+def resolve_task(text: str | Path | TaskSpec, *, robot: RobotInfo | None = None) -> TaskSpec:
     """What a ``--task`` option names: a registered task, or a TOML task file
     (a path ending in ``.toml``); a ValueError lists the registered tasks. A
     :class:`TaskSpec` is returned as it is, unless it has a registered
@@ -150,19 +159,20 @@ def resolve_task(text: str | Path | TaskSpec) -> TaskSpec:
             raise ValueError(f"task {text.name!r} is a registered task's name, with other values; give the task a "
                              "name of its own")
         return text
-    if isinstance(text, Path) or str(text).endswith(".toml"):
-        return load_task(text)
+    if isinstance(text, Path) or str(text).lower().endswith(".toml"):
+        return load_task(text, robot=robot)
     if text not in TASKS_SPECS:
         raise ValueError(f"unknown task {text!r}; known: {', '.join(TASKS_SPECS)}, or a task file ending in .toml")
     return TASKS_SPECS[str(text)]
 
 
-def resolve_tasks(items: Iterable[str | Path | TaskSpec]) -> list[TaskSpec]:
-    """:func:`resolve_task` of each item, each task once (in the order
+def resolve_tasks(items: Iterable[str | Path | TaskSpec], *, robot: RobotInfo | None = None) -> list[TaskSpec]:
+    """:func:`resolve_task` of each item (a file's reach checked on
+    ``robot``, None: the package's arm), each task once (in the order
     given); a ValueError when two different tasks have one name."""
     tasks: dict[str, TaskSpec] = {}
     for item in items:
-        spec = resolve_task(item)
+        spec = resolve_task(item, robot=robot)
         if tasks.setdefault(spec.name, spec) != spec:
             raise ValueError(f"two different tasks are named {spec.name!r}")
     return list(tasks.values())

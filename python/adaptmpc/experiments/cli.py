@@ -68,10 +68,11 @@ def _extras_of(methods: Sequence[str], backend: str = "local") -> list[str]:
     return extras
 
 
-def _tasks(text: str, parser: argparse.ArgumentParser) -> list[TaskSpec]:
+def _tasks(text: str, parser: argparse.ArgumentParser, robot: RobotInfo | None = None) -> list[TaskSpec]:
     """--task: a comma-separated list of task names, TOML task files, 'all'
     (the paper's four) and 'new' (the six modelled on its robot's); each task
-    once, and two different tasks under one name refused."""
+    once, and two different tasks under one name refused; a file's poses
+    checked on ``robot`` (the --robot that will run it; None: the arm)."""
     from adaptmpc.envs.taskfile import resolve_tasks
 
     names: list[str] = []
@@ -80,7 +81,7 @@ def _tasks(text: str, parser: argparse.ArgumentParser) -> list[TaskSpec]:
     if not names:
         parser.error("--task: give task names, task files (.toml), 'all' or 'new'")
     try:
-        return resolve_tasks(names)
+        return resolve_tasks(names, robot=robot)
     except (OSError, TypeError, ValueError) as err:
         unknown = str(err).startswith("unknown task")
         parser.error(f"--task: {err}{'; or all, new' if unknown else ''}")
@@ -195,12 +196,12 @@ def _eval(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     require("eval", *_extras_of([args.method], args.backend))
     if args.video:
         os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen; must precede the first mujoco import
-    tasks = _tasks(args.task, parser)
+    robot = _robot_of(args)
+    tasks = _tasks(args.task, parser, robot)
     from adaptmpc.experiments.evaluate import evaluate
     from adaptmpc.experiments.methods import aliases_of, known_methods
     from adaptmpc.experiments.records import read_records, tally
 
-    robot = _robot_of(args)
     _say_priors([args.method], tasks, args.priors)
     for _ in evaluate(tasks, [args.method], seeds, args.out, workers=args.workers, progress=not args.quiet,
                       data=args.data, priors=args.priors, backend=args.backend, address=args.address, robot=robot):
@@ -397,12 +398,13 @@ def _demo(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     require("demo", "sim", "learn")
     if args.video:
         os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen; must precede the first mujoco import
-    tasks = _tasks(args.task, parser)
+    robot = _robot_of(args)
+    tasks = _tasks(args.task, parser, robot)
     if len(tasks) != 1:
         parser.error(f"--task: the demo runs one task, got {len(tasks)}")
     from adaptmpc.experiments.demos import run_one_shot_demo
 
-    run_one_shot_demo(tasks[0], args.seed, args.out, video=args.video, robot=_robot_of(args), priors=args.priors)
+    run_one_shot_demo(tasks[0], args.seed, args.out, video=args.video, robot=robot, priors=args.priors)
     return 0
 
 

@@ -64,7 +64,7 @@ def run_one_shot_demo(task: str | TaskSpec = "insert-cylinder", seed: int = 0, o
     )
 
     start = time.perf_counter()
-    spec = resolve_task(task)
+    spec = resolve_task(task, robot=robot)
     task = spec.name
     arch = method_spec(method).prior
     if robot is not None and arch in NETWORK_PRIORS and priors is None:

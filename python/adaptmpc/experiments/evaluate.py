@@ -147,7 +147,7 @@ def evaluate(tasks: Iterable[str | TaskSpec], methods: Iterable[str], seeds: Ite
     from adaptmpc.envs.taskfile import resolve_tasks
 
     try:
-        resolved = resolve_tasks(tasks)
+        resolved = resolve_tasks(tasks, robot=robot)
     except ValueError as err:
         raise ValueError(f"tasks: {err}") from None
     specs = {name: method(name) for name in methods}
