@@ -75,7 +75,7 @@ def main() -> int:
 
         robot = inspect_robot(load_robot(args.robot))
         priors = shipped_robot_priors(robot.digest) if priors is None else priors
-    env = make(resolve_task(args.task), robot=robot)
+    env = make(resolve_task(args.task, robot=robot), robot=robot)
     controller = make_controller(args.method, env, priors=None if priors is None else Path(priors))
     where = "" if robot is None else f" of robot {robot.name} ({robot.digest})"
     print(f"adaptmpc {__version__}: {build_info().summary()}")

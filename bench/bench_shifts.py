@@ -30,7 +30,7 @@ import statistics
 from pathlib import Path
 
 from adaptmpc.envs.robot import inspect_robot, load_robot
-from adaptmpc.envs.taskfile import resolve_task
+from adaptmpc.envs.taskfile import load_task
 from adaptmpc.experiments.cli import _parse_seeds, _seed_text
 from adaptmpc.experiments.evaluate import evaluate
 from adaptmpc.experiments.records import read_records
@@ -108,8 +108,9 @@ def cable_tasks(tension: str, approach: bool = False) -> list[str]:
 
 
 def task_name(task: str) -> str:
-    """The name the records give a task (a task file's own ``name``)."""
-    return resolve_task(task).name
+    """The name the records give a task (a task file's own ``name``; its
+    reach is checked where it runs, on the robot)."""
+    return load_task(task, check_reach=False).name if task.lower().endswith(".toml") else task
 
 
 def main() -> None:

@@ -110,8 +110,8 @@ def main() -> int:
         priors = shipped_robot_priors(robot.digest) if priors is None else priors
         from adaptmpc.envs.taskfile import resolve_task
 
-        env = make(resolve_task(args.task), robot=robot)
-    elif args.task.endswith(".toml"):
+        env = make(resolve_task(args.task, robot=robot), robot=robot)
+    elif args.task.lower().endswith(".toml"):
         from adaptmpc.envs.taskfile import resolve_task
 
         env = make(resolve_task(args.task))

@@ -91,16 +91,17 @@ def test_position_servos_are_read_with_their_gains(tmp_path):
     # an actuator that moves nothing, or only one way, or by nothing measurable
     ({"actuators": _MOTORS.replace('gear="2"', 'gear="0"')}, "", "actuation", "gear 0"),
     ({"actuators": _MOTORS.replace('ctrlrange="-20 20"', 'ctrlrange="0 20"')}, "", "actuation",
-     "u's limits must reach"),
+     "u's limits .* must reach"),
     ({"actuators": '<position joint="j1" kp="1e12" forcerange="-150 150" ctrlrange="-2 2"/>'
                    '<position joint="j2" kp="100" forcerange="-7 7" ctrlrange="-3 3"/>'}, "", "actuation",
-     "u's limits must reach"),
+     "u's limits .* must reach"),
     # a rate that makes one control step a long simulation
     ({}, "control_rate = 0.001", "control_rate", "at most 1000"),
     # what no simulation can run: a NaN, an element named as one the package adds
-    ({"joint2": '<joint name="j2" axis="0 1 0" damping="nan"/>'}, "", "mjcf", r"damping is NaN or inf"),
+    ({"joint2": '<joint name="j2" axis="0 1 0" damping="nan"/>'}, "", "mjcf", r"NaN or inf in dof_damping"),
     ({"branch": '<site name="ee_tip"/>'}, "", "mjcf", "a site is named 'ee_tip'"),
     ({"branch": '<body name="fixture"><geom size="0.01"/></body>'}, "", "mjcf", "a body is named 'fixture'"),
+    ({"joint2": '<joint name="j2" axis="0 1 0" ref="nan"/>'}, "", "mjcf", r"the model has NaN or inf in"),
     ({"joint2": '<joint axis="0 1 0"/>', "actuators": '<motor joint="j1" ctrlrange="-1 1"/>'}, "", "joints",
      "joints without a name"),
 ])
@@ -159,20 +160,24 @@ def test_a_robot_file_may_begin_with_a_byte_order_mark(tmp_path):
 
 
 def _mount_quat(tmp_path, name, mjcf):
-    """The orientation of the body the held object is built on, in the
-    robot's model built for a task."""
+    """The place and orientation of the body the held object is built on,
+    in the robot's model built for a task."""
+    import numpy as np
+
     from adaptmpc.envs.geometry import build
     from adaptmpc.envs.specs import TASKS_SPECS
 
     (tmp_path / name).mkdir()
     info = inspect_robot(load_robot(_robot_file(tmp_path / name, mjcf=mjcf)))
     built = build(TASKS_SPECS["insert-cylinder"], info)
-    return built.model.body_quat[built.model.body("mount").id].copy(), built.model
+    mount = built.model.body("mount").id
+    return np.r_[built.model.body_pos[mount], built.model.body_quat[mount]], built.model
 
 
 def test_the_object_is_mounted_along_the_site_however_the_file_orients_it(tmp_path):
     """A site turned by quat, by euler (in radians or, MuJoCo's default, in
-    degrees), by axisangle or by zaxis: the same frame, so the same mount;
+    degrees), by axisangle, by zaxis or by the frame it sits in: the same
+    place and orientation, so the same mount;
     a model in degrees keeps its joint ranges as MuJoCo reads them."""
     import numpy as np
 
@@ -181,7 +186,8 @@ def test_the_object_is_mounted_along_the_site_however_the_file_orients_it(tmp_pa
     forms = {"quat": '<site name="tool" pos="0.25 0 0" quat="1 1 0 0"/>',
              "euler": '<site name="tool" pos="0.25 0 0" euler="1.5707963267948966 0 0"/>',
              "axisangle": '<site name="tool" pos="0.25 0 0" axisangle="1 0 0 1.5707963267948966"/>',
-             "zaxis": '<site name="tool" pos="0.25 0 0" zaxis="0 -1 0"/>'}
+             "zaxis": '<site name="tool" pos="0.25 0 0" zaxis="0 -1 0"/>',
+             "frame": '<frame quat="1 1 0 0"><site name="tool" pos="0.25 0 0"/></frame>'}
     quats = {k: _mount_quat(tmp_path, k, base.replace(site, v))[0] for k, v in forms.items()}
     degrees = (base.replace('<compiler angle="radian"/>', "").replace('range="-2 2"', 'range="-90 90"')
                .replace(site, '<site name="tool" pos="0.25 0 0" euler="90 0 0"/>'))

@@ -311,38 +311,37 @@ def _mount(spec: mujoco.MjSpec, robot: RobotInfo) -> mujoco.MjsBody:
     """A body on the robot's site whose +x is the site's +z (out of the
     flange), its origin ``GRIPPER_LENGTH`` behind the site, so that the
     object built along the arm's gripper x starts at the site. The site's
-    frame in its body is the one MuJoCo compiles: a site oriented by
-    ``euler``, ``axisangle``, ``xyaxes`` or ``zaxis`` (in the file's angle
-    unit) is read as MuJoCo reads it, a ``quat`` as given (normalised)."""
+    place and orientation in its body are the ones MuJoCo compiles (however
+    the file gives them: ``quat``, ``euler``, ``axisangle``, ``xyaxes``,
+    ``zaxis`` or ``fromto``, in the file's angle unit, inside a ``frame``
+    or a default class)."""
     import numpy as np
 
     site = spec.site(robot.site)
-    if site.alt.type == mujoco.mjtOrientation.mjORIENTATION_QUAT:
-        site_quat = np.array(site.quat, dtype=float)
-        site_quat /= np.linalg.norm(site_quat)  # a file may give it unnormalised
-    else:  # another form of orientation: the compiled model's quaternion
-        m = spec.compile()
-        site_quat = np.array(m.site_quat[m.site(robot.site).id], dtype=float)
+    m = spec.compile()  # compiling leaves the spec as it was
+    k = m.site(robot.site).id
+    site_quat = np.array(m.site_quat[k], dtype=float)
     turn = np.array([math.cos(-math.pi / 4), 0.0, math.sin(-math.pi / 4), 0.0])  # x onto z: -90 degrees about y
     quat = np.zeros(4)
     mujoco.mju_mulQuat(quat, site_quat, turn)
     axis = np.zeros(3)
     mujoco.mju_rotVecQuat(axis, np.array([1.0, 0.0, 0.0]), quat)
-    pos = np.array(site.pos, dtype=float) - arm.GRIPPER_LENGTH * axis
+    pos = np.array(m.site_pos[k], dtype=float) - arm.GRIPPER_LENGTH * axis
     return site.parent.add_body(name="mount", pos=pos.tolist(), quat=quat.tolist())
 
 
 def _robot_spec(robot: RobotInfo) -> mujoco.MjSpec:
     """The robot's model as it ships (inertias, actuators, limits, gravity,
     physics step, its angle unit), its own geoms drawn only: as on the
-    package's arm, only the held object and the fixture collide. Its own
-    sensors are dropped: the state is read from the simulator, and the
+    package's arm, only the held object and the fixture collide (its
+    explicit contact pairs are dropped too). Its own sensors are dropped: the state is read from the simulator, and the
     point sensors added here must be the whole of ``sensordata``. Every
     orientation the package adds is a quaternion, so the file's angle unit
     (MuJoCo's default is degrees) applies to its own angles only."""
     spec = robot_mjspec(robot.spec)
-    for sensor in list(spec.sensors):
-        spec.delete(sensor)
+    spec.compiler.fusestatic = False  # the fixture is a static body of its own
+    for element in [*spec.sensors, *spec.pairs]:  # (explicit contact pairs would make its geoms collide)
+        spec.delete(element)
     for geom in spec.geoms:
         geom.contype = 0
         geom.conaffinity = 0

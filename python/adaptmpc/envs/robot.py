@@ -86,11 +86,12 @@ MIN_ACTION_WEIGHT, MAX_ACTION_WEIGHT = 1e-12, 1e3
 # joint's actuator must allow (rad or N m: below it, it cannot move it).
 MAX_SUBSTEPS = 1000
 MIN_U_BOUND = 1e-6
-# What the package adds to a robot's model (adaptmpc.envs.geometry): the
-# robot's own elements must not take these names.
-RESERVED_NAMES = ("mount", "payload", "fixture", "ee_tip", "ee_axis", "ee_side", "cable", "cable_anchor",
-                  "cable_clip", "ee_tip_pos", "ee_axis_pos", "ee_side_pos", "ee_tip_vel", "ee_axis_vel",
-                  "ee_side_vel")
+# What the package adds to a robot's model (adaptmpc.envs.geometry), by the
+# kind of element: the robot's own elements of that kind must not take these
+# names (MuJoCo's names are unique within a kind).
+RESERVED_NAMES = {"body": ("mount", "payload", "fixture"),
+                  "site": ("ee_tip", "ee_axis", "ee_side", "cable_clip", "cable_anchor"),
+                  "tendon": ("cable",)}
 
 @dataclass(frozen=True)
 class RobotSpec:
@@ -267,40 +268,36 @@ def _mujoco_message(err: Exception) -> str:
     return text if len(text) <= 400 else text[:397] + "..."
 
 
-# The compiled model's arrays that must be finite, as the MJCF names them.
-_FINITE = {"opt.gravity": "option gravity", "body_pos": "a body's pos", "body_quat": "a body's orientation",
-           "body_mass": "a body's mass", "body_inertia": "a body's inertia", "jnt_pos": "a joint's pos",
-           "jnt_axis": "a joint's axis", "jnt_range": "a joint's range", "dof_damping": "a joint's damping",
-           "dof_armature": "a joint's armature", "dof_frictionloss": "a joint's frictionloss",
-           "jnt_stiffness": "a joint's stiffness", "site_pos": "a site's pos", "site_quat": "a site's orientation",
-           "actuator_gear": "an actuator's gear", "actuator_gainprm": "an actuator's gain",
-           "actuator_biasprm": "an actuator's bias", "actuator_forcerange": "an actuator's forcerange",
-           "key_qpos": "a keyframe's qpos"}
-
-
 def _check_model(robot: RobotSpec, m: mujoco.MjModel, path: Path) -> None:
     """Refuses a compiled model that no controller can run: a physics step
-    that is not a positive number, a NaN or inf where MuJoCo would integrate
-    it, or an element named as one the package adds."""
+    that is not a positive number, a NaN or infinity anywhere in its numbers
+    (a pose, a mass, a damping, a gain, gravity, a keyframe: MuJoCo compiles
+    them without complaint), or an element named as one the package adds
+    (:data:`RESERVED_NAMES`)."""
     import mujoco
 
     field = "mjcf" if robot.mjcf else "menagerie"
     dt = float(m.opt.timestep)
     if not (math.isfinite(dt) and dt > 0):
         raise robot.error(field, f"{path.name}: the physics step (option timestep) must be > 0 s, got {dt:g}")
-    for attr, what in _FINITE.items():
-        obj, name = (m.opt, attr[4:]) if attr.startswith("opt.") else (m, attr)
-        values = np.asarray(getattr(obj, name), dtype=float)
-        if values.size and not np.all(np.isfinite(values)):
-            raise robot.error(field, f"{path.name}: {what} is NaN or inf ({attr})")
+    for obj, prefix in ((m.opt, "option "), (m, "")):
+        for name in dir(obj):
+            if name.startswith("_"):
+                continue
+            values = getattr(obj, name, None)
+            if isinstance(values, np.ndarray) and values.dtype.kind == "f" and values.size \
+                    and not np.all(np.isfinite(values)):
+                raise robot.error(field, f"{path.name}: the model has NaN or inf in {prefix}{name} (MuJoCo's "
+                                         "name of the compiled array)")
     kinds = {"body": (m.nbody, mujoco.mjtObj.mjOBJ_BODY), "site": (m.nsite, mujoco.mjtObj.mjOBJ_SITE),
-             "geom": (m.ngeom, mujoco.mjtObj.mjOBJ_GEOM), "tendon": (m.ntendon, mujoco.mjtObj.mjOBJ_TENDON)}
-    for kind, (count, obj) in kinds.items():  # (the model's own sensors are dropped when it is built)
+             "tendon": (m.ntendon, mujoco.mjtObj.mjOBJ_TENDON)}
+    for kind, (count, obj_type) in kinds.items():
         for i in range(count):
-            name = mujoco.mj_id2name(m, obj, i)
-            if name in RESERVED_NAMES:
-                raise robot.error(field, f"{path.name}: a {kind} is named {name!r}, a name the package gives what "
-                                         f"it adds to the model ({', '.join(RESERVED_NAMES)}); rename it")
+            name = mujoco.mj_id2name(m, obj_type, i)
+            if name in RESERVED_NAMES[kind]:
+                raise robot.error(field, f"{path.name}: a {kind} is named {name!r}, a name the package gives a "
+                                         f"{kind} it adds to the model ({', '.join(RESERVED_NAMES[kind])}); "
+                                         "rename it")
 
 
 @dataclass(frozen=True)
@@ -409,7 +406,12 @@ def inspect_robot(robot: RobotSpec) -> RobotInfo:
     joint on the way; a joint without an actuator (passive) or with
     several; no actuators; actuators that are neither motors nor position
     servos, or of two kinds, or not the kind the file says; a control rate
-    that is not a whole number of physics steps."""
+    that is not a whole number of physics steps, or more than
+    :data:`MAX_SUBSTEPS` of them; unnamed joints on the chain; an actuator
+    with gear 0 or whose u limits do not reach :data:`MIN_U_BOUND` on both
+    sides of 0; a workspace beyond the reach; and what
+    :func:`_check_model` refuses (the physics step, NaN or inf, reserved
+    names)."""
     import mujoco
 
     path = model_path(robot)
@@ -464,16 +466,16 @@ def inspect_robot(robot: RobotSpec) -> RobotInfo:
         else:
             raise robot.error("actuation", f"actuator {m.actuator(a).name or a} does not drive a joint of the chain "
                                            "directly (a tendon, site or another joint)")
-    passive = [m.joint(j).name or f"#{j}" for j, acts in by_joint.items() if not acts]
+    passive = [m.joint(j).name for j, acts in by_joint.items() if not acts]
     if passive:
         raise robot.error("joints", f"{', '.join(passive)} {'has' if len(passive) == 1 else 'have'} no actuator: a "
                                     "passive joint in the chain cannot be driven")
-    several = [m.joint(j).name or f"#{j}" for j, acts in by_joint.items() if len(acts) > 1]
+    several = [m.joint(j).name for j, acts in by_joint.items() if len(acts) > 1]
     if several:
         raise robot.error("actuation", f"{', '.join(several)} {'has' if len(several) == 1 else 'have'} several "
                                        "actuators; give each joint one")
     acts = [by_joint[j][0] for j in chain]
-    kinds = {m.actuator(a).name or str(a): _actuation_of(m, a) for a in acts}
+    kinds = {m.actuator(a).name or f"#{a}": _actuation_of(m, a) for a in acts}
     odd = [n for n, k in kinds.items() if k is None]
     if odd:
         raise robot.error("actuation", f"{', '.join(odd)}: neither a motor (fixed gain, no bias) nor a position "
@@ -516,9 +518,10 @@ def inspect_robot(robot: RobotSpec) -> RobotInfo:
     stuck = [f"{n} [{lo:.3g}, {hi:.3g}]" for n, lo, hi in zip(label, lower, upper)
              if not (lo <= -MIN_U_BOUND and hi >= MIN_U_BOUND)]
     if stuck:
-        what = "N m (ctrlrange times gear)" if kind == "torque" else "rad (force limit over kp)"
-        raise robot.error("actuation", f"u's limits must reach at least {MIN_U_BOUND:g} {what} either side of 0 "
-                                       f"(0 holds the arm, and both directions must move it): {', '.join(stuck)}")
+        what = "ctrlrange times gear" if kind == "torque" else "the force limit over kp"
+        raise robot.error("actuation", f"u's limits ({what}) must reach at least {MIN_U_BOUND:g} either side of 0: "
+                                       f"u = 0 (no action) inside, with room to move the joint both ways; got "
+                                       f"{', '.join(stuck)}")
     qpos = [int(m.jnt_qposadr[j]) for j in chain]
     home = None
     if m.nkey > 0:
@@ -528,9 +531,9 @@ def inspect_robot(robot: RobotSpec) -> RobotInfo:
     if robot.workspace is not None:
         far = math.dist(robot.workspace[:2], (float(anchor[0]), float(anchor[1])))
         if far > reach:
-            raise robot.error("workspace", f"the fixture's place ({robot.workspace[0]:g}, {robot.workspace[1]:g}) is "
-                                           f"{far:.3f} m from the first joint's axis, beyond the reach of "
-                                           f"{reach:.3f} m")
+            raise robot.error("workspace", f"the fixture's place (x, y) must be within the reach, {reach:.3f} m, of "
+                                           f"the first joint at ({anchor[0]:.3f}, {anchor[1]:.3f}); got "
+                                           f"({robot.workspace[0]:g}, {robot.workspace[1]:g}), {far:.3f} m from it")
     return RobotInfo(
         name=robot.name, path=path, joints=tuple(chain_names), joint_qpos=tuple(qpos),
         joint_dof=tuple(int(m.jnt_dofadr[j]) for j in chain), joint_ranges=tuple(ranges),

@@ -57,7 +57,6 @@ import dataclasses
 import functools
 import math
 import re
-import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
