@@ -33,6 +33,7 @@ from adaptmpc.envs.robot import inspect_robot, load_robot
 from adaptmpc.envs.taskfile import load_task
 from adaptmpc.experiments.cli import _parse_seeds, _seed_text
 from adaptmpc.experiments.evaluate import evaluate
+from adaptmpc.experiments.methods import method
 from adaptmpc.experiments.records import read_records
 
 TASKS = ("insert-cylinder", "insert-cross", "stack-cylinder", "stack-square")
@@ -130,10 +131,25 @@ def main() -> None:
     ap.add_argument("--summary-only", action="store_true", help="print the table of what --out holds; run nothing")
     ap.add_argument("--approach", action="store_true", help="the tasks with the pre-insertion pose")
     args = ap.parse_args()
-    robot = inspect_robot(load_robot(args.robot))
+    try:
+        robot = inspect_robot(load_robot(args.robot))
+    except (OSError, ValueError) as err:
+        ap.error(f"--robot: {err}")
     seeds = args.seeds
     oracle_seeds = seeds if args.oracle_seeds is None else args.oracle_seeds
-    methods = args.methods.split(",")
+    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    try:
+        methods = [method(m).name for m in methods]
+    except ValueError as err:
+        ap.error(f"--methods: {err}")
+    if not methods:
+        ap.error("--methods: give at least one method")
+    if args.workers < 1:
+        ap.error(f"--workers must be >= 1, got {args.workers}")
+    if args.priors is not None and not args.priors.is_dir():
+        ap.error(f"--priors must be a folder of network priors, got {args.priors}")
+    if args.summary_only and not (args.out / "episodes.jsonl").is_file():
+        ap.error(f"--summary-only: no episodes in {args.out} (no episodes.jsonl): run without it first")
     if args.masses is None:
         args.masses = [] if args.cables else masses_of("0,1,2,3")
     # The row without a shift is "0 kg" beside payloads, "0 N" beside cables only.
@@ -145,9 +161,12 @@ def main() -> None:
     if not args.summary_only:
         tasks = [t for ts in rows.values() for t in ts]
         for m in methods:
-            for _ in evaluate(tasks, [m], oracle_seeds if m == "oracle" else seeds, args.out, workers=args.workers,
-                              progress=False, priors=args.priors, robot=robot):
-                pass
+            try:
+                for _ in evaluate(tasks, [m], oracle_seeds if m == "oracle" else seeds, args.out,
+                                  workers=args.workers, progress=False, priors=args.priors, robot=robot):
+                    pass
+            except ValueError as err:  # refused before any work (priors of another robot, records of another run)
+                ap.error(str(err))
     records = [r for r in read_records(args.out / "episodes.jsonl") if r.get("robot") == robot.digest]
     print(f"robot {robot.name} ({robot.digest}); {_seed_text(seeds)} (oracle: {_seed_text(oracle_seeds)}); "
           f"successes of the four tasks' episodes, median time to success (s)\n")

@@ -96,6 +96,12 @@ def test_summarize_keeps_what_the_table_shows_once_each(tmp_path):
     with pytest.raises(ValueError, match="two records of oracle on insert-cylinder, seed 3, differ"):
         R.summarize(table, [record("oracle", "insert-cylinder", 3, True, robot=robot),
                             record("oracle", "insert-cylinder", 3, True, robot=robot, prior="other")], out)
+    # a run of one method does not drop the published episodes of the others
+    with pytest.raises(ValueError, match="holds 2 episodes the runs given do not"):
+        R.summarize(table, [record("oracle", "insert-cylinder", 3, True, robot=robot)], out)
+    assert len(R.read_summary(out)) == 3  # nothing written
+    assert R.summarize(table, [record("oracle", "insert-cylinder", 3, True, robot=robot), *eps], out) == 3
+    assert R.summarize(table, [record("oracle", "insert-cylinder", 3, True, robot=robot)], out, replace=True) == 1
     text = R.render_table(table, eps)
     assert "| 2 kg | 1/1, 2.5 s |" in text and "| 0 kg | 1/1, 2.5 s | 0/0 | 0/0 | 1/1, 2.5 s |" in text
     assert "results/ur5e-payload.csv" in text and "bench_shifts.py" in text
@@ -172,9 +178,14 @@ def test_a_table_may_take_its_baseline_row_from_another_summary(tmp_path):
     shutil.copytree(ROOT / "python" / "adaptmpc" / "experiments", root / "python" / "adaptmpc" / "experiments")
     (root / "bench" / "research").mkdir(parents=True)
     shutil.copy(ROOT / "bench" / "research" / "variants.toml", root / "bench" / "research")
+    published = root / "results" / "ur5e-cable-approach.csv"
+    with pytest.raises(SystemExit):  # the published cable rows are not among the runs: refused, nothing lost
+        main(["results", "summarize", "--root", str(root), "--table", table.name,
+              "--run", str(root / "results" / "ur5e-approach.csv")])
+    assert len(R.read_summary(published)) > 320
     assert main(["results", "summarize", "--root", str(root), "--table", table.name,
-                 "--run", str(root / "results" / "ur5e-approach.csv")]) == 0
-    assert len(R.read_summary(root / "results" / "ur5e-cable-approach.csv")) == 320
+                 "--run", str(root / "results" / "ur5e-approach.csv"), "--replace"]) == 0
+    assert len(R.read_summary(published)) == 320
     with pytest.raises(SystemExit):
         main(["results", "summarize", "--root", str(root), "--table", table.name, "--run", str(tmp_path / "no.csv")])
 
@@ -192,3 +203,21 @@ def test_a_record_and_its_summary_line_are_one_episode(tmp_path):
     worse = dict(rec, final_distance=line.final_distance + 1e-3)
     with pytest.raises(ValueError, match="differ"):
         R.summarize(table, [line, worse], tmp_path / "two.csv")
+
+
+def test_the_demos_rates_say_what_each_was_measured_on():
+    """The rates file gives each rate's task fingerprint and prior (the
+    summary's), so that the demo quotes it only for the same task and priors."""
+    import json
+
+    from adaptmpc.experiments.table import measured_on
+
+    table = R.TABLES["ur5e-approach"]
+    episodes = R.read_summary(ROOT / "results" / "ur5e-approach.csv")
+    rates = json.loads(R.rates_of([(table, episodes)]))
+    mine = [e for e in episodes if e.method == "ours-adapt-nn2" and e.task == "insert-cylinder-approach"]
+    assert rates["measured_on"]["ours-adapt-nn2"]["insert-cylinder-approach"] == [mine[0].task_spec, mine[0].prior]
+    assert mine[0].task_spec and mine[0].prior.startswith("nn2:")
+    shipped = ROOT / "python" / "adaptmpc" / "experiments" / "measured_rates_robots" / f"{table.robot}.json"
+    assert measured_on("ours-adapt-nn2", "insert-cylinder-approach", shipped) == (mine[0].task_spec, mine[0].prior)
+    assert measured_on("ours-adapt-nn2", "no-such-task", shipped) == ("", "")

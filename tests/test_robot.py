@@ -480,8 +480,21 @@ def test_the_learned_methods_run_end_to_end_on_a_robot(tmp_path, capsys):
                  str(tmp_path / "priors"), "--epochs", "1", "--quiet"]) == 0
     manifest = load_manifest(tmp_path / "priors" / "nn2-without-stack-square.pt")
     assert manifest["dx"] == 30 and manifest["du"] == 6 and manifest["decoupled"] is True
-    assert manifest["dt"] == pytest.approx(0.05)
+    assert manifest["dt"] == pytest.approx(0.05) and manifest["robot"] == info.digest  # whose data
     robot = os.path.join(EXAMPLES, "ur5e.toml")
+    # Priors of one robot serve no other: refused before any work, naming --priors.
+    other = tmp_path / "other-ur5e.toml"  # the same model under another fingerprint (another action weight)
+    other.write_text(Path(robot).read_text().replace("action_weight = 1e-6", "action_weight = 2e-6"))
+    with pytest.raises(SystemExit) as exit_info:
+        main(["eval", "--robot", str(other), "--method", "ours-nn2-only", "--task", "stack-square", "--seeds", "0",
+              "--priors", str(tmp_path / "priors"), "--out", str(tmp_path / "wrong"), "--quiet"])
+    assert exit_info.value.code == 2 and f"trained on the data of the robot {info.digest}" in capsys.readouterr().err
+    assert not (tmp_path / "wrong").exists()
+    arm_data = tmp_path / "arm-data"  # (the package arm's: a collection record without a robot)
+    arm_data.mkdir()
+    (arm_data / "collection.json").write_text('{"policy": 1}\n')
+    with pytest.raises(ValueError, match="was trained on the data of the robot"):  # nor is the folder mixed
+        train_prior(arm_data, "nn2", "stack-square", tmp_path / "priors", progress=False, max_epochs=1)
     for method in ("ours-adapt-nn2", "offset-free"):
         assert main(["eval", "--robot", robot, "--method", method, "--task", "stack-square", "--seeds", "0",
                      "--priors", str(tmp_path / "priors"), "--out", str(tmp_path / "run"), "--quiet"]) == 0
@@ -497,8 +510,10 @@ def test_the_learned_methods_run_end_to_end_on_a_robot(tmp_path, capsys):
     assert exit_info.value.code == 2 and "no network priors are shipped for it" in capsys.readouterr().err
     assert main(["demo", "--robot", robot, "--priors", str(tmp_path / "priors"), "--no-video", "--task",
                  "stack-square", "--out", str(tmp_path / "demo")]) == 0
+    out = capsys.readouterr().out  # the shipped rate is of the shipped priors: not quoted for these
+    assert "robot ur5e" in out and "was measured with other priors" in out and "first attempts" not in out
+    assert main(["demo", "--robot", robot, "--no-video", "--task", "stack-square", "--out", str(tmp_path / "demo")]) == 0
     out = capsys.readouterr().out
-    assert "robot ur5e" in out
     # The shipped variant's measured rate on the robot, from the published table of it.
     from adaptmpc.experiments.table import measured_rate, robot_rates
 

@@ -211,15 +211,16 @@ def _menagerie_xml(robot: RobotSpec) -> Path:
     except mujoco_menagerie.MenagerieError as err:
         field = "entry" if isinstance(err, mujoco_menagerie.UnknownEntryPointError) else "menagerie"
         raise robot.error(field, str(err)) from None
-    cache = mujoco_menagerie.Cache()
-    if cache.root is None and not cache.is_cached(entry_robot) and not os.environ.get("MENAGERIE_CACHE_DIR"):
-        shipped = _shipped_menagerie(name)
-        if shipped is not None:
-            cache = mujoco_menagerie.Cache(root=shipped)
+    where = ", ".join(f"{v}={os.environ[v]}" for v in ("MENAGERIE_ROOT", "MENAGERIE_CACHE_DIR") if v in os.environ)
     try:
+        cache = mujoco_menagerie.Cache()
+        if cache.root is None and not cache.is_cached(entry_robot):  # not there: a package that ships it, first
+            shipped = _shipped_menagerie(name)
+            if shipped is not None:
+                cache = mujoco_menagerie.Cache(root=shipped)
         folder = Path(entry_robot.path(cache, progress=None))
-    except mujoco_menagerie.MenagerieError as err:
-        raise robot.error("menagerie", f"cannot get {name!r} ({err})") from None
+    except (mujoco_menagerie.MenagerieError, OSError) as err:
+        raise robot.error("menagerie", f"cannot get {name!r} ({err}){f'; with {where}' if where else ''}") from None
     return folder / str(entry.file)
 
 

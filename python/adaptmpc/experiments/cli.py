@@ -109,13 +109,15 @@ def _say_priors(methods: Sequence[str], tasks: Sequence[TaskSpec], priors: Path 
 
 PLOT_FORMATS = (".png", ".pdf", ".svg")
 MAX_SEEDS = 1_000_000
+MAX_SEED = 2**32 - 1  # (NumPy's and the environments' seeds are 32-bit)
 
 
 def _parse_seeds(text: str) -> list[int]:
     """'0-24' or '0,3,7' (or a mix: '0-4,10'); a seed listed twice runs once."""
     seeds: list[int] = []
     shown = text if len(text) <= 60 else text[:57] + "..."
-    bad = ValueError(f"--seeds must list non-negative seeds such as '0-24' or '0,5,9', got {shown!r}")
+    bad = ValueError(f"--seeds must list non-negative seeds (up to {MAX_SEED}) such as '0-24' or '0,5,9', got "
+                     f"{shown!r}")
     for part in text.split(","):
         part = part.strip()
         try:
@@ -124,11 +126,11 @@ def _parse_seeds(text: str) -> list[int]:
                 if hi - lo >= MAX_SEEDS or len(seeds) + hi - lo >= MAX_SEEDS:
                     raise ValueError(f"--seeds: at most {MAX_SEEDS} seeds, got {shown!r}")
                 seeds.extend(range(lo, hi + 1))
-            elif part:
+            else:  # (an empty item, as in '1,,2', is a typo: refused)
                 seeds.append(int(part))
         except ValueError as err:
             raise (err if str(err).startswith("--seeds") else bad) from None
-    if not seeds or min(seeds) < 0 or len(seeds) > MAX_SEEDS:
+    if not seeds or min(seeds) < 0 or max(seeds) > MAX_SEED or len(seeds) > MAX_SEEDS:
         raise bad
     return list(dict.fromkeys(seeds))
 
@@ -217,10 +219,15 @@ def _eval(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
 
 
 def _robot_of(args: argparse.Namespace) -> RobotInfo | None:
-    """--robot FILE, inspected (None: the package's arm). Without --priors,
+    """--robot FILE, inspected (None: the package's arm); --priors, if
+    given, must be a folder. Without --priors,
     the command's priors become those shipped for that robot (None where
     none are: the evaluation then says so), for every use of them (the
     evaluation, its videos, the demo)."""
+    priors = getattr(args, "priors", None)
+    if priors is not None and Path(priors).is_file():
+        raise ValueError(f"--priors must be a folder of network priors (what 'adaptmpc train-prior --out' writes), "
+                         f"got the file {priors}")
     if getattr(args, "robot", None) is None:
         return None
     from adaptmpc.envs.robot import inspect_robot, load_robot
@@ -355,7 +362,7 @@ def _train_prior(args: argparse.Namespace, parser: argparse.ArgumentParser) -> i
         parser.error(f"--exclude must be one of {', '.join(TASKS)}, all, none; got {args.exclude!r}")
     require("train-prior", "learn")
     from adaptmpc.data import TransitionDataset
-    from adaptmpc.experiments.training import data_physics, train_prior
+    from adaptmpc.experiments.training import data_physics, data_robot, train_prior
     from adaptmpc.priors.serialization import load_manifest
 
     _data_folder(args, parser, True)
@@ -365,8 +372,9 @@ def _train_prior(args: argparse.Namespace, parser: argparse.ArgumentParser) -> i
         parser.error(f"--exclude {args.exclude}: the data in {args.data} have no transitions of {', '.join(missing)} "
                      f"(they have {', '.join(data.tasks)})")
     physics = data_physics(args.data)  # a robot's control step, substeps and decoupled networks
+    robot = data_robot(args.data)  # whose data: the manifests say
     for task in tasks:
-        path = train_prior(data, args.arch, task, args.out, seed=args.seed, progress=not args.quiet,
+        path = train_prior(data, args.arch, task, args.out, seed=args.seed, progress=not args.quiet, robot=robot,
                            **{**physics, **options})
         meta = load_manifest(path)
         print(f"wrote {path} ({path.stat().st_size / 1024:.0f} kB): {meta['epochs']} epochs in {meta['seconds']} s, "
@@ -526,11 +534,11 @@ def _results(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         out = root / "results" / table.source
         found: list[Record | results.Episode] = [r for path in paths for r in read_records(path)]
         found += [e for path in summaries for e in results.read_summary(path)]
-        n = results.summarize(table, found, out, renamed)
+        n = results.summarize(table, found, out, renamed, replace=args.replace)
         print(f"wrote {n} episodes to {out}")
         return 0
-    if args.table is not None or args.run is not None:
-        parser.error("--table and --run are for 'results summarize'")
+    if args.table is not None or args.run is not None or args.replace:
+        parser.error("--table, --run and --replace are for 'results summarize'")
     if args.check:
         stale = results.stale_files(root)
         for p in stale:
@@ -696,6 +704,8 @@ def build_parser() -> argparse.ArgumentParser:
     rs.add_argument("--table", default=None, help="summarize: the published table (see adaptmpc.experiments.results)")
     rs.add_argument("--run", type=Path, action="append", default=None,
                     help="summarize: an evaluation's output folder, or a summary in results/ (repeat for several)")
+    rs.add_argument("--replace", action="store_true",
+                    help="summarize: drop the published episodes the runs given do not hold (refused without it)")
     rs.add_argument("--check", action="store_true", help="render: change nothing; exit 1 if a file differs")
     rs.add_argument("--root", type=Path, default=Path("."), help="the repository's root (default: .)")
     pe = sub.add_parser("plot-episode", help="plot distance, beta, N and rho of a recorded episode")

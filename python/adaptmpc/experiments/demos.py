@@ -51,14 +51,17 @@ def run_one_shot_demo(task: str | TaskSpec = "insert-cylinder", seed: int = 0, o
     from adaptmpc.experiments.media import plot_episode, write_video
     from adaptmpc.experiments.methods import make_controller
     from adaptmpc.experiments.methods import method as method_spec
+    from adaptmpc.envs.taskfile import task_digest
     from adaptmpc.experiments.prior_cache import (
         NETWORK_PRIORS,
         network_prior,
+        prior_digest,
         prior_task,
     )
     from adaptmpc.experiments.table import (
         MEASURED_RATES,
         MEASURED_RATES_NEW,
+        measured_on,
         measured_rate,
         robot_rates,
     )
@@ -97,14 +100,26 @@ def run_one_shot_demo(task: str | TaskSpec = "insert-cylinder", seed: int = 0, o
                                             "with the priors shipped for it")] if robot is not None else
                [(MEASURED_RATES, "the published Table I (docs/results.md)"),
                 (MEASURED_RATES_NEW, "the published new-task table (docs/results.md)")])
-    found = [(rate, which) for path, which in sources if (rate := measured_rate(method, task, path)) is not None]
+    found = [(rate, which, path) for path, which in sources
+             if (rate := measured_rate(method, task, path)) is not None]
     if not found:
-        where = "" if robot is None else f" for the robot {robot.name} ('adaptmpc table --robot' measures one)"
+        where = "" if robot is None else f" for the robot {robot.name} ('adaptmpc eval --robot' measures one)"
         print(f"(no measured success rate of {method} on {task} is shipped{where})")
     else:
-        (k, n, seeds), which = found[0]
-        print(f"measured: {method} succeeds on {task} in {k} of {n} first attempts ({100 * k / n:.0f} %; trial "
-              f"seeds {seeds}, {which}), so one episode's outcome says little on its own")
+        (k, n, seeds), which, path = found[0]
+        # Quoted only for the task and priors it was measured with.
+        spec_id, prior_id = measured_on(method, task, path)
+        mine = task_digest(spec)
+        ours = prior_digest(str(arch), prior_task(spec), None, priors) if arch in NETWORK_PRIORS else ""
+        if spec_id and spec_id != mine:
+            print(f"(the shipped rate of {method} on {task} was measured on another task of that name (fingerprint "
+                  f"{spec_id}; this one's {mine}): not quoted)")
+        elif prior_id and ours and prior_id != ours:
+            print(f"(the shipped rate of {method} on {task} was measured with other priors ({prior_id}; these "
+                  f"{ours}): not quoted)")
+        else:
+            print(f"measured: {method} succeeds on {task} in {k} of {n} first attempts ({100 * k / n:.0f} %; trial "
+                  f"seeds {seeds}, {which}), so one episode's outcome says little on its own")
     out = Path(out)
     plot = plot_episode(record, out / f"{task}-{method}-seed{seed}.png")
     print(f"wrote {plot}")

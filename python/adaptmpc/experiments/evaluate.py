@@ -168,11 +168,44 @@ def evaluate(tasks: Iterable[str | TaskSpec], methods: Iterable[str], seeds: Ite
             if priors is None:
                 raise ValueError(f"{', '.join(networks)}: no network priors are shipped for the robot {robot.name} "
                                  f"({robot.digest}); give priors trained on its own data (--priors)")
+    _check_priors_fit(specs, resolved, data, priors, robot)
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise NotADirectoryError(f"out must be a folder for {records.RECORDS_FILE}, but {out} is a file")
     return _evaluate(out, resolved, methods, specs, [int(seed) for seed in seeds], int(workers), progress, data, priors,
                      float(target_error), backend, address, robot)
+
+
+def _check_priors_fit(specs: dict[str, Method], tasks: list[TaskSpec], data: Path | None, priors: Path | None,
+                      robot: RobotInfo | None) -> None:
+    """Before any work: each network prior a method will load is one of the
+    robot's (its sizes, and the robot whose data trained it where the file
+    says), and prior data to fit are of the robot too (their collection
+    record's). A ValueError names --priors or --data."""
+    from adaptmpc.experiments.collect import collection_record
+    from adaptmpc.experiments.prior_cache import check_network_fits, network_prior
+
+    if priors is not None and Path(priors).is_file():
+        raise ValueError(f"priors must be a folder of network priors (what 'adaptmpc train-prior --out' writes), "
+                         f"got the file {priors}")
+    n = 7 if robot is None else len(robot.joints)
+    digest, name = (None, None) if robot is None else (robot.digest, robot.name)
+    for spec in specs.values():
+        if spec.prior in NETWORK_PRIORS:
+            for t in tasks:
+                try:
+                    prior = network_prior(str(spec.prior), prior_task(t), priors)
+                except FileNotFoundError as err:
+                    raise ValueError(f"priors: {err}") from None
+                check_network_fits(prior, n, digest, name)
+        elif spec.needs_data and data is not None:
+            record = collection_record(Path(data))  # (data of your own, without one, are taken as they are)
+            theirs = None if record is None else record.get("robot")
+            if record is not None and theirs != digest:
+                whose = "the package's arm" if theirs is None else f"the robot {record.get('robot_name')} ({theirs})"
+                mine = "the package's arm" if robot is None else f"the robot {name} ({digest})"
+                raise ValueError(f"data: {data} holds prior data of {whose}; this evaluation runs on {mine}: give "
+                                 "data collected on it (--data)")
 
 
 def _evaluate(out: Path, tasks: list[TaskSpec], methods: list[str], specs: dict[str, Method], seeds: list[int],

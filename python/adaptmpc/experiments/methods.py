@@ -29,7 +29,8 @@ from numpy.typing import ArrayLike
 from adaptmpc.controllers.adaptive import AdaptiveOptions, _not_options
 from adaptmpc.controllers.base import Controller, ZeroController
 from adaptmpc.core import EndEffectorCost, FloatArray, ForgettingOptions
-from adaptmpc.experiments.prior_cache import FITTED_PRIORS, PRIOR_KINDS, load_prior, prior_task
+from adaptmpc.experiments.prior_cache import FITTED_PRIORS, PRIOR_KINDS, check_network_fits, load_prior, prior_task
+from adaptmpc.priors.network import NetworkPrior
 
 if TYPE_CHECKING:
     from adaptmpc.controllers.adaptive import AdaptiveMPC
@@ -166,6 +167,10 @@ class Approach:
 def _adaptive(method: Method, env: ArmTaskEnv, sources: PriorSources) -> Controller:
     assert method.prior is not None and method.options is not None
     prior = load_prior(method.prior, prior_task(env.task), sources.data, sources.priors)
+    if isinstance(prior, NetworkPrior):  # one trained for this robot (its sizes, and its data where the file says)
+        robot = getattr(env, "robot", None)
+        check_network_fits(prior, env.n_joints, None if robot is None else robot.digest,
+                           None if robot is None else robot.name)
     controller = TaskAdaptiveMPC(env, prior, method.options)
     return Approach(controller, env, controller.mpc.planner.cost) if env.task.approach_height > 0 else controller
 

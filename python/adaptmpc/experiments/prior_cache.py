@@ -24,7 +24,7 @@ import json
 import logging
 import os
 import zipfile
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -33,6 +33,8 @@ import numpy as np
 from adaptmpc.data import TransitionDataset
 from adaptmpc.priors.base import FIT_VERSION, DynamicsPrior, FittedPrior
 from adaptmpc.priors.network import NetworkPrior
+
+POINT_NUMBERS = 18  # the state's three points and their velocities, beside the joints
 
 if TYPE_CHECKING:
     from adaptmpc.envs.specs import TaskSpec
@@ -294,6 +296,47 @@ def network_prior(arch: str, task: str, priors: Path | None = None) -> NetworkPr
     return loaded
 
 
+UNKNOWN_ROBOT = "unknown"  # a network file that does not say which robot's data it was trained on
+
+
+def network_robot(path: str | Path, manifest: Mapping[str, object]) -> str | None:
+    """The fingerprint of the robot whose data trained the network at
+    ``path`` (None: the package's arm): its manifest's ``robot`` (written by
+    ``adaptmpc train-prior`` from the data's collection record); for a file
+    without one, the robot folder it ships in (``shipped/robots/<fingerprint>``),
+    the package's arm for the arm's shipped priors, else
+    :data:`UNKNOWN_ROBOT` (a file trained before networks recorded it)."""
+    from adaptmpc.priors.serialization import SHIPPED, SHIPPED_ROBOTS
+
+    if "robot" in manifest:
+        robot = manifest["robot"]
+        return None if robot is None else str(robot)
+    folder = Path(path).resolve().parent
+    if folder.parent == SHIPPED_ROBOTS.resolve():
+        return folder.name
+    if folder == SHIPPED.resolve():
+        return None
+    return UNKNOWN_ROBOT
+
+
+def check_network_fits(prior: NetworkPrior, n_joints: int, robot: str | None, robot_name: str | None = None) -> None:
+    """Refuses (a ValueError naming the file) a network prior that was not
+    trained for the robot it is to serve: another state or action size
+    (``n_joints`` joints: 2 n + 18 numbers of state, n of action), or data of
+    another robot (``robot``: its fingerprint, None for the package's arm)
+    where the file says whose data it saw."""
+    dx, du = 2 * n_joints + POINT_NUMBERS, n_joints
+    machine = "the package's arm" if robot is None else f"the robot {robot_name or ''} ({robot})".replace("  ", " ")
+    if (prior.dx, prior.du) != (dx, du):
+        raise ValueError(f"priors: {prior.path} is a network of {prior.dx} states and {prior.du} actions; "
+                         f"{machine} has {dx} and {du}: give priors trained on its own data (--priors)")
+    theirs = network_robot(prior.path, prior.manifest)
+    if theirs != UNKNOWN_ROBOT and theirs != robot:
+        whose = "the package's arm" if theirs is None else f"the robot {theirs}"
+        raise ValueError(f"priors: {prior.path} was trained on the data of {whose}, not of {machine}: give priors "
+                         "trained on its own data (--priors)")
+
+
 def prior_note(kind: str, tasks: str | Sequence[str], priors: Path | None = None) -> str | None:
     """A line to show when, for some of ``tasks``, the network prior ``kind``
     is not a hold-one-out prior but the one trained on every task (no prior
@@ -342,5 +385,6 @@ def load_prior(kind: str, task: str, data: Path | None = None, priors: Path | No
     return hold_one_out_prior(kind, task, Path(data))
 
 
-__all__ = ["FITTED_PRIORS", "NETWORK_PRIORS", "PRIOR_EXTRAS", "PRIOR_KINDS", "cache_file", "clear_loaded", "hold_one_out_prior",
-           "load_prior", "network_prior", "prior_digest", "prior_note", "prior_task"]
+__all__ = ["FITTED_PRIORS", "NETWORK_PRIORS", "PRIOR_EXTRAS", "PRIOR_KINDS", "UNKNOWN_ROBOT", "cache_file",
+           "check_network_fits", "clear_loaded", "hold_one_out_prior", "load_prior", "network_prior", "network_robot",
+           "prior_digest", "prior_note", "prior_task"]

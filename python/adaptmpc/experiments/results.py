@@ -358,13 +358,23 @@ def rates_of(tables: Sequence[tuple[PublishedTable, Sequence[Episode]]]) -> str:
     if len({t.seeds for t, _ in tables}) != 1:
         raise ValueError(f"one rates file takes tables of the same seeds, got {', '.join(t.name for t, _ in tables)}")
     successes: dict[str, dict[str, list[int]]] = {}
+    # What each rate was measured on: the task's fingerprint and the method's
+    # prior there (when one across the episodes), so that the demo quotes a
+    # rate only for the same task and priors.
+    made: dict[str, dict[str, list[str]]] = {}
     for table, episodes in tables:
-        counts = counts_of(e for e in episodes if table.selects(e))
+        chosen = [e for e in episodes if table.selects(e)]
+        counts = counts_of(chosen)
         for m in (m for m in table.methods if table.seeds_for(m) == table.seeds):
             for t in table.tasks:
                 if t in counts.get(m, {}):
                     successes.setdefault(m, {})[t] = counts[m][t]
-    return json.dumps({"seeds": list(tables[0][0].seeds), "successes": successes}, indent=1) + "\n"
+                    specs = {e.task_spec for e in chosen if e.method == m and e.task == t}
+                    priors = {e.prior for e in chosen if e.method == m and e.task == t}
+                    made.setdefault(m, {})[t] = [specs.pop() if len(specs) == 1 else "",
+                                                 priors.pop() if len(priors) == 1 else ""]
+    return json.dumps({"seeds": list(tables[0][0].seeds), "successes": successes, "measured_on": made},
+                      indent=1) + "\n"
 
 
 _MARKER = re.compile(r"(<!-- results:([a-z0-9-]+) -->\n)(.*?)(<!-- /results:\2 -->)", re.S)
@@ -467,10 +477,14 @@ def write_all(root: Path) -> list[Path]:
 
 
 def summarize(table: PublishedTable, records: Iterable[Record | Episode], out: Path,
-              renamed: Mapping[str, str] | None = None) -> int:
+              renamed: Mapping[str, str] | None = None, *, replace: bool = False) -> int:
     """Writes the summary of the records (or episodes of other summaries)
     ``table`` shows (each episode once; ``renamed`` maps a method's old ids
-    to its id) to ``out``; returns how many."""
+    to its id) to ``out``; returns how many. A summary already at ``out``
+    with episodes the records do not hold is refused (a ``ValueError``
+    saying how many: give it among the records to keep them) unless
+    ``replace``: a run of one method does not drop the others' published
+    episodes."""
     renamed = renamed or {}
     chosen: dict[tuple[str, str, float, int], Episode] = {}
     for r in records:
@@ -486,6 +500,12 @@ def summarize(table: PublishedTable, records: Iterable[Record | Episode], out: P
     if not chosen:
         raise ValueError(f"no episode of the table {table.name} in the records given (its methods "
                          f"{', '.join(table.methods)}; its robot {table.robot or 'the package arm'}): nothing written")
+    if out.is_file() and not replace:
+        dropped = [e for e in read_summary(out) if (e.method, e.task, e.target_error, e.seed) not in chosen]
+        if dropped:
+            methods = sorted({e.method for e in dropped})
+            raise ValueError(f"{out} holds {len(dropped)} episodes the runs given do not (of {', '.join(methods)}): "
+                             f"give {out} as a --run too to keep them, or --replace to drop them; nothing written")
     return write_summary(chosen.values(), out)
 
 

@@ -149,6 +149,20 @@ def robot_rates(digest: str) -> Path:
     return MEASURED_RATES_ROBOTS / f"{digest}.json"
 
 
+def measured_on(method: str, task: str, path: Path = MEASURED_RATES) -> tuple[str, str]:
+    """The task's fingerprint and the prior's with which the shipped rate of
+    ``method`` on ``task`` was measured ("" where the file does not say)."""
+    try:
+        rates = json.loads(path.read_text()) if path.is_file() else {}
+        names = [method, canonical(method), *(a for a, n in aliases_of(known_methods()).items() if n == canonical(method))]
+        pair = next((row[task] for n in names if task in (row := rates.get("measured_on", {}).get(n, {}))), None)
+    except (ValueError, KeyError, TypeError, AttributeError, RecursionError) as err:
+        raise ValueError(f"{path}: not a rates file of 'adaptmpc table' ({err!r})") from None
+    if isinstance(pair, list) and len(pair) == 2 and all(isinstance(v, str) for v in pair):
+        return pair[0], pair[1]
+    return "", ""
+
+
 def measured_rate(method: str, task: str, path: Path = MEASURED_RATES) -> tuple[int, int, str] | None:
     """(successes, trials, seeds) of ``method`` on ``task`` in the shipped
     measurements, or None when they have none."""
@@ -222,5 +236,5 @@ def render_robustness(counts_by_offset: dict[float, Tally], methods: Iterable[st
 
 
 __all__ = ["MEASURED_RATES", "MEASURED_RATES_NEW", "MEASURED_RATES_ROBOTS", "NEW_SUITE_METHODS", "ROBOT_PAPER", "SUITES", "format_successes",
-           "measured_rate", "render_markdown", "render_method_groups", "render_methods", "render_robot_markdown", "render_robustness",
+           "measured_on", "measured_rate", "render_markdown", "render_method_groups", "render_methods", "render_robot_markdown", "render_robustness",
            "robot_rates", "write_table"]

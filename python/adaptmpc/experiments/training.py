@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 import platform
 from pathlib import Path
+from types import EllipsisType
 from typing import Any
 
 from adaptmpc._checks import boolean
@@ -38,12 +39,44 @@ def data_physics(folder: Path) -> dict[str, Any]:
     return options
 
 
+def data_robot(folder: Path) -> str | None:
+    """The fingerprint of the robot whose data ``folder`` holds (its
+    collection record's; None: the package's arm)."""
+    from adaptmpc.experiments.collect import collection_record
+
+    robot = (collection_record(Path(folder)) or {}).get("robot")
+    return None if robot is None else str(robot)
+
+
+def _check_overwrite(path: Path, robot: str | None) -> None:
+    """Refuses to replace a network trained on another robot's data (a
+    folder of priors serves one robot); the same robot's is retrained."""
+    if not path.is_file():
+        return
+    from adaptmpc.experiments.prior_cache import UNKNOWN_ROBOT, network_robot
+    from adaptmpc.priors.serialization import load_manifest
+
+    try:
+        theirs = network_robot(path, load_manifest(path))
+    except (OSError, ValueError):
+        return  # not a readable network: it is replaced
+    if theirs not in (UNKNOWN_ROBOT, robot):
+        whose = "the package's arm" if theirs is None else f"the robot {theirs}"
+        ours = "the package's arm" if robot is None else f"the robot {robot}"
+        raise ValueError(f"out: {path} was trained on the data of {whose}; this data is of {ours}: give another "
+                         "--out (a folder of priors serves one robot)")
+
+
 def train_prior(data: Path | TransitionDataset, arch: str, exclude: str, out: Path, *, seed: int = 0,
-                progress: bool = True, **options: Any) -> Path:
+                progress: bool = True, robot: str | None | EllipsisType = ..., **options: Any) -> Path:
     """Trains, checks the split and writes the three files; returns the .pt
     path. ``exclude`` is one of the data's tasks, or ``"none"``. Given a
     data folder, the options its collection record implies
-    (:func:`data_physics`) come first; for a loaded dataset, pass them."""
+    (:func:`data_physics`) come first; for a loaded dataset, pass them.
+    ``robot``: the fingerprint of the robot whose data these are (None: the
+    package's arm), which the manifest records; by default the data
+    folder's (:func:`data_robot`), not recorded for a loaded dataset. A
+    network of another robot's data at the same place is not replaced."""
     boolean("progress", progress)
     import torch
 
@@ -51,6 +84,12 @@ def train_prior(data: Path | TransitionDataset, arch: str, exclude: str, out: Pa
     from adaptmpc.priors.dynamics_net import train_network
     from adaptmpc.priors.serialization import data_hash, save_network
 
+    out = Path(out)
+    name = prior_name(arch, exclude)
+    if robot is ... and not isinstance(data, TransitionDataset):
+        robot = data_robot(Path(data))
+    if robot is not ...:
+        _check_overwrite(out / f"{name}.pt", robot)
     full = data if isinstance(data, TransitionDataset) else TransitionDataset.load(Path(data))
     every = exclude == EVERY_TASK
     if exclude not in full.tasks and not every:
@@ -62,8 +101,6 @@ def train_prior(data: Path | TransitionDataset, arch: str, exclude: str, out: Pa
         options = {**data_physics(Path(data)), **options}
     result = train_network(split, arch, seed=seed, progress=progress, **options)
     mean, cov = tuple_gaussian(split.tuples())
-    out = Path(out)
-    name = prior_name(arch, exclude)
     manifest = {
         "arch": arch, "excluded_task": None if every else exclude, "trained_on": split.tasks,
         "data_hash": data_hash(split.x, split.u, split.x_next, split.task),
@@ -77,10 +114,12 @@ def train_prior(data: Path | TransitionDataset, arch: str, exclude: str, out: Pa
         "training": {k: (v if not isinstance(v, float) or math.isfinite(v) else None) for k, v in options.items()},
         "python": platform.python_version(),
     }
+    if robot is not ...:  # whose data (None: the package's arm)
+        manifest["robot"] = robot
     path = save_network(result.model, out / f"{name}.pt", manifest, mean, cov, result.residual_cov)
     plot_losses(result.train_loss, result.val_loss, result.best_epoch,
                 f"{arch} {'on every task' if every else f'without {exclude}'}: validation RMSE {result.val_rmse:.3f}", out / f"{name}.png")
     return path
 
 
-__all__ = ["train_prior"]
+__all__ = ["data_physics", "data_robot", "train_prior"]

@@ -140,7 +140,7 @@ def manifest_path(path: Path) -> Path:
 
 # Fields that loading relies on (required), and ones checked when present.
 _MANIFEST_FIELDS = {"sha256": str, "arch": str, "dx": int, "du": int}
-_OPTIONAL_FIELDS = {"excluded_task": str, "trained_on": list, "activation": str}
+_OPTIONAL_FIELDS = {"excluded_task": str, "trained_on": list, "activation": str, "robot": str}
 
 
 def load_manifest(path: Path) -> dict[str, Any]:
