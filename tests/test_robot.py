@@ -608,3 +608,30 @@ def test_eval_on_the_ur5e_takes_its_shipped_priors_by_default(tmp_path):
                  "--out", str(tmp_path), "--quiet"]) == 0
     (rec,) = read_records(tmp_path / "episodes.jsonl")
     assert rec["prior"] == prior_digest("nn2", "stack-square", None, shipped_robot_priors(_ur5e_info().digest))
+
+
+def test_a_folder_of_several_collections_is_refused_and_one_below_is_read(tmp_path):
+    """Training on a folder above the data: one collection below it is read
+    with its record (a servo robot's networks stay decoupled); several would
+    be mixed (twice, for a copy), so they are refused."""
+    import json
+
+    from adaptmpc.data import TransitionDataset
+    from adaptmpc.experiments.training import data_physics, data_robot
+
+    record = {"policy": 1, "robot": "8b42ec852b8fbcaa", "robot_name": "ur5e", "dt": 0.05, "substeps": 25,
+              "actuation": "position"}
+    (tmp_path / "a").mkdir()
+    (tmp_path / "a" / "collection.json").write_text(json.dumps(record))
+    assert data_physics(tmp_path) == {"dt": 0.05, "substeps": 25, "decoupled": True}
+    assert data_robot(tmp_path) == "8b42ec852b8fbcaa"
+    shutil.copytree(tmp_path / "a", tmp_path / "b")
+    with pytest.raises(ValueError, match="holds several collections"):
+        TransitionDataset.load(tmp_path)
+
+
+def test_collecting_nothing_is_refused(tmp_path, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["collect", "--episodes-per-task", "0", "--free-motion", "0", "--out", str(tmp_path / "d")])
+    assert exit_info.value.code == 2 and "nothing to collect" in capsys.readouterr().err
+    assert not (tmp_path / "d").exists()

@@ -93,8 +93,15 @@ class TransitionDataset:
 
     @staticmethod
     def load(path: Path) -> TransitionDataset:
-        """A shard, or every shard below a folder (sorted by path)."""
+        """A shard, or every shard below a folder (sorted by path). A folder
+        that holds several collections (folders below it with a collection
+        record of their own) is refused: their data would be mixed, twice
+        where one is a copy of another."""
         path = Path(path)
+        if path.is_dir() and not (path / "collection.json").is_file():
+            nested = sorted(str(m.parent.relative_to(path)) for m in path.rglob("collection.json"))
+            if len(nested) > 1:
+                raise ValueError(f"{path} holds several collections ({', '.join(nested)}): give one of them")
         files = sorted(path.rglob("*.npz")) if path.is_dir() else [path]
         files = [f for f in files if not f.name.endswith(".tmp.npz")
                  and ".priors" not in (f.relative_to(path).parts if path.is_dir() else ())]

@@ -385,6 +385,8 @@ def _train_prior(args: argparse.Namespace, parser: argparse.ArgumentParser) -> i
 def _collect(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     if args.episodes_per_task < 0 or args.free_motion < 0 or args.workers < 1:
         parser.error("--episodes-per-task and --free-motion must be >= 0, --workers >= 1")
+    if args.episodes_per_task == 0 and args.free_motion == 0:
+        parser.error("--episodes-per-task and --free-motion are both 0: nothing to collect")
     if args.seed < 0:
         parser.error(f"--seed must be >= 0, got {args.seed}")
     require("collect", "sim")

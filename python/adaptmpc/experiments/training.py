@@ -30,9 +30,7 @@ def data_physics(folder: Path) -> dict[str, Any]:
     robot's control step and substeps, and, for position servos, decoupled
     networks (a servo changes a joint's acceleration within a step: each
     state row its own); nothing for the package's arm (the defaults)."""
-    from adaptmpc.experiments.collect import collection_record
-
-    record = collection_record(Path(folder)) or {}
+    record = _data_record(Path(folder))
     options: dict[str, Any] = {key: record[key] for key in ("dt", "substeps") if key in record}
     if record.get("actuation") == "position":
         options["decoupled"] = True
@@ -42,10 +40,21 @@ def data_physics(folder: Path) -> dict[str, Any]:
 def data_robot(folder: Path) -> str | None:
     """The fingerprint of the robot whose data ``folder`` holds (its
     collection record's; None: the package's arm)."""
-    from adaptmpc.experiments.collect import collection_record
-
-    robot = (collection_record(Path(folder)) or {}).get("robot")
+    robot = _data_record(Path(folder)).get("robot")
     return None if robot is None else str(robot)
+
+
+def _data_record(folder: Path) -> dict[str, object]:
+    """The collection record of a data folder: its own, or that of the one
+    collection below it (a folder of several is refused when loaded); {}
+    for data without one (the package arm's defaults)."""
+    from adaptmpc.experiments.collect import POLICY_RECORD, collection_record
+
+    record = collection_record(folder)
+    if record is None and folder.is_dir():
+        nested = sorted(folder.rglob(POLICY_RECORD))
+        record = collection_record(nested[0].parent) if len(nested) == 1 else None
+    return record or {}
 
 
 def _check_overwrite(path: Path, robot: str | None) -> None:
