@@ -3,6 +3,7 @@ rendered from them (adaptmpc.experiments.results, ``adaptmpc results``)."""
 
 from __future__ import annotations
 
+import dataclasses
 import shutil
 from pathlib import Path
 
@@ -221,3 +222,6 @@ def test_the_demos_rates_say_what_each_was_measured_on():
     shipped = ROOT / "python" / "adaptmpc" / "experiments" / "measured_rates_robots" / f"{table.robot}.json"
     assert measured_on("ours-adapt-nn2", "insert-cylinder-approach", shipped) == (mine[0].task_spec, mine[0].prior)
     assert measured_on("ours-adapt-nn2", "no-such-task", shipped) == ("", "")
+    other = [dataclasses.replace(mine[0], seed=99, task_spec="0123456789abcdef")]
+    rates = json.loads(R.rates_of([(dataclasses.replace(table, seeds=(*table.seeds, 99)), episodes + other)]))
+    assert rates["measured_on"]["ours-adapt-nn2"]["insert-cylinder-approach"][0] == R.MIXED

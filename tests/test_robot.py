@@ -628,6 +628,8 @@ def test_a_folder_of_several_collections_is_refused_and_one_below_is_read(tmp_pa
     shutil.copytree(tmp_path / "a", tmp_path / "b")
     with pytest.raises(ValueError, match="holds several collections"):
         TransitionDataset.load(tmp_path)
+    (tmp_path / "mine").mkdir()  # data of one's own, no record: whose they are is not said, nor recorded
+    assert data_robot(tmp_path / "mine") is ...
 
 
 def test_collecting_nothing_is_refused(tmp_path, capsys):

@@ -98,7 +98,7 @@ class TransitionDataset:
         record of their own) is refused: their data would be mixed, twice
         where one is a copy of another."""
         path = Path(path)
-        if path.is_dir() and not (path / "collection.json").is_file():
+        if path.is_dir():
             nested = sorted(str(m.parent.relative_to(path)) for m in path.rglob("collection.json"))
             if len(nested) > 1:
                 raise ValueError(f"{path} holds several collections ({', '.join(nested)}): give one of them")

@@ -52,6 +52,7 @@ def run_one_shot_demo(task: str | TaskSpec = "insert-cylinder", seed: int = 0, o
     from adaptmpc.experiments.methods import make_controller
     from adaptmpc.experiments.methods import method as method_spec
     from adaptmpc.envs.taskfile import task_digest
+    from adaptmpc.experiments.results import MIXED
     from adaptmpc.experiments.prior_cache import (
         NETWORK_PRIORS,
         network_prior,
@@ -111,7 +112,10 @@ def run_one_shot_demo(task: str | TaskSpec = "insert-cylinder", seed: int = 0, o
         spec_id, prior_id = measured_on(method, task, path)
         mine = task_digest(spec)
         ours = prior_digest(str(arch), prior_task(spec), None, priors) if arch in NETWORK_PRIORS else ""
-        if spec_id and spec_id != mine:
+        if spec_id == MIXED or prior_id == MIXED:
+            print(f"(the shipped rate of {method} on {task} was measured over several versions of the task or "
+                  "its priors: not quoted)")
+        elif spec_id and spec_id != mine:
             print(f"(the shipped rate of {method} on {task} was measured on another task of that name (fingerprint "
                   f"{spec_id}; this one's {mine}): not quoted)")
         elif prior_id and ours and prior_id != ours:

@@ -182,8 +182,8 @@ def _check_priors_fit(specs: dict[str, Method], tasks: list[TaskSpec], data: Pat
     robot's (its sizes, and the robot whose data trained it where the file
     says), and prior data to fit are of the robot too (their collection
     record's). A ValueError names --priors or --data."""
-    from adaptmpc.experiments.collect import collection_record
     from adaptmpc.experiments.prior_cache import check_network_fits, network_prior
+    from adaptmpc.experiments.training import data_record
 
     if priors is not None and Path(priors).is_file():
         raise ValueError(f"priors must be a folder of network priors (what 'adaptmpc train-prior --out' writes), "
@@ -199,7 +199,7 @@ def _check_priors_fit(specs: dict[str, Method], tasks: list[TaskSpec], data: Pat
                     raise ValueError(f"priors: {err}") from None
                 check_network_fits(prior, n, digest, name)
         elif spec.needs_data and data is not None:
-            record = collection_record(Path(data))  # (data of your own, without one, are taken as they are)
+            record = data_record(Path(data))  # (data of your own, without one, are taken as they are)
             theirs = None if record is None else record.get("robot")
             if record is not None and theirs != digest:
                 whose = "the package's arm" if theirs is None else f"the robot {record.get('robot_name')} ({theirs})"

@@ -334,7 +334,8 @@ def check_network_fits(prior: NetworkPrior, n_joints: int, robot: str | None, ro
     if theirs != UNKNOWN_ROBOT and theirs != robot:
         whose = "the package's arm" if theirs is None else f"the robot {theirs}"
         raise ValueError(f"priors: {prior.path} was trained on the data of {whose}, not of {machine}: give priors "
-                         "trained on its own data (--priors)")
+                         "trained on its own data (--priors); a changed robot file (any field, a cost weight too) "
+                         "is another robot")
 
 
 def prior_note(kind: str, tasks: str | Sequence[str], priors: Path | None = None) -> str | None:

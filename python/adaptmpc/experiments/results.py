@@ -371,10 +371,13 @@ def rates_of(tables: Sequence[tuple[PublishedTable, Sequence[Episode]]]) -> str:
                     successes.setdefault(m, {})[t] = counts[m][t]
                     specs = {e.task_spec for e in chosen if e.method == m and e.task == t}
                     priors = {e.prior for e in chosen if e.method == m and e.task == t}
-                    made.setdefault(m, {})[t] = [specs.pop() if len(specs) == 1 else "",
-                                                 priors.pop() if len(priors) == 1 else ""]
+                    made.setdefault(m, {})[t] = [specs.pop() if len(specs) == 1 else MIXED,
+                                                 priors.pop() if len(priors) == 1 else MIXED]
     return json.dumps({"seeds": list(tables[0][0].seeds), "successes": successes, "measured_on": made},
                       indent=1) + "\n"
+
+
+MIXED = "mixed"  # a rate measured over episodes of several task or prior fingerprints
 
 
 _MARKER = re.compile(r"(<!-- results:([a-z0-9-]+) -->\n)(.*?)(<!-- /results:\2 -->)", re.S)
@@ -501,13 +504,17 @@ def summarize(table: PublishedTable, records: Iterable[Record | Episode], out: P
         raise ValueError(f"no episode of the table {table.name} in the records given (its methods "
                          f"{', '.join(table.methods)}; its robot {table.robot or 'the package arm'}): nothing written")
     if out.is_file() and not replace:
-        dropped = [e for e in read_summary(out) if (e.method, e.task, e.target_error, e.seed) not in chosen]
+        published = [dataclasses.replace(e, method=renamed.get(e.method, e.method)) for e in read_summary(out)]
+        dropped = [e for e in published if (e.method, e.task, e.target_error, e.seed) not in chosen]
         if dropped:
             methods = sorted({e.method for e in dropped})
+            unshown = sum(not table.selects(e) for e in dropped)
+            advice = (f"give {out} as a --run too to keep them, or --replace to drop them" if not unshown else
+                      f"{unshown} of them the table no longer shows: --replace to drop them")
             raise ValueError(f"{out} holds {len(dropped)} episodes the runs given do not (of {', '.join(methods)}): "
-                             f"give {out} as a --run too to keep them, or --replace to drop them; nothing written")
+                             f"{advice}; nothing written")
     return write_summary(chosen.values(), out)
 
 
-__all__ = ["COLUMNS", "TABLES", "Episode", "PublishedTable", "counts_of", "episode_of", "read_summary",
+__all__ = ["COLUMNS", "MIXED", "TABLES", "Episode", "PublishedTable", "counts_of", "episode_of", "read_summary",
            "render_all", "render_table", "rates_of", "stale_files", "summarize", "write_all", "write_summary"]

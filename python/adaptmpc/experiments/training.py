@@ -30,31 +30,35 @@ def data_physics(folder: Path) -> dict[str, Any]:
     robot's control step and substeps, and, for position servos, decoupled
     networks (a servo changes a joint's acceleration within a step: each
     state row its own); nothing for the package's arm (the defaults)."""
-    record = _data_record(Path(folder))
+    record = data_record(Path(folder)) or {}
     options: dict[str, Any] = {key: record[key] for key in ("dt", "substeps") if key in record}
     if record.get("actuation") == "position":
         options["decoupled"] = True
     return options
 
 
-def data_robot(folder: Path) -> str | None:
-    """The fingerprint of the robot whose data ``folder`` holds (its
-    collection record's; None: the package's arm)."""
-    robot = _data_record(Path(folder)).get("robot")
+def data_robot(folder: Path) -> str | None | EllipsisType:
+    """The fingerprint of the robot whose data ``folder`` holds, from its
+    collection record (None: the package's arm; ``...``: no record says,
+    as for shards copied elsewhere or data of one's own)."""
+    record = data_record(Path(folder))
+    if record is None:
+        return ...
+    robot = record.get("robot")
     return None if robot is None else str(robot)
 
 
-def _data_record(folder: Path) -> dict[str, object]:
+def data_record(folder: Path) -> dict[str, object] | None:
     """The collection record of a data folder: its own, or that of the one
-    collection below it (a folder of several is refused when loaded); {}
-    for data without one (the package arm's defaults)."""
+    collection below it (a folder of several is refused when loaded); None
+    for data without one."""
     from adaptmpc.experiments.collect import POLICY_RECORD, collection_record
 
     record = collection_record(folder)
     if record is None and folder.is_dir():
         nested = sorted(folder.rglob(POLICY_RECORD))
         record = collection_record(nested[0].parent) if len(nested) == 1 else None
-    return record or {}
+    return record
 
 
 def _check_overwrite(path: Path, robot: str | None) -> None:
@@ -131,4 +135,4 @@ def train_prior(data: Path | TransitionDataset, arch: str, exclude: str, out: Pa
     return path
 
 
-__all__ = ["data_physics", "data_robot", "train_prior"]
+__all__ = ["data_physics", "data_record", "data_robot", "train_prior"]
