@@ -225,3 +225,14 @@ def test_the_demos_rates_say_what_each_was_measured_on():
     other = [dataclasses.replace(mine[0], seed=99, task_spec="0123456789abcdef")]
     rates = json.loads(R.rates_of([(dataclasses.replace(table, seeds=(*table.seeds, 99)), episodes + other)]))
     assert rates["measured_on"]["ours-adapt-nn2"]["insert-cylinder-approach"][0] == R.MIXED
+
+
+def test_summarize_says_when_a_run_holds_no_records(tmp_path, capsys):
+    from adaptmpc.experiments.cli import main
+
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "episodes.jsonl").write_text("not a record\n{}\n")
+    with pytest.raises(SystemExit) as exit_info:
+        main(["results", "summarize", "--root", str(ROOT), "--table", "ur5e-table", "--run", str(run)])
+    assert exit_info.value.code == 2 and "holds no episode records" in capsys.readouterr().err

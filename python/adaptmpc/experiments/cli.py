@@ -534,7 +534,13 @@ def _results(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         finally:
             use_variants(None)
         out = root / "results" / table.source
-        found: list[Record | results.Episode] = [r for path in paths for r in read_records(path)]
+        found: list[Record | results.Episode] = []
+        for path in paths:
+            mine = read_records(path)
+            if not mine and path.stat().st_size > 0:
+                parser.error(f"--run: {path} holds no episode records (its lines are not the records "
+                             "'adaptmpc eval' writes)")
+            found += mine
         found += [e for path in summaries for e in results.read_summary(path)]
         n = results.summarize(table, found, out, renamed, replace=args.replace)
         print(f"wrote {n} episodes to {out}")
