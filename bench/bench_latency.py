@@ -44,8 +44,9 @@ def main() -> int:
     parser.add_argument("--episodes", type=int, default=50, help="episodes per mode (200 steps each)")
     parser.add_argument("--deadline", type=float, default=50.0, help="deadline in milliseconds")
     parser.add_argument("--first-seed", type=int, default=100)
-    parser.add_argument("--robot", default=None, help="a robot file (default: the package's arm)")
-    parser.add_argument("--priors", default=None, help="network priors (default: those shipped, for the robot too)")
+    parser.add_argument("--robot", type=Path, default=None, help="a robot file (default: the package's arm)")
+    parser.add_argument("--priors", type=Path, default=None,
+                        help="network priors (default: those shipped, for the robot too)")
     args = parser.parse_args()
     if args.episodes < 1 or not args.deadline > 0:
         parser.error("--episodes must be >= 1 and --deadline > 0")
@@ -76,7 +77,7 @@ def main() -> int:
         robot = inspect_robot(load_robot(args.robot))
         priors = shipped_robot_priors(robot.digest) if priors is None else priors
     env = make(resolve_task(args.task, robot=robot), robot=robot)
-    controller = make_controller(args.method, env, priors=None if priors is None else Path(priors))
+    controller = make_controller(args.method, env, priors=priors)
     where = "" if robot is None else f" of robot {robot.name} ({robot.digest})"
     print(f"adaptmpc {__version__}: {build_info().summary()}")
     print(f"{args.method} on {env.task.name}{where}, {args.episodes} episodes of {env.max_steps} steps per "

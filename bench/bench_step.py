@@ -108,15 +108,12 @@ def main() -> int:
 
         robot = inspect_robot(load_robot(args.robot))
         priors = shipped_robot_priors(robot.digest) if priors is None else priors
+    if robot is None and not args.task.lower().endswith(".toml"):
+        env = make(args.task)  # (a registered task: also on a build from before task files)
+    else:
         from adaptmpc.envs.taskfile import resolve_task
 
         env = make(resolve_task(args.task, robot=robot), robot=robot)
-    elif args.task.lower().endswith(".toml"):
-        from adaptmpc.envs.taskfile import resolve_task
-
-        env = make(resolve_task(args.task))
-    else:
-        env = make(args.task)
     where = "the package's arm" if robot is None else f"robot {robot.name} ({robot.digest})"
     print(f"adaptmpc {adaptmpc.__file__}, {where}, task {env.task.name}, seeds {args.seeds}")
     for method in args.methods.split(","):

@@ -334,10 +334,11 @@ def _robot_spec(robot: RobotInfo) -> mujoco.MjSpec:
     """The robot's model as it ships (inertias, actuators, limits, gravity,
     physics step, its angle unit), its own geoms drawn only: as on the
     package's arm, only the held object and the fixture collide (its
-    explicit contact pairs are dropped too). Its own sensors are dropped: the state is read from the simulator, and the
-    point sensors added here must be the whole of ``sensordata``. Every
-    orientation the package adds is a quaternion, so the file's angle unit
-    (MuJoCo's default is degrees) applies to its own angles only."""
+    explicit contact pairs are dropped too). Its own sensors are dropped:
+    the state is read from the simulator, and the point sensors added here
+    must be the whole of ``sensordata``. Every orientation the package adds
+    is a quaternion, so the file's angle unit (MuJoCo's default is degrees)
+    applies to its own angles only."""
     spec = robot_mjspec(robot.spec)
     spec.compiler.fusestatic = False  # the fixture is a static body of its own
     for element in [*spec.sensors, *spec.pairs]:  # (explicit contact pairs would make its geoms collide)

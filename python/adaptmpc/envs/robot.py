@@ -114,6 +114,18 @@ class RobotSpec:
     def error(self, field: str, message: str) -> RobotFileError:
         return RobotFileError(self.source, field, message)
 
+    @property
+    def model_field(self) -> str:
+        """The field that names the model (for its errors): mjcf or menagerie."""
+        return "mjcf" if self.mjcf else "menagerie"
+
+
+def describe_robot(digest: str | None, name: str | None = None) -> str:
+    """A robot as messages name it, by its fingerprint (None: the package's arm)."""
+    if digest is None:
+        return "the package's arm"
+    return f"the robot {digest}" if name is None else f"the robot {name} ({digest})"
+
 
 _FIELDS = {"name": str, "site": str, "control_rate": float, "mjcf": str, "menagerie": str, "entry": str,
            "joints": list, "actuation": str, "workspace": list,
@@ -258,7 +270,7 @@ def robot_mjspec(robot: RobotSpec) -> mujoco.MjSpec:
         spec: mujoco.MjSpec = mujoco.MjSpec.from_file(str(path))
         return spec
     except ValueError as err:
-        raise robot.error("mjcf" if robot.mjcf else "menagerie", f"MuJoCo cannot read {path}: "
+        raise robot.error(robot.model_field, f"MuJoCo cannot read {path}: "
                           f"{_mujoco_message(err)}") from None
 
 
@@ -277,7 +289,7 @@ def _check_model(robot: RobotSpec, m: mujoco.MjModel, path: Path) -> None:
     (:data:`RESERVED_NAMES`)."""
     import mujoco
 
-    field = "mjcf" if robot.mjcf else "menagerie"
+    field = robot.model_field
     dt = float(m.opt.timestep)
     if not (math.isfinite(dt) and dt > 0):
         raise robot.error(field, f"{path.name}: the physics step (option timestep) must be > 0 s, got {dt:g}")
@@ -420,7 +432,7 @@ def inspect_robot(robot: RobotSpec) -> RobotInfo:
     try:
         m = spec.compile()
     except ValueError as err:
-        raise robot.error("mjcf" if robot.mjcf else "menagerie", f"MuJoCo cannot compile {path}: "
+        raise robot.error(robot.model_field, f"MuJoCo cannot compile {path}: "
                           f"{_mujoco_message(err)}") from None
     _check_model(robot, m, path)
     names = [m.site(i).name for i in range(m.nsite)]

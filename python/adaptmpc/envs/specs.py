@@ -244,36 +244,36 @@ class TaskSpec:
         if self.fixture_shape not in FITS[self.object_shape]:
             raise ValueError(f"object_shape {self.object_shape!r} fits fixture_shape in {FITS[self.object_shape]}, "
                              f"got {self.fixture_shape!r}")
-        # Every number stored as a float (a NumPy float32 would compare equal to
-        # a registered task's value and build another geometry).
+        # Every number checked and stored as a finite float (a NumPy float32
+        # would compare equal to a registered task's value and build another
+        # geometry); the ranges below read them as stored.
         for f in dataclasses.fields(self):
             if f.type in ("float", float):
                 object.__setattr__(self, f.name, _real(f.name, getattr(self, f.name)))
         # Lengths in metres, at most MAX_LENGTH (the arm reaches about a metre:
         # a larger value is most likely millimetres).
         for name in _POSITIVE:
-            if not MIN_LENGTH <= _real(name, getattr(self, name)) <= MAX_LENGTH:
+            if not MIN_LENGTH <= getattr(self, name) <= MAX_LENGTH:
                 raise ValueError(f"{name} must be in [{MIN_LENGTH:g}, {MAX_LENGTH:g}] m, got {getattr(self, name)!r}")
-        if not 0 <= _real("target_range", self.target_range) <= MAX_LENGTH:
+        if not 0 <= self.target_range <= MAX_LENGTH:
             raise ValueError(f"target_range must be in [0, {MAX_LENGTH:g}] m, got {self.target_range!r}")
-        if not 0 <= _real("joint_noise", self.joint_noise) <= math.pi:
+        if not 0 <= self.joint_noise <= math.pi:
             raise ValueError(f"joint_noise must be in [0, pi] rad, got {self.joint_noise!r}")
-        if abs(_real("table_z", self.table_z)) > 2.0:
+        if abs(self.table_z) > 2.0:
             raise ValueError(f"table_z must be within 2 m of the shoulder, got {self.table_z!r}")
-        _real("clearance", self.clearance)
-        if not 0 < _real("friction", self.friction) <= 2.0:
+        if not 0 < self.friction <= 2.0:
             raise ValueError(f"friction must be in (0, 2], got {self.friction!r}")
-        if not 0 < _real("pin_offset", self.pin_offset) <= 0.2:
+        if not 0 < self.pin_offset <= 0.2:
             raise ValueError(f"pin_offset must be in (0, 0.2] m, got {self.pin_offset!r}")
-        if not 0 <= _real("chamfer", self.chamfer) <= min(0.02, self.depth / 2) or 0 < self.chamfer < MIN_LENGTH:
+        if not 0 <= self.chamfer <= min(0.02, self.depth / 2) or 0 < self.chamfer < MIN_LENGTH:
             raise ValueError(f"chamfer must be 0 or in [{MIN_LENGTH:g}, min(0.02, depth / 2)] m, got {self.chamfer!r}")
-        if not 0 <= _real("object_mass", self.object_mass) <= 5.0:
+        if not 0 <= self.object_mass <= 5.0:
             raise ValueError(f"object_mass must be in [0, 5] kg, got {self.object_mass!r}")
-        if not 0 <= _real("approach_height", self.approach_height) <= 0.3:
+        if not 0 <= self.approach_height <= 0.3:
             raise ValueError(f"approach_height must be in [0, 0.3] m (0: no approach), got {self.approach_height!r}")
-        if not MIN_LENGTH <= _real("approach_tolerance", self.approach_tolerance) <= 0.02:
+        if not MIN_LENGTH <= self.approach_tolerance <= 0.02:
             raise ValueError(f"approach_tolerance must be in [{MIN_LENGTH:g}, 0.02] m, got {self.approach_tolerance!r}")
-        if not 0.001 <= _real("approach_speed", self.approach_speed) <= 1.0:
+        if not 0.001 <= self.approach_speed <= 1.0:
             raise ValueError(f"approach_speed must be in [0.001, 1] m/s, got {self.approach_speed!r}")
         defaults = {f.name: f.default for f in dataclasses.fields(self)}
         if self.approach_height == 0 and (self.approach_tolerance != defaults["approach_tolerance"]
@@ -281,7 +281,7 @@ class TaskSpec:
             raise ValueError("approach_tolerance and approach_speed are for an approach: give approach_height > 0 "
                              f"too, got approach_height 0 with approach_tolerance {self.approach_tolerance!r} and "
                              f"approach_speed {self.approach_speed!r}")
-        if not 0 <= _real("cable_tension", self.cable_tension) <= 100.0:
+        if not 0 <= self.cable_tension <= 100.0:
             raise ValueError(f"cable_tension must be in [0, 100] N (0: no cable), got {self.cable_tension!r}")
         anchor = _point("cable_anchor", self.cable_anchor, 3, "a point (x, y, z) in metres",
                         "have each coordinate within 2 m of the fixture")

@@ -224,10 +224,9 @@ def _robot_of(args: argparse.Namespace) -> RobotInfo | None:
     the command's priors become those shipped for that robot (None where
     none are: the evaluation then says so), for every use of them (the
     evaluation, its videos, the demo)."""
-    priors = getattr(args, "priors", None)
-    if priors is not None and Path(priors).is_file():
-        raise ValueError(f"--priors must be a folder of network priors (what 'adaptmpc train-prior --out' writes), "
-                         f"got the file {priors}")
+    from adaptmpc.experiments.prior_cache import check_priors_folder
+
+    check_priors_folder(getattr(args, "priors", None))
     if getattr(args, "robot", None) is None:
         return None
     from adaptmpc.envs.robot import inspect_robot, load_robot

@@ -182,14 +182,12 @@ def _check_priors_fit(specs: dict[str, Method], tasks: list[TaskSpec], data: Pat
     robot's (its sizes, and the robot whose data trained it where the file
     says), and prior data to fit are of the robot too (their collection
     record's). A ValueError names --priors or --data."""
-    from adaptmpc.experiments.prior_cache import check_network_fits, network_prior
+    from adaptmpc.envs.robot import describe_robot
+    from adaptmpc.experiments.prior_cache import check_network_fits, check_priors_folder, network_prior
     from adaptmpc.experiments.training import data_record
 
-    if priors is not None and Path(priors).is_file():
-        raise ValueError(f"priors must be a folder of network priors (what 'adaptmpc train-prior --out' writes), "
-                         f"got the file {priors}")
-    n = 7 if robot is None else len(robot.joints)
-    digest, name = (None, None) if robot is None else (robot.digest, robot.name)
+    check_priors_folder(priors)
+    digest = None if robot is None else robot.digest
     for spec in specs.values():
         if spec.prior in NETWORK_PRIORS:
             for t in tasks:
@@ -197,13 +195,13 @@ def _check_priors_fit(specs: dict[str, Method], tasks: list[TaskSpec], data: Pat
                     prior = network_prior(str(spec.prior), prior_task(t), priors)
                 except FileNotFoundError as err:
                     raise ValueError(f"priors: {err}") from None
-                check_network_fits(prior, n, digest, name)
+                check_network_fits(prior, robot)
         elif spec.needs_data and data is not None:
             record = data_record(Path(data))  # (data of your own, without one, are taken as they are)
             theirs = None if record is None else record.get("robot")
             if record is not None and theirs != digest:
-                whose = "the package's arm" if theirs is None else f"the robot {record.get('robot_name')} ({theirs})"
-                mine = "the package's arm" if robot is None else f"the robot {name} ({digest})"
+                whose = describe_robot(None if theirs is None else str(theirs), str(record.get("robot_name")))
+                mine = describe_robot(digest, None if robot is None else robot.name)
                 raise ValueError(f"data: {data} holds prior data of {whose}; this evaluation runs on {mine}: give "
                                  "data collected on it (--data)")
 

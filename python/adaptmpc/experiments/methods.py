@@ -168,9 +168,7 @@ def _adaptive(method: Method, env: ArmTaskEnv, sources: PriorSources) -> Control
     assert method.prior is not None and method.options is not None
     prior = load_prior(method.prior, prior_task(env.task), sources.data, sources.priors)
     if isinstance(prior, NetworkPrior):  # one trained for this robot (its sizes, and its data where the file says)
-        robot = getattr(env, "robot", None)
-        check_network_fits(prior, env.n_joints, None if robot is None else robot.digest,
-                           None if robot is None else robot.name)
+        check_network_fits(prior, env.robot)
     controller = TaskAdaptiveMPC(env, prior, method.options)
     return Approach(controller, env, controller.mpc.planner.cost) if env.task.approach_height > 0 else controller
 

@@ -34,9 +34,8 @@ from adaptmpc.data import TransitionDataset
 from adaptmpc.priors.base import FIT_VERSION, DynamicsPrior, FittedPrior
 from adaptmpc.priors.network import NetworkPrior
 
-POINT_NUMBERS = 18  # the state's three points and their velocities, beside the joints
-
 if TYPE_CHECKING:
+    from adaptmpc.envs.robot import RobotInfo
     from adaptmpc.envs.specs import TaskSpec
 
 log = logging.getLogger(__name__)
@@ -319,23 +318,32 @@ def network_robot(path: str | Path, manifest: Mapping[str, object]) -> str | Non
     return UNKNOWN_ROBOT
 
 
-def check_network_fits(prior: NetworkPrior, n_joints: int, robot: str | None, robot_name: str | None = None) -> None:
+def check_priors_folder(priors: Path | None) -> None:
+    """Refuses (a ValueError) ``--priors`` given a file: it names a folder."""
+    if priors is not None and Path(priors).is_file():
+        raise ValueError(f"priors must be a folder of network priors (what 'adaptmpc train-prior --out' writes), "
+                         f"got the file {priors}")
+
+
+def check_network_fits(prior: NetworkPrior, robot: RobotInfo | None) -> None:
     """Refuses (a ValueError naming the file) a network prior that was not
-    trained for the robot it is to serve: another state or action size
-    (``n_joints`` joints: 2 n + 18 numbers of state, n of action), or data of
-    another robot (``robot``: its fingerprint, None for the package's arm)
-    where the file says whose data it saw."""
-    dx, du = 2 * n_joints + POINT_NUMBERS, n_joints
-    machine = "the package's arm" if robot is None else f"the robot {robot_name or ''} ({robot})".replace("  ", " ")
+    trained for ``robot`` (None: the package's arm): another state or action
+    size, or data of another robot where the file says whose data it saw."""
+    from adaptmpc.envs import arm
+    from adaptmpc.envs.robot import POINT_COORDINATES, describe_robot
+
+    n = len(arm.JOINTS) if robot is None else robot.dof
+    dx, du = 2 * n + POINT_COORDINATES, n
+    digest = None if robot is None else robot.digest
+    machine = describe_robot(digest, None if robot is None else robot.name)
     if (prior.dx, prior.du) != (dx, du):
         raise ValueError(f"priors: {prior.path} is a network of {prior.dx} states and {prior.du} actions; "
                          f"{machine} has {dx} and {du}: give priors trained on its own data (--priors)")
     theirs = network_robot(prior.path, prior.manifest)
-    if theirs != UNKNOWN_ROBOT and theirs != robot:
-        whose = "the package's arm" if theirs is None else f"the robot {theirs}"
-        raise ValueError(f"priors: {prior.path} was trained on the data of {whose}, not of {machine}: give priors "
-                         "trained on its own data (--priors); a changed robot file (any field, a cost weight too) "
-                         "is another robot")
+    if theirs != UNKNOWN_ROBOT and theirs != digest:
+        raise ValueError(f"priors: {prior.path} was trained on the data of {describe_robot(theirs)}, not of "
+                         f"{machine}: give priors trained on its own data (--priors); a changed robot file (any "
+                         "field, a cost weight too) is another robot")
 
 
 def prior_note(kind: str, tasks: str | Sequence[str], priors: Path | None = None) -> str | None:
@@ -387,5 +395,5 @@ def load_prior(kind: str, task: str, data: Path | None = None, priors: Path | No
 
 
 __all__ = ["FITTED_PRIORS", "NETWORK_PRIORS", "PRIOR_EXTRAS", "PRIOR_KINDS", "UNKNOWN_ROBOT", "cache_file",
-           "check_network_fits", "clear_loaded", "hold_one_out_prior", "load_prior", "network_prior", "network_robot",
+           "check_network_fits", "check_priors_folder", "clear_loaded", "hold_one_out_prior", "load_prior", "network_prior", "network_robot",
            "prior_digest", "prior_note", "prior_task"]

@@ -66,6 +66,7 @@ def _check_overwrite(path: Path, robot: str | None) -> None:
     folder of priors serves one robot); the same robot's is retrained."""
     if not path.is_file():
         return
+    from adaptmpc.envs.robot import describe_robot
     from adaptmpc.experiments.prior_cache import UNKNOWN_ROBOT, network_robot
     from adaptmpc.priors.serialization import load_manifest
 
@@ -74,10 +75,8 @@ def _check_overwrite(path: Path, robot: str | None) -> None:
     except (OSError, ValueError):
         return  # not a readable network: it is replaced
     if theirs not in (UNKNOWN_ROBOT, robot):
-        whose = "the package's arm" if theirs is None else f"the robot {theirs}"
-        ours = "the package's arm" if robot is None else f"the robot {robot}"
-        raise ValueError(f"out: {path} was trained on the data of {whose}; this data is of {ours}: give another "
-                         "--out (a folder of priors serves one robot)")
+        raise ValueError(f"out: {path} was trained on the data of {describe_robot(theirs)}; this data is of "
+                         f"{describe_robot(robot)}: give another --out (a folder of priors serves one robot)")
 
 
 def train_prior(data: Path | TransitionDataset, arch: str, exclude: str, out: Path, *, seed: int = 0,
