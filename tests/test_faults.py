@@ -337,7 +337,7 @@ def net_copy(tmp_path):
     from adaptmpc.priors.serialization import SHIPPED
 
     for arch in ("nn1", "nn2"):
-        for ext in (".pt", ".json"):
+        for ext in (".safetensors", ".json"):
             shutil.copy(SHIPPED / f"{arch}-without-stack-square{ext}", tmp_path / f"{arch}{ext}")
     return tmp_path
 
@@ -345,29 +345,29 @@ def net_copy(tmp_path):
 def test_a_flipped_bit_in_a_network_file_is_refused(net_copy):
     from adaptmpc.priors.serialization import load_network
 
-    load_network(net_copy / "nn2.pt")  # intact: loads
-    raw = bytearray((net_copy / "nn2.pt").read_bytes())
+    load_network(net_copy / "nn2.safetensors")  # intact: loads
+    raw = bytearray((net_copy / "nn2.safetensors").read_bytes())
     raw[len(raw) // 2] ^= 0x04
-    (net_copy / "nn2.pt").write_bytes(bytes(raw))
-    with pytest.raises(ValueError, match=r"nn2\.pt: SHA-256 .* does not match its manifest"):
-        load_network(net_copy / "nn2.pt")
+    (net_copy / "nn2.safetensors").write_bytes(bytes(raw))
+    with pytest.raises(ValueError, match=r"nn2\.safetensors: SHA-256 .* does not match its manifest"):
+        load_network(net_copy / "nn2.safetensors")
 
 
 def test_a_network_under_another_architectures_manifest_is_refused(net_copy):
     from adaptmpc.priors.serialization import file_sha256, load_network
 
-    shutil.copy(net_copy / "nn1.pt", net_copy / "nn2.pt")  # nn1 weights, nn2 manifest...
+    shutil.copy(net_copy / "nn1.safetensors", net_copy / "nn2.safetensors")  # nn1 weights, nn2 manifest...
     meta = json.loads((net_copy / "nn2.json").read_text())
-    meta["sha256"] = file_sha256(net_copy / "nn2.pt")  # ...with a matching checksum
+    meta["sha256"] = file_sha256(net_copy / "nn2.safetensors")  # ...with a matching checksum
     (net_copy / "nn2.json").write_text(json.dumps(meta))
-    with pytest.raises(ValueError, match=r"does not match its manifest \(nn2\): context False \(manifest: True\)"):
-        load_network(net_copy / "nn2.pt")
+    with pytest.raises(ValueError, match=r"describes another network than its weights were saved as \(context\)"):
+        load_network(net_copy / "nn2.safetensors")
 
 
 @pytest.mark.parametrize("edit, message", [
-    (lambda m: m.update(format=1), "written before manifests carried the file's SHA-256"),
+    (lambda m: m.update(format=1), "manifest format 1, this version reads 3"),
     (lambda m: m.pop("sha256"), "field 'sha256' must be a str"),
-    (lambda m: m.update(dx=31), r"dx 32 \(manifest: 31\)"),
+    (lambda m: m.update(dx=31), r"describes another network than its weights were saved as \(dx\)"),
     (lambda m: m.update(residual_cov=np.eye(32).tolist()), "residual_cov differs from the manifest's"),
 ])
 def test_a_manifest_that_does_not_describe_the_file_is_refused(net_copy, edit, message):
@@ -377,7 +377,7 @@ def test_a_manifest_that_does_not_describe_the_file_is_refused(net_copy, edit, m
     edit(meta)
     (net_copy / "nn1.json").write_text(json.dumps(meta))
     with pytest.raises(ValueError, match=message):
-        load_network(net_copy / "nn1.pt")
+        load_network(net_copy / "nn1.safetensors")
 
 
 # ---------------------------------------------------------------- 5, 6: records
@@ -603,9 +603,9 @@ def test_plot_episode_names_what_it_wrote_and_what_is_missing(tmp_path, capsys):
 def test_errors_found_while_working_are_one_line(tmp_path, capsys, net_copy, monkeypatch):
     from adaptmpc.experiments.cli import main
 
-    raw = bytearray((net_copy / "nn1.pt").read_bytes())
+    raw = bytearray((net_copy / "nn1.safetensors").read_bytes())
     raw[len(raw) // 2] ^= 0x04
-    (net_copy / "nn1-without-stack-square.pt").write_bytes(bytes(raw))
+    (net_copy / "nn1-without-stack-square.safetensors").write_bytes(bytes(raw))
     shutil.copy(net_copy / "nn1.json", net_copy / "nn1-without-stack-square.json")
     monkeypatch.delenv("ADAPTMPC_TRACEBACK", raising=False)
     argv = ["eval", "--method", "adapt-nn1", "--task", "stack-square", "--trials", "1", "--priors", str(net_copy),
@@ -630,7 +630,7 @@ def test_train_prior_checks_the_tasks_before_training(data, capsys):
         main(["train-prior", "--arch", "nn1", "--exclude", "all", "--data", str(data), "--out",
               str(data / "nets"), "--quiet"])
     assert exit_info.value.code == 2 and "no transitions of insert-cross" in capsys.readouterr().err
-    assert not (data / "nets").exists() or not list((data / "nets").glob("*.pt"))
+    assert not (data / "nets").exists() or not list((data / "nets").glob("*.json"))
 
 
 def test_options_are_checked_before_any_work():

@@ -1,5 +1,5 @@
 """Network priors: the closed-form Jacobian against autograd and finite
-differences, the integration, the TorchScript round trip, training on a
+differences, the integration, the saved network's round trip, training on a
 synthetic system, the hold-one-out manifests of the shipped priors, and the
 NIW parameters they give."""
 
@@ -95,14 +95,13 @@ def test_integration_is_exact_for_constant_acceleration(substeps):
 
 
 @pytest.mark.parametrize("activation", ["relu", "silu"])
-def test_torchscript_round_trip_gives_identical_outputs(tmp_path, activation):
+def test_a_saved_network_loads_as_the_same_function(tmp_path, activation):
     net = random_net(True, 3, activation=activation)
-    manifest = {"arch": "nn2", "dx": 32, "du": 7, "activation": activation}
-    path = save_network(net, tmp_path / "net.pt", manifest, np.zeros(71), np.eye(71),
-                        np.eye(32) * 1e-3)
+    manifest = {"arch": "nn2", "robot": None}
+    path = save_network(net, tmp_path / "net", manifest, np.zeros(71), np.eye(71), np.eye(32) * 1e-3)
     module, meta = load_network(path)
     assert meta["arch"] == "nn2" and np.allclose(meta["residual_cov"], np.eye(32) * 1e-3)
-    assert type(module).__name__ == "RecursiveScriptModule"  # loads without our classes
+    assert type(module) is DynamicsNet  # built by the package from data, not unpickled
     xp, up, x, u = random_inputs(3)
     f0, J0 = net.linearize(xp, up, x, u)
     f1, J1 = module.linearize(xp, up, x, u)
@@ -168,7 +167,7 @@ def test_train_prior_holds_one_task_out_and_writes_its_files(tmp_path):
     pad = lambda d: TransitionDataset(np.hstack([d.x, np.zeros((len(d), 28))]), np.hstack([d.u, np.zeros((len(d), 5))]),  # noqa: E731
                                       np.hstack([d.x_next, np.zeros((len(d), 28))]), d.task, d.episode)
     data = pad(data)
-    path = train_prior(data, "nn1", "b", tmp_path, max_epochs=2, progress=False)
+    path = train_prior(data, "nn1", "b", tmp_path, max_epochs=2, progress=False, robot=None)
     meta = json.loads(path.with_suffix(".json").read_text())
     split = data.excluding("b")
     assert meta["excluded_task"] == "b" and meta["trained_on"] == ["a", "c"]
@@ -176,7 +175,7 @@ def test_train_prior_holds_one_task_out_and_writes_its_files(tmp_path):
     assert meta["data_hash"] != data_hash(data.x, data.u, data.x_next, data.task)
     assert path.with_suffix(".png").read_bytes()[:4] == b"\x89PNG"
     with pytest.raises(ValueError, match="exclude must be one of"):
-        train_prior(data, "nn1", "zzz", tmp_path, progress=False)
+        train_prior(data, "nn1", "zzz", tmp_path, progress=False, robot=None)
 
 
 def test_the_smooth_network_is_network_two_with_silu_layers_and_its_manifest_is_checked(tmp_path):
@@ -185,8 +184,9 @@ def test_the_smooth_network_is_network_two_with_silu_layers_and_its_manifest_is_
     d = TransitionDataset.concatenate(parts)
     data = TransitionDataset(np.hstack([d.x, np.zeros((len(d), 28))]), np.hstack([d.u, np.zeros((len(d), 5))]),
                              np.hstack([d.x_next, np.zeros((len(d), 28))]), d.task, d.episode)
-    path = train_prior(data, "nn2s", "b", tmp_path, max_epochs=1, progress=False)
-    assert path.name == "nn2s-without-b.pt"
+    path = train_prior(data, "nn2s", "b", tmp_path, max_epochs=1, progress=False, robot=None)
+    assert path.name == "nn2s-without-b.safetensors"
+    assert {p.suffix for p in tmp_path.glob("nn2s-without-b.*")} == {".safetensors", ".json", ".pt", ".png"}
     prior = NetworkPrior(path)
     assert prior.arch == "nn2s" and bool(prior.module.context) and prior.module.activation == "silu"
     assert tuple(prior.module.l1.weight.shape) == (128, 78) and tuple(prior.module.l2.weight.shape) == (128, 128)
@@ -194,7 +194,7 @@ def test_the_smooth_network_is_network_two_with_silu_layers_and_its_manifest_is_
     assert meta["hidden"] == [128, 128] and meta["activation"] == "silu"
     meta["activation"] = "relu"  # a manifest that says another network
     path.with_suffix(".json").write_text(json.dumps(meta))
-    with pytest.raises(ValueError, match="does not match its manifest"):
+    with pytest.raises(ValueError, match=r"describes another network than its weights were saved as \(activation\)"):
         NetworkPrior(path)
 
 
@@ -208,7 +208,7 @@ def test_each_architecture_trains_with_its_own_weight_decay_unless_told_otherwis
                              np.hstack([d.x_next, np.zeros((len(d), 28))]), d.task, d.episode)
 
     def trained(arch: str, folder: str, **options):
-        path = train_prior(data, arch, "b", tmp_path / folder, max_epochs=2, progress=False, **options)
+        path = train_prior(data, arch, "b", tmp_path / folder, max_epochs=2, progress=False, robot=None, **options)
         meta = json.loads(path.with_suffix(".json").read_text())
         return NetworkPrior(path).module.l1.weight.detach().clone(), meta["weight_decay"]
 
@@ -229,7 +229,7 @@ def test_each_architecture_trains_with_its_own_weight_decay_unless_told_otherwis
 @pytest.mark.parametrize("arch", ["nn1", "nn2", "nn2s"])
 @pytest.mark.parametrize("task", TASKS)
 def test_each_shipped_prior_was_trained_without_its_task(arch, task):
-    path = SHIPPED / f"{arch}-without-{task}.pt"
+    path = SHIPPED / f"{arch}-without-{task}.safetensors"
     assert path.stat().st_size <= 1024 * 1024  # the issue's bound
     meta = json.loads(path.with_suffix(".json").read_text())
     assert meta["arch"] == arch and meta["excluded_task"] == task
@@ -304,7 +304,7 @@ def test_a_prior_trained_with_the_task_is_refused(tmp_path):
     from adaptmpc.experiments.methods import make_controller
 
     # a copy of the insert-cylinder network filed under another task's name
-    for ext in (".pt", ".json"):
+    for ext in (".safetensors", ".json"):
         shutil.copy(SHIPPED / f"nn2-without-insert-cylinder{ext}", tmp_path / f"nn2-without-stack-square{ext}")
     with pytest.raises(ValueError, match="was not trained without stack-square"):
         make_controller("adapt-nn2", make("stack-square"), priors=tmp_path)

@@ -409,7 +409,7 @@ def test_the_all_task_priors_list_every_task():
     from adaptmpc.priors.serialization import SHIPPED, load_manifest
 
     for arch in ("nn1", "nn2"):
-        path = SHIPPED / f"{arch}-all.pt"
+        path = SHIPPED / f"{arch}-all.safetensors"
         meta = load_manifest(path)
         assert meta["excluded_task"] is None
         assert sorted(meta["trained_on"]) == sorted(["free", *TASKS])
@@ -422,7 +422,7 @@ def test_a_new_task_gets_the_all_task_prior_and_a_listed_one_its_hold_one_out_pr
     assert network_prior("nn2", "gear-shaft").excluded_task is None
     assert prior_note("nn2", ["insert-cross", "gear-shaft", "ring-peg"]) == (
         "gear-shaft, ring-peg: no nn2 prior was trained without them, so the one trained on every task is used: "
-        "nn2-all.pt (trained on free, insert-cross, insert-cylinder, stack-cylinder, stack-square; never on them)")
+        "nn2-all.safetensors (trained on free, insert-cross, insert-cylinder, stack-cylinder, stack-square; never on them)")
     for task in TASKS:
         assert network_prior("nn2", task).excluded_task == task
         assert prior_note("nn2", task) is None
@@ -433,7 +433,7 @@ def test_an_unlisted_task_named_like_a_task_the_prior_saw_is_refused(tmp_path):
     from adaptmpc.experiments.prior_cache import clear_loaded, network_prior
     from adaptmpc.priors.serialization import SHIPPED
 
-    for suffix in (".pt", ".json"):
+    for suffix in (".safetensors", ".json"):
         shutil.copy(SHIPPED / f"nn2-all{suffix}", tmp_path / f"nn2-all{suffix}")
     meta = json.loads((tmp_path / "nn2-all.json").read_text())
     meta["trained_on"].append("my-task")

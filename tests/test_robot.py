@@ -319,7 +319,7 @@ def test_the_package_arm_is_unchanged_by_the_robot_option():
     np.testing.assert_allclose(first, [[2.4918801224026237, -0.2511831015695161, 0.06773850284211536],
                                        [2.2973205647053216, 0.09785526334685862, 0.008742338207673735],
                                        [1.9045374518382676, 0.6753503864466096, 0.06318885478745487]],
-                               rtol=1e-6, atol=1e-9)  # MuJoCo 4.2's stepping moves the third step's by 3e-7
+                               rtol=0, atol=1e-6)  # torques of order 1 N m: MuJoCo's versions and the CPU's rounding move the third step's by up to 3e-7
     assert env.obs_dim == 32 and env.dt == 0.05 and env.robot is None
 
 
@@ -478,7 +478,7 @@ def test_the_learned_methods_run_end_to_end_on_a_robot(tmp_path, capsys):
     assert load_manifest(path)["decoupled"] is True  # from the data's record
     assert main(["train-prior", "--arch", "nn2", "--exclude", "stack-square", "--data", str(data), "--out",
                  str(tmp_path / "priors"), "--epochs", "1", "--quiet"]) == 0
-    manifest = load_manifest(tmp_path / "priors" / "nn2-without-stack-square.pt")
+    manifest = load_manifest(tmp_path / "priors" / "nn2-without-stack-square.safetensors")
     assert manifest["dx"] == 30 and manifest["du"] == 6 and manifest["decoupled"] is True
     assert manifest["dt"] == pytest.approx(0.05) and manifest["robot"] == info.digest  # whose data
     robot = os.path.join(EXAMPLES, "ur5e.toml")
@@ -591,7 +591,7 @@ def test_the_ur5e_s_hold_one_out_priors_ship_with_the_package():
     folder = shipped_robot_priors(info.digest)
     assert folder == SHIPPED_ROBOTS / info.digest
     for task in TASKS:
-        manifest = load_manifest(folder / f"nn2-without-{task}.pt")
+        manifest = load_manifest(folder / f"nn2-without-{task}.safetensors")
         assert manifest["dx"] == 30 and manifest["du"] == 6 and manifest["dt"] == pytest.approx(0.05)
         assert manifest["excluded_task"] == task and task not in manifest["trained_on"]
         assert set(manifest["trained_on"]) == {"free", *TASKS} - {task}

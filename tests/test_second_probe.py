@@ -44,7 +44,7 @@ def _shipped_copy(folder, arch="nn2", task="stack-square"):
     from adaptmpc.priors.serialization import SHIPPED
 
     folder.mkdir(parents=True, exist_ok=True)
-    for ext in (".pt", ".json"):
+    for ext in (".safetensors", ".json"):
         shutil.copy(SHIPPED / f"{arch}-without-{task}{ext}", folder / f"{arch}-without-{task}{ext}")
     return folder
 
@@ -64,7 +64,7 @@ def test_a_resume_under_other_network_priors_refuses_and_the_same_priors_resume(
     assert len(read_records(run / "episodes.jsonl")) == 2
     # A network trained otherwise (here: one epoch on the tiny data) is another prior.
     other = tmp_path / "other"
-    train_prior(data, "nn2", "stack-square", other, progress=False, max_epochs=1)
+    train_prior(data, "nn2", "stack-square", other, progress=False, max_epochs=1, robot=None)
     clear_loaded()
     before = (run / "episodes.jsonl").read_bytes()
     _one_line_error(capsys, [*base, "--seeds", "0-2", "--priors", str(other)], "other priors")
@@ -183,7 +183,7 @@ def test_deeply_nested_json_in_records_and_manifests_is_refused(tmp_path, net_co
     assert parse_record(json.dumps(dict(good, extra=[[1]]))) is not None  # unknown shallow fields are kept
     (net_copy / "nn2.json").write_text("[" * 100_000 + "]" * 100_000)
     with pytest.raises(ValueError, match="unreadable manifest"):
-        load_manifest(net_copy / "nn2.pt")
+        load_manifest(net_copy / "nn2.safetensors")
 
 
 @pytest.fixture
@@ -192,7 +192,7 @@ def net_copy(tmp_path):
 
 
 def _rename(folder):
-    for ext in (".pt", ".json"):
+    for ext in (".safetensors", ".json"):
         (folder / f"nn2-without-stack-square{ext}").rename(folder / f"nn2{ext}")
     return folder
 

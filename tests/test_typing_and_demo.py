@@ -56,7 +56,7 @@ def test_the_demo_on_a_task_file_uses_the_all_task_prior_and_the_new_task_rates(
     result = subprocess.run([sys.executable, "-m", "adaptmpc", "demo", "--task", str(task), "--no-video", "--out",
                              str(tmp_path)], capture_output=True, text=True, check=False)
     assert result.returncode == 0, result.stderr
-    assert "prior: nn2-all.pt" in result.stdout and "never on gear-shaft" in result.stdout
+    assert "prior: nn2-all.safetensors" in result.stdout and "never on gear-shaft" in result.stdout
     rates = json.loads((Path(adaptmpc.__file__).parent / "experiments" / "measured_rates_new.json").read_text())
     k, n = rates["successes"]["ours-adapt-nn2"]["gear-shaft"]
     assert f"succeeds on gear-shaft in {k} of {n} first attempts" in result.stdout

@@ -240,12 +240,12 @@ def _network_file(arch: str, task: str, priors: Path | None) -> tuple[Path, bool
     """The file of the network ``arch`` that serves ``task`` and whether it
     is the one trained without it (see :func:`network_prior`)."""
     from adaptmpc.envs.specs import TASKS
-    from adaptmpc.priors.serialization import EVERY_TASK, SHIPPED, prior_name, shipped_prior
+    from adaptmpc.priors.serialization import EVERY_TASK, SHIPPED, prior_file, prior_name, shipped_prior
 
     if arch not in NETWORK_PRIORS:
         raise ValueError(f"arch must be one of {', '.join(NETWORK_PRIORS)}, got {arch!r}")
     folder = SHIPPED if priors is None else Path(priors)
-    held_out = task in TASKS or (folder / f"{prior_name(arch, task)}.pt").is_file()
+    held_out = task in TASKS or prior_file(folder, prior_name(arch, task)) is not None
     return shipped_prior(arch, task if held_out else EVERY_TASK, priors), held_out
 
 
@@ -255,7 +255,8 @@ def prior_digest(kind: str, task: str, data: Path | None = None, priors: Path | 
     under other priors are never resumed as this run's): for a network, the
     SHA-256 of its file and of its manifest; for a fitted prior, of the
     fitting code's version and the prior data's shards
-    (:func:`data_sha256`). Reads the files, fits nothing."""
+    (:func:`data_sha256`). Reads the files, fits nothing (and runs none:
+    a network's files are hashed, not loaded)."""
     if kind in NETWORK_PRIORS:
         from adaptmpc.priors.serialization import manifest_path
 
@@ -295,27 +296,12 @@ def network_prior(arch: str, task: str, priors: Path | None = None) -> NetworkPr
     return loaded
 
 
-UNKNOWN_ROBOT = "unknown"  # a network file that does not say which robot's data it was trained on
-
-
-def network_robot(path: str | Path, manifest: Mapping[str, object]) -> str | None:
-    """The fingerprint of the robot whose data trained the network at
-    ``path`` (None: the package's arm): its manifest's ``robot`` (written by
-    ``adaptmpc train-prior`` from the data's collection record); for a file
-    without one, the robot folder it ships in (``shipped/robots/<fingerprint>``),
-    the package's arm for the arm's shipped priors, else
-    :data:`UNKNOWN_ROBOT` (a file trained before networks recorded it)."""
-    from adaptmpc.priors.serialization import SHIPPED, SHIPPED_ROBOTS
-
-    if "robot" in manifest:
-        robot = manifest["robot"]
-        return None if robot is None else str(robot)
-    folder = Path(path).resolve().parent
-    if folder.parent == SHIPPED_ROBOTS.resolve():
-        return folder.name
-    if folder == SHIPPED.resolve():
-        return None
-    return UNKNOWN_ROBOT
+def network_robot(manifest: Mapping[str, object]) -> str | None:
+    """The fingerprint of the robot whose data trained a network (None: the
+    package's arm), as its manifest states (every manifest of this version
+    does: :func:`~adaptmpc.priors.serialization.load_manifest`)."""
+    robot = manifest["robot"]
+    return None if robot is None else str(robot)
 
 
 def check_priors_folder(priors: Path | None) -> None:
@@ -339,8 +325,8 @@ def check_network_fits(prior: NetworkPrior, robot: RobotInfo | None) -> None:
     if (prior.dx, prior.du) != (dx, du):
         raise ValueError(f"priors: {prior.path} is a network of {prior.dx} states and {prior.du} actions; "
                          f"{machine} has {dx} and {du}: give priors trained on its own data (--priors)")
-    theirs = network_robot(prior.path, prior.manifest)
-    if theirs != UNKNOWN_ROBOT and theirs != digest:
+    theirs = network_robot(prior.manifest)
+    if theirs != digest:
         raise ValueError(f"priors: {prior.path} was trained on the data of {describe_robot(theirs)}, not of "
                          f"{machine}: give priors trained on its own data (--priors); a changed robot file (any "
                          "field, a cost weight too) is another robot")
@@ -394,6 +380,6 @@ def load_prior(kind: str, task: str, data: Path | None = None, priors: Path | No
     return hold_one_out_prior(kind, task, Path(data))
 
 
-__all__ = ["FITTED_PRIORS", "NETWORK_PRIORS", "PRIOR_EXTRAS", "PRIOR_KINDS", "UNKNOWN_ROBOT", "cache_file",
+__all__ = ["FITTED_PRIORS", "NETWORK_PRIORS", "PRIOR_EXTRAS", "PRIOR_KINDS", "cache_file",
            "check_network_fits", "check_priors_folder", "clear_loaded", "hold_one_out_prior", "load_prior", "network_prior", "network_robot",
            "prior_digest", "prior_note", "prior_task"]

@@ -2,8 +2,10 @@
 
 ``train_prior(data, arch, exclude, out)`` trains network ``arch`` on every
 transition of ``data`` except those of task ``exclude`` and writes, in
-``out``: ``ARCH-without-TASK.pt`` (TorchScript), ``ARCH-without-TASK.json``
-(manifest) and ``ARCH-without-TASK.png`` (the loss curves). With
+``out``: ``ARCH-without-TASK.safetensors`` (the weights, as data),
+``ARCH-without-TASK.json`` (manifest), ``ARCH-without-TASK.pt`` (the same
+network as TorchScript, for use elsewhere) and ``ARCH-without-TASK.png``
+(the loss curves). With
 ``exclude = "none"`` it trains on every transition and writes ``ARCH-all.*``
 (the prior for tasks that no hold-one-out prior lists). The shipped priors
 (``adaptmpc/priors/shipped``) are made by ``make priors``: the standard data
@@ -67,28 +69,30 @@ def _check_overwrite(path: Path, robot: str | None) -> None:
     if not path.is_file():
         return
     from adaptmpc.envs.robot import describe_robot
-    from adaptmpc.experiments.prior_cache import UNKNOWN_ROBOT, network_robot
-    from adaptmpc.priors.serialization import load_manifest
+    from adaptmpc.experiments.prior_cache import network_robot
+    from adaptmpc.priors.serialization import LEGACY_FORMAT, FORMAT, load_manifest
 
     try:
-        theirs = network_robot(path, load_manifest(path))
+        meta = load_manifest(path, formats=(FORMAT, LEGACY_FORMAT))
     except (OSError, ValueError):
         return  # not a readable network: it is replaced
-    if theirs not in (UNKNOWN_ROBOT, robot):
+    if "robot" in meta and network_robot(meta) != robot:
+        theirs = network_robot(meta)
         raise ValueError(f"out: {path} was trained on the data of {describe_robot(theirs)}; this data is of "
                          f"{describe_robot(robot)}: give another --out (a folder of priors serves one robot)")
 
 
 def train_prior(data: Path | TransitionDataset, arch: str, exclude: str, out: Path, *, seed: int = 0,
                 progress: bool = True, robot: str | None | EllipsisType = ..., **options: Any) -> Path:
-    """Trains, checks the split and writes the three files; returns the .pt
-    path. ``exclude`` is one of the data's tasks, or ``"none"``. Given a
-    data folder, the options its collection record implies
-    (:func:`data_physics`) come first; for a loaded dataset, pass them.
-    ``robot``: the fingerprint of the robot whose data these are (None: the
-    package's arm), which the manifest records; by default the data
-    folder's (:func:`data_robot`), not recorded for a loaded dataset. A
-    network of another robot's data at the same place is not replaced."""
+    """Trains, checks the split and writes the four files; returns the
+    weights file's path. ``exclude`` is one of the data's tasks, or
+    ``"none"``. Given a data folder, the options its collection record
+    implies (:func:`data_physics`) come first; for a loaded dataset, pass
+    them. ``robot``: the fingerprint of the robot whose data these are
+    (None: the package's arm), which the manifest records; by default the
+    data folder's (:func:`data_robot`); data without a collection record
+    (and a loaded dataset) must name it. A network of another robot's data
+    at the same place is not replaced."""
     boolean("progress", progress)
     import torch
 
@@ -100,8 +104,10 @@ def train_prior(data: Path | TransitionDataset, arch: str, exclude: str, out: Pa
     name = prior_name(arch, exclude)
     if robot is ... and not isinstance(data, TransitionDataset):
         robot = data_robot(Path(data))
-    if robot is not ...:
-        _check_overwrite(out / f"{name}.pt", robot)
+    if robot is ...:
+        raise ValueError("robot: these data do not say which robot they are of (no collection record): name it "
+                         "(the robot's fingerprint, or None for the package's arm)")
+    _check_overwrite(out / f"{name}.json", robot)
     full = data if isinstance(data, TransitionDataset) else TransitionDataset.load(Path(data))
     every = exclude == EVERY_TASK
     if exclude not in full.tasks and not every:
@@ -126,9 +132,8 @@ def train_prior(data: Path | TransitionDataset, arch: str, exclude: str, out: Pa
         "training": {k: (v if not isinstance(v, float) or math.isfinite(v) else None) for k, v in options.items()},
         "python": platform.python_version(),
     }
-    if robot is not ...:  # whose data (None: the package's arm)
-        manifest["robot"] = robot
-    path = save_network(result.model, out / f"{name}.pt", manifest, mean, cov, result.residual_cov)
+    manifest["robot"] = robot  # whose data (None: the package's arm)
+    path = save_network(result.model, out / name, manifest, mean, cov, result.residual_cov)
     plot_losses(result.train_loss, result.val_loss, result.best_epoch,
                 f"{arch} {'on every task' if every else f'without {exclude}'}: validation RMSE {result.val_rmse:.3f}", out / f"{name}.png")
     return path

@@ -160,6 +160,7 @@ class DynamicsNet(nn.Module):
         if substeps < 1:
             raise ValueError(f"substeps must be >= 1, got {substeps}")
         self.dx, self.du, self.context, self.dt = dx, du, context, float(dt)
+        self.substeps = int(substeps)
         self.c = (substeps + 1) / (2.0 * substeps)
         self.decoupled = bool(decoupled)
         # The outputs: an acceleration per joint (or point coordinate), or

@@ -1,7 +1,8 @@
 """The neural-network prior (docs/method.md, "Priors as NIW parameters"): a
 trained dynamics network
-(:mod:`adaptmpc.priors.dynamics_net`, saved as TorchScript) linearised at every
-step. torch is imported when a prior is loaded."""
+(:mod:`adaptmpc.priors.dynamics_net`, saved as data:
+:mod:`adaptmpc.priors.serialization`) linearised at every step. torch is
+imported when a prior is loaded."""
 
 from __future__ import annotations
 
@@ -46,15 +47,20 @@ class NetworkPrior(LinearisedPrior):
     arm at rest, as in training.
 
     Args:
-        path: a network prior file written by ``adaptmpc train-prior``
-            (TorchScript plus its JSON manifest beside it).
+        path: a network prior written by ``adaptmpc train-prior`` (any of
+            its files: the weights, ``NAME.safetensors``, with the JSON
+            manifest beside them).
         alpha: the strength parameter (see above).
+        trust_code: read a prior of an earlier version (TorchScript only)
+            that the package does not ship; loading TorchScript runs the
+            code the file holds (:func:`~adaptmpc.priors.serialization.load_network`).
     """
 
-    def __init__(self, path: str | Path, alpha: float = DEFAULT_NETWORK_ALPHA, n0: float = 1.0, m: float = 1.0) -> None:
-        self._load(path, alpha, n0, m)
+    def __init__(self, path: str | Path, alpha: float = DEFAULT_NETWORK_ALPHA, n0: float = 1.0, m: float = 1.0, *,
+                 trust_code: bool = False) -> None:
+        self._load(path, alpha, n0, m, trust_code)
 
-    def _load(self, path: str | Path, alpha: float, n0: float, m: float) -> None:
+    def _load(self, path: str | Path, alpha: float, n0: float, m: float, trust_code: bool) -> None:
         import torch
 
         from adaptmpc.priors.serialization import load_network
@@ -62,26 +68,26 @@ class NetworkPrior(LinearisedPrior):
         if not (np.isfinite(alpha) and alpha > 0):
             raise ValueError(f"alpha must be finite and > 0, got {alpha}")
         self.path = path
-        self.module, self.manifest = load_network(path)
+        self.trust_code = trust_code
+        self.module, self.manifest = load_network(path, trust_code=trust_code)
         self._torch = torch
         self.dx, self.du = int(self.manifest["dx"]), int(self.manifest["du"])
         self.dim = 2 * self.dx + self.du
         self.alpha, self.n0, self.m = float(alpha), float(n0), float(m)
-        self.S_res = np.asarray(self.module.residual_cov.numpy(), float)
-        self.mean = np.asarray(self.module.tuple_mean.numpy(), float)
-        self.cov = np.asarray(self.module.tuple_cov.numpy(), float)
+        self.S_res = np.asarray(self.module.get_buffer("residual_cov").numpy(), float)
+        self.mean = np.asarray(self.module.get_buffer("tuple_mean").numpy(), float)
+        self.cov = np.asarray(self.module.get_buffer("tuple_cov").numpy(), float)
         self.arch = str(self.manifest["arch"])
-        # networks saved before the activation option are ReLU networks
-        self._activation = str(getattr(self.module, "activation", "relu"))
+        self._activation = str(self.module.activation)
         self.excluded_task: str | None = self.manifest.get("excluded_task")  # None: trained on every task
         self._mlp = _core_network(self.module, self.dx, self.du, self._activation)
 
     def __getstate__(self) -> dict[str, Any]:
-        # TorchScript modules do not pickle: a copy reloads from the file.
-        return {"path": self.path, "alpha": self.alpha, "n0": self.n0, "m": self.m}
+        # A copy reloads from the file (and checks it again).
+        return {"path": self.path, "alpha": self.alpha, "n0": self.n0, "m": self.m, "trust_code": self.trust_code}
 
     def __setstate__(self, state: dict[str, Any]) -> None:
-        self._load(state["path"], state["alpha"], state["n0"], state["m"])
+        self._load(state["path"], state["alpha"], state["n0"], state["m"], bool(state.get("trust_code", False)))
 
     def linearize(self, context: PriorContext) -> tuple[np.ndarray, np.ndarray]:
         """(f, J) of the network at the context: the predicted x_{t+1} and
