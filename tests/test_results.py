@@ -31,14 +31,14 @@ def test_a_summary_round_trips(tmp_path):
 
 
 @pytest.mark.parametrize("line, what", [
-    ("oracle,insert-cross,x,1,0.01,2.5,a,b,,0,0.1.0", "does not parse"),
-    ("oracle,insert-cross,0,2,0.01,2.5,a,b,,0,0.1.0", "does not parse"),
-    ("oracle,insert-cross,0,1,nan,2.5,a,b,,0,0.1.0", "not a valid episode"),
-    ("oracle,insert-cross,0,1,0.01,inf,a,b,,0,0.1.0", "not a valid episode"),
-    ("oracle,insert-cross,0,1,0.01,2.5,a,b,,nan,0.1.0", "not a valid episode"),
-    ("oracle,insert-cross,+0,1,0.01,2.5,a,b,,0,0.1.0", "not a valid episode"),
+    ("oracle,insert-cross,x,1,0.01,2.5,a,nn2:b,,0,0.1.0", "does not parse"),
+    ("oracle,insert-cross,0,2,0.01,2.5,a,nn2:b,,0,0.1.0", "does not parse"),
+    ("oracle,insert-cross,0,1,nan,2.5,a,nn2:b,,0,0.1.0", "not a valid episode"),
+    ("oracle,insert-cross,0,1,0.01,inf,a,nn2:b,,0,0.1.0", "not a valid episode"),
+    ("oracle,insert-cross,0,1,0.01,2.5,a,nn2:b,,nan,0.1.0", "not a valid episode"),
+    ("oracle,insert-cross,+0,1,0.01,2.5,a,nn2:b,,0,0.1.0", "not a valid episode"),
     ("oracle,insert-cross,0,1,0.01", "fields, expected"),
-    ("oracle,insert-cross,0,1,0.01,2.5,a b,b,,0,0.1.0", "not a valid episode"),
+    ("oracle,insert-cross,0,1,0.01,2.5,a b,nn2:b,,0,0.1.0", "not a valid episode"),
 ])
 def test_a_bad_summary_line_is_refused_naming_the_line(tmp_path, line, what):
     path = tmp_path / "s.csv"
@@ -49,7 +49,7 @@ def test_a_bad_summary_line_is_refused_naming_the_line(tmp_path, line, what):
 
 def test_a_failed_episode_may_have_been_within_the_threshold_once(tmp_path):
     path = tmp_path / "s.csv"
-    path.write_text(",".join(R.COLUMNS) + "\nadapt-nn2,block-stack,19,0,0.134935,1.00,a,b,,0,0.1.0\n")
+    path.write_text(",".join(R.COLUMNS) + "\nadapt-nn2,block-stack,19,0,0.134935,1.00,a,nn2:b,,0,0.1.0\n")
     (ep,) = R.read_summary(path)
     assert not ep.success and ep.time_to_success == 1.0
 
@@ -69,7 +69,7 @@ def test_a_summary_refuses_another_header_and_an_episode_twice(tmp_path):
     path.write_text("method,task\n")
     with pytest.raises(ValueError, match="not a results summary"):
         R.read_summary(path)
-    line = "oracle,insert-cross,0,1,0.010000,2.50,a,b,,0,0.1.0\n"
+    line = "oracle,insert-cross,0,1,0.010000,2.50,a,nn2:b,,0,0.1.0\n"
     path.write_text(",".join(R.COLUMNS) + "\n" + line + line)
     with pytest.raises(ValueError, match="line 3: .*listed twice"):
         R.read_summary(path)

@@ -513,7 +513,7 @@ def _results(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         if args.table not in results.TABLES:
             parser.error(f"--table must be one of {', '.join(results.TABLES)}, got {args.table!r}")
         from adaptmpc.experiments.methods import aliases_of, known_methods
-        from adaptmpc.experiments.records import Record, RecordsInUseError, being_written, read_records, records_path
+        from adaptmpc.experiments.records import RecordsInUseError, being_written, records_path
         from adaptmpc.experiments.variants import use_variants
 
         table = results.TABLES[args.table]
@@ -532,16 +532,12 @@ def _results(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
             renamed = aliases_of(known_methods())
         finally:
             use_variants(None)
-        out = root / "results" / table.source
-        found: list[Record | results.Episode] = []
-        for path in paths:
-            mine = read_records(path)
-            if not mine and path.stat().st_size > 0:
-                parser.error(f"--run: {path} holds no episode records (its lines are not the records "
-                             "'adaptmpc eval' writes)")
-            found += mine
-        found += [e for path in summaries for e in results.read_summary(path)]
-        n = results.summarize(table, found, out, renamed, replace=args.replace)
+        out = results.summary_path(root, table)  # refused if it is a link out of the root
+        # The runs are read a line at a time under the summary's lock (a
+        # summarize of the same table at once waits, then reads what this
+        # one wrote), each line validated as it is read.
+        n = results.summarize(table, results.episodes_of_runs([*paths, *summaries]), out, renamed,
+                              replace=args.replace)
         print(f"wrote {n} episodes to {out}")
         return 0
     if args.table is not None or args.run is not None or args.replace:

@@ -10,6 +10,20 @@ read), and the writer moves it to ``episodes.rejected.jsonl`` beside the
 records and says how many it set aside. The records file must be a regular
 file (a FIFO or a device would hang or never end): anything else is refused
 with a ValueError before it is opened.
+
+Files are read a line at a time, and a line longer than
+:data:`MAX_LINE_BYTES` is not a record (the readers skip it unread; the
+writer sets it aside). The free strings of a record are checked for their
+form: the task's and the robot's fingerprints are hex digits, the prior's is
+``KIND:HEX``, versions are versions (none can hold a spreadsheet's formula,
+a comma or a quote). A reader that must not skip an episode (``adaptmpc
+results summarize``: :func:`iter_records` with ``strict``) refuses a line
+that is an episode's record with a bad field instead, naming the file, the
+line and the field.
+
+The lock a writer holds (:func:`lock_path_of`) is the one lock of the
+package's files: ``adaptmpc results`` takes it (:func:`locked`) around the
+whole read-modify-write of a summary, a page or a rates file.
 """
 
 from __future__ import annotations
@@ -20,11 +34,17 @@ import json
 import logging
 import math
 import os
+import re
 import stat
-from collections.abc import Callable, Iterable, Mapping
+import threading
+import time
+from collections.abc import Callable, Iterable, Iterator, Mapping
+from contextlib import contextmanager
 from pathlib import Path
 from types import TracebackType
 from typing import Any, TextIO
+
+from adaptmpc._files import write_atomically
 
 log = logging.getLogger(__name__)
 
@@ -34,6 +54,21 @@ EpisodeKey = tuple[str, str, int]  # (task, method, seed)
 Record = dict[str, Any]
 Tally = dict[str, dict[str, list[int]]]  # {method: {task: [successes, trials]}}
 REQUIRED = ("task", "method", "seed", "success", "final_distance", "first_success_step", "distances")
+# The longest line a reader reads (bytes, without its newline): a record of a
+# 200-step episode, its traces included, is about 100 kB.
+MAX_LINE_BYTES = 16 << 20
+# How long a writer of the results waits for another one's lock (s).
+LOCK_WAIT = 60.0
+
+# The forms of a record's free strings (columns of the summaries: see
+# adaptmpc.experiments.results): a fingerprint, a prior's digest, a version.
+FINGERPRINT = re.compile(r"[0-9a-f]{1,64}")
+PRIOR_DIGEST = re.compile(r"[a-z][a-z0-9]{0,15}:[0-9a-f]{1,64}")
+VERSION = re.compile(r"[0-9][0-9A-Za-z.+_-]{0,63}")
+
+
+def _matches(form: re.Pattern[str], v: object) -> bool:
+    return isinstance(v, str) and form.fullmatch(v) is not None
 
 
 def _is_int(v: object) -> bool:
@@ -89,11 +124,11 @@ _FIELD_CHECKS: dict[str, tuple[Callable[[Any], bool], str]] = {
     "contacts": (lambda v: isinstance(v, list) and all(isinstance(e, bool) for e in v), "a list of true/false"),
     "dt": (lambda v: _is_number(v) and 0 < v <= 10, "a control step in (0, 10] s"),
     "target_error": (lambda v: _is_number(v, 0.0), "a finite target error >= 0 (m)"),
-    "task_spec": (lambda v: isinstance(v, str), "a task fingerprint"),
-    "prior": (lambda v: v is None or isinstance(v, str), "null or a prior's digest"),
-    "robot": (lambda v: isinstance(v, str), "a robot's fingerprint"),
-    "versions": (lambda v: isinstance(v, dict) and all(isinstance(e, str) for e in v.values()),
-                 "an object of version strings"),
+    "task_spec": (lambda v: _matches(FINGERPRINT, v), "a task fingerprint (1 to 64 hex digits, 0-9a-f)"),
+    "prior": (lambda v: v is None or _matches(PRIOR_DIGEST, v), "null or a prior's digest (KIND:HEX)"),
+    "robot": (lambda v: _matches(FINGERPRINT, v), "a robot's fingerprint (1 to 64 hex digits, 0-9a-f)"),
+    "versions": (lambda v: isinstance(v, dict) and all(_matches(VERSION, e) for e in v.values()),
+                 "an object of versions (a digit, then letters, digits and .+_-)"),
     "diagnostics": (lambda v: isinstance(v, dict) and all(isinstance(e, list) for e in v.values())
                     and all(_numbers_or_nan(v[k]) for k in _PLOTTED if k in v),
                     "an object of lists (beta, N and rho lists of numbers)"),
@@ -127,7 +162,7 @@ def record_problem(rec: object) -> str | None:
         return f"no {', '.join(missing)}"
     for name, (ok, what) in _FIELD_CHECKS.items():
         if name in rec and not ok(rec[name]):
-            return f"{name} must be {what}, got {str(rec[name])[:40]}"
+            return f"{name} must be {what}, got {rec[name]!r:.60}"
     if _depth(rec) > MAX_RECORD_DEPTH:  # the same answer at any depth, whatever the parser's stack allows
         return f"values nested deeper than {MAX_RECORD_DEPTH} levels"
     return None
@@ -160,26 +195,78 @@ def check_regular(path: Path, what: str = "the records file") -> bool:
     return True
 
 
+def numbered_lines(path: Path, cap: int | None = None, blanks: bool = False) -> Iterator[tuple[int, bytes | None]]:
+    """(number, line) for each non-blank line of ``path`` (each line, with
+    ``blanks``), read one line at a time, as bytes (a line need not be
+    UTF-8) without its newline; None in place of a line longer than ``cap``
+    bytes (default :data:`MAX_LINE_BYTES`), which is passed over without
+    being held in memory."""
+    path = Path(path)
+    if not check_regular(path):
+        raise FileNotFoundError(f"no records file {path}")
+    cap = MAX_LINE_BYTES if cap is None else cap
+    with path.open("rb") as fh:
+        number = 0
+        while line := fh.readline(cap + 1):
+            number += 1
+            if line.endswith(b"\n"):
+                line = line[:-1]
+            elif len(line) > cap:  # the rest of it, a block at a time
+                while (rest := fh.readline(1 << 16)) and not rest.endswith(b"\n"):
+                    pass
+                yield number, None
+                continue
+            if blanks or line.strip():
+                yield number, line
+
+
 def _lines(path: Path) -> list[bytes]:
-    """The file's non-blank lines, as bytes (a line need not be UTF-8)."""
+    """The file's non-blank lines, as bytes (a line need not be UTF-8), each
+    whole: the writer keeps every byte of the lines it sets aside."""
     if not check_regular(Path(path)):
         raise FileNotFoundError(f"no records file {path}")
-    return [line for line in Path(path).read_bytes().split(b"\n") if line.strip()]
+    with Path(path).open("rb") as fh:
+        return [line.rstrip(b"\n") for line in fh if line.strip()]
 
 
-def read_records(path: Path) -> list[Record]:
-    """Every record in ``path``, each (task, method, seed) once (the first
-    line that has it); lines that are not records are skipped."""
-    records, seen = [], set()
-    for line in _lines(path):
+def _names_an_episode(line: bytes) -> bool:
+    """Whether a line is a JSON object naming an episode (a task, a method
+    and a seed): a record, good or bad, not a torn line or another file's."""
+    try:
+        rec = json.loads(line)
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError):
+        return False
+    return isinstance(rec, dict) and all(k in rec for k in ("task", "method", "seed"))
+
+
+def iter_records(path: Path, strict: bool = False) -> Iterator[Record]:
+    """The records in ``path``, read one line at a time, each (task, method,
+    seed) once (the first line that has it). Lines that are not records are
+    skipped; with ``strict``, a line longer than :data:`MAX_LINE_BYTES`, or
+    one that names an episode (a JSON object with a task, a method and a
+    seed) with a field missing or of the wrong form, is refused instead: a
+    ValueError naming the file, the line and the field."""
+    seen: set[EpisodeKey] = set()
+    for number, line in numbered_lines(path):
+        if line is None:
+            if strict:
+                raise ValueError(f"{path}, line {number}: longer than {MAX_LINE_BYTES} bytes: not an episode record")
+            continue
         rec = parse_record(line)
         if rec is None:
+            if strict and _names_an_episode(line):
+                raise ValueError(f"{path}, line {number}: not a valid episode record: "
+                                 f"{record_problem(json.loads(line))}")
             continue
         key = episode_key(rec)
         if key not in seen:
             seen.add(key)
-            records.append(rec)
-    return records
+            yield rec
+
+
+def read_records(path: Path, strict: bool = False) -> list[Record]:
+    """Every record in ``path`` (see :func:`iter_records`)."""
+    return list(iter_records(path, strict))
 
 
 # What a field that differs says about the records (for the refusal's message).
@@ -269,31 +356,8 @@ class RecordLog:
         return self
 
     def _take_lock(self) -> int:
-        """An exclusive lock on the lock file, held until :meth:`_release`.
-        The lock file is removed on release, so the lock taken must be on
-        the file that is at the path now (not one a finishing writer has
-        just removed): else open it again."""
-        path = self.lock_path
-        while True:
-            check_regular(path, "the records' lock file")
-            if path.is_symlink():
-                raise ValueError(f"{path}: the records' lock file is a symbolic link; remove it")
-            fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK, 0o644)
-            try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except OSError as err:
-                os.close(fd)
-                if err.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
-                    raise RecordsInUseError(f"{self.path} is being written by another evaluation; wait for it to "
-                                            "finish or give another --out") from None
-                raise
-            try:
-                same = os.path.samestat(os.fstat(fd), os.stat(path))
-            except FileNotFoundError:
-                same = False
-            if same:
-                return fd
-            os.close(fd)
+        return take_lock(self.path, lambda: RecordsInUseError(
+            f"{self.path} is being written by another evaluation; wait for it to finish or give another --out"))
 
     def _refuse(self, rec: Record, name: str, theirs: Any, ours: Any) -> ValueError:
         episode = f"{rec['method']} on {rec['task']}"
@@ -323,7 +387,7 @@ class RecordLog:
         good: list[bytes] = []
         bad: list[bytes] = []
         for line in _lines(self.path):
-            rec = parse_record(line)
+            rec = None if len(line) > MAX_LINE_BYTES else parse_record(line)  # as the readers take it
             if rec is None or episode_key(rec) in self.completed:
                 bad.append(line)
                 continue
@@ -332,8 +396,11 @@ class RecordLog:
             good.append(line)
         self.rejected = len(bad)
         if not bad:
-            text = self.path.read_bytes()
-            if text and not text.endswith(b"\n"):  # a last record without its newline
+            size = self.path.stat().st_size
+            with self.path.open("rb") as fh:
+                fh.seek(max(size - 1, 0))
+                last = fh.read(1)
+            if last and last != b"\n":  # a last record without its newline
                 with self.path.open("a") as fh:
                     fh.write("\n")
             return
@@ -341,18 +408,12 @@ class RecordLog:
         # step, so an interruption here loses nothing.
         rejected = self.path.with_name(REJECTED_FILE)
         check_regular(rejected, "the file of lines set aside")
-        tmp = self.path.with_name(self.path.name + ".tmp")
         before = rejected.stat().st_size if rejected.exists() else 0
         try:
             with rejected.open("ab") as fh:
                 fh.write(b"".join(b + b"\n" for b in bad))
-            if tmp.is_symlink() or tmp.exists():  # a leftover: never written through
-                tmp.unlink()
-            with tmp.open("xb") as fh:
-                fh.write(b"".join(g + b"\n" for g in good))
-            os.replace(tmp, self.path)
+            write_atomically(self.path, b"".join(g + b"\n" for g in good))
         except OSError as err:  # a full disk, say: the records stay as they were, nothing set aside twice
-            tmp.unlink(missing_ok=True)
             if rejected.exists() and rejected.stat().st_size > before:
                 os.truncate(rejected, before)
             raise OSError(err.errno, f"cannot set aside the bad lines of {self.path} ({err.strerror})") from None
@@ -378,21 +439,95 @@ class RecordLog:
         finally:
             self._fh = None
             if self._lock is not None:
-                try:  # removed while still held (a writer waiting on it opens the path again), if still ours
-                    if os.path.samestat(os.fstat(self._lock), os.stat(self.lock_path)):
-                        self.lock_path.unlink()
-                except OSError:
-                    pass
-                try:  # unlocked explicitly: forked workers may still hold the descriptor
-                    fcntl.flock(self._lock, fcntl.LOCK_UN)
-                finally:
-                    os.close(self._lock)
-                    self._lock = None
+                fd, self._lock = self._lock, None
+                release_lock(self.path, fd)
 
 
 def lock_path_of(path: Path) -> Path:
-    """The lock file of the records file ``path`` (its writer holds it)."""
+    """The lock file of the file ``path`` (the records file's writer holds
+    it; ``adaptmpc results`` its summary's, page's or rates file's)."""
     return Path(path).with_name(Path(path).name + ".lock")
+
+
+def take_lock(path: Path, busy: Callable[[], Exception], wait: float = 0.0) -> int:
+    """An exclusive lock on ``path``'s lock file (:func:`lock_path_of`),
+    held until :func:`release_lock`: ``busy()`` is raised when another
+    holds it still after ``wait`` seconds (0: at once). The lock file is
+    removed on release, so the lock taken must be on the file that is at the
+    path now (not one a finishing writer has just removed): else open it
+    again."""
+    lock = lock_path_of(path)
+    deadline = time.monotonic() + wait
+    while True:
+        check_regular(lock, "the lock file")
+        if lock.is_symlink():
+            raise ValueError(f"{lock}: the lock file is a symbolic link; remove it")
+        fd = os.open(lock, os.O_WRONLY | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as err:
+            os.close(fd)
+            if err.errno not in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
+                raise
+            if time.monotonic() >= deadline:
+                raise busy() from None
+            time.sleep(0.05)
+            continue
+        try:
+            same = os.path.samestat(os.fstat(fd), os.stat(lock))
+        except FileNotFoundError:
+            same = False
+        if same:
+            return fd
+        os.close(fd)
+
+
+def release_lock(path: Path, fd: int) -> None:
+    """Releases the lock :func:`take_lock` gave for ``path``: its lock file
+    is removed while still held (a process waiting on it opens the path
+    again), if it is still this one's."""
+    lock = lock_path_of(path)
+    try:
+        if os.path.samestat(os.fstat(fd), os.stat(lock)):
+            lock.unlink()
+    except OSError:
+        pass
+    try:  # unlocked explicitly: forked workers may still hold the descriptor
+        fcntl.flock(fd, fcntl.LOCK_UN)
+    finally:
+        os.close(fd)
+
+
+_HELD = threading.local()  # the lock files this thread holds through locked(), with how many times
+
+
+@contextmanager
+def locked(path: Path, wait: float | None = None) -> Iterator[None]:
+    """Holds ``path``'s lock for a ``with`` block: the lock an evaluation
+    holds while it writes its records (:class:`RecordLog`), so that one
+    process at a time reads, changes and rewrites the file. Another holder
+    is waited for up to ``wait`` seconds (default :data:`LOCK_WAIT`), then
+    :class:`RecordsInUseError`. A thread that holds the lock already may
+    take it again (the lock is released when the outermost block ends)."""
+    key = os.path.abspath(lock_path_of(path))
+    held: dict[str, int] = _HELD.__dict__.setdefault("counts", {})
+    if key in held:
+        held[key] += 1
+        try:
+            yield
+        finally:
+            held[key] -= 1
+        return
+    wait = LOCK_WAIT if wait is None else wait
+    fd = take_lock(path, lambda: RecordsInUseError(
+        f"{path} is being written by another process (waited {wait:g} s for its lock {lock_path_of(path).name}); "
+        "try again when it is done"), wait)
+    held[key] = 1
+    try:
+        yield
+    finally:
+        del held[key]
+        release_lock(path, fd)
 
 
 def being_written(path: Path) -> bool:
@@ -436,7 +571,7 @@ def tally(records: Iterable[Record], seeds: Iterable[int] | None = None,
 def summarise(path: Path, renamed: Mapping[str, str] | None = None) -> dict[tuple[str, str], tuple[int, int]]:
     """{(task, method): (successes, trials)} over the records in ``path``
     (``renamed`` as for :func:`tally`)."""
-    return {(task, method): (k, n) for method, row in tally(read_records(path), renamed=renamed).items()
+    return {(task, method): (k, n) for method, row in tally(iter_records(path), renamed=renamed).items()
             for task, (k, n) in row.items()}
 
 
@@ -444,13 +579,15 @@ def find_episode(path: Path, task: str, method: str, seed: int, renamed: Mapping
     """The record of one episode (a ``KeyError`` says which is missing);
     ``renamed`` as for :func:`tally`."""
     renamed = renamed or {}
-    for rec in read_records(path):
+    for rec in iter_records(path):
         t, m, s = episode_key(rec)
         if (t, renamed.get(m, m), s) == (task, method, seed):
             return rec
     raise KeyError(f"no episode ({task}, {method}, seed {seed}) in {path}")
 
 
-__all__ = ["ABSENT", "MISSING", "RECORDS_FILE", "REJECTED_FILE", "EpisodeKey", "Record", "RecordLog", "RecordsInUseError",
-           "Tally", "check_regular", "episode_key", "find_episode", "parse_record", "read_records", "record_field",
-           "record_problem", "records_path", "summarise", "tally"]
+__all__ = ["ABSENT", "FINGERPRINT", "LOCK_WAIT", "MAX_LINE_BYTES", "MISSING", "PRIOR_DIGEST", "RECORDS_FILE",
+           "REJECTED_FILE", "VERSION", "EpisodeKey", "Record", "RecordLog", "RecordsInUseError", "Tally", "check_regular",
+           "episode_key", "find_episode", "iter_records", "locked", "lock_path_of", "numbered_lines", "parse_record",
+           "read_records", "record_field", "record_problem", "records_path", "release_lock", "summarise", "take_lock",
+           "tally"]

@@ -18,6 +18,17 @@ alone; ``--check`` changes nothing and fails when a file differs from what
 the summaries give (the test suite runs it). A figure of a table therefore
 lives in one place, its summary, and the command that made the episodes is
 printed with the table.
+
+Every file these commands write (a summary, a page, a rates file) is
+written under its lock (the one an evaluation's records take:
+:func:`~adaptmpc.experiments.records.locked`), to a temporary file beside
+it, then renamed over it: two commands at once wait for each other, and one
+cut short leaves the old file. A summarize reads its runs under the
+summary's lock, so a published summary given among them is read as the last
+writer left it. Nothing is read or written through a link out of the
+repository's root. Every field is validated where it is read, and summarize
+validates what it writes the same way: what it writes, it reads back. CSV
+files are read a line at a time, a line of at most :data:`MAX_LINE` bytes.
 """
 
 from __future__ import annotations
@@ -29,16 +40,25 @@ import json
 import math
 import re
 import statistics
-from collections.abc import Callable, Iterable, Mapping, Sequence
+import unicodedata
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from adaptmpc._files import write_atomically
 from adaptmpc.envs.specs import NEW_TASKS, TASKS
-from adaptmpc.experiments.records import Record, Tally
+from adaptmpc.experiments.records import (FINGERPRINT, PRIOR_DIGEST, VERSION, Record, Tally, check_regular,
+                                          iter_records, locked, numbered_lines, records_path)
 
 COLUMNS = ("method", "task", "seed", "success", "final_distance", "time_to_success", "task_spec", "prior",
            "robot", "target_error", "adaptmpc")
-_FINGERPRINT = re.compile(r"[0-9A-Za-z:_.+-]*")
+# The longest line of a summary (bytes; a published one's are under 140),
+# and the most episodes one holds (the largest table shows 1500).
+MAX_LINE = 4096
+MAX_EPISODES = 100_000
+# A method's id or a task's name: a letter or a digit, then letters, digits
+# and "_.+-" (never a spreadsheet's formula, a comma or a quote).
+_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]{0,127}")
 
 
 @dataclass(frozen=True)
@@ -75,34 +95,101 @@ def episode_of(record: Record) -> Episode:
         adaptmpc=str((record.get("versions") or {}).get("adaptmpc", "")))
 
 
+def _finite(v: object) -> bool:
+    """A finite number >= 0 (not a bool)."""
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and v >= 0
+
+
+# What each field of a summary's line must be (empty, for a fingerprint or a
+# version: the record had none).
+_EPISODE_CHECKS: tuple[tuple[str, Callable[[Episode], object], Callable[[object], bool], str], ...] = (
+    ("method", lambda e: e.method, lambda v: _NAME.fullmatch(str(v)) is not None,
+     "a method's id (a letter or digit, then letters, digits and _.+-)"),
+    ("task", lambda e: e.task, lambda v: _NAME.fullmatch(str(v)) is not None,
+     "a task's name (a letter or digit, then letters, digits and _.+-)"),
+    ("seed", lambda e: e.seed, lambda v: isinstance(v, int) and not isinstance(v, bool) and v >= 0,
+     "an integer >= 0"),
+    ("final_distance", lambda e: e.final_distance, _finite,
+     "a finite distance >= 0 (m)"),
+    ("time_to_success", lambda e: e.time_to_success, lambda v: v is None or _finite(v),
+     "empty or a finite time >= 0 (s)"),
+    ("task_spec", lambda e: e.task_spec, lambda v: v == "" or FINGERPRINT.fullmatch(str(v)) is not None,
+     "empty or a task's fingerprint (1 to 64 hex digits, 0-9a-f)"),
+    ("prior", lambda e: e.prior, lambda v: v == "" or PRIOR_DIGEST.fullmatch(str(v)) is not None,
+     "empty or a prior's digest (KIND:HEX)"),
+    ("robot", lambda e: e.robot, lambda v: v == "" or FINGERPRINT.fullmatch(str(v)) is not None,
+     "empty or a robot's fingerprint (1 to 64 hex digits, 0-9a-f)"),
+    ("target_error", lambda e: e.target_error, _finite,
+     "a finite target error >= 0 (m)"),
+    ("adaptmpc", lambda e: e.adaptmpc, lambda v: v == "" or VERSION.fullmatch(str(v)) is not None,
+     "empty or a version (the record's versions.adaptmpc: a digit, then letters, digits and .+_-)"),
+)
+
+
+def episode_problem(e: Episode) -> str | None:
+    """What is wrong with ``e`` as a line of a summary (the first field that
+    is not of its form), or None: what :func:`write_summary` writes and
+    :func:`read_summary` reads back."""
+    for name, get, ok, what in _EPISODE_CHECKS:
+        value = get(e)
+        if not ok(value):
+            return f"{name} must be {what}, got {value!r:.80}"
+    return None
+
+
 def write_summary(episodes: Iterable[Episode], path: Path) -> int:
     """Writes the episodes as CSV, sorted by (method, task, target error,
-    seed); returns how many."""
+    seed), in one step (a temporary file renamed over ``path``); returns how
+    many. An episode that is not of its form (:func:`episode_problem`) is
+    refused (a ``ValueError``; nothing written): what is written reads back."""
     rows = sorted(episodes, key=lambda e: (e.method, e.task, e.target_error, e.seed))
+    for e in rows:
+        problem = episode_problem(e)
+        if problem is not None:
+            raise ValueError(f"not a valid episode ({e.method!r:.40} on {e.task!r:.40}, seed {e.seed}): {problem}; "
+                             "nothing written")
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
     writer.writerow(COLUMNS)
     writer.writerows(e.row() for e in rows)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(buffer.getvalue())
+    write_atomically(path, buffer.getvalue())
     return len(rows)
 
 
-def read_summary(path: Path) -> list[Episode]:
-    """The episodes of a summary file. A file that is not one (another header,
-    a line of the wrong length, a value that does not parse, an episode listed
-    twice) is refused with a ``ValueError`` naming the file and the line."""
-    try:
-        text = path.read_text(encoding="utf-8")
-        lines = list(csv.reader(io.StringIO(text)))
-    except (UnicodeDecodeError, csv.Error) as err:
-        raise ValueError(f"{path}: not a results summary ({err})") from None
-    if not lines or tuple(lines[0]) != COLUMNS:
+def _summary_rows(path: Path) -> Iterator[tuple[int, list[str]]]:
+    """(number, fields) for each line of a summary, read one line at a time
+    (a line longer than :data:`MAX_LINE` bytes, not UTF-8 or not CSV is
+    refused naming it)."""
+    for number, line in numbered_lines(path, MAX_LINE, blanks=True):
+        if line is None:
+            raise ValueError(f"{path}: not a results summary (line {number} is longer than {MAX_LINE} bytes)")
+        try:
+            yield number, next(csv.reader([line.decode("utf-8")]), [])
+        except UnicodeDecodeError:
+            raise ValueError(f"{path}: not a results summary (line {number} is not UTF-8 text)") from None
+        except csv.Error as err:
+            raise ValueError(f"{path}: not a results summary (line {number}: {err})") from None
+
+
+def iter_summary(path: Path) -> Iterator[Episode]:
+    """The episodes of a summary file, read one line at a time. A file that
+    is not one (another header, a line too long or of the wrong length, a
+    value that does not parse or is not of its form, an episode listed twice,
+    more than :data:`MAX_EPISODES`) is refused with a ``ValueError`` naming
+    the file, the line and the field."""
+    path = Path(path)
+    if not check_regular(path, "a summary"):
+        raise FileNotFoundError(f"no summary {path}")
+    rows = _summary_rows(path)
+    header = next(rows, None)
+    if header is None or tuple(header[1]) != COLUMNS:
         raise ValueError(f"{path}: not a results summary (the first line must be {','.join(COLUMNS)})")
-    out: list[Episode] = []
     seen: set[tuple[str, str, float, int]] = set()
-    for number, cells in enumerate(lines[1:], start=2):
+    for number, cells in rows:
         where = f"{path}, line {number}"
+        if len(seen) >= MAX_EPISODES:
+            raise ValueError(f"{where}: more than {MAX_EPISODES} episodes: not the summary of a table")
         if len(cells) != len(COLUMNS):
             raise ValueError(f"{where}: {len(cells)} fields, expected {len(COLUMNS)}")
         method, task, seed, success, dist, tts, spec, prior, robot, error, version = cells
@@ -112,21 +199,22 @@ def read_summary(path: Path) -> list[Episode]:
                          task_spec=spec, prior=prior, robot=robot, target_error=float(error), adaptmpc=version)
         except (KeyError, ValueError):
             raise ValueError(f"{where}: a field does not parse (seed an integer, success 0 or 1, "
-                             f"distances and times numbers): {','.join(cells)}") from None
+                             f"distances and times numbers): {','.join(cells)!r:.200}") from None
         # (a failed episode may have a time to success: within the threshold once, then out again)
-        if not method or not task or not seed.isdigit() or not math.isfinite(ep.final_distance) \
-                or ep.final_distance < 0 or not math.isfinite(ep.target_error) or ep.target_error < 0 \
-                or (ep.time_to_success is not None and not (math.isfinite(ep.time_to_success)
-                                                            and ep.time_to_success >= 0)) \
-                or not all(_FINGERPRINT.fullmatch(v) for v in (method, task, spec, prior, robot, version)):
-            raise ValueError(f"{where}: not a valid episode (a method and task, a seed >= 0, finite distances, "
-                             f"target error and time to success >= 0): {','.join(cells)}")
+        problem = (episode_problem(ep) if seed.isascii() and seed.isdigit() else
+                   f"seed must be an integer >= 0 (digits only), got {seed!r:.40}")
+        if problem is not None:
+            raise ValueError(f"{where}: not a valid episode: {problem}")
         key = (method, task, ep.target_error, ep.seed)
         if key in seen:
             raise ValueError(f"{where}: the episode {method} / {task} / seed {ep.seed} is listed twice")
         seen.add(key)
-        out.append(ep)
-    return out
+        yield ep
+
+
+def read_summary(path: Path) -> list[Episode]:
+    """Every episode of a summary file (see :func:`iter_summary`)."""
+    return list(iter_summary(path))
 
 
 def counts_of(episodes: Iterable[Episode]) -> Tally:
@@ -386,18 +474,51 @@ _MARKER = re.compile(r"(<!-- results:([a-z0-9-]+) -->\n)(.*?)(<!-- /results:\2 -
 _ANY_MARKER = re.compile(r"<!--\s*(/?)\s*results:([^\s>]*)\s*-->")
 
 
+_CONTROL_NAMES = {"\t": "CHARACTER TABULATION", "\n": "LINE FEED", "\r": "CARRIAGE RETURN"}
+
+
+def _describe(c: str) -> str:
+    """A character as a message shows it: its repr, code point and name."""
+    return f"{c!r} (U+{ord(c):04X} {unicodedata.name(c, _CONTROL_NAMES.get(c, 'a control character'))})"
+
+
+def _first_difference(expected: str, got: str) -> tuple[int, str]:
+    """Where ``got`` first differs from ``expected`` (0-based) and how."""
+    i = next((i for i, (a, b) in enumerate(zip(expected, got)) if a != b), min(len(expected), len(got)))
+    if i == len(got):
+        return i, f"the marker ends where {_describe(expected[i])} belongs"
+    if i == len(expected):
+        return i, f"{_describe(got[i])} is one character too many"
+    return i, f"{_describe(got[i])} where {_describe(expected[i])} belongs"
+
+
 def _check_markers(path: Path, text: str) -> None:
     """Every marker opens and closes once, in that order, one table at a
-    time, written exactly as ``<!-- results:NAME -->`` on its own line."""
+    time, written exactly as ``<!-- results:NAME -->`` on its own line. A
+    marker that is not says where (the line and the column) and what differs
+    (the character, its code point and name: a no-break space or a
+    trailing blank looks like the right one)."""
     open_name: str | None = None
     for m in _ANY_MARKER.finditer(text):
         closing, name = m.group(1) == "/", m.group(2)
         line = text.count("\n", 0, m.start()) + 1
-        exact = f"<!-- {'/' if closing else ''}results:{name} -->"
-        if m.group(0) != exact or not re.fullmatch(r"[a-z0-9-]+", name):
-            raise ValueError(f"{path}, line {line}: a table's marker must read {exact!r}, got {m.group(0)!r}")
+        column = m.start() - (text.rfind("\n", 0, m.start()) + 1) + 1  # the marker's first character's
+        slash = "/" if closing else ""
+        exact, got = f"<!-- {slash}results:{name} -->", m.group(0)
+        bad = next((i for i, c in enumerate(name) if not re.fullmatch(r"[a-z0-9-]", c)), None)
+        if bad is not None or not name:
+            where = (f"column {m.start(2) - m.start() + column + bad}: {_describe(name[bad])} in the name"
+                     if bad is not None else "the name is empty")
+            raise ValueError(f"{path}, line {line}: a table's marker must read '<!-- {slash}results:NAME -->', NAME "
+                             f"of lowercase letters, digits and '-', got {got!r}; {where}")
+        if got != exact:
+            i, how = _first_difference(exact, got)
+            raise ValueError(f"{path}, line {line}: a table's marker must read {exact!r}, got {got!r}; "
+                             f"column {column + i}: {how}")
         if not closing and not text.startswith(exact + "\n", m.start()):
-            raise ValueError(f"{path}, line {line}: {exact} must end its line")
+            after = m.end()
+            follows = "the file ends" if after == len(text) else f"{_describe(text[after])} follows it"
+            raise ValueError(f"{path}, line {line}: {exact} must end its line; column {column + len(got)}: {follows}")
         if not closing and open_name is not None:
             raise ValueError(f"{path}, line {line}: {exact} inside the table {open_name!r} (close it first)")
         if closing and open_name != name:
@@ -411,6 +532,23 @@ def _check_markers(path: Path, text: str) -> None:
 def _documents(root: Path) -> list[Path]:
     files = [root / "README.md"] if (root / "README.md").is_file() else []
     return files + sorted((root / "docs").rglob("*.md"))
+
+
+def inside_root(root: Path, path: Path, what: str) -> Path:
+    """``path`` resolved (its links followed), which must lie inside
+    ``root``: else a ``ValueError`` naming it (a link out of the repository
+    is never read or written through)."""
+    real, top = Path(path).resolve(), Path(root).resolve()
+    if not real.is_relative_to(top):
+        raise ValueError(f"{path}: {what} resolves to {real}, outside the repository's root {top}: refused "
+                         "(adaptmpc results reads and writes nothing outside --root; replace the link by a file)")
+    return real
+
+
+def summary_path(root: Path, table: PublishedTable) -> Path:
+    """Where the summary of ``table`` lies: ``root/results/SOURCE``,
+    resolved, inside ``root``."""
+    return inside_root(root, Path(root) / "results" / table.source, "the table's summary")
 
 
 def render_all(root: Path) -> dict[Path, str]:
@@ -446,7 +584,7 @@ def render_all(root: Path) -> dict[Path, str]:
         use_variants(None)
     out: dict[Path, str] = {}
     for path in _documents(root):
-        text = path.read_text()
+        text = inside_root(root, path, "a page").read_text(encoding="utf-8")
         _check_markers(path, text)
 
         def fill(match: re.Match[str], where: Path = path) -> str:
@@ -459,24 +597,54 @@ def render_all(root: Path) -> dict[Path, str]:
             out[path] = new
     package = root / "python" / "adaptmpc" / "experiments"
     for rates in dict.fromkeys(t.rates for t in TABLES.values() if t.rates is not None):
+        inside_root(root, package / rates, "a rates file")
         out[package / rates] = rates_of([(t, episodes(t.source)) for t in TABLES.values() if t.rates == rates])
     return out
 
 
+def _differs(path: Path, text: str) -> bool:
+    return not path.is_file() or path.read_text(encoding="utf-8") != text
+
+
 def stale_files(root: Path) -> list[Path]:
     """The files whose tables differ from what ``root/results`` gives."""
-    return [p for p, text in render_all(root).items() if not p.is_file() or p.read_text() != text]
+    return [p for p, text in render_all(root).items() if _differs(p, text)]
 
 
 def write_all(root: Path) -> list[Path]:
-    """Renders every table into its files; returns the files changed."""
+    """Renders every table into its files; returns the files changed. Each
+    is compared and rewritten under its lock, in one step (a temporary file
+    renamed over it: a write cut short leaves it as it was); a link (inside
+    the root) is left a link, the file it names rewritten."""
     changed = []
     for path, text in render_all(root).items():
-        if not path.is_file() or path.read_text() != text:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            path.write_text(text)
-            changed.append(path)
+        real = inside_root(root, path, "a rendered file")
+        real.parent.mkdir(parents=True, exist_ok=True)
+        with locked(real):
+            if _differs(real, text):
+                write_atomically(real, text)
+                changed.append(path)
     return changed
+
+
+def episodes_of_runs(runs: Iterable[Path]) -> Iterator[Episode]:
+    """The episodes of each run, read one line at a time and validated as
+    read: a summary (``.csv``, :func:`iter_summary`) or an evaluation's
+    records (its folder or its ``episodes.jsonl``: every line that is an
+    episode's record must be a valid one, see
+    :func:`~adaptmpc.experiments.records.iter_records`). A records file
+    that holds no record at all is refused."""
+    for run in runs:
+        if Path(run).suffix == ".csv":
+            yield from iter_summary(Path(run))
+            continue
+        path, count = records_path(Path(run)), 0
+        for rec in iter_records(path, strict=True):
+            count += 1
+            yield episode_of(rec)
+        if not count and path.stat().st_size > 0:
+            raise ValueError(f"--run: {path} holds no episode records (its lines are not the records "
+                             "'adaptmpc eval' writes)")
 
 
 def summarize(table: PublishedTable, records: Iterable[Record | Episode], out: Path,
@@ -487,8 +655,22 @@ def summarize(table: PublishedTable, records: Iterable[Record | Episode], out: P
     with episodes the records do not hold is refused (a ``ValueError``
     saying how many: give it among the records to keep them) unless
     ``replace``: a run of one method does not drop the others' published
-    episodes."""
-    renamed = renamed or {}
+    episodes.
+
+    The whole of it holds ``out``'s lock (another summarize of the same
+    file waits for it): give ``records`` as an iterator (as
+    :func:`episodes_of_runs`) for the runs to be read under it, so that
+    ``out`` given among them is read as the last writer left it. An episode
+    that is not of its form is refused (:func:`write_summary`); the summary
+    is replaced in one step."""
+    real = Path(out).resolve()  # a link: the file it names, its lock beside it
+    real.parent.mkdir(parents=True, exist_ok=True)
+    with locked(real):
+        return _summarize(table, records, out, real, renamed or {}, replace)
+
+
+def _summarize(table: PublishedTable, records: Iterable[Record | Episode], out: Path, real: Path,
+               renamed: Mapping[str, str], replace: bool) -> int:
     chosen: dict[tuple[str, str, float, int], Episode] = {}
     for r in records:
         e = r if isinstance(r, Episode) else episode_of(r)
@@ -503,8 +685,8 @@ def summarize(table: PublishedTable, records: Iterable[Record | Episode], out: P
     if not chosen:
         raise ValueError(f"no episode of the table {table.name} in the records given (its methods "
                          f"{', '.join(table.methods)}; its robot {table.robot or 'the package arm'}): nothing written")
-    if out.is_file() and not replace:
-        published = [dataclasses.replace(e, method=renamed.get(e.method, e.method)) for e in read_summary(out)]
+    if real.is_file() and not replace:
+        published = [dataclasses.replace(e, method=renamed.get(e.method, e.method)) for e in iter_summary(real)]
         dropped = [e for e in published if (e.method, e.task, e.target_error, e.seed) not in chosen]
         if dropped:
             methods = sorted({e.method for e in dropped})
@@ -513,8 +695,10 @@ def summarize(table: PublishedTable, records: Iterable[Record | Episode], out: P
                       f"{unshown} of them the table no longer shows: --replace to drop them")
             raise ValueError(f"{out} holds {len(dropped)} episodes the runs given do not (of {', '.join(methods)}): "
                              f"{advice}; nothing written")
-    return write_summary(chosen.values(), out)
+    return write_summary(chosen.values(), real)
 
 
-__all__ = ["COLUMNS", "MIXED", "TABLES", "Episode", "PublishedTable", "counts_of", "episode_of", "read_summary",
-           "render_all", "render_table", "rates_of", "stale_files", "summarize", "write_all", "write_summary"]
+__all__ = ["COLUMNS", "MAX_EPISODES", "MAX_LINE", "MIXED", "TABLES", "Episode", "PublishedTable", "counts_of",
+           "episode_of", "episode_problem", "episodes_of_runs", "inside_root", "iter_summary", "read_summary",
+           "render_all", "render_table", "rates_of", "stale_files", "summarize", "summary_path", "write_all",
+           "write_summary"]
