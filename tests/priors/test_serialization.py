@@ -224,7 +224,7 @@ def _saved(tmp_path: Path, robot: object = None) -> Path:
 def test_save_writes_data_torchscript_and_manifest_that_agree(tmp_path):
     path = _saved(tmp_path)
     assert path.name == "net.safetensors" and (tmp_path / "net.pt").is_file() and (tmp_path / "net.json").is_file()
-    assert oct(path.stat().st_mode & 0o777) == oct(0o666 & ~_umask())
+    assert oct(path.stat().st_mode & 0o777) == oct(0o666 & ~_umask())  # not safetensors' own 0600
     assert not list(tmp_path.glob("*.tmp"))
     net, meta = load_network(tmp_path / "net.json")
     assert meta["sha256"] == file_sha256(path) and meta["torchscript"]["sha256"] == file_sha256(tmp_path / "net.pt")

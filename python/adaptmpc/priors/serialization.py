@@ -51,7 +51,6 @@ import hashlib
 import io
 import json
 import math
-import os
 import warnings
 from dataclasses import dataclass
 from functools import lru_cache
@@ -59,6 +58,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Iterator, Mapping
 
 import numpy as np
+
+from adaptmpc._files import write_atomically
 
 if TYPE_CHECKING:
     from adaptmpc.priors.dynamics_net import DynamicsNet
@@ -104,24 +105,6 @@ def file_sha256(path: Path) -> str:
     return h.hexdigest()
 
 
-def _write_atomically(path: Path, write: Any) -> None:
-    """``write(tmp)`` to a temporary name beside ``path``, then renamed over
-    it: a reader sees the old file or the new one, never half of one."""
-    tmp = path.with_name(path.name + ".tmp")
-    try:
-        write(tmp)
-        os.chmod(tmp, 0o666 & ~_umask())  # as open() would make it (safetensors makes 0600 files)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-
-
-def _umask() -> int:
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
-
-
 def network_description(model: DynamicsNet) -> dict[str, Any]:
     """The manifest fields that the network is built from (its class's
     arguments other than the state layout, which the weights file holds)."""
@@ -142,7 +125,7 @@ def save_network(model: Any, path: Path, manifest: Mapping[str, Any], tuple_mean
     a robot's fingerprint, or None for the package's arm). Returns the
     weights file's path."""
     import torch
-    from safetensors.torch import save_file
+    from safetensors.torch import save
 
     if "robot" not in manifest or not (manifest["robot"] is None or isinstance(manifest["robot"], str)):
         raise ValueError("manifest must state 'robot': the fingerprint of the robot whose data trained the network "
@@ -157,20 +140,21 @@ def save_network(model: Any, path: Path, manifest: Mapping[str, Any], tuple_mean
         model.register_buffer(name, torch.as_tensor(np.asarray(value, dtype=np.float64)))
     tensors = {k: v.detach().contiguous() for k, v in model.state_dict().items()}
     header = {DESCRIPTION_KEY: json.dumps(network_description(model), sort_keys=True)}
-    _write_atomically(weights, lambda tmp: save_file(tensors, str(tmp), metadata=header))
+    data = save(tensors, metadata=header)
     scripted_path = weights.with_suffix(TORCHSCRIPT_SUFFIX)
-
-    def script(tmp: Path) -> None:
-        with _torchscript_calls():
-            torch.jit.save(torch.jit.script(model), str(tmp))
-            _check_same_function(model, torch.jit.load(str(tmp), map_location="cpu"),  # type: ignore[no-untyped-call]
-                                 scripted_path)
-
-    _write_atomically(scripted_path, script)
-    meta = {**dict(manifest), "format": FORMAT, "sha256": file_sha256(weights),
-            "torchscript": {"file": scripted_path.name, "sha256": file_sha256(scripted_path)},
+    buffer = io.BytesIO()
+    with _torchscript_calls():
+        torch.jit.save(torch.jit.script(model), buffer)
+        buffer.seek(0)
+        _check_same_function(model, torch.jit.load(buffer, map_location="cpu"),  # type: ignore[no-untyped-call]
+                             scripted_path)
+    script = buffer.getvalue()
+    meta = {**dict(manifest), "format": FORMAT, "sha256": hashlib.sha256(data).hexdigest(),
+            "torchscript": {"file": scripted_path.name, "sha256": hashlib.sha256(script).hexdigest()},
             **network_description(model), "residual_cov": np.asarray(residual_cov).tolist()}
-    _write_atomically(manifest_path(weights), lambda tmp: tmp.write_text(json.dumps(meta, indent=1)))
+    write_atomically(weights, data)
+    write_atomically(scripted_path, script)
+    write_atomically(manifest_path(weights), json.dumps(meta, indent=1))  # last: it makes the prior
     return weights
 
 
@@ -594,15 +578,15 @@ def upgrade_folder(folder: str | Path, *, robot: str | None | Any = ..., trust_c
     if not plans:
         raise ValueError(f"folder: {folder} holds no network prior of an earlier version (format 2)")
     written = []
-    from safetensors.numpy import save_file
+    from safetensors.numpy import save
 
     for mp, new, arrays in plans:
         weights = weights_path(mp)
         header = {DESCRIPTION_KEY: json.dumps({k: new.get(k) for k in DESCRIBED}, sort_keys=True)}
-        _write_atomically(weights, lambda tmp, a=arrays, h=header: save_file(
-            {k: np.ascontiguousarray(v) for k, v in a.items()}, str(tmp), metadata=h))
-        new["sha256"] = file_sha256(weights)
-        _write_atomically(mp, lambda tmp, m=new: tmp.write_text(json.dumps(m, indent=1)))
+        data = save({k: np.ascontiguousarray(v) for k, v in arrays.items()}, metadata=header)
+        new["sha256"] = hashlib.sha256(data).hexdigest()
+        write_atomically(weights, data)
+        write_atomically(mp, json.dumps(new, indent=1))
         written.append(weights)
     return written
 
