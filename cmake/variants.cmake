@@ -57,35 +57,17 @@ function(adaptmpc_select_variants out)
   set(${out} ${selected} PARENT_SCOPE)
 endfunction()
 
-# The x86 instruction sets adaptmpc._cpu can test (its names are those of
-# GCC's and Clang's __builtin_cpu_supports), each with the macro the compiler
-# defines when it may use them.
-set(ADAPTMPC_X86_FEATURES
-  __SSE3__=sse3 __SSSE3__=ssse3 __SSE4_1__=sse4.1 __SSE4_2__=sse4.2 __POPCNT__=popcnt
-  __AVX__=avx __AVX2__=avx2 __FMA__=fma __BMI__=bmi __BMI2__=bmi2
-  __AVX512F__=avx512f __AVX512VL__=avx512vl __AVX512BW__=avx512bw __AVX512DQ__=avx512dq
-  __AVX512CD__=avx512cd)
+# The x86 instruction sets each variant needs: all of those its flags let
+# the compiler use (cmake/variant_features.cmake, from the compiler's
+# predefined macros and the table in cpp/bindings/x86_features.hpp, which
+# adaptmpc._cpu tests the CPU against).
+include(${CMAKE_CURRENT_LIST_DIR}/variant_features.cmake)
+set_property(DIRECTORY APPEND PROPERTY CMAKE_CONFIGURE_DEPENDS "${ADAPTMPC_X86_FEATURE_TABLE}")
 
 function(adaptmpc_variant_features variant flags out)
   set(features "")
   if(ADAPTMPC_X86_64)
-    execute_process(
-      COMMAND ${CMAKE_CXX_COMPILER} ${flags} -dM -E -x c++ -
-      INPUT_FILE /dev/null
-      OUTPUT_VARIABLE macros
-      RESULT_VARIABLE status)
-    if(NOT status EQUAL 0)
-      message(FATAL_ERROR "could not read the compiler's macros for variant ${variant} (${flags})")
-    endif()
-    foreach(pair IN LISTS ADAPTMPC_X86_FEATURES)
-      string(REPLACE "=" ";" parts "${pair}")
-      list(GET parts 0 macro)
-      list(GET parts 1 name)
-      if(macros MATCHES "#define ${macro} ")
-        list(APPEND features ${name})
-      endif()
-    endforeach()
+    adaptmpc_x86_features("${CMAKE_CXX_COMPILER}" "${flags}" features)
   endif()
-  string(REPLACE ";" "," features "${features}")
   set(${out} "${features}" PARENT_SCOPE)
 endfunction()

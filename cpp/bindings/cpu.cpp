@@ -7,38 +7,98 @@
 #include <pybind11/pybind11.h>
 #include <pybind11/stl.h>
 
+#include <algorithm>
 #include <string>
 #include <vector>
+
+#if defined(__x86_64__) || defined(__i386__)
+#include <cpuid.h>
+#endif
 
 namespace py = pybind11;
 
 namespace {
 
+#if defined(__x86_64__) || defined(__i386__)
+
+enum Register { EAX, EBX, ECX, EDX, AVX10 };
+// The register state the operating system must have enabled (XCR0) for an
+// instruction set, besides the CPU's support.
+enum State { NONE, OSXSAVE, AVX, AVX512, AMX, APX };
+
+struct Feature {
+  const char* name;
+  unsigned leaf, subleaf;
+  Register reg;
+  unsigned bit;
+  State state;
+};
+
+constexpr Feature kFeatures[] = {
+#define ADAPTMPC_X86_FEATURE(name, macro, leaf, subleaf, reg, bit, state) {name, leaf, subleaf, reg, bit, state},
+#include "x86_features.hpp"
+#undef ADAPTMPC_X86_FEATURE
+};
+
+struct Cpuid {
+  unsigned r[4] = {0, 0, 0, 0};
+  bool valid = false;
+};
+
+// CPUID of (leaf, subleaf), invalid where the CPU has no such leaf.
+Cpuid cpuid(unsigned leaf, unsigned subleaf) {
+  Cpuid out;
+  const unsigned top = __get_cpuid_max(leaf & 0x80000000u, nullptr);
+  if (top == 0 || leaf > top) return out;
+  __cpuid_count(leaf, subleaf, out.r[0], out.r[1], out.r[2], out.r[3]);
+  out.valid = true;
+  return out;
+}
+
+// XCR0, the register state the operating system saves (0 without OSXSAVE).
+unsigned long long xcr0(bool osxsave) {
+  if (!osxsave) return 0;
+  unsigned lo = 0, hi = 0;
+  __asm__ volatile("xgetbv" : "=a"(lo), "=d"(hi) : "c"(0));
+  return (static_cast<unsigned long long>(hi) << 32) | lo;
+}
+
+bool state_enabled(State state, bool osxsave, unsigned long long xcr) {
+  switch (state) {
+    case NONE: return true;
+    case OSXSAVE: return osxsave;
+    case AVX: return (xcr & 0x6) == 0x6;                      // SSE and AVX (YMM) state
+    case AVX512: return (xcr & 0xe6) == 0xe6;                 // and opmask, ZMM_Hi256, Hi16_ZMM
+    case AMX: return (xcr & 0x60000) == 0x60000;              // XTILECFG and XTILEDATA
+    case APX: return (xcr & 0x80000) == 0x80000;              // the extended general registers
+  }
+  return false;
+}
+
+#endif
+
 std::vector<std::string> cpu_features() {
   std::vector<std::string> out;
 #if defined(__x86_64__) || defined(__i386__)
-  __builtin_cpu_init();
-  // The names of cmake/variants.cmake's ADAPTMPC_X86_FEATURES. GCC's and
-  // Clang's checks include the operating system's support for the wider
-  // registers (XGETBV), not only CPUID.
-#define ADAPTMPC_FEATURE(name) \
-  if (__builtin_cpu_supports(name)) out.emplace_back(name)
-  ADAPTMPC_FEATURE("sse3");
-  ADAPTMPC_FEATURE("ssse3");
-  ADAPTMPC_FEATURE("sse4.1");
-  ADAPTMPC_FEATURE("sse4.2");
-  ADAPTMPC_FEATURE("popcnt");
-  ADAPTMPC_FEATURE("avx");
-  ADAPTMPC_FEATURE("avx2");
-  ADAPTMPC_FEATURE("fma");
-  ADAPTMPC_FEATURE("bmi");
-  ADAPTMPC_FEATURE("bmi2");
-  ADAPTMPC_FEATURE("avx512f");
-  ADAPTMPC_FEATURE("avx512vl");
-  ADAPTMPC_FEATURE("avx512bw");
-  ADAPTMPC_FEATURE("avx512dq");
-  ADAPTMPC_FEATURE("avx512cd");
-#undef ADAPTMPC_FEATURE
+  // Every instruction set of x86_features.hpp (the names cmake/ records as
+  // the variants' needs) that CPUID reports and whose register state the
+  // operating system has enabled (XGETBV), each name once.
+  const bool osxsave = (cpuid(1, 0).r[ECX] >> 27) & 1u;
+  const unsigned long long xcr = xcr0(osxsave);
+  const bool avx10 = (cpuid(7, 1).r[EDX] >> 19) & 1u;
+  for (const Feature& f : kFeatures) {
+    const Cpuid c = cpuid(f.leaf, f.subleaf);
+    bool has = false;
+    if (!c.valid) {
+      has = false;
+    } else if (f.reg == AVX10) {
+      has = avx10 && (c.r[EBX] & 0xffu) >= f.bit;
+    } else {
+      has = (c.r[f.reg] >> f.bit) & 1u;
+    }
+    has = has && state_enabled(f.state, osxsave, xcr);
+    if (has && std::find(out.begin(), out.end(), f.name) == out.end()) out.emplace_back(f.name);
+  }
 #endif
   return out;
 }

@@ -4,6 +4,7 @@
 #include <Eigen/Cholesky>
 #include <atomic>
 #include <cmath>
+#include <limits>
 #include <memory>
 #include <optional>
 
@@ -84,6 +85,17 @@ void register_ilqr(py::module_& m) {
         expect_shape(hi, "upper", "(n,)", {n});
         checked_vec(x0, "x0", "(n,)", n);
         const CVecMap l = vec_map(lo), u = vec_map(hi);
+        // An infinite bound leaves its side free (lower -inf, upper +inf); a
+        // lower bound of +inf or an upper one of -inf admits no x at all.
+        constexpr double inf = std::numeric_limits<double>::infinity();
+        for (py::ssize_t i = 0; i < n; ++i) {
+          if (l[i] == inf)
+            throw py::value_error("lower must be < +inf in every coordinate (a lower bound of +inf admits no x; "
+                                  "-inf leaves that side free), got lower[" + std::to_string(i) + "] = inf");
+          if (u[i] == -inf)
+            throw py::value_error("upper must be > -inf in every coordinate (an upper bound of -inf admits no x; "
+                                  "+inf leaves that side free), got upper[" + std::to_string(i) + "] = -inf");
+        }
         if ((l.array().isNaN()).any() || (u.array().isNaN()).any() || !(l.array() <= u.array()).all())
           throw py::value_error("lower and upper must be ordered, lower <= upper (infinite allowed)");
         Vec x = vec_map(x0);

@@ -126,6 +126,9 @@ void register_plan(py::module_& m) {
           if (start < 0 || len < 1 || start + len > dx)
             throw py::value_error("layout: q, dq, the points and their velocities must lie in the state of " +
                                   std::to_string(dx) + ", got (q0, dq0, nq, p0, v0, 3P) = " + layout_string(layout));
+        if (np % 3 != 0)
+          throw py::value_error("layout: 3P, the points' coordinates, must be a multiple of 3 (x, y, z of each "
+                                "point), got (q0, dq0, nq, p0, v0, 3P) = " + layout_string(layout));
         for (std::size_t a = 0; a < slices.size(); ++a)
           for (std::size_t b = a + 1; b < slices.size(); ++b)
             if (slices[a].first < slices[b].first + slices[b].second &&

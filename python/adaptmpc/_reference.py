@@ -152,7 +152,14 @@ class EndEffectorCost:
 
 def box_qp(H: A, g: A, lo: A, hi: A, x0: A, max_iter: int = 100, min_grad: float = 1e-8, min_rel_improve: float = 1e-8,
            step_dec: float = 0.6, min_step: float = 1e-22, armijo: float = 0.1) -> tuple[A, int, NDArray[np.bool_], A | None]:
-    """Twin of :func:`adaptmpc.core.box_qp`; returns (x, status, free, L_free)."""
+    """Twin of :func:`adaptmpc.core.box_qp`; returns (x, status, free, L_free).
+    Refuses, as the core does, a lower bound of +inf or an upper one of -inf
+    (no x meets it)."""
+    for name, bound, bad in (("lower", lo, np.inf), ("upper", hi, -np.inf)):
+        hit = np.flatnonzero(np.asarray(bound) == bad)
+        if hit.size:
+            raise ValueError(f"{name} must be {'< +inf' if bad > 0 else '> -inf'} in every coordinate, got "
+                             f"{name}[{hit[0]}] = {bad}")
 
     def value(x: A) -> float:
         return float(0.5 * x @ H @ x + g @ x)
@@ -489,6 +496,8 @@ def shift_along(Fxu: A, fc: A, fk: A, J: A, X: A, U: A) -> tuple[A, A]:
 def points_rows(layout: tuple[int, int, int, int, int, int], F: A, f: A, Qn: A, P: A, J: A) -> tuple[A, A]:
     """The points' rows from the kinematics (see adaptmpc.core.plan.points_rows)."""
     q0, dq0, nq, p0, v0, npt = layout
+    if npt % 3:
+        raise ValueError(f"layout: 3P, the points' coordinates, must be a multiple of 3, got {tuple(layout)}")
     q, dq, pts, vel = slice(q0, q0 + nq), slice(dq0, dq0 + nq), slice(p0, p0 + npt), slice(v0, v0 + npt)
     out_F, out_f = F.copy(), f.copy()
     out_F[:, pts] = np.einsum("tpq,tqz->tpz", J, F[:, q])

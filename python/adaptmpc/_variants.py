@@ -13,13 +13,17 @@ instructions the CPU lacks would end the process, not raise.
 The environment variable ``ADAPTMPC_CORE`` names a variant to load instead
 (to compare them on one machine: ``ADAPTMPC_CORE=x86_64 python
 bench/bench_core.py``); one this install lacks, or that the CPU cannot run,
-is refused with the reason.
+is refused with the reason. Under the ``adaptmpc`` command (its script or
+``python -m adaptmpc``) a refusal is one line and exit status 2, as the
+command's other errors are (``ADAPTMPC_TRACEBACK=1`` shows where); any other
+import raises :class:`CoreVariantError`.
 """
 
 from __future__ import annotations
 
 import importlib
 import os
+import sys
 from types import ModuleType
 from typing import Collection, Mapping, Sequence
 
@@ -64,13 +68,39 @@ def choose(built: Mapping[str, Sequence[str]], features: Collection[str], forced
         f"docs/installation.md)")
 
 
+def running_the_command() -> bool:
+    """Whether this process is the ``adaptmpc`` command: its script (the
+    console script ``adaptmpc``, ``adaptmpc.exe``) or ``python -m adaptmpc``
+    (while the package is imported for it, ``sys.argv[0]`` is ``-m`` and the
+    module is named in ``sys.orig_argv``)."""
+    argv0 = sys.argv[0] if sys.argv else ""
+    if argv0 == "-m":
+        args = list(getattr(sys, "orig_argv", []))[1:]
+        for i, arg in enumerate(args):
+            if arg.startswith("-m"):
+                module = arg[2:] or (args[i + 1] if i + 1 < len(args) else "")
+                return module in ("adaptmpc", "adaptmpc.__main__")
+        return False
+    return os.path.basename(argv0) in ("adaptmpc", "adaptmpc.exe")
+
+
 def load() -> ModuleType:
-    """Imports and returns the chosen variant's extension module."""
+    """Imports and returns the chosen variant's extension module. Under the
+    ``adaptmpc`` command, a :class:`CoreVariantError` ends the process with
+    one line and status 2 instead (:func:`running_the_command`)."""
     from adaptmpc import _cpu
 
     forced = os.environ.get(ENV) or None
-    variant = choose(dict(_cpu.variants), _cpu.features(), forced)
+    try:
+        variant = choose(dict(_cpu.variants), _cpu.features(), forced)
+    except CoreVariantError as err:
+        if running_the_command() and not os.environ.get("ADAPTMPC_TRACEBACK"):
+            text = str(err).replace("\n", "\\n")
+            sys.stderr.write(f"adaptmpc: error: {text} (ADAPTMPC_TRACEBACK=1 shows where)\n")
+            sys.stderr.flush()
+            raise SystemExit(2) from None
+        raise
     return importlib.import_module(f"adaptmpc._core_{variant}")
 
 
-__all__ = ["ENV", "PREFERENCE", "CoreVariantError", "choose", "load", "missing_features"]
+__all__ = ["ENV", "PREFERENCE", "CoreVariantError", "choose", "load", "missing_features", "running_the_command"]

@@ -29,6 +29,9 @@ def box_qp(H: ArrayLike, g: ArrayLike, lower: ArrayLike, upper: ArrayLike, x0: A
     projected Newton (the solver used inside :class:`ILQR`'s backward pass).
 
     H must be symmetric positive definite; ``x0`` is the warm start (default 0).
+    ``lower <= upper`` in every coordinate; -inf (lower) or +inf (upper)
+    leaves a side free, and a lower bound of +inf or an upper one of -inf,
+    which no x meets, is refused (ValueError naming it) before any work.
     """
     H = float64("H", H)
     g = float64("g", g)

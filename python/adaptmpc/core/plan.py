@@ -40,7 +40,8 @@ def points_rows(layout: tuple[int, int, int, int, int, int], F: ArrayLike, f: Ar
     rows from the kinematics at the nominal's next configurations Qn
     (T, nq): the points P (T, 3P) and their Jacobians J (T, 3P, nq) there;
     ``layout`` is (q0, dq0, nq, p0, v0, 3P), where q, dq, the points and
-    their velocities start in the state. See
+    their velocities start in the state (3P, the points' coordinates, a
+    multiple of 3; the four slices within the state and apart). See
     :func:`adaptmpc.controllers.kinematics.kinematic_rows`."""
     Fo, fo = _core.kinematic_rows(list(layout), float64("F", F), float64("f", f), float64("Qn", Qn),
                                   float64("P", P), float64("J", J))

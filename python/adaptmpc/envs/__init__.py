@@ -10,7 +10,10 @@ the task, MuJoCo. The environment (``make``, ``ArmTaskEnv``, ``task_cost``,
 ``sim`` extra) and is imported on first use. Importing this package
 registers the tasks with Gymnasium as ``adaptmpc/<task>-v0`` when Gymnasium
 is installed (the Gymnasium convention; the entry point is a string, so
-MuJoCo is imported only when an environment is made).
+MuJoCo is imported only when an environment is made). Importing it also
+chooses MuJoCo's offscreen OpenGL backend where ``MUJOCO_GL`` is unset
+(:mod:`adaptmpc.envs.rendering`: EGL on Linux), before any of its modules
+imports MuJoCo.
 """
 
 from __future__ import annotations
@@ -19,7 +22,12 @@ import importlib
 import importlib.util
 from typing import TYPE_CHECKING, Any
 
+from adaptmpc.envs.rendering import choose_backend
 from adaptmpc.envs.specs import NEW_TASKS, TASKS, TASKS_SPECS, TaskSpec
+
+# MuJoCo reads MUJOCO_GL once, at its import: chosen before any module of
+# this package imports it (the two above need NumPy only).
+choose_backend()
 
 if TYPE_CHECKING:
     from adaptmpc.envs.env import ArmKinematics, ArmTaskEnv, make, solve_ik, task_cost

@@ -35,6 +35,7 @@ from adaptmpc import _core
 from adaptmpc._checks import float64
 from adaptmpc.envs import arm
 from adaptmpc.envs.geometry import build
+from adaptmpc.envs.rendering import offscreen_renderer
 from adaptmpc.envs.robot import ARM_ACTION_WEIGHT
 from adaptmpc.envs.specs import TASKS_SPECS, TaskSpec, seated_points
 
@@ -429,7 +430,7 @@ class ArmTaskEnv(gymnasium.Env):
         return x, self._info(x)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        a = np.asarray(action, dtype=float)
+        a = float64("action", action)  # a real array: complex, bool, object and strings refused, as the core does
         if a.shape != (self.act_dim,):
             raise ValueError(f"action must have shape ({self.act_dim},), got {a.shape}")
         if not np.all(np.isfinite(a)):
@@ -462,8 +463,8 @@ class ArmTaskEnv(gymnasium.Env):
     def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":
             return None
-        if self._renderer is None:
-            self._renderer = mujoco.Renderer(self.model, 360, 480)
+        if self._renderer is None:  # (MUJOCO_GL: adaptmpc.envs.rendering)
+            self._renderer = offscreen_renderer(self.model, 360, 480)
         cam = mujoco.MjvCamera()
         cam.lookat[:] = [*self.targets_true[0][:2], self.task.fixture_top]
         cam.distance, cam.azimuth, cam.elevation = 1.4, 150, -25

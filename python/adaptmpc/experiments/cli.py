@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, NoReturn, Sequence
 
 from adaptmpc.data import EPISODES_PER_TASK, FREE_MOTION_EPISODES
+from adaptmpc.envs.rendering import choose_backend
 from adaptmpc.envs.specs import NEW_TASKS, TASKS, TaskSpec
 from adaptmpc.experiments.demos import DEMO_METHOD
 from adaptmpc.experiments.methods import METHODS, TABLE_METHODS, method
@@ -197,7 +198,7 @@ def _eval(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     _data_folder(args, parser, needs_data)
     require("eval", *_extras_of([args.method], args.backend))
     if args.video:
-        os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen; must precede the first mujoco import
+        choose_backend()  # MuJoCo's offscreen backend (MUJOCO_GL); must precede the first mujoco import
     robot = _robot_of(args)
     tasks = _tasks(args.task, parser, robot)
     from adaptmpc.experiments.evaluate import evaluate
@@ -270,7 +271,7 @@ def _table(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     seeds = _trial_seeds(args, parser)
     require("table", *_extras_of(methods, args.backend), "learn")  # learn: the table's plot
     if args.video:
-        os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen; must precede the first mujoco import
+        choose_backend()  # MuJoCo's offscreen backend (MUJOCO_GL); must precede the first mujoco import
     workers = args.workers or os.cpu_count() or 1
     from adaptmpc.envs.specs import TASKS_SPECS
     from adaptmpc.experiments.evaluate import evaluate
@@ -406,7 +407,7 @@ def _demo(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         return 0
     require("demo", "sim", "learn")
     if args.video:
-        os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen; must precede the first mujoco import
+        choose_backend()  # MuJoCo's offscreen backend (MUJOCO_GL); must precede the first mujoco import
     robot = _robot_of(args)
     tasks = _tasks(args.task, parser, robot)
     if len(tasks) != 1:

@@ -15,7 +15,6 @@ torque limits, the solver alone.
 
 from __future__ import annotations
 
-import os
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -43,7 +42,9 @@ def run_one_shot_demo(task: str | TaskSpec = "insert-cylinder", seed: int = 0, o
     it, if any)."""
     boolean("video", video)
     if video:
-        os.environ.setdefault("MUJOCO_GL", "egl")  # offscreen; before mujoco is imported
+        from adaptmpc.envs.rendering import choose_backend
+
+        choose_backend()  # MuJoCo's offscreen backend (MUJOCO_GL); before mujoco is imported
     from adaptmpc.envs import make
     from adaptmpc.envs.taskfile import resolve_task
     from adaptmpc.experiments.episodes import run_episode
