@@ -328,3 +328,18 @@ def test_a_prior_pickles_by_its_path_and_loads_again(tmp_path):
     copy = pickle.loads(pickle.dumps(prior))
     assert copy.path == prior.path and np.array_equal(copy.S_res, prior.S_res)
     assert hashlib.sha256(pickle.dumps(prior)).hexdigest()  # small: a path and four numbers
+
+
+def test_train_prior_names_the_robot_of_data_without_a_collection_record(data, tmp_path, capsys):
+    from adaptmpc.experiments.cli import main
+    from adaptmpc.experiments.collect import POLICY_RECORD
+
+    (data / POLICY_RECORD).unlink()
+    base = ["train-prior", "--arch", "nn1", "--exclude", "stack-square", "--data", str(data), "--out",
+            str(tmp_path / "nets"), "--epochs", "1", "--quiet"]
+    with pytest.raises(SystemExit) as exit_info:
+        main(base)
+    assert exit_info.value.code == 2 and "--arm for the package's arm" in capsys.readouterr().err
+    assert not (tmp_path / "nets").exists()
+    assert main([*base, "--arm"]) == 0
+    assert load_manifest(tmp_path / "nets" / "nn1-without-stack-square.json")["robot"] is None

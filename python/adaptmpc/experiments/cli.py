@@ -12,6 +12,7 @@ import os
 import shlex
 import sys
 from pathlib import Path
+from types import EllipsisType
 from typing import TYPE_CHECKING, NoReturn, Sequence
 
 from adaptmpc.data import EPISODES_PER_TASK, FREE_MOTION_EPISODES
@@ -373,6 +374,14 @@ def _train_prior(args: argparse.Namespace, parser: argparse.ArgumentParser) -> i
                      f"(they have {', '.join(data.tasks)})")
     physics = data_physics(args.data)  # a robot's control step, substeps and decoupled networks
     robot = data_robot(args.data)  # whose data: the manifests say
+    named = _named_robot(args)
+    if robot is ... and named is ...:
+        parser.error(f"--data {args.data} has no collection record saying which robot the data are of (adaptmpc "
+                     "collect writes one): name it with --robot FILE, or --arm for the package's arm")
+    if robot is not ... and named is not ... and named != robot:
+        parser.error(f"--data {args.data} holds the data of another robot than the one named "
+                     f"({'--arm' if named is None else '--robot'})")
+    robot = named if robot is ... else robot
     for task in tasks:
         path = train_prior(data, args.arch, task, args.out, seed=args.seed, progress=not args.quiet, robot=robot,
                            **{**physics, **options})
@@ -380,6 +389,38 @@ def _train_prior(args: argparse.Namespace, parser: argparse.ArgumentParser) -> i
         print(f"wrote {path} ({path.stat().st_size / 1024:.0f} kB): {meta['epochs']} epochs in {meta['seconds']} s, "
               f"validation RMSE {meta['val_rmse_normalised']:.3f} (normalised), trained on {', '.join(meta['trained_on'])}")
     return 0
+
+
+def _named_robot(args: argparse.Namespace) -> str | None | EllipsisType:
+    """The robot whose data trained a network, as --robot FILE (its
+    fingerprint) or --arm (None: the package's arm) name it; ``...``: not
+    named."""
+    if getattr(args, "arm", False):
+        return None
+    if getattr(args, "robot", None) is None:
+        return ...
+    from adaptmpc.envs.robot import inspect_robot, load_robot
+
+    return inspect_robot(load_robot(args.robot)).digest
+
+
+def _priors(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
+    """priors upgrade FOLDER: a folder of network priors of an earlier
+    version (TorchScript only) converted to weights as data."""
+    require("priors upgrade", "learn")
+    from adaptmpc.priors.serialization import upgrade_folder
+
+    for path in upgrade_folder(args.folder, robot=_named_robot(args), trust_code=args.trust_code):
+        print(f"wrote {path}")
+    return 0
+
+
+def _add_trained_robot(p: argparse.ArgumentParser) -> None:
+    """--robot FILE | --arm: the robot whose data trained the networks."""
+    group = p.add_mutually_exclusive_group()
+    group.add_argument("--robot", type=Path, default=None,
+                       help="the robot file of the robot whose data these are (where the data or manifest do not say)")
+    group.add_argument("--arm", action="store_true", help="the data are of the package's own arm")
 
 
 def _collect(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
@@ -647,7 +688,8 @@ def build_parser() -> argparse.ArgumentParser:
     tp.add_argument("--exclude", required=True,
                     help="the held-out task, 'all' for one network per task, or 'none' for one trained on every task")
     tp.add_argument("--data", type=Path, required=True, help="prior data from 'adaptmpc collect'")
-    tp.add_argument("--out", type=Path, required=True, help="folder for ARCH-without-TASK.{pt,json,png}")
+    tp.add_argument("--out", type=Path, required=True,
+                    help="folder for ARCH-without-TASK.{safetensors,json,pt,png}")
     tp.add_argument("--seed", type=int, default=0)
     tp.add_argument("--epochs", type=int, default=300, help="the most epochs (early stopping may end sooner)")
     tp.add_argument("--patience", type=int, default=15, help="epochs without a better validation loss before stopping")
@@ -658,6 +700,14 @@ def build_parser() -> argparse.ArgumentParser:
     tp.add_argument("--weight-decay", type=float, default=None,
                     help="AdamW's decoupled weight decay (default: the architecture's, 1; 0: Adam without)")
     tp.add_argument("--quiet", action="store_true", help="no progress bar")
+    _add_trained_robot(tp)
+    pv = sub.add_parser("priors", help="network priors: upgrade a folder written by an earlier version")
+    pv.add_argument("action", choices=["upgrade"])
+    pv.add_argument("folder", type=Path, help="a folder of network priors (ARCH-without-TASK.pt and .json)")
+    pv.add_argument("--trust-code", action="store_true",
+                    help="read TorchScript files that the package does not ship: this EXECUTES the code they hold; "
+                         "give it only for files whose author you trust")
+    _add_trained_robot(pv)
     tb = sub.add_parser("table", help="the paper's Table I (or, --suite new, II and III): every method on every task, "
                                       "beside the paper")
     _add_trials(tb)
@@ -734,7 +784,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error(f"--out must be a folder, but {out} is a file")
     commands = {"demo": _demo, "eval": _eval, "collect": _collect, "train-prior": _train_prior, "table": _table,
                 "robustness": _robustness, "plot-episode": _plot_episode, "methods": _methods,
-                "prior-report": _prior_report, "robot": _robot, "results": _results}
+                "prior-report": _prior_report, "robot": _robot, "results": _results, "priors": _priors}
     from adaptmpc.experiments.records import RecordsInUseError
 
     try:

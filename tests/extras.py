@@ -1,0 +1,45 @@
+"""Which optional dependencies (the package's extras) a test module needs.
+
+A module that needs one calls :func:`requires` before its other imports::
+
+    from extras import requires
+
+    requires("sim", "learn")
+
+On an install without that extra (``pip install .`` alone) the module is
+skipped, and pytest's summary says which extra it lacked and how to install
+it. ``make test`` sets ``ADAPTMPC_TEST_ALL=1``: there a missing extra is an
+error, so that the full suite never passes with a group left out."""
+
+from __future__ import annotations
+
+import importlib
+import os
+
+import pytest
+
+# What each extra brings that the tests import (pyproject.toml's extras).
+EXTRAS: dict[str, tuple[str, ...]] = {
+    "sim": ("mujoco", "gymnasium", "tqdm", "threadpoolctl", "PIL"),
+    "learn": ("torch", "safetensors", "sklearn", "matplotlib"),
+    "robots": ("mujoco_menagerie",),
+    "video": ("imageio", "imageio_ffmpeg"),
+    "docs": ("mkdocs",),
+    "test": ("hypothesis", "scipy"),
+}
+ALL = "ADAPTMPC_TEST_ALL"
+
+
+def requires(*extras: str) -> None:
+    """Skips the calling module (at collection) unless every module of
+    ``extras`` imports; under ``ADAPTMPC_TEST_ALL=1`` a missing one is an
+    ImportError instead."""
+    for extra in extras:
+        if extra not in EXTRAS:
+            raise ValueError(f"unknown extra {extra!r}; known: {', '.join(EXTRAS)}")
+        for module in EXTRAS[extra]:
+            if os.environ.get(ALL):
+                importlib.import_module(module)
+            else:
+                pytest.importorskip(module, reason=f"needs the '{extra}' extra ({module} is not installed: "
+                                                   f"pip install 'adaptmpc[{extra}]')")
