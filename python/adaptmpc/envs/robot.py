@@ -22,16 +22,36 @@ without one is passive: refused), and the model may have no other degrees of
 freedom (a gripper's fingers: weld or remove them first). Two kinds of
 actuation are driven, as the model ships them:
 
-* ``"torque"``: motors (fixed gain, no bias); u is the joints' torques
-  (ctrl times the gear), limited by the control range (and force range).
+* ``"torque"``: motors (fixed gain 1, no bias); u is the joints' torques
+  (ctrl times the gear), limited by the control range times the gear and
+  by what MuJoCo lets through: the actuator's force range (times the
+  gear) and the joint's ``actuatorfrcrange``.
 * ``"position"``: position servos (fixed gain kp, affine bias
-  ``[0, -kp, -kv]``). The controller's u is each target's offset from the
+  ``[0, -kp, -kv]``, gear 1). The controller's u is each target's offset from the
   joint's current angle (the servo is sent q + u, clipped to its control
   range): kp u is then the torque the servo asks for before damping, so an
   action cost on u means what it means for torques (the task cost weighs
   it by kp^2), where a cost on the raw target angle would penalise standing
   anywhere but at zero. u is bounded by the offset at which the servo's
-  force saturates, force limit / kp (0.1 rad without a force limit).
+  force saturates, force limit / kp (the force range, within the joint's
+  ``actuatorfrcrange``; 0.1 rad without a force limit).
+
+An actuator whose u would mean something else is refused, naming it and
+the attribute: a motor whose gain (``gainprm``) is not 1 (it applies gain
+times gear times ctrl: put the factor in the gear), a position servo whose
+gear is not 1 (with gear g MuJoCo applies g kp (ctrl - g q)), a delayed one
+(``delay``), one whose joint adds gravity compensation to its force
+(``actuatorgravcomp``), and actuation the model's options disable.
+
+Every file the model reads (its MJCF, included files, sub-models named in
+``<asset><model file=...>``, meshes, textures, height fields, skins) is
+found as MuJoCo finds it and checked before MuJoCo reads any: a regular
+file of at most :data:`MAX_XML_BYTES` (XML) or :data:`MAX_ASSET_BYTES`
+bytes, at most :data:`MAX_MODEL_FILES` XML files; and the body tree,
+with ``<replicate>`` multiplied out and sub-models attached, at most
+:data:`MAX_BODIES` bodies, :data:`MAX_JOINTS` joints, :data:`MAX_GEOMS`
+geoms and :data:`MAX_ELEMENTS` elements. The fingerprint
+(:func:`robot_digest`) hashes those same files.
 
 A Menagerie robot is resolved by the ``mujoco-menagerie`` package (the
 ``robots`` extra): from ``MENAGERIE_ROOT`` when set (a folder laid out as a
@@ -47,9 +67,12 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import math
-from dataclasses import dataclass
+import os
+import stat
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, BinaryIO
+from xml.etree import ElementTree
 
 import numpy as np
 
@@ -92,6 +115,20 @@ MIN_U_BOUND = 1e-6
 RESERVED_NAMES = {"body": ("mount", "payload", "fixture"),
                   "site": ("ee_tip", "ee_axis", "ee_side", "cable_clip", "cable_anchor"),
                   "tendon": ("cable",)}
+# What a model may read and hold, checked before MuJoCo parses it (a FIFO
+# would block its reader for ever, a nested <replicate> multiplies a few
+# hundred bytes into millions of bodies): each XML file (the model's, an
+# included one, a sub-model) and each mesh, texture, height field or skin
+# file a regular file of at most these many bytes; at most MAX_MODEL_FILES
+# XML files; and the body tree, replicated and with its sub-models attached,
+# at most these many bodies, joints, geoms and elements. Each is far above
+# any robot arm's (Menagerie's UR5e: one XML file of 7 kB, meshes of at
+# most 5.3 MB, 7 bodies, 6 joints, 29 geoms).
+MAX_XML_BYTES = 64 * 2**20
+MAX_ASSET_BYTES = 256 * 2**20
+MAX_MODEL_FILES = 200
+MAX_BODIES, MAX_JOINTS, MAX_GEOMS, MAX_ELEMENTS = 1000, 1000, 10_000, 100_000
+MAX_DEPTH = 400  # elements nested in elements
 
 @dataclass(frozen=True)
 class RobotSpec:
@@ -254,24 +291,403 @@ def model_path(robot: RobotSpec) -> Path:
         path = path if path.is_absolute() else robot.folder / path
         if path.is_dir():
             raise robot.error("mjcf", f"{path} is a folder; give the model's MJCF file in it")
-        if not path.is_file():
+        if not path.exists():
             raise robot.error("mjcf", f"no such file {path}")
+        _check_file(robot, path, "the model file", MAX_XML_BYTES)
         return path
     return _menagerie_xml(robot)
 
 
 def robot_mjspec(robot: RobotSpec) -> mujoco.MjSpec:
     """The robot's model as an editable ``mujoco.MjSpec`` (its meshes found
-    relative to its file)."""
+    relative to its file), after :func:`_model_files` has checked every file
+    MuJoCo will read (before MuJoCo opens any) and the size of its body
+    tree."""
+    return _read_model(robot)[1]
+
+
+def _read_model(robot: RobotSpec) -> tuple[Path, mujoco.MjSpec, list[tuple[tuple[str, ...], tuple[Path, ...]]]]:
+    """The model's file, its parsed spec and, for each of the spec's meshes,
+    height fields, skins and textures (in that order, as the spec lists
+    them), the file names it gives and the files MuJoCo reads for them."""
     import mujoco
 
     path = model_path(robot)
+    files = _model_files(robot, path)
     try:
         spec: mujoco.MjSpec = mujoco.MjSpec.from_file(str(path))
-        return spec
     except ValueError as err:
         raise robot.error(robot.model_field, f"MuJoCo cannot read {path}: "
                           f"{_mujoco_message(err)}") from None
+    return path, spec, _spec_assets(robot, files, spec)
+
+
+# ---------------------------------------------------------------- the files a model reads
+
+def _file_kind(mode: int) -> str:
+    return ("a folder" if stat.S_ISDIR(mode) else "a FIFO" if stat.S_ISFIFO(mode) else
+            "a device" if stat.S_ISCHR(mode) or stat.S_ISBLK(mode) else "a socket" if stat.S_ISSOCK(mode)
+            else "not a regular file")
+
+
+def _check_file(robot: RobotSpec, path: Path, what: str, limit: int) -> bool:
+    """False when ``path`` does not exist (MuJoCo names a missing file
+    itself); True when it is a regular file (or a link to one) of at most
+    ``limit`` bytes; a :class:`RobotFileError` naming it for anything else,
+    before anything opens it (a FIFO would block MuJoCo for ever, a device
+    never ends)."""
+    try:
+        info = os.stat(path)
+    except FileNotFoundError:
+        return False
+    except OSError as err:
+        raise robot.error(robot.model_field, f"{what} {path} cannot be read ({err.strerror or err})") from None
+    if not stat.S_ISREG(info.st_mode):
+        raise robot.error(robot.model_field, f"{what} {path} is {_file_kind(info.st_mode)}: every file the model "
+                                             "reads must be a regular file")
+    if info.st_size > limit:
+        raise robot.error(robot.model_field, f"{what} {path} is {info.st_size} bytes; at most {limit} "
+                                             f"({limit // 2**20} MiB)")
+    return True
+
+
+def _open_checked(robot: RobotSpec, path: Path, what: str, limit: int) -> BinaryIO:
+    """``path`` open for reading, once it is known to be a regular file of
+    at most ``limit`` bytes (opened without blocking, so that a FIFO put
+    there since it was checked is refused, not waited on)."""
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+    except FileNotFoundError:
+        raise robot.error(robot.model_field, f"no such file {path} ({what})") from None
+    except OSError as err:
+        raise robot.error(robot.model_field, f"{what} {path} cannot be read ({err.strerror or err})") from None
+    try:
+        info = os.fstat(fd)
+        if not stat.S_ISREG(info.st_mode):
+            raise robot.error(robot.model_field, f"{what} {path} is {_file_kind(info.st_mode)}: every file the "
+                                                 "model reads must be a regular file")
+        if info.st_size > limit:
+            raise robot.error(robot.model_field, f"{what} {path} is {info.st_size} bytes; at most {limit} "
+                                                 f"({limit // 2**20} MiB)")
+        return os.fdopen(fd, "rb")
+    except BaseException:
+        os.close(fd)
+        raise
+
+
+def _read_file(robot: RobotSpec, path: Path, what: str, limit: int) -> bytes:
+    """The bytes of ``path``, a regular file of at most ``limit`` bytes."""
+    with _open_checked(robot, path, what, limit) as f:
+        data = f.read(limit + 1)
+    if len(data) > limit:
+        raise robot.error(robot.model_field, f"{what} {path} is more than {limit} bytes ({limit // 2**20} MiB)")
+    return data
+
+
+_ASSET_KINDS = ("mesh", "hfield", "skin", "texture")  # in the fingerprint's order
+_CUBE_FILES = ("fileright", "fileleft", "fileup", "filedown", "filefront", "fileback")
+
+
+@dataclass
+class _Node:
+    """An element of a model file with its includes in place; ``include``
+    is the folder of the included file it came from (None: the model
+    file's own)."""
+
+    tag: str
+    attrib: dict[str, str]
+    children: list[_Node]
+    include: Path | None
+    source: Path
+
+
+@dataclass
+class _Asset:
+    """A mesh, height field, skin or texture as MuJoCo's spec holds it: its
+    file names (a texture's file and its six cube files; '' where none),
+    the compiler's folder for its kind, and the files MuJoCo reads."""
+
+    kind: str
+    names: tuple[str, ...]
+    folder: str
+    paths: tuple[Path, ...]
+
+    def key(self) -> tuple[str, tuple[str, ...], str]:
+        return self.kind, tuple(os.path.normpath(n) if n else "" for n in self.names), self.folder
+
+
+@dataclass
+class _Context:
+    """A model file (the robot's MJCF or a sub-model it names in
+    ``<asset><model file=...>``): its own assets by kind, in the order
+    MuJoCo's spec lists them, the sub-models attached in its body tree (in
+    document order), and its body tree's size with them."""
+
+    path: Path
+    name: str
+    assets: dict[str, list[_Asset]]
+    late: list[_Asset]  # the skins of <deformable>: after the attached ones
+    attached: list[_Context] = field(default_factory=list)
+    counts: dict[str, int] = field(default_factory=dict)
+    ordered: bool = True  # False: an attach the order of whose assets is not known (in a <replicate>)
+
+    def sequence(self, kind: str) -> list[_Asset]:
+        """This model's assets of ``kind`` as a spec that attaches it lists them."""
+        out = list(self.assets[kind])
+        for sub in self.attached:
+            out += sub.sequence(kind)
+        return out + (self.late if kind == "skin" else [])
+
+    def every(self) -> list[_Context]:
+        out = [self]
+        for sub in self.attached:
+            out += sub.every()
+        return out
+
+
+_COUNTED = {"body": "bodies", "joint": "joints", "freejoint": "joints", "geom": "geoms"}
+_LIMITS = {"bodies": MAX_BODIES, "joints": MAX_JOINTS, "geoms": MAX_GEOMS, "elements": MAX_ELEMENTS}
+
+
+class _Walk:
+    """The files of one robot's model, read before MuJoCo reads any: the
+    XML files (the model's, those it includes, the sub-models it names),
+    each checked and parsed here, and the mesh, texture, height-field and
+    skin files they name, each found where MuJoCo 4.2 finds it: relative to
+    the folder of the model file (or sub-model) that declares it, under
+    that file's own compiler meshdir or texturedir (else assetdir), by its
+    base name with strippath; an asset of an included file that is not
+    there is looked for beside the included file, as MuJoCo does; an
+    include is looked for beside the model file, then beside the file that
+    includes it. What MuJoCo would resolve against the working folder (a
+    sub-model named in a file included from another folder), or what
+    builds bodies this walk cannot count (``flexcomp``), or
+    a URDF, is refused."""
+
+    def __init__(self, robot: RobotSpec) -> None:
+        self.robot = robot
+        self.xml_files = 0
+
+    def error(self, message: str) -> RobotFileError:
+        return self.robot.error(self.robot.model_field, message)
+
+    def parse(self, path: Path, what: str) -> ElementTree.Element:
+        self.xml_files += 1
+        if self.xml_files > MAX_MODEL_FILES:
+            raise self.error(f"the model reads more than {MAX_MODEL_FILES} XML files (with its includes and "
+                             f"sub-models; {path} is one too many)")
+        data = _read_file(self.robot, path, what, MAX_XML_BYTES)
+        if b"<!ENTITY" in data:  # expanded here, not by MuJoCo's parser: the two would read other models
+            raise self.error(f"{path} declares XML entities (<!ENTITY>); MuJoCo's parser does not expand them")
+        try:
+            return ElementTree.fromstring(data)
+        except ElementTree.ParseError as err:
+            raise self.error(f"{path} is not well-formed XML ({err})") from None
+
+    def context(self, path: Path, chain: tuple[Path, ...], name: str | None = None) -> _Context:
+        """The model file ``path`` (a sub-model when ``chain``, the files
+        that name it, is not empty), its includes and its sub-models."""
+        real = path.resolve()
+        if real in chain:
+            raise self.error(f"{path} names itself as a sub-model (through {', '.join(p.name for p in chain)})")
+        root = self.parse(path, "the sub-model" if chain else "the model file")
+        if root.tag.lower() != "mujoco":
+            raise self.error(f"{path} is not an MJCF model (its root element is <{root.tag}>; a URDF: convert it "
+                             "with MuJoCo first)")
+        folder = path.parent
+        nodes = self.expand(root, folder, None, (real,), path)
+        compiler: dict[str, str] = {}
+        for node in nodes:
+            if node.tag == "compiler":
+                compiler.update(node.attrib)
+        meshdir = compiler.get("meshdir", compiler.get("assetdir", ""))
+        texturedir = compiler.get("texturedir", compiler.get("assetdir", ""))
+        strip = compiler.get("strippath", "false") == "true"
+        ctx = _Context(path=path, name=name or root.get("model", "MuJoCo Model"),
+                       assets={k: [] for k in _ASSET_KINDS}, late=[])
+        models: dict[str, _Context] = {}
+        for section in nodes:
+            if section.tag == "asset":
+                for node in section.children:
+                    if node.tag == "model":
+                        sub = self.model(node, folder, chain + (real,))
+                        models[sub.name] = sub
+                    elif node.tag in _ASSET_KINDS:
+                        ctx.assets[node.tag].append(
+                            self.asset(node, folder, texturedir if node.tag == "texture" else meshdir, strip))
+            elif section.tag == "deformable":
+                ctx.late += [self.asset(node, folder, meshdir, strip) for node in section.children
+                             if node.tag == "skin"]
+        bodies = [node for node in nodes if node.tag == "worldbody"]
+        own = self.count(bodies, ctx, models, None)
+        ctx.attached = []  # counted again, with the self-attached copies
+        ctx.counts = self.count(bodies, ctx, models, own)
+        for what, limit in _LIMITS.items():
+            if ctx.counts.get(what, 0) > limit:
+                raise self.error(f"{path.name}: the body tree has {ctx.counts[what]} {what} once <replicate> and "
+                                 f"<attach> are expanded; at most {limit} (MAX_{what.upper()})")
+        return ctx
+
+    def expand(self, elem: ElementTree.Element, folder: Path, include: Path | None, chain: tuple[Path, ...],
+               source: Path, depth: int = 0) -> list[_Node]:
+        """``elem``'s children, each include replaced by the included file's
+        elements (looked for beside the model file, then beside the file
+        that includes it)."""
+        out: list[_Node] = []
+        if depth > MAX_DEPTH:
+            raise self.error(f"{source.name}: elements nested more than {MAX_DEPTH} deep")
+        for child in elem:
+            if child.tag.lower() != "include":
+                out.append(_Node(child.tag, dict(child.attrib),
+                                 self.expand(child, folder, include, chain, source, depth + 1), include, source))
+                continue
+            name = child.get("file")
+            if not name:
+                raise self.error(f"{source.name}: an <include> without a file")
+            target = Path(name)
+            if not target.is_absolute():
+                first = folder / target
+                target = first if os.path.exists(first) else (include or folder) / target
+            real = target.resolve()
+            if real in chain:
+                raise self.error(f"{source.name}: {target} includes itself")
+            if not _check_file(self.robot, target, "the included file", MAX_XML_BYTES):
+                raise self.error(f"{source.name}: no included file {name!r} (looked for {target})")
+            root = self.parse(target, "the included file")
+            out += self.expand(root, folder, target.parent, chain + (real,), target, depth)
+        return out
+
+    def model(self, node: _Node, folder: Path, chain: tuple[Path, ...]) -> _Context:
+        name = node.attrib.get("file", "")
+        if not name:
+            raise self.error(f"{node.source.name}: an <asset><model> without a file")
+        if node.include is not None and node.include.resolve() != folder.resolve():
+            raise self.error(f"{node.source.name}: the sub-model {name!r} is named in a file included from another "
+                             "folder, which MuJoCo looks up relative to the working folder; name it in "
+                             f"{chain[-1].name}")
+        target = Path(name) if Path(name).is_absolute() else folder / name
+        if not _check_file(self.robot, target, "the sub-model", MAX_XML_BYTES):
+            raise self.error(f"{node.source.name}: no sub-model file {name!r} (looked for {target})")
+        return self.context(target, chain, node.attrib.get("name"))
+
+    def asset(self, node: _Node, folder: Path, kind_dir: str, strip: bool) -> _Asset:
+        attrs = ("file", *_CUBE_FILES) if node.tag == "texture" else ("file",)
+        names, paths = [], []
+        for attr in attrs:
+            name = node.attrib.get(attr, "")
+            if name and node.include is not None and not Path(name).is_absolute() \
+                    and not os.path.exists(_asset_path(folder, kind_dir, name, False)):
+                name = str(node.include / name)  # MuJoCo's second place: beside the included file
+            names.append(name)
+            if name:
+                path = _asset_path(folder, kind_dir, name, strip)
+                _check_file(self.robot, path, f"the {node.tag} file", MAX_ASSET_BYTES)
+                paths.append(path)
+        return _Asset(node.tag, tuple(names), kind_dir, tuple(paths))
+
+    def count(self, nodes: list[_Node], ctx: _Context, models: dict[str, _Context],
+              own: dict[str, int] | None, times: int = 1) -> dict[str, int]:
+        """The bodies, joints, geoms and elements of the body tree under
+        ``nodes``, <replicate> multiplying and <attach> adding (a
+        sub-model's whole tree; a self-attach ``own``, the tree without
+        them); records ``ctx``'s attached sub-models, in order."""
+        total: dict[str, int] = {}
+
+        def add(counts: dict[str, int], n: int = 1) -> None:
+            for k, v in counts.items():
+                total[k] = total.get(k, 0) + n * v
+
+        for node in nodes:
+            add({"elements": 1})
+            if node.tag == "flexcomp":
+                raise self.error(f"{node.source.name}: <{node.tag}> builds bodies and joints no controller here "
+                                 "drives; the model may have no degrees of freedom beyond the arm's chain")
+            if node.tag in _COUNTED:
+                add({_COUNTED[node.tag]: 1})
+            if node.tag == "replicate":
+                try:
+                    value = float(node.attrib.get("count", "1"))
+                except ValueError:
+                    value = 1.0  # MuJoCo names the bad count
+                n = max(1, int(value)) if math.isfinite(value) and value < 2.0**62 else 2**62
+                add(self.count(node.children, ctx, models, own, times * n), n)
+                continue
+            if node.tag == "attach":
+                sub = models.get(node.attrib.get("model", "")) if "model" in node.attrib else None
+                if sub is not None:  # (a count beyond the limits is refused: the copies need not all be listed)
+                    ctx.attached += [sub] * min(times, MAX_ELEMENTS + 1)
+                    ctx.ordered = ctx.ordered and times == 1
+                    add(sub.counts)
+                elif "model" not in node.attrib and own is not None:
+                    add(own)
+                continue
+            add(self.count(node.children, ctx, models, own, times))
+            if any(total.get(k, 0) > limit for k, limit in _LIMITS.items()):
+                break  # refused by the caller: no need to count on
+        return total
+
+
+def _asset_path(folder: Path, kind_dir: str, name: str, strip: bool) -> Path:
+    """The file MuJoCo reads for an asset's file ``name``: its base name
+    with strippath; an absolute name as it is; else under the compiler's
+    folder for its kind (an absolute one as it is, else relative to the
+    model file's folder)."""
+    if strip:
+        name = name.replace("\\", "/").rsplit("/", 1)[-1]
+    if Path(name).is_absolute():
+        return Path(name)
+    base = Path(kind_dir) if Path(kind_dir).is_absolute() else folder / kind_dir
+    return base / name
+
+
+def _model_files(robot: RobotSpec, path: Path) -> _Context:
+    """Every file the model at ``path`` reads, checked (see :class:`_Walk`),
+    and the size of its body tree, before MuJoCo reads any."""
+    return _Walk(robot).context(path, ())
+
+
+def _spec_assets(robot: RobotSpec, files: _Context, spec: mujoco.MjSpec) \
+        -> list[tuple[tuple[str, ...], tuple[Path, ...]]]:
+    """For each mesh, height field, skin and texture of the parsed ``spec``
+    (in that order), its file names and the files MuJoCo reads for them:
+    those the walk found for it, the walk's assets matched to the spec's in
+    order (own first, then each attached sub-model's), or where the order
+    is not known by its names and folder, when that names one set of files.
+    A :class:`RobotFileError` names an asset the walk cannot place (so
+    that neither the checks nor the fingerprint can miss a file MuJoCo
+    reads)."""
+    out: list[tuple[tuple[str, ...], tuple[Path, ...]]] = []
+    every = [a for ctx in files.every() for kind in _ASSET_KINDS for a in ctx.assets[kind]]
+    every += [a for ctx in files.every() for a in ctx.late]
+    for kind, elements in zip(_ASSET_KINDS, (spec.meshes, spec.hfields, spec.skins, spec.textures)):
+        found = [_spec_asset(kind, e) for e in elements]
+        expected = files.sequence(kind)
+        ordered = all(ctx.ordered for ctx in files.every())
+        if ordered and [a.key() for a in expected] == [a.key() for a in found]:
+            out += [(a.names, e.paths) for a, e in zip(found, expected)]
+            continue
+        for a in found:
+            if not any(a.names):
+                out.append((a.names, ()))
+                continue
+            places = {e.paths for e in every if e.key() == a.key()}
+            if len(places) != 1:
+                named = ", ".join(n for n in a.names if n)
+                raise robot.error(robot.model_field, f"cannot tell which file MuJoCo reads for the {kind} "
+                                                     f"{named!r} ({'several' if places else 'none'} of the model's "
+                                                     "files match it)")
+            out.append((a.names, places.pop()))
+    return out
+
+
+def _spec_asset(kind: str, element: Any) -> _Asset:
+    """A spec's mesh, height field, skin or texture as an :class:`_Asset` (without its files)."""
+    names: tuple[str, ...] = (str(element.file),)
+    if kind == "texture":
+        cube = [str(c) for c in element.cubefiles]
+        names += tuple(cube) + ("",) * (6 - len(cube))
+    compiler = element.compiler
+    return _Asset(kind, names, str(compiler.texturedir if kind == "texture" else compiler.meshdir), ())
 
 
 def _mujoco_message(err: Exception) -> str:
@@ -384,6 +800,59 @@ def _actuation_of(m: mujoco.MjModel, a: int) -> str | None:
     return None
 
 
+def _torque_range(m: mujoco.MjModel, a: int, joint: int) -> tuple[float, float] | None:
+    """The range of torque actuator ``a`` can apply at ``joint`` (its
+    forcerange times its gear, within the joint's actuatorfrcrange), or
+    None when neither limits it."""
+    out = None
+    if m.actuator_forcelimited[a]:
+        g = float(m.actuator_gear[a, 0])
+        lo, hi = g * float(m.actuator_forcerange[a, 0]), g * float(m.actuator_forcerange[a, 1])
+        out = (min(lo, hi), max(lo, hi))
+    if m.jnt_actfrclimited[joint]:
+        lo, hi = float(m.jnt_actfrcrange[joint, 0]), float(m.jnt_actfrcrange[joint, 1])
+        out = (lo, hi) if out is None else (max(out[0], lo), min(out[1], hi))
+    return out
+
+
+def _check_actuators(robot: RobotSpec, m: mujoco.MjModel, chain: list[int], acts: list[int], kind: str) -> None:
+    """Refuses an actuator whose u would not be what the module docstring
+    says (naming it and the attribute): a motor's u is the torque ctrl times
+    gear only with gain 1; a position servo's u is a joint-angle offset only
+    with gear 1 (with gear g MuJoCo applies g kp (ctrl - g q)); a delayed
+    actuator applies u later; a joint's actuatorgravcomp adds gravity
+    compensation to u; and actuators the model's options disable apply
+    nothing."""
+    import mujoco
+
+    def name(a: int) -> str:
+        return m.actuator(a).name or f"#{a}"
+
+    if int(m.opt.disableflags) & int(mujoco.mjtDisableBit.mjDSBL_ACTUATION):
+        raise robot.error("actuation", "the model's options disable actuation (option/flag actuation=\"disable\"): "
+                                       "the actuators apply nothing")
+    for a, j in zip(acts, chain):
+        group = int(m.actuator_group[a])
+        if 0 <= group < 31 and int(m.opt.disableactuator) & (1 << group):
+            raise robot.error("actuation", f"{name(a)}: its group {group} is disabled by the model's options "
+                                           "(option actuatorgroupdisable): it applies nothing")
+        if float(m.actuator_delay[a]) > 0:
+            raise robot.error("actuation", f"{name(a)}: delay {float(m.actuator_delay[a]):g} s: MuJoCo applies "
+                                           "its control that much later, not at the step u is given")
+        if m.jnt_actgravcomp[j]:
+            raise robot.error("actuation", f"{m.joint(j).name}: actuatorgravcomp adds gravity compensation to "
+                                           f"{name(a)}'s force, so u would not be the torque applied")
+        gain, gear = float(m.actuator_gainprm[a, 0]), float(m.actuator_gear[a, 0])
+        if kind == "torque" and gain != 1.0:
+            raise robot.error("actuation", f"{name(a)}: gainprm {gain:g}: MuJoCo applies gain times gear times ctrl, "
+                                           "and u is the torque ctrl times gear, so a motor's gain must be 1 (put "
+                                           "the factor in gear)")
+        if kind == "position" and gear != 1.0:
+            raise robot.error("actuation", f"{name(a)}: gear {gear:g}: with gear g a position servo applies "
+                                           "g kp (ctrl - g q), so u would not be the offset of its target from the "
+                                           "joint angle; give it gear 1 (and the stiffness in kp)")
+
+
 def _anchor(m: mujoco.MjModel, joint: int) -> np.ndarray:
     """The world position of ``joint``'s anchor at the model's reference pose."""
     import mujoco
@@ -420,21 +889,27 @@ def inspect_robot(robot: RobotSpec) -> RobotInfo:
     several; no actuators; actuators that are neither motors nor position
     servos, or of two kinds, or not the kind the file says; a control rate
     that is not a whole number of physics steps, or more than
-    :data:`MAX_SUBSTEPS` of them; unnamed joints on the chain; an actuator
-    with gear 0 or whose u limits do not reach :data:`MIN_U_BOUND` on both
-    sides of 0; a workspace beyond the reach; and what
-    :func:`_check_model` refuses (the physics step, NaN or inf, reserved
-    names)."""
+    :data:`MAX_SUBSTEPS` of them; unnamed joints on the chain; a slide joint
+    without a range; an actuator whose u would mean something else than the
+    module docstring says (:func:`_check_actuators`), with gear 0 or whose u
+    limits do not reach :data:`MIN_U_BOUND` on both sides of 0; a workspace
+    beyond the reach, or none given where the default one lies beyond 2 m;
+    what :func:`_check_model` refuses (the physics step, NaN or inf,
+    reserved names); and, before MuJoCo reads the model, a file or body
+    tree beyond the limits (:func:`_model_files`)."""
     import mujoco
 
-    path = model_path(robot)
-    spec = robot_mjspec(robot)
+    path, spec, assets = _read_model(robot)
     try:
         m = spec.compile()
     except ValueError as err:
         raise robot.error(robot.model_field, f"MuJoCo cannot compile {path}: "
                           f"{_mujoco_message(err)}") from None
     _check_model(robot, m, path)
+    for what, count in (("bodies", m.nbody - 1), ("joints", m.njnt), ("geoms", m.ngeom)):
+        if count > _LIMITS[what]:
+            raise robot.error(robot.model_field, f"{path.name}: {count} {what}; at most {_LIMITS[what]} "
+                                                 f"(MAX_{what.upper()})")
     names = [m.site(i).name for i in range(m.nsite)]
     if robot.site not in names:
         raise robot.error("site", f"no site {robot.site!r} in {path.name}; its sites: {', '.join(names) or 'none'}")
@@ -452,6 +927,12 @@ def inspect_robot(robot: RobotSpec) -> RobotInfo:
     if unnamed:
         raise robot.error("joints", f"the chain to {robot.site!r} has joints without a name ({', '.join(unnamed)}); "
                                     "name them in the model (the records and the state layout go by name)")
+    sliding = [n for j, n in zip(chain, chain_names)
+               if int(m.jnt_type[j]) == int(mujoco.mjtJoint.mjJNT_SLIDE) and not m.jnt_limited[j]]
+    if sliding:
+        raise robot.error("joints", f"{', '.join(sliding)}: a slide joint without a range moves the site without "
+                                    "bound, so the robot has no reach to place the fixture in; give "
+                                    f"{'it a range' if len(sliding) == 1 else 'them ranges'} (range=\"lo hi\", m)")
     if robot.joints is not None and tuple(robot.joints) != tuple(chain_names):
         unknown = [j for j in robot.joints if j not in [m.joint(i).name for i in range(m.njnt)]]
         off = [j for j in robot.joints if j not in chain_names]
@@ -499,6 +980,7 @@ def inspect_robot(robot: RobotSpec) -> RobotInfo:
     kind = str(found.pop())
     if robot.actuation is not None and robot.actuation != kind:
         raise robot.error("actuation", f"the file says {robot.actuation!r}, the model ships {kind} actuators")
+    _check_actuators(robot, m, chain, acts, kind)
     dt = float(m.opt.timestep)
     steps = 1.0 / (robot.control_rate * dt)
     if abs(steps - round(steps)) > 1e-6 * steps or round(steps) < 1:
@@ -511,9 +993,11 @@ def inspect_robot(robot: RobotSpec) -> RobotInfo:
     ranges = [(float(m.jnt_range[j, 0]), float(m.jnt_range[j, 1])) if m.jnt_limited[j] else None for j in chain]
     ctrl = [(float(m.actuator_ctrlrange[a, 0]), float(m.actuator_ctrlrange[a, 1])) if m.actuator_ctrllimited[a]
             else (-math.inf, math.inf) for a in acts]
-    force = [float(min(-m.actuator_forcerange[a, 0], m.actuator_forcerange[a, 1])) if m.actuator_forcelimited[a]
-             else None for a in acts]
     gear = [float(m.actuator_gear[a, 0]) for a in acts]
+    # The torque each actuator can apply at its joint: its force range times
+    # its gear, within the joint's actuatorfrcrange (MuJoCo clips both).
+    torque_range = [_torque_range(m, a, j) for a, j in zip(acts, chain)]
+    force = [None if r is None else min(-r[0], r[1]) for r in torque_range]
     if not all(math.isfinite(v) for c in ctrl for v in c):
         raise robot.error("actuation", "every actuator needs a finite control range (ctrlrange): the planner's "
                                        "actions are bounded")
@@ -521,9 +1005,11 @@ def inspect_robot(robot: RobotSpec) -> RobotInfo:
     zero_gear = [n for n, g in zip(label, gear) if g == 0]
     if zero_gear:
         raise robot.error("actuation", f"{', '.join(zero_gear)}: gear 0, the actuator moves nothing")
-    if kind == "torque":  # u is the torque: ctrl times the gear
-        lower = [min(g * c[0], g * c[1]) for g, c in zip(gear, ctrl)]
-        upper = [max(g * c[0], g * c[1]) for g, c in zip(gear, ctrl)]
+    if kind == "torque":  # u is the torque: ctrl times the gear, within what the actuator and joint pass
+        lower = [max(min(g * c[0], g * c[1]), -math.inf if r is None else r[0])
+                 for g, c, r in zip(gear, ctrl, torque_range)]
+        upper = [min(max(g * c[0], g * c[1]), math.inf if r is None else r[1])
+                 for g, c, r in zip(gear, ctrl, torque_range)]
     else:  # u is the target's offset from q, up to where the servo's force saturates
         upper = [(f if f is not None else math.nan) / float(m.actuator_gainprm[a, 0]) for f, a in zip(force, acts)]
         upper = [u if math.isfinite(u) else SERVO_OFFSET for u in upper]
@@ -531,7 +1017,7 @@ def inspect_robot(robot: RobotSpec) -> RobotInfo:
     stuck = [f"{n} [{lo:.3g}, {hi:.3g}]" for n, lo, hi in zip(label, lower, upper)
              if not (lo <= -MIN_U_BOUND and hi >= MIN_U_BOUND)]
     if stuck:
-        what = "ctrlrange times gear" if kind == "torque" else "the force limit over kp"
+        what = "ctrlrange times gear, within the force ranges" if kind == "torque" else "the force limit over kp"
         raise robot.error("actuation", f"u's limits ({what}) must reach at least {MIN_U_BOUND:g} either side of 0: "
                                        f"u = 0 (no action) inside, with room to move the joint both ways; got "
                                        f"{', '.join(stuck)}")
@@ -541,6 +1027,12 @@ def inspect_robot(robot: RobotSpec) -> RobotInfo:
         home = tuple(float(m.key_qpos[0, a]) for a in qpos)
     anchor = _anchor(m, chain[0])
     reach = _reach(m, qpos, ranges, site, chain[0])
+    default = (float(anchor[0]) + 0.5 * reach, float(anchor[1]), float(anchor[2]) - 0.2)
+    if robot.workspace is None and max(abs(v) for v in default) > 2.0:
+        raise robot.error("workspace", f"none given, and the default (half the reach, {reach:.3f} m, in front of the "
+                                       "first joint and 0.2 m below it) is at ({:.3f}, {:.3f}, {:.3f}), more than 2 m "
+                                       "from the origin, where no task may be; give workspace = [x, y, z] within "
+                                       "2 m".format(*default))
     if robot.workspace is not None:
         far = math.dist(robot.workspace[:2], (float(anchor[0]), float(anchor[1])))
         if far > reach:
@@ -555,36 +1047,49 @@ def inspect_robot(robot: RobotSpec) -> RobotInfo:
         kp=tuple(float(m.actuator_gainprm[a, 0]) for a in acts) if kind == "position" else None,
         kv=tuple(float(-m.actuator_biasprm[a, 2]) for a in acts) if kind == "position" else None,
         ctrl_lower=tuple(c[0] for c in ctrl), ctrl_upper=tuple(c[1] for c in ctrl), gear=tuple(gear), home=home,
-        workspace=robot.workspace or (float(anchor[0]) + 0.5 * reach, float(anchor[1]), float(anchor[2]) - 0.2),
+        workspace=robot.workspace or default,
         spec=robot,
         timestep=dt, substeps=int(round(steps)), control_rate=robot.control_rate,
         gravity=(float(m.opt.gravity[0]), float(m.opt.gravity[1]), float(m.opt.gravity[2])),
-        reach=reach, site=robot.site, digest=robot_digest(robot, path, spec),
+        reach=reach, site=robot.site, digest=_digest(robot, spec, assets),
     )
 
 
 def robot_digest(robot: RobotSpec, path: Path | None = None, spec: mujoco.MjSpec | None = None) -> str:
     """A short fingerprint of the robot: the file's fields (not where it
-    lies), the model as MuJoCo reads it (its MJCF with any includes) and the
-    bytes of the mesh, texture, height-field and skin files it names, so
-    that records of two robots, or of one robot's two versions, never mix.
-    ``path`` and ``spec`` (the model's file and its parsed spec, when the
-    caller has them) spare reading the model again."""
-    path = model_path(robot) if path is None else path
-    spec = robot_mjspec(robot) if spec is None else spec
+    lies), the model as MuJoCo reads it (its MJCF with any includes and
+    attached sub-models) and the bytes of the mesh, texture (and cube
+    texture), height-field and skin files MuJoCo reads for it (each found
+    as MuJoCo finds it: a sub-model's under its own folder and meshdir),
+    so that records of two robots, or of one robot's two versions, never
+    mix. ``path`` and ``spec`` (the model's file and its parsed spec, when
+    the caller has them) spare parsing the model again."""
+    if path is None or spec is None:
+        path, spec, assets = _read_model(robot)
+    else:
+        assets = _spec_assets(robot, _model_files(robot, path), spec)
+    return _digest(robot, spec, assets)
+
+
+def _digest(robot: RobotSpec, spec: mujoco.MjSpec, assets: list[tuple[tuple[str, ...], tuple[Path, ...]]]) -> str:
     h = hashlib.sha256()
     fields = {k: v for k, v in dataclasses.asdict(robot).items() if k not in ("folder", "source", "mjcf")}
     h.update(repr(sorted(fields.items())).encode() + b"\0")
     h.update(spec.to_xml().encode() + b"\0")
-    meshdir = path.parent / (spec.compiler.meshdir or "")
-    texturedir = path.parent / (spec.compiler.texturedir or "")
-    assets = [(meshdir, a.file) for a in (*spec.meshes, *spec.hfields, *spec.skins)]
-    assets += [(texturedir, t.file) for t in spec.textures]
-    for folder, name in assets:
-        if name:
-            f = Path(name) if Path(name).is_absolute() else folder / name
-            h.update(name.encode() + b"\0" + hashlib.sha256(f.read_bytes()).digest())
+    for names, paths in assets:
+        for name, file in zip([n for n in names if n], paths):
+            h.update(name.encode() + b"\0" + _file_sha256(robot, file))
     return h.hexdigest()[:16]
+
+
+def _file_sha256(robot: RobotSpec, path: Path) -> bytes:
+    """The SHA-256 of an asset file, read in pieces (a regular file of at
+    most :data:`MAX_ASSET_BYTES`, opened without blocking)."""
+    h = hashlib.sha256()
+    with _open_checked(robot, path, "the asset file", MAX_ASSET_BYTES) as f:
+        while chunk := f.read(2**20):
+            h.update(chunk)
+    return h.digest()
 
 
 def _limits(values: tuple[float, ...], lower: tuple[float, ...]) -> str:

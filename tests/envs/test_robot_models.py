@@ -1,0 +1,355 @@
+"""Robot models a hostile probe built, each refused (or read) as the robot
+module documents: actuators whose u would mean something else than the
+docs say, checked by the torque MuJoCo applies; the fingerprint of a model
+that attaches a sub-model with its own meshdir (the files MuJoCo reads, not
+a decoy beside the main file); a FIFO among the model's files (in a
+subprocess, so that a regression fails instead of hanging); a body tree a
+few hundred bytes long that replicates into a billion bodies; and an
+unlimited slide joint, whose reach no task could use."""
+
+from __future__ import annotations
+
+import os
+import struct
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from adaptmpc.envs.robot import (MAX_ASSET_BYTES, MAX_BODIES, RobotFileError, inspect_robot, load_robot,
+                                 robot_digest, robot_mjspec)
+
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples" / "robots"
+
+# The shipped robots' fingerprints: the keys of their shipped priors
+# (adaptmpc/priors/shipped/robots/<fingerprint>), which must not move.
+SHIPPED_FINGERPRINTS = {"ur5e.toml": "8b42ec852b8fbcaa"}
+
+# A two-joint planar arm (as tests/test_robot.py builds them); joints and
+# actuators are filled in per test.
+_ARM = """
+<mujoco>
+  <compiler angle="radian"/>
+  <option timestep="0.01"{option}/>
+  <worldbody>
+    <body name="base">
+      <body name="link1" pos="0 0 0.1">
+        {joint1}
+        <geom type="capsule" fromto="0 0 0 0.3 0 0" size="0.02" mass="1"/>
+        <body name="link2" pos="0.3 0 0">
+          {joint2}
+          <geom type="capsule" fromto="0 0 0 0.25 0 0" size="0.02" mass="0.5"/>
+          <site name="tool" pos="0.25 0 0"/>
+        </body>
+      </body>
+      {branch}
+    </body>
+  </worldbody>
+  <actuator>{actuators}</actuator>
+</mujoco>
+"""
+_J1 = '<joint name="j1" axis="0 1 0" range="-2 2"/>'
+_J2 = '<joint name="j2" axis="0 1 0"/>'
+_MOTORS = '<motor name="m1" joint="j1" ctrlrange="-20 20" gear="2"/><motor name="m2" joint="j2" ctrlrange="-5 5"/>'
+
+
+def _arm(**parts):
+    values = {"option": "", "joint1": _J1, "joint2": _J2, "branch": "", "actuators": _MOTORS, **parts}
+    return _ARM.format(**values)
+
+
+def _robot_file(folder, mjcf, *, model="arm.xml", site="tool", fields=""):
+    folder.mkdir(parents=True, exist_ok=True)
+    if mjcf is not None:
+        (folder / model).write_text(mjcf)
+    path = folder / "arm.toml"
+    path.write_text(f'name = "arm"\nmjcf = "{model}"\nsite = "{site}"\ncontrol_rate = 20.0\n'
+                    f"{textwrap.dedent(fields)}")
+    return path
+
+
+def _check_cli(path, timeout=60):
+    """``adaptmpc robot check path`` in a subprocess that may not hang:
+    its exit code, its standard error and how long it took."""
+    start = time.monotonic()
+    try:
+        done = subprocess.run([sys.executable, "-m", "adaptmpc", "robot", "check", str(path)], capture_output=True,
+                              text=True, timeout=timeout)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"'adaptmpc robot check {path}' did not finish in {timeout} s")
+    return done.returncode, done.stderr, time.monotonic() - start
+
+
+def _stl(path, size=0.05):
+    """A binary STL tetrahedron of edge ``size``."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    v = [(0, 0, 0), (size, 0, 0), (0, size, 0), (0, 0, size)]
+    faces = [(0, 2, 1), (0, 1, 3), (0, 3, 2), (1, 2, 3)]
+    data = b"\0" * 80 + struct.pack("<I", len(faces))
+    for f in faces:
+        data += struct.pack("<3f", 0, 0, 0) + b"".join(struct.pack("<3f", *v[i]) for i in f) + b"\0\0"
+    path.write_bytes(data)
+
+
+# ---------------------------------------------------------------- 1. what u means
+
+def _applied(model, q, ctrl):
+    """The torque MuJoCo's actuators apply at the joints (qvel 0: no damping)."""
+    import mujoco
+
+    d = mujoco.MjData(model)
+    d.qpos[:] = q
+    d.ctrl[:] = ctrl
+    mujoco.mj_forward(model, d)
+    return d.qfrc_actuator.copy()
+
+
+def _documented_ctrl(info, q, u):
+    """What the docs say the actuators are sent for u: a motor u over its
+    gear; a position servo the target q + u (within its control range)."""
+    if info.actuation == "torque":
+        return u / np.array(info.gear)
+    return np.clip(q + u, info.ctrl_lower, info.ctrl_upper)
+
+
+def _documented_torque(info, u):
+    """The torque u stands for: u itself (motors), kp u (position servos)."""
+    return u if info.actuation == "torque" else np.array(info.kp) * u
+
+
+@pytest.mark.parametrize("actuators, joint2, bound", [
+    # motors: u is the torque, ctrl times the gear (a negative gear too)
+    (_MOTORS, _J2, (40.0, 5.0)),
+    ('<motor joint="j1" ctrlrange="-20 20" gear="-1.5"/><general joint="j2" ctrlrange="-5 5" gear="3"/>', _J2,
+     (30.0, 15.0)),
+    # ... within the actuator's force range (times its gear) and the joint's actuatorfrcrange
+    ('<motor joint="j1" ctrlrange="-20 20" gear="2" forcerange="-3 4"/><motor joint="j2" ctrlrange="-5 5"/>',
+     '<joint name="j2" axis="0 1 0" actuatorfrcrange="-2 2.5"/>', (6.0, 2.0)),
+    # position servos: u is the target's offset from q, kp u the torque asked for
+    ('<position joint="j1" kp="300" kv="30" ctrlrange="-2 2"/><position joint="j2" kp="100" ctrlrange="-3 3" '
+     'forcerange="-7 7"/>', _J2, (0.1, 0.07)),
+    ('<general joint="j1" gainprm="300" biastype="affine" biasprm="0 -300 -10" ctrlrange="-2 2"/>'
+     '<position joint="j2" kp="100" ctrlrange="-3 3"/>', '<joint name="j2" axis="0 1 0" actuatorfrcrange="-5 5"/>',
+     (0.1, 0.05)),
+], ids=["motors", "motor-gears", "motor-force-ranges", "servos", "servo-force-ranges"])
+def test_every_accepted_actuator_applies_the_u_the_docs_say(tmp_path, actuators, joint2, bound):
+    info = inspect_robot(load_robot(_robot_file(tmp_path, _arm(actuators=actuators, joint2=joint2))))
+    limits = np.minimum(-np.array(info.u_lower), np.array(info.u_upper))  # the env's bound on u
+    np.testing.assert_allclose(limits, bound, rtol=1e-12)
+    model = robot_mjspec(info.spec).compile()
+    rng = np.random.default_rng(0)
+    for k in range(40):
+        u = limits * (rng.uniform(-1, 1, 2) if k > 2 else (-1, 0, 1)[k])
+        q = rng.uniform(-1, 1, 2)
+        torque = _applied(model, q, _documented_ctrl(info, q, u))
+        np.testing.assert_allclose(torque[list(info.joint_dof)], _documented_torque(info, u), rtol=1e-9,
+                                   atol=1e-12, err_msg=f"u = {u} at q = {q}")
+
+
+@pytest.mark.parametrize("actuator, attribute, applied", [
+    # the probe's: a motor's gain (it moves nothing, or 25 times u), a servo's gear (the other way, three times)
+    ('<general name="m1" joint="j1" gainprm="0" ctrlrange="-10 10"/>', "gainprm 0", 0.0),
+    ('<general name="m1" joint="j1" gainprm="25" ctrlrange="-10 10"/>', "gainprm 25", 1.25),
+    ('<position name="m1" joint="j1" kp="100" gear="-1" ctrlrange="-1 1"/>', "gear -1", -5.0),
+    ('<position name="m1" joint="j1" kp="100" gear="3" ctrlrange="-1 1"/>', "gear 3", 15.0),
+    # a delayed control, and a joint that adds gravity compensation to the actuator's force
+    ('<motor name="m1" joint="j1" ctrlrange="-10 10" delay="0.02" nsample="4"/>', "delay 0.02", 0.0),
+])
+def test_an_actuator_whose_u_means_something_else_is_refused_naming_it(tmp_path, actuator, attribute, applied):
+    import mujoco
+
+    other = ('<position name="m2" joint="j2" kp="100" ctrlrange="-3 3"/>' if "position" in actuator else
+             '<motor name="m2" joint="j2" ctrlrange="-5 5"/>')
+    mjcf = _arm(actuators=actuator + other)
+    # What MuJoCo applies for u = 0.05 sent as the docs say (ctrl = u / gear for a motor, the target q + u
+    # for a servo, at q = 0), against what u stands for (0.05 N m; kp u = 5 N m).
+    model = mujoco.MjModel.from_xml_string(mjcf)
+    servo = "position" in actuator
+    gear = 1.0 if servo else float(model.actuator_gear[0, 0])
+    torque = _applied(model, [0.0, 0.0], [0.05 / gear, 0.0])[0]
+    assert torque == pytest.approx(applied, abs=1e-12)
+    assert torque != pytest.approx(100 * 0.05 if servo else 0.05)
+    with pytest.raises(RobotFileError, match=rf"m1: {attribute}") as err:
+        inspect_robot(load_robot(_robot_file(tmp_path, mjcf)))
+    assert err.value.field == "actuation"
+
+
+@pytest.mark.parametrize("parts, message", [
+    ({"joint1": '<joint name="j1" axis="0 1 0" range="-2 2" actuatorgravcomp="true"/>'}, "j1: actuatorgravcomp"),
+    ({"option": ' actuatorgroupdisable="2"', "actuators": _MOTORS.replace('gear="2"', 'gear="2" group="2"')},
+     "m1: its group 2 is disabled"),
+    ({"option": '><flag actuation="disable"/></option><option'}, "disable actuation"),
+])
+def test_actuation_the_model_switches_off_or_adds_to_is_refused(tmp_path, parts, message):
+    with pytest.raises(RobotFileError, match=message) as err:
+        inspect_robot(load_robot(_robot_file(tmp_path, _arm(**parts))))
+    assert err.value.field == "actuation"
+
+
+def test_the_shipped_robots_keep_their_fingerprints():
+    """Their shipped priors are found by these fingerprints; the servos'
+    u bounds are as before (force limit over kp)."""
+    found = {path.name: inspect_robot(load_robot(path)) for path in sorted(EXAMPLES.glob("*.toml"))}
+    assert {name: info.digest for name, info in found.items()} == SHIPPED_FINGERPRINTS
+    assert found["ur5e.toml"].u_upper == pytest.approx((0.075,) * 3 + (0.056,) * 3)
+    assert robot_digest(load_robot(EXAMPLES / "ur5e.toml")) == SHIPPED_FINGERPRINTS["ur5e.toml"]
+
+
+# ---------------------------------------------------------------- 2. the fingerprint of attached sub-models
+
+_MAIN = """
+<mujoco>
+  <compiler angle="radian" meshdir="meshes"/>
+  <option timestep="0.01"/>
+  <asset><model name="arm" file="models/sub.xml"/></asset>
+  <worldbody><body name="stand"><attach model="arm" body="base" prefix="a_"/></body></worldbody>
+</mujoco>
+"""
+_SUB = _arm(joint2='<joint name="j2" axis="0 1 0"/><geom type="mesh" mesh="link" mass="0.1"/>').replace(
+    '<compiler angle="radian"/>', '<compiler angle="radian" meshdir="parts"/><asset><mesh name="link" '
+                                  'file="link.stl"/></asset>')
+
+
+def test_the_fingerprint_hashes_the_mesh_an_attached_sub_model_reads(tmp_path):
+    """models/sub.xml reads models/parts/link.stl (its own folder and
+    meshdir); meshes/link.stl beside the main file (its meshdir) is a decoy
+    MuJoCo never reads."""
+    path = _robot_file(tmp_path, _MAIN, model="main.xml", site="a_tool")
+    (tmp_path / "models").mkdir()
+    (tmp_path / "models" / "sub.xml").write_text(_SUB)
+    real = tmp_path / "models" / "parts" / "link.stl"
+    _stl(real)
+    info = inspect_robot(load_robot(path))
+    assert info.joints == ("a_j1", "a_j2")
+    first = info.digest
+    assert robot_digest(load_robot(path)) == first
+    decoy = tmp_path / "meshes" / "link.stl"
+    _stl(decoy, size=0.2)
+    assert inspect_robot(load_robot(path)).digest == first
+    _stl(decoy, size=0.3)
+    assert robot_digest(load_robot(path)) == first
+    _stl(real, size=0.06)  # the mesh MuJoCo reads: another robot
+    assert inspect_robot(load_robot(path)).digest != first
+    real.unlink()  # and without it, MuJoCo's own message names it, whatever lies beside the main file
+    with pytest.raises(RobotFileError, match="link.stl"):
+        inspect_robot(load_robot(path))
+
+
+def test_the_fingerprint_hashes_a_cube_textures_files(tmp_path):
+    from PIL import Image
+
+    mjcf = _arm().replace('<compiler angle="radian"/>', '<compiler angle="radian" texturedir="tex"/><asset>'
+                          '<texture name="sky" type="cube" fileright="r.png" fileleft="r.png" fileup="u.png" '
+                          'filedown="u.png" filefront="u.png" fileback="u.png"/></asset>')
+    (tmp_path / "tex").mkdir()
+    Image.new("RGB", (4, 4), (10, 20, 30)).save(tmp_path / "tex" / "r.png")
+    Image.new("RGB", (4, 4), (40, 50, 60)).save(tmp_path / "tex" / "u.png")
+    path = _robot_file(tmp_path, mjcf)
+    first = inspect_robot(load_robot(path)).digest
+    Image.new("RGB", (4, 4), (41, 50, 60)).save(tmp_path / "tex" / "u.png")
+    assert inspect_robot(load_robot(path)).digest != first
+
+
+# ---------------------------------------------------------------- 3. files that are not regular files
+
+def _fifo_models(tmp_path):
+    """Models each reading one FIFO: a mesh, an included file, a sub-model,
+    a texture, the MJCF itself."""
+    mesh = _arm().replace('<compiler angle="radian"/>', '<compiler angle="radian"/><asset><mesh name="x" '
+                          'file="fifo.stl"/></asset>')
+    include = _arm().replace('<compiler angle="radian"/>', '<compiler angle="radian"/><include file="fifo.xml"/>')
+    sub = _arm().replace('<compiler angle="radian"/>', '<compiler angle="radian"/><asset><model name="s" '
+                         'file="fifo.xml"/></asset>')
+    texture = _arm().replace('<compiler angle="radian"/>', '<compiler angle="radian"/><asset><texture name="t" '
+                             'type="2d" file="fifo.png"/></asset>')
+    return {"mesh": (mesh, "fifo.stl"), "include": (include, "fifo.xml"), "sub-model": (sub, "fifo.xml"),
+            "texture": (texture, "fifo.png"), "mjcf": (None, "arm.xml")}
+
+
+@pytest.mark.parametrize("case", ["mesh", "include", "sub-model", "texture", "mjcf"])
+def test_a_fifo_among_the_models_files_is_refused_not_read(tmp_path, case):
+    mjcf, fifo = _fifo_models(tmp_path)[case]
+    path = _robot_file(tmp_path, mjcf)
+    os.mkfifo(tmp_path / fifo)
+    code, err, _ = _check_cli(path)
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert f"{tmp_path / fifo} is a FIFO" in err and "must be a regular file" in err and "Traceback" not in err
+
+
+def test_a_model_file_beyond_the_size_limit_is_refused_before_it_is_read(tmp_path):
+    mjcf = _arm().replace('<compiler angle="radian"/>', '<compiler angle="radian"/><asset><mesh name="x" '
+                          'file="huge.stl"/></asset>')
+    path = _robot_file(tmp_path, mjcf)
+    with open(tmp_path / "huge.stl", "wb") as f:  # sparse: nothing is written
+        f.truncate(MAX_ASSET_BYTES + 1)
+    with pytest.raises(RobotFileError, match=rf"huge.stl is {MAX_ASSET_BYTES + 1} bytes; at most {MAX_ASSET_BYTES}"):
+        inspect_robot(load_robot(path))
+
+
+@pytest.mark.parametrize("text, message", [
+    ('<!DOCTYPE m [<!ENTITY e "x">]>' + _arm(), "declares XML entities"),
+    ('<robot name="r"><link name="a"/></robot>', "not an MJCF model"),
+    (_arm(branch='<flexcomp name="cloth" type="grid" count="30 30 1" spacing="0.01 0.01 0.01" dim="2"/>'),
+     "<flexcomp> builds bodies"),
+    (_arm().replace("<compiler", '<include file="arm.xml"/><compiler'), "includes itself"),
+])
+def test_what_the_walk_cannot_read_as_mujoco_does_is_refused(tmp_path, text, message):
+    with pytest.raises(RobotFileError, match=message) as err:
+        inspect_robot(load_robot(_robot_file(tmp_path, text)))
+    assert err.value.field == "mjcf"
+
+
+# ---------------------------------------------------------------- 4. the size of the body tree
+
+# The probe's 843 bytes: four nested replicates of 1000 (10^12 bodies once expanded).
+_REPLICATED = _arm(branch='<replicate count="1000" offset="0 0 0.01"><replicate count="1000" offset="0.01 0 0">'
+                          '<replicate count="1000" offset="0 0.01 0"><replicate count="1000" offset="0.001 0 0">'
+                          '<body><geom size="0.001"/></body>'
+                          '</replicate></replicate></replicate></replicate>')
+
+
+def test_a_nested_replicate_is_refused_at_once_naming_the_limit(tmp_path):
+    assert len(_REPLICATED.encode()) < 1000
+    code, err, took = _check_cli(_robot_file(tmp_path, _REPLICATED), timeout=90)
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert f"the body tree has {10 ** 12 + 3} bodies" in err and f"at most {MAX_BODIES} (MAX_BODIES)" in err
+    assert took < 60
+
+
+def test_sub_models_count_towards_the_limit_and_a_model_within_it_is_read(tmp_path):
+    # 200 static bodies of 10 geoms each, in a sub-model attached five times: 1000 + 3 bodies.
+    many = '<replicate count="200" offset="0 0 0.01"><body>' + '<geom size="0.001"/>' * 10 + '</body></replicate>'
+    sub = f'<mujoco model="rack"><worldbody><body name="rack">{many}</body></worldbody></mujoco>'
+    (tmp_path / "rack.xml").write_text(sub)
+    attach = "".join(f'<attach model="rack" body="rack" prefix="r{i}_"/>' for i in range(5))
+    mjcf = _arm(branch=attach).replace('<compiler angle="radian"/>', '<compiler angle="radian"/><asset><model '
+                                       'name="rack" file="rack.xml"/></asset>')
+    with pytest.raises(RobotFileError, match=rf"the body tree has 1008 bodies .*at most {MAX_BODIES}"):
+        inspect_robot(load_robot(_robot_file(tmp_path, mjcf)))
+    start = time.monotonic()
+    info = inspect_robot(load_robot(_robot_file(tmp_path, mjcf.replace(attach, attach[:attach.rindex("<attach")]))))
+    assert info.joints == ("j1", "j2") and time.monotonic() - start < 30  # the reach check's 2048 poses included
+
+
+# ---------------------------------------------------------------- 5. joints without a bounded reach
+
+def test_an_unlimited_slide_joint_is_refused_naming_it(tmp_path):
+    slide = '<joint name="j1" type="slide" axis="1 0 0"/>'
+    with pytest.raises(RobotFileError, match="j1: a slide joint without a range") as err:
+        inspect_robot(load_robot(_robot_file(tmp_path, _arm(joint1=slide))))
+    assert err.value.field == "joints"
+    info = inspect_robot(load_robot(_robot_file(tmp_path, _arm(joint1=slide.replace("/>", ' range="-0.2 0.2"/>')))))
+    assert info.joint_ranges[0] == (-0.2, 0.2)
+
+
+def test_a_robot_whose_default_workspace_no_task_could_use_is_refused(tmp_path):
+    long = _arm().replace("0.3 0 0", "4 0 0").replace("0.25 0 0", "4 0 0")  # two 4 m links
+    with pytest.raises(RobotFileError, match=r"the default \(half the reach, 8\.\d+ m, .*more than 2 m") as err:
+        inspect_robot(load_robot(_robot_file(tmp_path, long)))
+    assert err.value.field == "workspace"
+    info = inspect_robot(load_robot(_robot_file(tmp_path, long, fields="workspace = [1.5, 0.0, -0.2]\n")))
+    assert info.workspace == (1.5, 0.0, -0.2)
