@@ -15,8 +15,11 @@ CPP_SOURCES := $(shell find cpp -name '*.cpp' -o -name '*.hpp') CMakeLists.txt $
 demo: setup
 	$(PY) -m adaptmpc demo
 
+# The whole suite (a missing extra is an error here, not a skip: tests/extras.py),
+# then the Python twin tests again under each other variant of the core.
 test: setup cpp-tests typecheck docs
-	$(PY) -m pytest
+	ADAPTMPC_TEST_ALL=1 $(PY) -m pytest
+	$(MAKE) --no-print-directory test-variants
 
 # The documentation site (mkdocs.yml; docs/ and the API reference from the
 # docstrings) into build/site, every warning an error.
@@ -65,7 +68,21 @@ priors-ur5e: setup
 	    $(TRAIN) || exit 1; \
 	done
 
-setup: $(STAMPS)/build
+# The core's variants in the editable build: native (what the package loads
+# by default) and, on x86-64, the portable wheel's baseline and those of its
+# wider ones this CPU runs, x86-64-v3 (AVX2, FMA) and x86-64-v4 (AVX-512);
+# elsewhere the portable generic one. ADAPTMPC_CORE picks one (make
+# test-variants runs the twin tests under each).
+has = grep -qw $(1) /proc/cpuinfo
+VARIANTS := $(shell if [ "$$(uname -m)" = x86_64 ]; then v='native;x86_64'; \
+  if $(call has,avx2) && $(call has,fma); then v="$$v;x86_64_v3"; \
+    if $(call has,avx512f) && $(call has,avx512bw) && $(call has,avx512dq) && $(call has,avx512vl) \
+      && $(call has,avx512cd); then v="$$v;x86_64_v4"; fi; fi; echo "$$v"; \
+  else echo 'native;generic'; fi)
+EDITABLE := --no-build-isolation -C 'cmake.define.ADAPTMPC_VARIANTS=$(VARIANTS)'
+BUILD := $(STAMPS)/build-$(subst ;,+,$(VARIANTS))
+
+setup: $(BUILD)
 
 # System packages: only what is missing is installed (needs root or sudo):
 # the compiler, Eigen, Python's headers and venv, and Mesa's EGL for
@@ -84,18 +101,20 @@ $(STAMPS)/system:
 	fi
 	@mkdir -p $(STAMPS) && touch $@
 
+
 # The virtual environment with the build tools and every runtime and test
 # dependency (torch is pinned in pyproject.toml to the CPU wheel 2.13.0).
 $(STAMPS)/deps: $(STAMPS)/system pyproject.toml
 	[ -x $(PY) ] || $(PYTHON) -m venv $(VENV)
 	$(PIP) install -q --upgrade pip
 	$(PIP) install -q scikit-build-core pybind11 cmake ninja
-	$(PIP) install -q --no-build-isolation -e '.[all,test,docs]'
+	$(PIP) install -q $(EDITABLE) -e '.[all,test,docs]'
 	@mkdir -p $(STAMPS) && touch $@
 
 # The extension, rebuilt incrementally (build/) when a C++ source changes.
-$(STAMPS)/build: $(STAMPS)/deps $(CPP_SOURCES)
-	$(PIP) install -q --no-build-isolation --no-deps -e .
+# (its stamp names the variants: another list builds again)
+$(BUILD): $(STAMPS)/deps $(CPP_SOURCES)
+	$(PIP) install -q $(EDITABLE) --no-deps -e .
 	@touch $@
 
 # The C++ tests (allocation-free calls, the solvers against their formulas,
@@ -111,6 +130,18 @@ define cpp_tests_in
 	$(CMAKE) --build $(1) --target $(CPP_TESTS) > /dev/null
 	@for t in $(CPP_TESTS); do $(3) ./$(1)/$$t | tail -n 1 || exit 1; done
 endef
+
+# The Python twin tests (tests/core: every core routine against its NumPy
+# twin) under each variant of the core but native, which the whole suite ran.
+TWIN_TESTS := tests/core
+.PHONY: test-variants
+test-variants: setup
+	@for v in $$(echo '$(VARIANTS)' | tr ';' ' '); do \
+	  [ "$$v" = native ] && continue; \
+	  echo "Python twin tests, the $$v build of the core (ADAPTMPC_CORE=$$v):"; \
+	  ADAPTMPC_CORE=$$v $(PY) -c "from adaptmpc import _core; assert _core.build_info()['variant'] == '$$v'" || exit 1; \
+	  ADAPTMPC_CORE=$$v ADAPTMPC_TEST_ALL=1 $(PY) -m pytest -q -p no:cacheprovider $(TWIN_TESTS) || exit 1; \
+	done
 
 .PHONY: cpp-tests test-arm wheel
 cpp-tests: $(STAMPS)/deps
