@@ -12,6 +12,7 @@ from adaptmpc import _reference as ref
 from adaptmpc.core import box_qp
 
 from problems import random_spd
+from tolerances import assert_twin, solve_tol
 
 
 def random_box(rng, n):
@@ -29,7 +30,7 @@ def test_matches_reference(n, seed):
     x0 = rng.normal(size=n)
     got = box_qp(H, g, lo, hi, x0)
     x, status, free, _ = ref.box_qp(H, g, lo, hi, x0)
-    np.testing.assert_allclose(got.x, x, rtol=1e-10, atol=1e-12)
+    assert_twin(got.x, x, solve_tol(H), err_msg="x")  # the free block of H is solved against
     assert got.status == status
     np.testing.assert_array_equal(got.free, free)
 

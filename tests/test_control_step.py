@@ -31,6 +31,8 @@ from adaptmpc.priors.base import niw_from_linearization
 from adaptmpc.priors.serialization import SHIPPED
 
 from problems import stable_dynamics
+from tolerances import (assert_twin, chain_bound, network_bound, points_rows_bound, rollout_bound, shift_bound,
+                        solve_tol)
 
 
 @pytest.fixture(scope="module")
@@ -51,12 +53,16 @@ def test_the_cores_network_equals_the_torch_module(arch: str) -> None:
     args = contexts(prior, rng, 12)
     f, J = prior.linearize_along(*args)
     f_t, J_t = prior.torch_linearize_along(*args)
-    np.testing.assert_allclose(f, f_t, rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(J, J_t, rtol=1e-10, atol=1e-12)
+    # each context to its forward error bound through the network's layers (tests/tolerances.py)
+    bounds = [network_bound(prior.module, np.concatenate([a[t] for a in (args if prior.module.context else args[2:])]))
+              for t in range(12)]
+    df, dJ = np.stack([b[0] for b in bounds]), np.stack([b[1] for b in bounds])
+    assert_twin(f, f_t, atol=df, err_msg="f")
+    assert_twin(J, J_t, atol=dJ, err_msg="J")
     # each row is the single context's linearisation
     f1, J1 = prior.linearize(PriorContext(x=args[2][4], u=args[3][4], x_prev=args[0][4], u_prev=args[1][4]))
-    np.testing.assert_allclose(f1, f[4], rtol=1e-14, atol=1e-14)
-    np.testing.assert_allclose(J1, J[4], rtol=1e-12, atol=1e-14)
+    assert_twin(f1, f[4], atol=df[4], err_msg="f of one context")
+    assert_twin(J1, J[4], atol=dJ[4], err_msg="J of one context")
 
 
 class Generic:
@@ -148,10 +154,11 @@ def test_the_chain_kinematics_equal_mujocos_with_slides_references_branches_and_
         d.qpos[qpos] = q
         mujoco.mj_kinematics(m, d)
         mujoco.mj_comPos(m, d)
-        np.testing.assert_allclose(P[t], d.site_xpos[sites].ravel(), atol=1e-12)
+        dP, dJ = chain_bound(m, Q[t])
+        assert_twin(P[t], d.site_xpos[sites].ravel(), atol=dP, err_msg="points")
         for k, s in enumerate(sites):
             mujoco.mj_jacSite(m, d, jac, None, s)
-            np.testing.assert_allclose(J[t, 3 * k:3 * k + 3], jac[:, dofs], atol=1e-12)
+            assert_twin(J[t, 3 * k:3 * k + 3], jac[:, dofs], atol=dJ, err_msg="J")
 
 
 def test_the_arms_batch_kinematics_equal_mujocos_per_configuration() -> None:
@@ -162,8 +169,9 @@ def test_the_arms_batch_kinematics_equal_mujocos_per_configuration() -> None:
         P, J = kin.batch(Q)
         for t, q in enumerate(Q):
             p, Jq = kin(q)
-            np.testing.assert_allclose(P[t], p, atol=1e-12)
-            np.testing.assert_allclose(J[t], Jq, atol=1e-12)
+            dP, dJ = chain_bound(kin.model, q)
+            assert_twin(P[t], p, atol=dP, err_msg="points")
+            assert_twin(J[t], Jq, atol=dJ, err_msg="J")
 
 
 def test_a_ball_joint_on_the_way_leaves_the_kinematics_to_mujoco() -> None:
@@ -216,19 +224,21 @@ def test_the_plan_helpers_equal_their_twins() -> None:
     T, dx, du = 9, 23, 7
     F, f = stable_dynamics(rng, T, dx, du)
     x0, U = rng.normal(size=dx), rng.normal(size=(T, du))
-    np.testing.assert_allclose(rollout(x0, F, f, U), ref.rollout(x0, F, f, U), rtol=1e-12, atol=1e-13)
-    np.testing.assert_allclose(rollout(x0, F[0], f[0], U), ref.rollout(x0, F[0], f[0], U), rtol=1e-12, atol=1e-13)
+    assert_twin(rollout(x0, F, f, U), ref.rollout(x0, F, f, U), atol=rollout_bound(x0, F, f, U), err_msg="X")
+    assert_twin(rollout(x0, F[0], f[0], U), ref.rollout(x0, F[0], f[0], U), atol=rollout_bound(x0, F[0], f[0], U),
+                err_msg="X of one model")
     assert rollout(x0, 1e300 * F, f, U) is None and ref.rollout(x0, 1e300 * F, f, U) is None
     X = ref.rollout(x0, F, f, U)[:T]
     fk, J = rng.normal(size=(T, dx)), rng.normal(size=(T, dx, dx + du))
-    for got, want in zip(shift_along(F[0], f[0], fk, J, X, U), ref.shift_along(F[0], f[0], fk, J, X, U)):
-        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12)
+    for got, want, bound in zip(shift_along(F[0], f[0], fk, J, X, U), ref.shift_along(F[0], f[0], fk, J, X, U),
+                                shift_bound(F[0], f[0], fk, J, X, U)):
+        assert_twin(got, want, atol=bound, err_msg="shift_along")
     layout = (0, 2, 2, 4, 7, 3)  # q 0:2, dq 2:4, 3 point coordinates at 4:7 and their velocities at 7:10
     Qn, P, Jp = rng.normal(size=(T, 2)), rng.normal(size=(T, 3)), rng.normal(size=(T, 3, 2))
     F10, f10 = stable_dynamics(rng, T, 10, 3)
     got, want = points_rows(layout, F10, f10, Qn, P, Jp), ref.points_rows(layout, F10, f10, Qn, P, Jp)
-    for g, w in zip(got, want):
-        np.testing.assert_allclose(g, w, rtol=1e-12, atol=1e-13)
+    for g, w, bound in zip(got, want, points_rows_bound(layout, F10, f10, Qn, P, Jp)):
+        assert_twin(g, w, atol=bound, err_msg="points_rows")
     for bad in [(0, 2, 2, 4, 9, 3), (0, 2, 2, 4, 4, 3), (0, 2, 2, 0, 7, 3), (0, 3, 2, 2, 7, 3), (-1, 2, 2, 4, 7, 3),
                 (1, 2, 2**31 - 1, 4, 7, 3)]:
         with pytest.raises(ValueError, match="layout"):
@@ -305,7 +315,7 @@ def test_the_exploration_draw_is_the_cholesky_solve() -> None:
     A = rng.normal(size=(7, 7))
     Quu, z = A @ A.T + 0.1 * np.eye(7), rng.normal(size=7)
     L = np.linalg.cholesky(Quu)
-    np.testing.assert_allclose(exploration_draw(Quu, z, 0.3), np.sqrt(0.3) * np.linalg.solve(L.T, z), rtol=1e-12)
+    assert_twin(exploration_draw(Quu, z, 0.3), np.sqrt(0.3) * np.linalg.solve(L.T, z), solve_tol(Quu), err_msg="draw")
     # its covariance is scale Quu^{-1}
     Z = rng.normal(size=(20000, 7))
     draws = np.array([exploration_draw(Quu, zk, 0.3) for zk in Z])

@@ -11,6 +11,8 @@ from hypothesis import strategies as st
 from adaptmpc import _reference as ref
 from adaptmpc.core import EndEffectorCost
 
+from tolerances import GAMMA, assert_twin, cost_bounds
+
 DX, DU = 12, 3
 POINTS = [2, 6]
 
@@ -43,16 +45,18 @@ def test_matches_reference(seed, spread, with_q):
     cost, twin = make(rng, with_q)
     x = rng.normal(size=DX) * spread
     u = rng.normal(size=DU)
-    assert cost.stage(x, u) == pytest.approx(twin.stage(x, u), rel=1e-12, abs=1e-14)
-    assert cost.terminal(x) == pytest.approx(twin.terminal(x), rel=1e-12, abs=1e-14)
+    value, grad, hess = cost_bounds(twin, x, u)  # forward error bounds from the cost's conditioning
+    tw = twin.terminal_weight
+    assert_twin(cost.stage(x, u), twin.stage(x, u), atol=value, err_msg="stage")
+    assert_twin(cost.terminal(x), twin.terminal(x), atol=tw * value + GAMMA * abs(twin.terminal(x)), err_msg="terminal")
     g, H = cost.expand(x, u)
     g2, H2 = twin.expand(x, u)
-    np.testing.assert_allclose(g, g2, rtol=1e-11, atol=1e-13)
-    np.testing.assert_allclose(H, H2, rtol=1e-11, atol=1e-11)
+    assert_twin(g, g2, atol=grad, err_msg="gradient")
+    assert_twin(H, H2, atol=hess, err_msg="Hessian")
     gt, Ht = cost.terminal_expand(x)
     gt2, Ht2 = twin.terminal_expand(x)
-    np.testing.assert_allclose(gt, gt2, rtol=1e-11, atol=1e-13)
-    np.testing.assert_allclose(Ht, Ht2, rtol=1e-11, atol=1e-11)
+    assert_twin(gt, gt2, atol=tw * grad[:DX] + GAMMA * np.abs(gt2), err_msg="terminal gradient")
+    assert_twin(Ht, Ht2, atol=tw * hess[:DX, :DX] + GAMMA * np.abs(Ht2), err_msg="terminal Hessian")
 
 
 @pytest.mark.parametrize("spread", [0.003, 0.05, 0.3])

@@ -14,6 +14,7 @@ from adaptmpc import _reference as ref
 from adaptmpc.core import ILQR, EndEffectorCost, ILQRStatus, lqr_backward
 
 from problems import stable_dynamics
+from tolerances import assert_twin, cost_sharpness, solve_tol
 
 
 def problem(rng, T=8, dx=9, du=3, limit=None, drift=0.05):
@@ -53,12 +54,11 @@ def test_matches_reference(seed, limit, gamma, T):
     want = ref.ilqr(x0, F, f, twin, U0, gamma=gamma, max_iter=15, **bounds)
     assert int(got.status) == want.status
     assert got.iterations == want.iterations
-    np.testing.assert_allclose(got.costs, want.costs, rtol=1e-9)
-    np.testing.assert_allclose(got.u, want.u, rtol=1e-7, atol=1e-9)
-    np.testing.assert_allclose(got.x, want.x, rtol=1e-7, atol=1e-9)
-    np.testing.assert_allclose(got.K, want.K, rtol=1e-6, atol=1e-8)
-    np.testing.assert_allclose(got.k, want.k, rtol=1e-6, atol=1e-9)
-    np.testing.assert_allclose(got.Quu, want.Quu, rtol=1e-8, atol=1e-10)
+    # every iteration solves against its Quu_t at the cost's derivatives along a nominal it computed
+    tol = solve_tol(want.Quu, steps=T * (want.iterations + 1)) * cost_sharpness(twin, want.x)
+    for name in ("costs", "u", "x", "K", "Quu"):
+        assert_twin(getattr(got, name), getattr(want, name), tol, err_msg=name)
+    assert_twin(got.k, want.k, tol, scale=float(np.abs(want.u).max()), err_msg="k")  # to the controls' size
 
 
 @pytest.mark.parametrize("gamma", [1.0, 0.95])

@@ -15,6 +15,7 @@ from adaptmpc.core import REG_FACTOR, REG_MIN, NotPositiveDefiniteError, lqr_bac
 
 from problems import random_lqr
 from threads import run_in_threads
+from tolerances import assert_twin, lqr_tolerances
 
 
 @given(
@@ -31,16 +32,19 @@ def test_matches_reference(T, dx, du, gamma, reg, seed):
     sol = lqr_backward(F, f, C, c, gamma=gamma, reg=reg)
     K, k, Quu, Vxx, Vx, used = ref.lqr_backward(F, f, C, c, gamma, reg)
     assert sol.reg == used == reg
-    for got, want in [(sol.K, K), (sol.k, k), (sol.Quu, Quu), (sol.Vxx, Vxx), (sol.Vx, Vx)]:
-        np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-9 * max(1.0, np.abs(want).max()))
+    tol, sizes = lqr_tolerances(F, f, C, c, gamma, reg, (K, k, Quu, Vxx, Vx))  # from the problem's conditioning
+    for name, got, want in [("K", sol.K, K), ("k", sol.k, k), ("Quu", sol.Quu, Quu), ("Vxx", sol.Vxx, Vxx),
+                            ("Vx", sol.Vx, Vx)]:
+        assert_twin(got, want, tol, scale=sizes[name], err_msg=name)
 
 
 def test_paper_sizes_match_reference(rng):
     F, f, C, c = random_lqr(rng, 15, 32, 7)
     sol = lqr_backward(F, f, C, c, gamma=0.95)
     K, k, Quu, Vxx, Vx, _ = ref.lqr_backward(F, f, C, c, 0.95)
-    np.testing.assert_allclose(sol.K, K, rtol=1e-10, atol=1e-12)
-    np.testing.assert_allclose(sol.Vxx, Vxx, rtol=1e-10, atol=1e-10)
+    tol, _ = lqr_tolerances(F, f, C, c, 0.95, 0.0, (K, k, Quu, Vxx, Vx))
+    assert_twin(sol.K, K, tol, err_msg="K")
+    assert_twin(sol.Vxx, Vxx, tol, err_msg="Vxx")
     np.testing.assert_array_equal(sol.Vxx, np.swapaxes(sol.Vxx, 1, 2))
 
 

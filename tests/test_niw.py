@@ -22,6 +22,8 @@ from adaptmpc.core import (
 )
 
 from problems import random_spd
+from tolerances import (C, EPS, assert_twin, conditioning_tolerances, estimator_twin_step, forgetting_tol,
+                        niw_map_bound)
 
 
 @given(dim=st.integers(2, 12), steps=st.integers(1, 30), seed=st.integers(0, 2**32 - 1))
@@ -31,13 +33,16 @@ def test_online_moments_match_reference(dim, steps, seed):
     mean, S = rng.normal(size=dim), random_spd(rng, dim)
     est.reset(mean, S + np.outer(mean, mean))
     twin.reset(mean, S + np.outer(mean, mean))
+    peak = float(np.abs(mean).max())  # the moments are convex combinations: no entry's terms exceed these
     for _ in range(steps):
         p, beta = rng.normal(size=dim), rng.uniform(0, 1)
         est.update(p, beta)
         twin.update(p, beta)
-    np.testing.assert_allclose(est.mean, twin.mean, rtol=1e-12, atol=1e-14)
-    np.testing.assert_allclose(est.cov, twin.cov, rtol=1e-10, atol=1e-12)
-    np.testing.assert_allclose(est.second_moment, twin.second_moment, rtol=1e-12, atol=1e-14)
+        peak = max(peak, float(np.abs(p).max()))
+    tol, D_peak = C * EPS * (steps + 1), max(peak**2, float(np.abs(S + np.outer(mean, mean)).max()))
+    assert_twin(est.mean, twin.mean, tol, scale=peak, err_msg="mean")
+    assert_twin(est.cov, twin.cov, tol, scale=D_peak + peak**2, err_msg="cov")  # D - mu mu^T cancels
+    assert_twin(est.second_moment, twin.second_moment, tol, scale=D_peak, err_msg="D")
 
 
 def test_forgetting_one_over_t_gives_the_batch_moments(rng):
@@ -64,8 +69,9 @@ def test_niw_map_matches_reference(dim, N, m, n0, seed):
     args = (rng.normal(size=dim), random_spd(rng, dim), N, random_spd(rng, dim), rng.normal(size=dim), m, n0)
     mu, Sigma = niw_map(*args)
     mu2, Sigma2 = ref.niw_map(*args)
-    np.testing.assert_allclose(mu, mu2, rtol=1e-12, atol=1e-14)
-    np.testing.assert_allclose(Sigma, Sigma2, rtol=1e-12, atol=1e-14)
+    d_mu, d_Sigma = niw_map_bound(*args)  # sums, no solve: each entry to its terms' size
+    assert_twin(mu, mu2, atol=d_mu, err_msg="mu")
+    assert_twin(Sigma, Sigma2, atol=d_Sigma, err_msg="Sigma")
     np.testing.assert_array_equal(Sigma, Sigma.T)
 
 
@@ -114,8 +120,9 @@ def test_conditioning_matches_reference(dim, seed, ridge):
     mu, Sigma = rng.normal(size=dim), random_spd(rng, dim)
     got = condition_gaussian(mu, Sigma, n_in, ridge)
     want = ref.condition_gaussian(mu, Sigma, n_in, ridge)
-    for g, w in zip(got, want):
-        np.testing.assert_allclose(g, w, rtol=1e-9, atol=1e-11)
+    tol, sizes = conditioning_tolerances(mu, Sigma, n_in, ridge, want[0])
+    for name, g, w, size in zip(("Fxu", "fc", "cov"), got, want, sizes):
+        assert_twin(g, w, tol, scale=size, err_msg=name)
     np.testing.assert_array_equal(got.cov, got.cov.T)
 
 
@@ -173,7 +180,7 @@ def test_forgetting_matches_reference(rng):
     mu_hat, S_hat, mu0, Phi, xu, x = forgetting_case(rng, 0.05)
     got = adapt_forgetting(mu_hat, S_hat, mu0, Phi, 2.0, xu, x)
     want = ref.adapt_forgetting(mu_hat, S_hat, mu0, Phi, 2.0, xu, x)
-    np.testing.assert_allclose(got, want, rtol=1e-9)
+    assert_twin(tuple(got), want, atol=forgetting_tol(mu_hat, S_hat, mu0, Phi, 2.0, xu, x, ForgettingOptions()))
 
 
 def test_forgetting_moves_the_documented_way_as_the_prior_gets_worse(rng):
@@ -252,18 +259,21 @@ def test_estimator_steps_match_the_twin(dx, du, seed, eta0, beta_init, order):
     twin.reset(mean, cov)
     d = 2 * dx + du
     first = est.posterior(*prior_params(rng, d))
+    carried = 0.0  # tolerances from the steps' conditioning (tests/tolerances.py), not a fixed rtol
     for t in range(12):
         Phi, mu0, m, n0 = prior_params(rng, d)
         got = est.step(P[t], Phi, mu0, m, n0)
-        want = twin.step(P[t], Phi, mu0, m, n0)
-        for g, w in zip(got.dynamics, want):
-            np.testing.assert_allclose(g, w, rtol=1e-8, atol=1e-10)
-        np.testing.assert_allclose(got.forgetting, twin.last, rtol=1e-8, atol=1e-12)
+        want, tol, carried = estimator_twin_step(twin, t + 1, carried, P[t], Phi, mu0, m, n0)
+        for name, g, w, size in zip(("Fxu", "fc", "cov"), got.dynamics, want, tol.scales):
+            assert_twin(g, w, tol.rtol, scale=size, err_msg=f"step {t}: {name}")
+        assert_twin(tuple(got.forgetting), twin.last, atol=tol.forgetting, err_msg=f"step {t}: forgetting")
         assert got.fell_back == twin.fell_back
         assert (est.beta, est.N) == (got.forgetting.beta, got.forgetting.N)
-    # beta agrees to rounding (rtol 1e-8 above), and the moments with it
-    np.testing.assert_allclose(est.mean, twin.moments.mean, rtol=1e-8, atol=1e-10)
-    np.testing.assert_allclose(est.cov, twin.moments.cov, rtol=1e-8, atol=1e-10)
+    # beta agrees to rounding (above), and the moments with it
+    peak = float(np.abs(np.vstack([mean, P[:12]])).max())
+    assert_twin(est.mean, twin.moments.mean, C * EPS * 12 + carried, scale=peak, err_msg="mean")
+    assert_twin(est.cov, twin.moments.cov, C * EPS * 12 + carried, scale=float(np.abs(cov).max()) + 2 * peak**2,
+                err_msg="cov")
     assert np.isnan(first.forgetting.rho) and first.forgetting.beta == beta_init
 
 
