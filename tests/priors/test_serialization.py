@@ -268,6 +268,7 @@ def _rewrite_weights(path: Path, change) -> None:
     (lambda a: a.update({"extra": np.zeros(3)}), "an unknown array 'extra'"),
     (lambda a: a.update({"in_std": a["in_std"].astype(np.float32)}), "in_std of float32"),
     (lambda a: a["l2.bias"].__setitem__(0, np.nan), "l2.bias not finite"),
+    (lambda a: a["in_std"].__setitem__(3, 0.0), "in_std not positive"),
     (lambda a: a["gain"].__setitem__((0, 0), 1.0), "gain is not the integration"),
     (lambda a: a["residual_cov"].__setitem__((0, 0), 2.0), "residual_cov differs from the manifest's"),
     (lambda a: a.update({"pos_index": a["vel_index"].copy()}), "cannot be built"),

@@ -403,6 +403,8 @@ def _check_arrays(arrays: Mapping[str, np.ndarray], meta: Mapping[str, Any], pat
             wrong.append(f"{name} of {a.dtype} {tuple(a.shape)} (expected {dtype} {shape})")
         elif dtype == "float64" and not np.isfinite(a).all():
             wrong.append(f"{name} not finite")
+        elif name in ("in_std", "acc_std") and not (a > 0).all():
+            wrong.append(f"{name} not positive")
     if not wrong and "residual_cov" in meta \
             and not np.array_equal(arrays["residual_cov"], np.asarray(meta["residual_cov"], dtype=np.float64)):
         wrong.append("residual_cov differs from the manifest's")
