@@ -342,13 +342,19 @@ def _check_file(robot: RobotSpec, path: Path, what: str, limit: int) -> bool:
         return False
     except OSError as err:
         raise robot.error(robot.model_field, f"{what} {path} cannot be read ({err.strerror or err})") from None
+    _check_regular(robot, path, what, limit, info)
+    return True
+
+
+def _check_regular(robot: RobotSpec, path: Path, what: str, limit: int, info: os.stat_result) -> None:
+    """Refuses (naming ``path``) a file, by its ``stat``, that is not a
+    regular file of at most ``limit`` bytes."""
     if not stat.S_ISREG(info.st_mode):
         raise robot.error(robot.model_field, f"{what} {path} is {_file_kind(info.st_mode)}: every file the model "
                                              "reads must be a regular file")
     if info.st_size > limit:
         raise robot.error(robot.model_field, f"{what} {path} is {info.st_size} bytes; at most {limit} "
                                              f"({limit // 2**20} MiB)")
-    return True
 
 
 def _open_checked(robot: RobotSpec, path: Path, what: str, limit: int) -> BinaryIO:
@@ -362,13 +368,7 @@ def _open_checked(robot: RobotSpec, path: Path, what: str, limit: int) -> Binary
     except OSError as err:
         raise robot.error(robot.model_field, f"{what} {path} cannot be read ({err.strerror or err})") from None
     try:
-        info = os.fstat(fd)
-        if not stat.S_ISREG(info.st_mode):
-            raise robot.error(robot.model_field, f"{what} {path} is {_file_kind(info.st_mode)}: every file the "
-                                                 "model reads must be a regular file")
-        if info.st_size > limit:
-            raise robot.error(robot.model_field, f"{what} {path} is {info.st_size} bytes; at most {limit} "
-                                                 f"({limit // 2**20} MiB)")
+        _check_regular(robot, path, what, limit, os.fstat(fd))
         return os.fdopen(fd, "rb")
     except BaseException:
         os.close(fd)
