@@ -1,4 +1,4 @@
-# Stubs of the private C++ extension. tests/test_api.py checks that every name
+# Stubs of the private C++ extension. tests/package/test_api.py checks that every name
 # and parameter here matches the compiled module, so the two cannot drift.
 from collections.abc import Sequence
 

@@ -12,6 +12,10 @@ to about ten, horizons up to ten.
 
 from __future__ import annotations
 
+from extras import requires
+
+requires("test", "sim", "learn")
+
 import math
 
 import mujoco
@@ -412,7 +416,7 @@ def test_ilqr_solve_and_solve_step(T, points, extra, du, limit, gamma, log_kappa
 
 def random_network(rng: np.random.Generator, npos: int, du: int, context: bool, activation: str,
                    hidden: tuple[int, int], decoupled: bool, substeps: int) -> DynamicsNet:
-    """A network of random weights and normalisation (as tests/test_networks.py's random_net), of random sizes."""
+    """A network of random weights and normalisation (as tests/networks.py's random_net), of random sizes."""
     pos = list(rng.permutation(2 * npos))
     torch.manual_seed(int(rng.integers(2**31)))
     net = DynamicsNet(2 * npos, du, context, [int(i) for i in pos[:npos]], [int(i) for i in pos[npos:]],

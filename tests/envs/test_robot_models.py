@@ -1,5 +1,5 @@
-"""Robot models a hostile probe built, each refused (or read) as the robot
-module documents: actuators whose u would mean something else than the
+"""Robot models (adaptmpc.envs.robot) that the robot module refuses or
+reads as it documents: actuators whose u would mean something else than the
 docs say, checked by the torque MuJoCo applies; the fingerprint of a model
 that attaches a sub-model with its own meshdir (the files MuJoCo reads, not
 a decoy beside the main file); a FIFO among the model's files (in a
@@ -8,6 +8,10 @@ few hundred bytes long that replicates into a billion bodies; and an
 unlimited slide joint, whose reach no task could use."""
 
 from __future__ import annotations
+
+from extras import requires
+
+requires("sim", "robots")
 
 import os
 import struct
@@ -29,7 +33,7 @@ EXAMPLES = Path(__file__).resolve().parents[2] / "examples" / "robots"
 # (adaptmpc/priors/shipped/robots/<fingerprint>), which must not move.
 SHIPPED_FINGERPRINTS = {"ur5e.toml": "8b42ec852b8fbcaa"}
 
-# A two-joint planar arm (as tests/test_robot.py builds them); joints and
+# A two-joint planar arm (as test_robot.py builds them); joints and
 # actuators are filled in per test.
 _ARM = """
 <mujoco>
@@ -305,7 +309,7 @@ def test_what_the_walk_cannot_read_as_mujoco_does_is_refused(tmp_path, text, mes
 
 # ---------------------------------------------------------------- 4. the size of the body tree
 
-# The probe's 843 bytes: four nested replicates of 1000 (10^12 bodies once expanded).
+# 843 bytes: four nested replicates of 1000 (10^12 bodies once expanded).
 _REPLICATED = _arm(branch='<replicate count="1000" offset="0 0 0.01"><replicate count="1000" offset="0.01 0 0">'
                           '<replicate count="1000" offset="0 0.01 0"><replicate count="1000" offset="0.001 0 0">'
                           '<body><geom size="0.001"/></body>'

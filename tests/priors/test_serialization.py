@@ -2,9 +2,15 @@
 code. The weights are read from safetensors into the package's own network;
 TorchScript is written beside them for use elsewhere and never read, except
 an earlier version's file that ships with the package or that the caller
-trusts."""
+trusts. A saved network loads as the same function; a flipped bit, a network
+under another architecture's manifest and a manifest that does not describe
+its file are refused."""
 
 from __future__ import annotations
+
+from extras import requires
+
+requires("sim", "learn")
 
 import hashlib
 import json
@@ -26,6 +32,9 @@ from adaptmpc.priors.dynamics_net import DynamicsNet, arm_layout
 from adaptmpc.priors.serialization import (FORMAT, LEGACY_FORMAT, MAX_MANIFEST_BYTES, SHIPPED, file_sha256,
                                            load_manifest, load_network, save_network, shipped_torchscript,
                                            upgrade_folder, weights_path)
+
+from networks import random_inputs, random_net
+
 
 PAYLOAD = b"EVIL"
 
@@ -331,16 +340,59 @@ def test_a_prior_pickles_by_its_path_and_loads_again(tmp_path):
     assert hashlib.sha256(pickle.dumps(prior)).hexdigest()  # small: a path and four numbers
 
 
-def test_train_prior_names_the_robot_of_data_without_a_collection_record(data, tmp_path, capsys):
-    from adaptmpc.experiments.cli import main
-    from adaptmpc.experiments.collect import POLICY_RECORD
+# ---------------------------------------------------------------- a saved network, and files that do not describe it
 
-    (data / POLICY_RECORD).unlink()
-    base = ["train-prior", "--arch", "nn1", "--exclude", "stack-square", "--data", str(data), "--out",
-            str(tmp_path / "nets"), "--epochs", "1", "--quiet"]
-    with pytest.raises(SystemExit) as exit_info:
-        main(base)
-    assert exit_info.value.code == 2 and "--arm for the package's arm" in capsys.readouterr().err
-    assert not (tmp_path / "nets").exists()
-    assert main([*base, "--arm"]) == 0
-    assert load_manifest(tmp_path / "nets" / "nn1-without-stack-square.json")["robot"] is None
+
+@pytest.mark.parametrize("activation", ["relu", "silu"])
+def test_a_saved_network_loads_as_the_same_function(tmp_path, activation):
+    net = random_net(True, 3, activation=activation)
+    manifest = {"arch": "nn2", "robot": None}
+    path = save_network(net, tmp_path / "net", manifest, np.zeros(71), np.eye(71), np.eye(32) * 1e-3)
+    module, meta = load_network(path)
+    assert meta["arch"] == "nn2" and np.allclose(meta["residual_cov"], np.eye(32) * 1e-3)
+    assert type(module) is DynamicsNet  # built by the package from data, not unpickled
+    xp, up, x, u = random_inputs(3)
+    f0, J0 = net.linearize(xp, up, x, u)
+    f1, J1 = module.linearize(xp, up, x, u)
+    assert torch.equal(f0, f1) and torch.equal(J0, J1)
+    batch = torch.randn(5, 78, dtype=torch.float64)
+    assert torch.equal(net(batch), module(batch))
+    torch.testing.assert_close(module.residual_cov, torch.eye(32, dtype=torch.float64) * 1e-3)
+
+
+def test_a_flipped_bit_in_a_network_file_is_refused(net_copy):
+    from adaptmpc.priors.serialization import load_network
+
+    load_network(net_copy / "nn2.safetensors")  # intact: loads
+    raw = bytearray((net_copy / "nn2.safetensors").read_bytes())
+    raw[len(raw) // 2] ^= 0x04
+    (net_copy / "nn2.safetensors").write_bytes(bytes(raw))
+    with pytest.raises(ValueError, match=r"nn2\.safetensors: SHA-256 .* does not match its manifest"):
+        load_network(net_copy / "nn2.safetensors")
+
+
+def test_a_network_under_another_architectures_manifest_is_refused(net_copy):
+    from adaptmpc.priors.serialization import file_sha256, load_network
+
+    shutil.copy(net_copy / "nn1.safetensors", net_copy / "nn2.safetensors")  # nn1 weights, nn2 manifest...
+    meta = json.loads((net_copy / "nn2.json").read_text())
+    meta["sha256"] = file_sha256(net_copy / "nn2.safetensors")  # ...with a matching checksum
+    (net_copy / "nn2.json").write_text(json.dumps(meta))
+    with pytest.raises(ValueError, match=r"describes another network than its weights were saved as \(context\)"):
+        load_network(net_copy / "nn2.safetensors")
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda m: m.update(format=1), "manifest format 1, this version reads 3"),
+    (lambda m: m.pop("sha256"), "field 'sha256' must be a str"),
+    (lambda m: m.update(dx=31), r"describes another network than its weights were saved as \(dx\)"),
+    (lambda m: m.update(residual_cov=np.eye(32).tolist()), "residual_cov differs from the manifest's"),
+])
+def test_a_manifest_that_does_not_describe_the_file_is_refused(net_copy, edit, message):
+    from adaptmpc.priors.serialization import load_network
+
+    meta = json.loads((net_copy / "nn1.json").read_text())
+    edit(meta)
+    (net_copy / "nn1.json").write_text(json.dumps(meta))
+    with pytest.raises(ValueError, match=message):
+        load_network(net_copy / "nn1.safetensors")
