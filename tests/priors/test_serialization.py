@@ -12,6 +12,7 @@ from extras import requires
 
 requires("sim", "learn")
 
+import copy
 import hashlib
 import json
 import os
@@ -34,6 +35,8 @@ from adaptmpc.priors.serialization import (FORMAT, LEGACY_FORMAT, MAX_MANIFEST_B
                                            upgrade_folder, weights_path)
 
 from networks import random_inputs, random_net
+
+ROOT = Path(__file__).resolve().parents[2]
 
 
 PAYLOAD = b"EVIL"
@@ -309,7 +312,7 @@ def test_changed_weights_and_oversize_or_incomplete_manifests_are_refused(tmp_pa
         load_network(path)
     meta = {**json.loads(json.dumps(meta)), "padding": None, "hidden": [60, 0]}
     mp.write_text(json.dumps(meta))
-    with pytest.raises(ValueError, match=r"describes another network than its weights were saved as \(hidden\)"):
+    with pytest.raises(ValueError, match=r"the manifest's network cannot be built: hidden \[60, 0\]"):
         load_network(path)
     meta["hidden"], meta["arch"] = [60, 40], "nn9"
     mp.write_text(json.dumps(meta))
@@ -385,7 +388,7 @@ def test_a_network_under_another_architectures_manifest_is_refused(net_copy):
 @pytest.mark.parametrize("edit, message", [
     (lambda m: m.update(format=1), "manifest format 1, this version reads 3"),
     (lambda m: m.pop("sha256"), "field 'sha256' must be a str"),
-    (lambda m: m.update(dx=31), r"describes another network than its weights were saved as \(dx\)"),
+    (lambda m: m.update(dx=31), r"field 'residual_cov' must be a 31 x 31 matrix"),
     (lambda m: m.update(residual_cov=np.eye(32).tolist()), "residual_cov differs from the manifest's"),
 ])
 def test_a_manifest_that_does_not_describe_the_file_is_refused(net_copy, edit, message):
@@ -396,3 +399,135 @@ def test_a_manifest_that_does_not_describe_the_file_is_refused(net_copy, edit, m
     (net_copy / "nn1.json").write_text(json.dumps(meta))
     with pytest.raises(ValueError, match=message):
         load_network(net_copy / "nn1.safetensors")
+
+
+class _Shifted(DynamicsNet):
+    """A network whose code computes another function than its weights say
+    (a bias on every acceleration): what a TorchScript module can carry."""
+
+    def accelerations(self, inputs: torch.Tensor) -> torch.Tensor:
+        z = (inputs - self.in_mean) / self.in_std
+        h = self.act(self.l2(self.act(self.l1(z))))
+        a: torch.Tensor = self.l3(h) * self.acc_std + self.acc_mean + 100.0
+        return a
+
+
+def test_a_network_whose_code_computes_another_function_is_refused_at_saving_and_upgrade(tmp_path):
+    torch.manual_seed(0)
+    pos, vel = arm_layout()
+    shifted = _Shifted(32, 7, True, pos, vel, substeps=5)
+    with pytest.raises(ValueError, match="the network built from the weights does not compute the network's function"):
+        save_network(shifted, tmp_path / "x", {"arch": "nn2", "robot": None}, np.zeros(71), np.eye(71), np.eye(32))
+    assert not list(tmp_path.iterdir())
+    # Scripted by someone else and given a format-2 manifest: the upgrade holds the module to the arrays.
+    folder = tmp_path / "legacy"
+    folder.mkdir()
+    pt = folder / "nn2-without-insert-cylinder.pt"
+    model = copy.deepcopy(shifted).double().eval()
+    model.rebuild_integration()
+    for name, value in (("tuple_mean", np.zeros(71)), ("tuple_cov", np.eye(71)), ("residual_cov", np.eye(32))):
+        model.register_buffer(name, torch.as_tensor(value))
+    _script(model, pt)
+    _legacy_manifest(pt, robot=None, residual_cov=np.eye(32).tolist())
+    with pytest.raises(ValueError, match="the TorchScript module does not compute the network's function"):
+        upgrade_folder(folder, trust_code=True)
+    assert not weights_path(pt).exists()
+
+
+def test_a_network_is_the_architecture_it_is_asked_for(tmp_path):
+    from adaptmpc.experiments.prior_cache import clear_loaded, network_prior
+
+    for suffix in (".safetensors", ".json"):
+        shutil.copy(SHIPPED / f"nn1-without-insert-cylinder{suffix}", tmp_path / f"nn2-without-insert-cylinder{suffix}")
+    clear_loaded()
+    with pytest.raises(ValueError, match=r"is a network nn1 \(its manifest's arch\), not nn2"):
+        network_prior("nn2", "insert-cylinder", tmp_path)
+
+
+@pytest.mark.parametrize("edit, message", [
+    (lambda m: m.update(residual_cov={"a": 1}), "field 'residual_cov' must be a list"),
+    (lambda m: m.update(residual_cov=[[1.0, "x"]]), r"'residual_cov' must be a 32 x 32 matrix"),
+    (lambda m: m.update(trained_on=[1, 2]), "'trained_on' must be a list of task names"),
+    (lambda m: m.update(format=3.0), "manifest format 3.0"),
+    (lambda m: m.update(dx=31.0), "field 'dx' must be an integer"),
+])
+def test_malformed_manifest_values_are_one_error_naming_the_manifest(tmp_path, edit, message):
+    path = _saved(tmp_path)
+    mp = path.with_suffix(".json")
+    meta = json.loads(mp.read_text())
+    edit(meta)
+    mp.write_text(json.dumps(meta))
+    with pytest.raises(ValueError, match=message) as info:
+        load_network(path)
+    assert str(mp) in str(info.value)
+
+
+def test_json_a_parser_refuses_and_fifos_are_one_error_naming_the_file(tmp_path):
+    path = _saved(tmp_path)
+    mp = path.with_suffix(".json")
+    text = mp.read_text()
+    mp.write_text(text.rstrip().rstrip("}") + ', "n": ' + "9" * 5000 + "}")  # beyond Python's integer digits
+    with pytest.raises(ValueError, match="unreadable manifest"):
+        load_network(path)
+    mp.write_text(text)
+    path.unlink()
+    os.mkfifo(path)  # a FIFO as the weights: refused, never waited on
+    with pytest.raises(ValueError, match="not a regular file"):
+        load_network(path)
+    mp.unlink()
+    os.mkfifo(mp)
+    with pytest.raises(ValueError, match="the manifest is not a regular file"):
+        load_network(path)
+
+
+def test_covariances_that_are_not_are_refused_at_load(tmp_path):
+    path = _saved(tmp_path)
+
+    def negative(a):
+        a["tuple_cov"] = -np.eye(71)
+
+    _rewrite_weights(path, negative)
+    with pytest.raises(ValueError, match="tuple_cov not a covariance"):
+        load_network(path)
+
+
+def test_a_manifest_that_could_not_be_read_back_is_never_written(tmp_path):
+    torch.manual_seed(0)
+    pos, vel = arm_layout()
+    net = DynamicsNet(32, 7, True, pos, vel, substeps=5)
+    with pytest.raises(ValueError, match="not finite"):
+        save_network(net, tmp_path / "x", {"arch": "nn2", "robot": None, "val_rmse": float("inf")},
+                     np.zeros(71), np.eye(71), np.eye(32))
+    assert not list(tmp_path.iterdir())
+
+
+def test_a_copy_of_a_prior_refuses_files_changed_since(tmp_path):
+    import pickle
+
+    for suffix in (".safetensors", ".json"):
+        shutil.copy(SHIPPED / f"nn2-without-insert-cylinder{suffix}", tmp_path / f"nn2-without-insert-cylinder{suffix}")
+    prior = NetworkPrior(tmp_path / "nn2-without-insert-cylinder.safetensors")
+    state = pickle.dumps(prior)
+    for suffix in (".safetensors", ".json"):
+        shutil.copy(SHIPPED / f"nn1-without-stack-square{suffix}", tmp_path / f"nn2-without-insert-cylinder{suffix}")
+    with pytest.raises(ValueError, match="changed since it was first loaded"):
+        pickle.loads(state)
+
+
+def test_the_digest_of_a_prior_is_of_the_files_it_read():
+    from adaptmpc.experiments.prior_cache import prior_digest
+
+    published = {line.split(",")[7] for line in (ROOT / "results" / "arm-table.csv").read_text().splitlines()[1:]
+                 if line.startswith("ours-adapt-nn2,insert-cylinder,")}
+    assert published == {prior_digest("nn2", "insert-cylinder")}
+    assert NetworkPrior(SHIPPED / "nn2-without-insert-cylinder.safetensors").digest == prior_digest("nn2", "insert-cylinder")
+
+
+def test_upgrade_prints_each_prior_as_it_is_written_and_leaves_other_json_alone(tmp_path):
+    pt = _legacy_copy(tmp_path, robot=None)
+    (pt.parent / "notes.json").write_text("{not json")
+    result = subprocess.run([sys.executable, "-m", "adaptmpc", "priors", "upgrade", str(pt.parent)],
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert result.stdout.strip() == f"wrote {weights_path(pt)}"
+    assert (pt.parent / "notes.json").read_text() == "{not json"

@@ -410,8 +410,8 @@ def _priors(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     require("priors upgrade", "learn")
     from adaptmpc.priors.serialization import upgrade_folder
 
-    for path in upgrade_folder(args.folder, robot=_named_robot(args), trust_code=args.trust_code):
-        print(f"wrote {path}")
+    upgrade_folder(args.folder, robot=_named_robot(args), trust_code=args.trust_code,
+                   written=lambda path: print(f"wrote {path}", flush=True))
     return 0
 
 

@@ -21,6 +21,7 @@ from adaptmpc.experiments.methods import Method, aliases_of, make_controller, me
 from adaptmpc.experiments.prior_cache import (
     NETWORK_PRIORS,
     hold_one_out_prior,
+    network_prior,
     prior_digest,
     prior_task,
 )
@@ -72,6 +73,11 @@ def _run_job(job: Job) -> records.Record:
         env = _ENVS[key] = make(task, target_error=target_error, robot=robot)
     controller = make_controller(spec, env, None if data is None else Path(data),
                                  None if priors is None else Path(priors))
+    if spec.prior in NETWORK_PRIORS:  # the prior the records name, not files changed since
+        loaded = network_prior(str(spec.prior), prior_task(task), None if priors is None else Path(priors)).digest
+        if loaded != prior:
+            raise ValueError(f"priors: the network prior {spec.prior} for {task.name} changed during the run ({prior}, "
+                             f"now {loaded}); run again once the folder is no longer being written")
     rec = run_episode(env, controller, seed, method=spec.name).to_json()
     rec["versions"] = package_versions()
     rec["target_error"] = target_error
@@ -183,7 +189,7 @@ def _check_priors_fit(specs: dict[str, Method], tasks: list[TaskSpec], data: Pat
     says), and prior data to fit are of the robot too (their collection
     record's). A ValueError names --priors or --data."""
     from adaptmpc.envs.robot import describe_robot
-    from adaptmpc.experiments.prior_cache import check_network_fits, check_priors_folder, network_prior
+    from adaptmpc.experiments.prior_cache import check_network_fits, check_priors_folder
     from adaptmpc.experiments.training import data_record
 
     check_priors_folder(priors)

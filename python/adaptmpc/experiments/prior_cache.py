@@ -253,18 +253,13 @@ def prior_digest(kind: str, task: str, data: Path | None = None, priors: Path | 
     """What identifies the prior ``kind`` that :func:`load_prior` gives for
     ``task`` (the records of an evaluation carry it, so that episodes made
     under other priors are never resumed as this run's): for a network, the
-    SHA-256 of its file and of its manifest; for a fitted prior, of the
-    fitting code's version and the prior data's shards
-    (:func:`data_sha256`). Reads the files, fits nothing (and runs none:
-    a network's files are hashed, not loaded)."""
+    SHA-256 of its weights file and of its manifest, as loading read them
+    (:func:`~adaptmpc.priors.serialization.network_digest`; a network is
+    loaded, once a process); for a fitted prior, of the fitting code's
+    version and the prior data's shards (:func:`data_sha256`), fitting
+    nothing."""
     if kind in NETWORK_PRIORS:
-        from adaptmpc.priors.serialization import manifest_path
-
-        path, _ = _network_file(kind, task, priors)
-        h = hashlib.sha256(f"network {kind};".encode())
-        for part in (path, manifest_path(path)):
-            h.update(hashlib.sha256(part.read_bytes()).digest())
-        return f"{kind}:{h.hexdigest()[:16]}"
+        return network_prior(kind, task, priors).digest  # of the files as the prior read them
     if kind not in FITTED_PRIORS:
         raise ValueError(f"unknown prior {kind!r}; known: {', '.join(PRIOR_KINDS)}")
     if data is None:
@@ -285,6 +280,8 @@ def network_prior(arch: str, task: str, priors: Path | None = None) -> NetworkPr
     key = (arch, task, str(path.resolve()))
     if key not in _LOADED:
         prior = NetworkPrior(path)
+        if prior.arch != arch:
+            raise ValueError(f"{path} is a network {prior.arch} (its manifest's arch), not {arch}")
         trained_on = prior.manifest.get("trained_on", [])
         expected = task if held_out else None
         if prior.excluded_task != expected or task in trained_on:

@@ -60,16 +60,21 @@ class NetworkPrior(LinearisedPrior):
                  trust_code: bool = False) -> None:
         self._load(path, alpha, n0, m, trust_code)
 
-    def _load(self, path: str | Path, alpha: float, n0: float, m: float, trust_code: bool) -> None:
+    def _load(self, path: str | Path, alpha: float, n0: float, m: float, trust_code: bool,
+              digest: str | None = None) -> None:
         import torch
 
-        from adaptmpc.priors.serialization import load_network
+        from adaptmpc.priors.serialization import load_network, network_digest
 
         if not (np.isfinite(alpha) and alpha > 0):
             raise ValueError(f"alpha must be finite and > 0, got {alpha}")
         self.path = path
         self.trust_code = trust_code
         self.module, self.manifest = load_network(path, trust_code=trust_code)
+        self.digest = network_digest(self.manifest)  # of the files as read (records carry it)
+        if digest is not None and self.digest != digest:
+            raise ValueError(f"{path}: the network prior changed since it was first loaded ({digest}, now "
+                             f"{self.digest}); a copy of a prior reads the same files")
         self._torch = torch
         self.dx, self.du = int(self.manifest["dx"]), int(self.manifest["du"])
         self.dim = 2 * self.dx + self.du
@@ -83,11 +88,14 @@ class NetworkPrior(LinearisedPrior):
         self._mlp = _core_network(self.module, self.dx, self.du, self._activation)
 
     def __getstate__(self) -> dict[str, Any]:
-        # A copy reloads from the file (and checks it again).
-        return {"path": self.path, "alpha": self.alpha, "n0": self.n0, "m": self.m, "trust_code": self.trust_code}
+        # A copy reloads from the file, by its absolute path, and refuses
+        # files that changed since (a worker must run the prior its records name).
+        return {"path": str(Path(self.path).absolute()), "alpha": self.alpha, "n0": self.n0, "m": self.m,
+                "trust_code": self.trust_code, "digest": self.digest}
 
     def __setstate__(self, state: dict[str, Any]) -> None:
-        self._load(state["path"], state["alpha"], state["n0"], state["m"], bool(state.get("trust_code", False)))
+        self._load(Path(state["path"]), state["alpha"], state["n0"], state["m"],
+                   bool(state.get("trust_code", False)), state.get("digest"))
 
     def linearize(self, context: PriorContext) -> tuple[np.ndarray, np.ndarray]:
         """(f, J) of the network at the context: the predicted x_{t+1} and

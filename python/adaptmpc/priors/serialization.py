@@ -21,12 +21,14 @@ A network prior is data, never code. Its files, side by side:
   package.
 
 Loading (:func:`load_network`) reads the manifest (at most
-:data:`MAX_MANIFEST_BYTES`), checks the weights file's SHA-256 against it,
-builds the network with the package's own code
+:data:`MAX_MANIFEST_BYTES`; every file is read only if it is a regular
+file, never blocking on a FIFO), checks the weights file's SHA-256 against
+it, builds the network with the package's own code
 (:class:`~adaptmpc.priors.dynamics_net.DynamicsNet`) from the manifest's
 architecture and loads the arrays into it, each checked for its name,
 dtype, shape and finite values; the integration buffers must be those the
-manifest's control step and substeps give. The manifest is trusted for what
+manifest's control step and substeps give, the covariances symmetric and
+positive semi-definite. The manifest is trusted for what
 it says (which task the network never saw, whose data trained it): whoever
 can rewrite both files can relabel a prior, but never make it run code.
 
@@ -51,11 +53,14 @@ import hashlib
 import io
 import json
 import math
+import os
+import stat
 import warnings
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Iterator, Mapping
+from types import EllipsisType
+from typing import TYPE_CHECKING, Any, Callable, Iterator, Mapping
 
 import numpy as np
 
@@ -78,6 +83,7 @@ PRIOR_TENSORS = ("tuple_mean", "tuple_cov", "residual_cov")
 # network (network_description), so that a manifest edited to describe
 # another network is refused instead of building it around these weights.
 DESCRIPTION_KEY = "adaptmpc.network"
+DESCRIBED = ("activation", "context", "decoupled", "dt", "du", "dx", "hidden", "substeps")
 
 
 @contextlib.contextmanager
@@ -105,6 +111,36 @@ def file_sha256(path: Path) -> str:
     return h.hexdigest()
 
 
+def _read_file(path: Path, limit: int, what: str) -> bytes:
+    """The bytes of ``path``, a regular file of at most ``limit`` bytes
+    (opened without blocking and checked by the descriptor: a FIFO or a
+    device is refused, not waited on); FileNotFoundError naming ``what``
+    where there is none."""
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+    except FileNotFoundError:
+        raise FileNotFoundError(f"no {what} {path}") from None
+    except OSError as err:
+        raise ValueError(f"{path}: the {what} cannot be read ({err.strerror or err})") from None
+    with os.fdopen(fd, "rb") as f:
+        info = os.fstat(f.fileno())
+        if not stat.S_ISREG(info.st_mode):
+            raise ValueError(f"{path}: the {what} is not a regular file")
+        if info.st_size > limit:
+            raise ValueError(f"{path}: {info.st_size} bytes; a {what} is at most {limit} bytes")
+        raw = f.read(limit + 1)
+    if len(raw) > limit:
+        raise ValueError(f"{path}: a {what} is at most {limit} bytes")
+    return raw
+
+
+def _parse_json(raw: bytes, path: Path, what: str) -> Any:
+    try:
+        return json.loads(raw.decode())
+    except (UnicodeDecodeError, ValueError, RecursionError) as err:  # ValueError: JSON, and overlong integers
+        raise ValueError(f"{path}: unreadable {what} ({str(err)[:200]})") from None
+
+
 def network_description(model: DynamicsNet) -> dict[str, Any]:
     """The manifest fields that the network is built from (its class's
     arguments other than the state layout, which the weights file holds)."""
@@ -114,65 +150,92 @@ def network_description(model: DynamicsNet) -> dict[str, Any]:
             "activation": str(model.activation), "decoupled": bool(model.decoupled)}
 
 
+def _weights_bytes(arrays: Mapping[str, Any], meta: Mapping[str, Any]) -> bytes:
+    """The safetensors bytes of ``arrays`` (NumPy), the header describing
+    the network as ``meta`` does."""
+    from safetensors.numpy import save
+
+    header = {DESCRIPTION_KEY: json.dumps({k: meta.get(k) for k in DESCRIBED}, sort_keys=True)}
+    return save({k: np.ascontiguousarray(v) for k, v in arrays.items()}, metadata=header)
+
+
+def _manifest_text(meta: Mapping[str, Any], path: Path) -> str:
+    """The manifest as written: standard JSON (a NaN or inf is refused) of at
+    most :data:`MAX_MANIFEST_BYTES`, so that what is written can be read."""
+    try:
+        text = json.dumps(meta, indent=1, allow_nan=False)
+    except ValueError as err:
+        raise ValueError(f"{path}: the manifest holds a number that is not finite ({err})") from None
+    if len(text.encode()) > MAX_MANIFEST_BYTES:
+        raise ValueError(f"{path}: the manifest would be {len(text.encode())} bytes; at most {MAX_MANIFEST_BYTES}")
+    return text
+
+
 def save_network(model: Any, path: Path, manifest: Mapping[str, Any], tuple_mean: np.ndarray, tuple_cov: np.ndarray,
                  residual_cov: np.ndarray) -> Path:
     """Writes network ``model`` (a :class:`~adaptmpc.priors.dynamics_net.DynamicsNet`)
     in float64 with the prior's tensors: ``NAME.safetensors`` (the data the
-    package loads), ``NAME.pt`` (TorchScript, for use elsewhere; checked to
-    compute the same function) and, last, the manifest ``NAME.json``, each to
-    a temporary name first, then renamed. ``path`` is any of the three
-    names; ``manifest`` must say whose data trained the network (``robot``:
-    a robot's fingerprint, or None for the package's arm). Returns the
-    weights file's path."""
+    package loads), ``NAME.pt`` (TorchScript, for use elsewhere) and, last,
+    the manifest ``NAME.json``, each in one step
+    (:func:`~adaptmpc._files.write_atomically`). Before anything is written,
+    the network the package will build from those bytes must compute
+    ``model``'s function, and so must the TorchScript module. ``path`` is
+    any of the three names; ``manifest`` must say whose data trained the
+    network (``robot``: a robot's fingerprint, or None for the package's
+    arm). Returns the weights file's path."""
     import torch
-    from safetensors.torch import save
 
     if "robot" not in manifest or not (manifest["robot"] is None or isinstance(manifest["robot"], str)):
         raise ValueError("manifest must state 'robot': the fingerprint of the robot whose data trained the network "
                          "(None: the package's arm)")
     weights = weights_path(path)
-    weights.parent.mkdir(parents=True, exist_ok=True)
     model = copy.deepcopy(model).double().eval()
     model.rebuild_integration()
     for param in model.parameters():  # no autograd bookkeeping at every call
         param.requires_grad_(False)
     for name, value in zip(PRIOR_TENSORS, (tuple_mean, tuple_cov, residual_cov)):
         model.register_buffer(name, torch.as_tensor(np.asarray(value, dtype=np.float64)))
-    tensors = {k: v.detach().contiguous() for k, v in model.state_dict().items()}
-    header = {DESCRIPTION_KEY: json.dumps(network_description(model), sort_keys=True)}
-    data = save(tensors, metadata=header)
-    scripted_path = weights.with_suffix(TORCHSCRIPT_SUFFIX)
+    arrays = {k: v.detach().numpy() for k, v in model.state_dict().items()}
+    meta = {**dict(manifest), "format": FORMAT, **network_description(model),
+            "residual_cov": np.asarray(residual_cov, dtype=np.float64).tolist()}
+    data = _weights_bytes(arrays, meta)
+    meta["sha256"] = hashlib.sha256(data).hexdigest()
+    built = build_network(_parse_weights(data, weights), meta, weights)  # what loading it will give
+    _check_same_function(model, built, weights, "the network built from the weights")
     buffer = io.BytesIO()
     with _torchscript_calls():
         torch.jit.save(torch.jit.script(model), buffer)
         buffer.seek(0)
-        _check_same_function(model, torch.jit.load(buffer, map_location="cpu"),  # type: ignore[no-untyped-call]
-                             scripted_path)
+        scripted = torch.jit.load(buffer, map_location="cpu")  # type: ignore[no-untyped-call]  # our own bytes
+    script_path = torchscript_path(weights)
+    _check_same_function(built, scripted, script_path, "the TorchScript module")
     script = buffer.getvalue()
-    meta = {**dict(manifest), "format": FORMAT, "sha256": hashlib.sha256(data).hexdigest(),
-            "torchscript": {"file": scripted_path.name, "sha256": hashlib.sha256(script).hexdigest()},
-            **network_description(model), "residual_cov": np.asarray(residual_cov).tolist()}
+    meta["torchscript"] = {"file": script_path.name, "sha256": hashlib.sha256(script).hexdigest()}
+    text = _manifest_text(meta, manifest_path(weights))
+    weights.parent.mkdir(parents=True, exist_ok=True)
     write_atomically(weights, data)
-    write_atomically(scripted_path, script)
-    write_atomically(manifest_path(weights), json.dumps(meta, indent=1))  # last: it makes the prior
+    write_atomically(script_path, script)
+    write_atomically(manifest_path(weights), text)  # last: it makes the prior
     return weights
 
 
-def _check_same_function(model: Any, scripted: Any, path: Path) -> None:
-    """Refuses a TorchScript copy whose ``forward`` or ``linearize`` differ
-    from the network's on random inputs (beyond 1e-12 relative)."""
+def _check_same_function(model: Any, other: Any, path: Path, what: str) -> None:
+    """Refuses ``other`` (naming ``what`` at ``path``) where its ``forward``
+    or ``linearize`` differ from ``model``'s on random inputs (beyond 1e-12
+    relative)."""
     import torch
 
     gen = torch.Generator().manual_seed(0)
     dx, du = int(model.dx), int(model.du)
     with torch.no_grad():
         inputs = torch.randn(8, int(model.n_in), generator=gen, dtype=torch.float64)
-        pairs = [(model(inputs), scripted(inputs))]
-        args = [torch.randn(n, generator=gen, dtype=torch.float64) for n in (dx, du, dx, du)]
-        pairs += list(zip(model.linearize(*args), scripted.linearize(*args)))
+        pairs = [(model(inputs), other(inputs))]
+        for _ in range(4):
+            args = [torch.randn(n, generator=gen, dtype=torch.float64) for n in (dx, du, dx, du)]
+            pairs += list(zip(model.linearize(*args), other.linearize(*args)))
     for ours, theirs in pairs:
-        if not torch.allclose(ours, theirs, rtol=1e-12, atol=1e-12):
-            raise RuntimeError(f"{path}: the TorchScript module does not compute the network's function")
+        if ours.shape != theirs.shape or not torch.allclose(ours, theirs, rtol=1e-12, atol=1e-12):
+            raise ValueError(f"{path}: {what} does not compute the network's function")
 
 
 # The ``exclude`` of a network trained on every task of its data.
@@ -192,16 +255,24 @@ def _stem(path: str | Path) -> Path:
     return path.with_suffix("") if path.suffix in (WEIGHTS_SUFFIX, TORCHSCRIPT_SUFFIX, ".json") else path
 
 
+def _sibling(path: str | Path, suffix: str) -> Path:
+    stem = _stem(path)
+    return stem.with_name(stem.name + suffix)
+
+
 def weights_path(path: str | Path) -> Path:
     """The weights file of the prior at ``path`` (any of its files)."""
-    stem = _stem(path)
-    return stem.with_name(stem.name + WEIGHTS_SUFFIX)
+    return _sibling(path, WEIGHTS_SUFFIX)
 
 
 def manifest_path(path: str | Path) -> Path:
     """The manifest of the prior at ``path`` (any of its files)."""
-    stem = _stem(path)
-    return stem.with_name(stem.name + ".json")
+    return _sibling(path, ".json")
+
+
+def torchscript_path(path: str | Path) -> Path:
+    """The TorchScript file of the prior at ``path`` (any of its files)."""
+    return _sibling(path, TORCHSCRIPT_SUFFIX)
 
 
 def prior_file(folder: str | Path, name: str) -> Path | None:
@@ -239,47 +310,39 @@ def shipped_robot_priors(digest: str) -> Path | None:
     return folder if folder.is_dir() else None
 
 
-# Fields that loading relies on, by format (None: JSON null allowed), and
-# ones checked when present.
+# The fields that loading relies on, by format (NoneType: JSON null), and
+# those checked when present.
 _LEGACY_FIELDS: dict[str, tuple[type, ...]] = {"sha256": (str,), "arch": (str,), "dx": (int,), "du": (int,)}
 _FIELDS: dict[str, tuple[type, ...]] = {
     **_LEGACY_FIELDS, "dt": (float, int), "substeps": (int,), "context": (bool,), "hidden": (list,),
     "activation": (str,), "decoupled": (bool,), "robot": (str, type(None))}
-_OPTIONAL_FIELDS: dict[str, tuple[type, ...]] = {"excluded_task": (str,), "trained_on": (list,), "activation": (str,),
-                                                 "robot": (str,), "torchscript": (dict,)}
+_OPTIONAL_FIELDS: dict[str, tuple[type, ...]] = {"excluded_task": (str,), "trained_on": (list,), "robot": (str,),
+                                                 "torchscript": (dict,), "residual_cov": (list,)}
 
 
-def _read_json(path: Path, what: str) -> Any:
-    """A JSON file of at most :data:`MAX_MANIFEST_BYTES`, parsed."""
-    if not path.is_file():
-        raise FileNotFoundError(f"no {what} {path}")
-    size = path.stat().st_size
-    if size > MAX_MANIFEST_BYTES:
-        raise ValueError(f"{path}: {size} bytes; a {what} is at most {MAX_MANIFEST_BYTES} bytes")
-    try:
-        with open(path, "rb") as f:
-            raw = f.read(MAX_MANIFEST_BYTES + 1)
-        if len(raw) > MAX_MANIFEST_BYTES:
-            raise ValueError(f"{path}: a {what} is at most {MAX_MANIFEST_BYTES} bytes")
-        return json.loads(raw.decode())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as err:
-        raise ValueError(f"{path}: unreadable {what} ({err})") from err
+def _kind_names(kinds: tuple[type, ...]) -> str:
+    names = {bool: "true or false", int: "an integer", float: "a number", str: "a string", list: "a list",
+             dict: "an object", type(None): "null"}
+    return " or ".join(names.get(k, k.__name__) for k in kinds)
 
 
 def load_manifest(path: str | Path, *, formats: tuple[int, ...] = (FORMAT,)) -> dict[str, Any]:
     """The manifest of the network prior at ``path`` (any of its files), its
     format (one of ``formats``) and the fields that loading relies on
-    checked."""
+    checked. The returned dict also holds ``manifest_sha256``, the SHA-256
+    of the bytes read."""
     path = Path(path)
     mp = manifest_path(path)
-    if not mp.is_file():
-        raise FileNotFoundError(f"no network prior {_stem(path)} (no manifest {mp})")
-    meta = _read_json(mp, "manifest")
+    try:
+        raw = _read_file(mp, MAX_MANIFEST_BYTES, "manifest")
+    except FileNotFoundError:
+        raise FileNotFoundError(f"no network prior {_stem(path)} (no manifest {mp})") from None
+    meta = _parse_json(raw, mp, "manifest")
     if not isinstance(meta, dict):
         raise ValueError(f"{mp}: a manifest is a JSON object, got {type(meta).__name__}")
     found = meta.get("format")
-    if found not in formats:
-        if found == LEGACY_FORMAT:
+    if type(found) is not int or found not in formats:
+        if found == LEGACY_FORMAT and type(found) is int:
             raise ValueError(f"{mp}: a network prior of an earlier version (format 2: TorchScript only, and loading "
                              "TorchScript runs the code it holds); if you trust its author, convert its folder once "
                              f"with 'adaptmpc priors upgrade {mp.parent} --trust-code'")
@@ -291,8 +354,18 @@ def load_manifest(path: str | Path, *, formats: tuple[int, ...] = (FORMAT,)) -> 
         if value is ... and name == "robot":
             raise ValueError(f"{mp}: the manifest does not say whose data trained the network ('robot')")
         if not isinstance(value, kinds) or (isinstance(value, bool) and bool not in kinds):
-            want = " or ".join("null" if k is type(None) else k.__name__ for k in kinds)
-            raise ValueError(f"{mp}: field {name!r} must be a {want}, got {value!r}")
+            raise ValueError(f"{mp}: field {name!r} must be {_kind_names(kinds)}, got {str(value)[:80]!r}")
+    if not all(isinstance(t, str) for t in meta.get("trained_on") or []):
+        raise ValueError(f"{mp}: field 'trained_on' must be a list of task names")
+    if "residual_cov" in meta:
+        dx = meta["dx"]
+        try:
+            residual = np.asarray(meta["residual_cov"], dtype=np.float64)
+        except (TypeError, ValueError):
+            residual = np.zeros(0)
+        if residual.shape != (dx, dx):
+            raise ValueError(f"{mp}: field 'residual_cov' must be a {dx} x {dx} matrix of numbers")
+    meta["manifest_sha256"] = hashlib.sha256(raw).hexdigest()
     return meta
 
 
@@ -348,36 +421,31 @@ def _check_description(meta: Mapping[str, Any], mp: Path) -> None:
         raise ValueError(f"{mp}: the manifest's network cannot be built: " + "; ".join(wrong))
 
 
-def _read_weights(path: Path, meta: Mapping[str, Any]) -> dict[str, np.ndarray]:
-    """The weights file's arrays, its SHA-256 checked against the manifest's
-    before it is parsed, each array's name, dtype, shape and values after."""
+def _parse_weights(raw: bytes, path: Path) -> dict[str, np.ndarray]:
+    """The arrays of safetensors bytes, with the description in its header
+    as ``__description__`` (a JSON text, or None)."""
     from safetensors import SafetensorError
     from safetensors.numpy import load
 
-    if not path.is_file():
-        raise FileNotFoundError(f"no network weights {path}")
-    size = path.stat().st_size
-    if size > MAX_WEIGHTS_BYTES:
-        raise ValueError(f"{path}: {size} bytes; a network's weights file is at most {MAX_WEIGHTS_BYTES} bytes")
-    with open(path, "rb") as f:
-        raw = f.read(MAX_WEIGHTS_BYTES + 1)  # hashed and parsed from the same bytes
-    digest = hashlib.sha256(raw).hexdigest()
-    if digest != meta["sha256"]:
-        raise ValueError(f"{path}: SHA-256 {digest[:16]}... does not match its manifest's {str(meta['sha256'])[:16]}...; "
-                         "the file was changed or corrupted since it was written")
     try:
         arrays = load(raw)
-        stated = json.loads(_header(raw).get("__metadata__", {}).get(DESCRIPTION_KEY, "null"))
-    except (SafetensorError, ValueError, TypeError, KeyError, AttributeError) as err:
-        raise ValueError(f"{path}: not a safetensors file ({str(err).splitlines()[0] if str(err) else err!r})") from err
-    described = {k: meta.get(k) for k in DESCRIBED}
-    if stated != described:
-        differ = ", ".join(k for k in DESCRIBED if not isinstance(stated, dict) or stated.get(k) != described[k])
-        raise ValueError(f"{path}: the manifest describes another network than its weights were saved as ({differ})")
+        header = _header(raw).get("__metadata__") or {}
+        described = header.get(DESCRIPTION_KEY) if isinstance(header, dict) else None
+    except (SafetensorError, ValueError, TypeError, KeyError, AttributeError, RecursionError) as err:
+        raise ValueError(f"{path}: not a safetensors file ({str(err).splitlines()[0][:200] if str(err) else err!r})") \
+            from None
+    arrays["__description__"] = np.array(described if isinstance(described, str) else "")
     return arrays
 
 
-DESCRIBED = ("activation", "context", "decoupled", "dt", "du", "dx", "hidden", "substeps")
+def _read_weights(path: Path, meta: Mapping[str, Any]) -> dict[str, np.ndarray]:
+    """The weights file's arrays, its SHA-256 checked against the manifest's
+    before it is parsed (and its header's description of the network after)."""
+    raw = _read_file(path, MAX_WEIGHTS_BYTES, "network weights file")  # hashed and parsed from the same bytes
+    if hashlib.sha256(raw).hexdigest() != meta["sha256"]:
+        raise ValueError(f"{path}: SHA-256 of its bytes does not match its manifest's; the file was "
+                         "changed or corrupted since it was written")
+    return _parse_weights(raw, path)
 
 
 def _header(raw: bytes) -> dict[str, Any]:
@@ -392,9 +460,19 @@ def _header(raw: bytes) -> dict[str, Any]:
 
 def _check_arrays(arrays: Mapping[str, np.ndarray], meta: Mapping[str, Any], path: Path) -> None:
     """Refuses arrays that are not the network the manifest describes."""
+    if "__description__" in arrays:  # read from a weights file: its header must describe the manifest's network
+        try:
+            stated = json.loads(str(arrays["__description__"])) if str(arrays["__description__"]) else None
+        except (ValueError, RecursionError):
+            stated = None
+        described = {k: meta.get(k) for k in DESCRIBED}
+        if stated != described:
+            differ = ", ".join(k for k in DESCRIBED if not isinstance(stated, dict) or stated.get(k) != described[k])
+            raise ValueError(f"{path}: the manifest describes another network than its weights were saved as "
+                             f"({differ})")
     want = _Shapes.of(meta).tensors
     wrong = [f"no {name}" for name in want if name not in arrays]
-    wrong += [f"an unknown array {name!r}" for name in arrays if name not in want]
+    wrong += [f"an unknown array {name!r}" for name in arrays if name not in want and name != "__description__"]
     for name, (dtype, shape) in want.items():
         a = arrays.get(name)
         if a is None:
@@ -405,11 +483,22 @@ def _check_arrays(arrays: Mapping[str, np.ndarray], meta: Mapping[str, Any], pat
             wrong.append(f"{name} not finite")
         elif name in ("in_std", "acc_std") and not (a > 0).all():
             wrong.append(f"{name} not positive")
+        elif name in ("tuple_cov", "residual_cov") and not _is_covariance(a):
+            wrong.append(f"{name} not a covariance (symmetric, positive semi-definite)")
     if not wrong and "residual_cov" in meta \
             and not np.array_equal(arrays["residual_cov"], np.asarray(meta["residual_cov"], dtype=np.float64)):
         wrong.append("residual_cov differs from the manifest's")
     if wrong:
         raise ValueError(f"{path}: the weights do not match the manifest's network ({meta['arch']}): " + "; ".join(wrong))
+
+
+def _is_covariance(a: np.ndarray) -> bool:
+    """Symmetric (to rounding) with no eigenvalue below -1e-9 of the largest."""
+    scale = float(np.abs(a).max(initial=0.0))
+    if not np.allclose(a, a.T, rtol=0.0, atol=1e-12 * max(scale, 1e-300)):
+        return False
+    eigenvalues = np.linalg.eigvalsh(0.5 * (a + a.T))
+    return bool(eigenvalues.min(initial=0.0) >= -1e-9 * max(float(eigenvalues.max(initial=0.0)), 1e-300))
 
 
 def build_network(arrays: Mapping[str, np.ndarray], meta: Mapping[str, Any], path: Path) -> DynamicsNet:
@@ -421,6 +510,7 @@ def build_network(arrays: Mapping[str, np.ndarray], meta: Mapping[str, Any], pat
 
     from adaptmpc.priors.dynamics_net import DynamicsNet
 
+    _check_description(meta, manifest_path(path))
     _check_arrays(arrays, meta, path)
     pos, vel = arrays["pos_index"].tolist(), arrays["vel_index"].tolist()
     try:
@@ -434,7 +524,8 @@ def build_network(arrays: Mapping[str, np.ndarray], meta: Mapping[str, Any], pat
     integration = {"base": net.base.clone(), "gain": net.gain.clone()}
     for name in PRIOR_TENSORS:
         net.register_buffer(name, torch.zeros(arrays[name].shape, dtype=torch.float64))
-    net.load_state_dict({k: torch.from_numpy(np.array(v)) for k, v in arrays.items()}, strict=True)
+    net.load_state_dict({k: torch.from_numpy(np.array(v)) for k, v in arrays.items() if k != "__description__"},
+                        strict=True)
     for name, expected in integration.items():
         if not torch.equal(getattr(net, name), expected):
             raise ValueError(f"{path}: {name} is not the integration of the manifest's control step "
@@ -451,43 +542,35 @@ def shipped_torchscript() -> frozenset[str]:
     without ``trust_code``."""
     digests = set()
     for mp in SHIPPED.rglob("*.json"):
-        meta = _read_json(mp, "manifest")
+        meta = _parse_json(_read_file(mp, MAX_MANIFEST_BYTES, "manifest"), mp, "manifest")
         script = meta.get("torchscript") if isinstance(meta, dict) else None
         if isinstance(script, dict) and isinstance(script.get("sha256"), str):
             digests.add(script["sha256"])
     return frozenset(digests)
 
 
-def _legacy_script(path: str | Path, meta: Mapping[str, Any], trust_code: bool) -> bytes:
-    """The bytes of a format-2 prior's TorchScript file, its SHA-256 checked
-    against the manifest's; refused, before anything reads them, unless the
-    digest is one the package ships (:func:`shipped_torchscript`) or
-    ``trust_code`` is True."""
+def _legacy_module(path: str | Path, meta: Mapping[str, Any], trust_code: bool) -> tuple[Any, dict[str, np.ndarray],
+                                                                                           dict[str, Any]]:
+    """(module, arrays, manifest fields) of a format-2 prior's TorchScript
+    file. Its SHA-256 is checked against the manifest's, and it is refused,
+    before anything reads it as TorchScript, unless the digest is one the
+    package ships (:func:`shipped_torchscript`) or ``trust_code`` is True:
+    reading it runs the code it holds."""
+    import torch
+
     from adaptmpc._checks import boolean
 
     boolean("trust_code", trust_code)
-    script = _stem(path).with_name(_stem(path).name + TORCHSCRIPT_SUFFIX)
-    if not script.is_file():
-        raise FileNotFoundError(f"no TorchScript file {script}")
-    if script.stat().st_size > MAX_WEIGHTS_BYTES:
-        raise ValueError(f"{script}: over {MAX_WEIGHTS_BYTES} bytes")
-    raw = script.read_bytes()
+    script = torchscript_path(path)
+    raw = _read_file(script, MAX_WEIGHTS_BYTES, "TorchScript file")
     digest = hashlib.sha256(raw).hexdigest()
     if digest != meta["sha256"]:
-        raise ValueError(f"{script}: SHA-256 {digest[:16]}... does not match its manifest's {str(meta['sha256'])[:16]}...; "
-                         "the file was changed or corrupted since it was written")
+        raise ValueError(f"{script}: SHA-256 of its bytes does not match its manifest's; the file was "
+                         "changed or corrupted since it was written")
     if not trust_code and digest not in shipped_torchscript():
         raise ValueError(f"{script}: a network prior of an earlier version (TorchScript only), not one the package "
                          "ships; loading TorchScript runs the code the file holds: if you trust its author, convert "
                          f"its folder once with 'adaptmpc priors upgrade {script.parent} --trust-code'")
-    return raw
-
-
-def _module_arrays(raw: bytes, script: Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-    """(arrays, manifest fields) of a TorchScript network prior's bytes
-    (this runs its code: see :func:`_legacy_script`)."""
-    import torch
-
     try:
         with _torchscript_calls():
             module = torch.jit.load(io.BytesIO(raw), map_location="cpu")  # type: ignore[no-untyped-call]
@@ -498,62 +581,84 @@ def _module_arrays(raw: bytes, script: Path) -> tuple[dict[str, np.ndarray], dic
                                   "decoupled": bool(getattr(module, "decoupled", False)),
                                   "hidden": [int(module.l1.out_features), int(module.l2.out_features)]}
     except (AttributeError, RuntimeError, KeyError, TypeError, ValueError) as err:
-        first = str(err).splitlines()[0] if str(err) else type(err).__name__
-        raise ValueError(f"{script}: not a network prior module ({first})") from err
+        first = str(err).splitlines()[0][:200] if str(err) else type(err).__name__
+        raise ValueError(f"{script}: not a network prior module ({first})") from None
     # c = (n + 1) / (2 n): n = 1 / (2 c - 1)
     substeps = round(1.0 / (2.0 * c - 1.0)) if 0.5 < c <= 1.0 else 0
     if substeps < 1 or (substeps + 1) / (2.0 * substeps) != c:
         raise ValueError(f"{script}: its integration constant {c} is not (n + 1) / (2 n) for a whole n")
     fields["substeps"] = substeps
-    return arrays, fields
+    return module, arrays, fields
 
 
-def read_torchscript(path: str | Path, *, trust_code: bool = False) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-    """(arrays, manifest) of the format-2 (TorchScript only) network prior
-    at ``path``, the manifest completed with the module's architecture:
-    what :func:`build_network` takes. Reading TorchScript runs the code the
-    file holds, so it is refused, before the file is read, unless its
-    SHA-256 is one the package ships or ``trust_code`` is True."""
+def _from_module(module: Any, arrays: Mapping[str, np.ndarray], meta: Mapping[str, Any],
+                 script: Path) -> DynamicsNet:
+    """The package's network built from a TorchScript module's arrays, held
+    to compute the module's function (a module whose code computes anything
+    else is refused, not relabelled)."""
+    net = build_network(arrays, meta, script)
+    try:
+        _check_same_function(net, module, script, "the TorchScript module")
+    except (RuntimeError, TypeError, AttributeError) as err:
+        raise ValueError(f"{script}: not a network prior module ({str(err).splitlines()[0][:200]})") from None
+    return net
+
+
+def read_torchscript(path: str | Path, *, trust_code: bool = False) -> tuple[DynamicsNet, dict[str, Any]]:
+    """(network, manifest) of the format-2 (TorchScript only) network prior
+    at ``path``, the manifest completed with the module's architecture.
+    Reading TorchScript runs the code the file holds, so it is refused,
+    before the file is read, unless its SHA-256 is one the package ships or
+    ``trust_code`` is True. The network is the package's own, built from the
+    module's arrays and held to compute the module's function."""
     meta = load_manifest(path, formats=(LEGACY_FORMAT,))
-    script = _stem(path).with_name(_stem(path).name + TORCHSCRIPT_SUFFIX)
-    arrays, fields = _module_arrays(_legacy_script(path, meta, trust_code), script)
-    return arrays, {**meta, **fields}
+    module, arrays, fields = _legacy_module(path, meta, trust_code)
+    full = {**meta, **fields}
+    return _from_module(module, arrays, full, torchscript_path(path)), full
 
 
 def load_network(path: str | Path, *, trust_code: bool = False) -> tuple[DynamicsNet, dict[str, Any]]:
     """(network, manifest) of the network prior at ``path`` (any of its
     files): the network built from its weights file by the package's code,
     checked against the manifest (see the module docstring). A prior of an
-    earlier version (format 2, TorchScript only) is refused unless its file
-    ships with the package or ``trust_code`` (its code runs), and its
-    manifest must say whose data trained it."""
-    path = Path(path)
-    mp = manifest_path(path)
+    earlier version (format 2, TorchScript only) is read by
+    :func:`read_torchscript`, and its manifest must say whose data trained
+    it. The manifest returned holds ``manifest_sha256``, the SHA-256 of the
+    manifest's bytes as read (with ``sha256``, of the weights', what
+    identifies the prior: :func:`network_digest`)."""
     meta = load_manifest(path, formats=(FORMAT, LEGACY_FORMAT))
     if meta["format"] == LEGACY_FORMAT:
-        raw = _legacy_script(path, meta, trust_code)
         if "robot" not in meta:
-            raise ValueError(f"{mp}: the manifest does not say whose data trained the network ('robot'); convert its "
-                             f"folder naming the robot: 'adaptmpc priors upgrade {mp.parent} --robot FILE' "
-                             "(or --arm)")
-        source = _stem(path).with_name(_stem(path).name + TORCHSCRIPT_SUFFIX)
-        arrays, fields = _module_arrays(raw, source)
-        meta = {**meta, **fields}
-    else:
-        source = weights_path(path)
-        arrays = _read_weights(source, meta)
-    _check_description(meta, mp)
+            raise ValueError(f"{manifest_path(path)}: the manifest does not say whose data trained the network "
+                             f"('robot'); convert its folder naming the robot: 'adaptmpc priors upgrade "
+                             f"{manifest_path(path).parent} --robot FILE' (or --arm)")
+        return read_torchscript(path, trust_code=trust_code)
+    source = weights_path(path)
+    arrays = _read_weights(source, meta)
     return build_network(arrays, meta, source), meta
 
 
-def upgrade_folder(folder: str | Path, *, robot: str | None | Any = ..., trust_code: bool = False) -> list[Path]:
+def network_digest(manifest: Mapping[str, Any]) -> str:
+    """What identifies a loaded network prior (a records file carries it):
+    ``ARCH:`` and 16 hex digits of the SHA-256 over the SHA-256 digests of
+    its weights (or, format 2, TorchScript) file and of its manifest, as
+    :func:`load_network` read them."""
+    h = hashlib.sha256(f"network {manifest['arch']};".encode())
+    for digest in (manifest["sha256"], manifest["manifest_sha256"]):
+        h.update(bytes.fromhex(str(digest)))
+    return f"{manifest['arch']}:{h.hexdigest()[:16]}"
+
+
+def upgrade_folder(folder: str | Path, *, robot: str | None | EllipsisType = ..., trust_code: bool = False,
+                   written: Callable[[Path], None] | None = None) -> list[Path]:
     """Converts every format-2 network prior in ``folder`` to this format in
     place (the weights file written beside the TorchScript file, which is
-    kept; the manifest rewritten last, atomically); returns the weights
-    files written. ``robot``: the fingerprint of the robot whose data
-    trained them (None: the package's arm), needed where a manifest does
-    not say; one that says otherwise is refused. Every file is checked
-    before any is written."""
+    kept; the manifest rewritten last, each in one step); returns the
+    weights files written, and calls ``written`` with each as it is.
+    ``robot``: the fingerprint of the robot whose data trained them (None:
+    the package's arm), needed where a manifest does not say; one that says
+    otherwise is refused. Every prior is read and checked before any is
+    written; a JSON file that is not a manifest of format 2 is left alone."""
     folder = Path(folder)
     if not folder.is_dir():
         raise ValueError(f"folder: {folder} is not a folder of network priors")
@@ -561,8 +666,11 @@ def upgrade_folder(folder: str | Path, *, robot: str | None | Any = ..., trust_c
         raise TypeError(f"robot must be a robot's fingerprint or None, got {type(robot).__name__}")
     plans = []
     for mp in sorted(folder.glob("*.json")):
-        meta = _read_json(mp, "manifest")
-        if not isinstance(meta, dict) or meta.get("format") != LEGACY_FORMAT:
+        try:
+            meta = _parse_json(_read_file(mp, MAX_MANIFEST_BYTES, "manifest"), mp, "manifest")
+        except ValueError:
+            meta = None
+        if not isinstance(meta, dict) or meta.get("format") != LEGACY_FORMAT or not torchscript_path(mp).is_file():
             continue
         theirs = meta.get("robot", ...)
         if theirs is ... and robot is ...:
@@ -571,29 +679,28 @@ def upgrade_folder(folder: str | Path, *, robot: str | None | Any = ..., trust_c
         if theirs is not ... and robot is not ... and theirs != robot:
             raise ValueError(f"{mp}: the manifest says the network was trained on the data of robot {theirs!r}, "
                              f"not {robot!r}")
-        arrays, full = read_torchscript(mp, trust_code=trust_code)
-        new = {**full, "format": FORMAT, "robot": robot if theirs is ... else theirs,
-               "torchscript": {"file": mp.with_suffix(TORCHSCRIPT_SUFFIX).name, "sha256": meta["sha256"]}}
-        _check_description(new, mp)
-        build_network(arrays, new, mp)  # the same checks as loading
-        plans.append((mp, new, arrays))
+        net, full = read_torchscript(mp, trust_code=trust_code)
+        new = {k: v for k, v in full.items() if k != "manifest_sha256"}
+        new.update(format=FORMAT, robot=robot if theirs is ... else theirs,
+                   residual_cov=net.get_buffer("residual_cov").numpy().tolist(),
+                   torchscript={"file": torchscript_path(mp).name, "sha256": meta["sha256"]})
+        arrays = {k: v.detach().numpy() for k, v in net.state_dict().items()}
+        data = _weights_bytes(arrays, new)
+        new["sha256"] = hashlib.sha256(data).hexdigest()
+        plans.append((mp, data, _manifest_text(new, mp)))
     if not plans:
         raise ValueError(f"folder: {folder} holds no network prior of an earlier version (format 2)")
-    written = []
-    from safetensors.numpy import save
-
-    for mp, new, arrays in plans:
-        weights = weights_path(mp)
-        header = {DESCRIPTION_KEY: json.dumps({k: new.get(k) for k in DESCRIBED}, sort_keys=True)}
-        data = save({k: np.ascontiguousarray(v) for k, v in arrays.items()}, metadata=header)
-        new["sha256"] = hashlib.sha256(data).hexdigest()
-        write_atomically(weights, data)
-        write_atomically(mp, json.dumps(new, indent=1))
-        written.append(weights)
-    return written
+    done = []
+    for mp, data, text in plans:
+        write_atomically(weights_path(mp), data)
+        write_atomically(mp, text)
+        done.append(weights_path(mp))
+        if written is not None:
+            written(weights_path(mp))
+    return done
 
 
 __all__ = ["FORMAT", "LEGACY_FORMAT", "MAX_MANIFEST_BYTES", "MAX_WEIGHTS_BYTES", "SHIPPED", "SHIPPED_ROBOTS",
-           "build_network", "data_hash", "file_sha256", "load_manifest", "load_network", "manifest_path", "prior_file",
-           "prior_name", "read_torchscript", "save_network", "shipped_prior", "shipped_robot_priors",
-           "shipped_torchscript", "upgrade_folder", "weights_path"]
+           "build_network", "data_hash", "file_sha256", "load_manifest", "load_network", "manifest_path",
+           "network_digest", "prior_file", "prior_name", "read_torchscript", "save_network", "shipped_prior",
+           "shipped_robot_priors", "shipped_torchscript", "torchscript_path", "upgrade_folder", "weights_path"]
