@@ -6,6 +6,8 @@ A module that needs one calls :func:`requires` before its other imports::
 
     requires("sim", "learn")
 
+(a single test that needs one calls it first thing: the test is skipped).
+
 On an install without that extra (``pip install .`` alone) the module is
 skipped, and pytest's summary says which extra it lacked and how to install
 it. ``make test`` sets ``ADAPTMPC_TEST_ALL=1``: there a missing extra is an
@@ -23,6 +25,7 @@ EXTRAS: dict[str, tuple[str, ...]] = {
     "sim": ("mujoco", "gymnasium", "tqdm", "threadpoolctl", "PIL"),
     "learn": ("torch", "safetensors", "sklearn", "matplotlib"),
     "robots": ("mujoco_menagerie",),
+    "ray": ("ray",),
     "video": ("imageio", "imageio_ffmpeg"),
     "docs": ("mkdocs",),
     "test": ("hypothesis", "scipy"),

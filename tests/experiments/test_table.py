@@ -120,6 +120,7 @@ def test_robustness_records_carry_the_target_error_and_bad_offsets_are_rejected(
 
 
 def test_ray_and_local_backends_give_identical_episodes(tmp_path):
+    requires("ray")
     base = [sys.executable, "-m", "adaptmpc", "eval", "--method", "adapt-nn2", "--task", "stack-cylinder", "--trials",
             "2", "--seed", "3", "--quiet"]
     local = subprocess.run([*base, "--out", str(tmp_path / "local")], capture_output=True, text=True, check=False)
