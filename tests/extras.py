@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import importlib
 import os
+import sys
+from pathlib import Path
 
 import pytest
 
@@ -31,18 +33,26 @@ EXTRAS: dict[str, tuple[str, ...]] = {
     "test": ("hypothesis", "scipy"),
 }
 ALL = "ADAPTMPC_TEST_ALL"
+ROOT = Path(__file__).resolve().parent.parent
 
 
 def requires(*extras: str) -> None:
-    """Skips the calling module (at collection) unless every module of
-    ``extras`` imports; under ``ADAPTMPC_TEST_ALL=1`` a missing one is an
-    ImportError instead."""
+    """Skips the calling module (at collection; or the calling test) unless
+    every module of ``extras`` imports, the reason naming the caller and the
+    extra; under ``ADAPTMPC_TEST_ALL=1`` a missing one is an ImportError
+    instead."""
+    caller = sys._getframe(1).f_globals
+    where = Path(str(caller.get("__file__", caller.get("__name__", "?"))))
+    if where.is_absolute() and where.is_relative_to(ROOT):
+        where = where.relative_to(ROOT)
     for extra in extras:
         if extra not in EXTRAS:
             raise ValueError(f"unknown extra {extra!r}; known: {', '.join(EXTRAS)}")
         for module in EXTRAS[extra]:
-            if os.environ.get(ALL):
+            try:
                 importlib.import_module(module)
-            else:
-                pytest.importorskip(module, reason=f"needs the '{extra}' extra ({module} is not installed: "
-                                                   f"pip install 'adaptmpc[{extra}]')")
+            except ImportError:
+                if os.environ.get(ALL):
+                    raise
+                pytest.skip(f"{where} needs the '{extra}' extra ({module} is not installed: pip install "
+                            f"'adaptmpc[{extra}]')", allow_module_level=True)
