@@ -357,3 +357,130 @@ def test_a_robot_whose_default_workspace_no_task_could_use_is_refused(tmp_path):
     assert err.value.field == "workspace"
     info = inspect_robot(load_robot(_robot_file(tmp_path, long, fields="workspace = [1.5, 0.0, -0.2]\n")))
     assert info.workspace == (1.5, 0.0, -0.2)
+
+
+# ---------------------------------------------------------------- torque mode and gravity compensation
+
+UR5E_TORQUE = """name = "ur5e-torque"
+menagerie = "universal_robots_ur5e"
+entry = "ur5e"
+site = "attachment_site"
+control_rate = 20.0
+actuation = "torque"
+torque_limits = [150, 150, 150, 28, 28, 28]
+"""
+
+
+def _torque_robot(tmp_path, extra=""):
+    from adaptmpc.envs.robot import load_robot
+
+    path = tmp_path / "ur5e-torque.toml"
+    path.write_text(UR5E_TORQUE + extra)
+    return load_robot(path)
+
+
+def _held_still(spec, steps: int = 50) -> float:
+    """The largest joint speed after ``steps`` physics steps at zero control
+    from the model's home pose (its first keyframe, else q = 0)."""
+    import mujoco
+    import numpy as np
+
+    m = spec.compile()
+    d = mujoco.MjData(m)
+    if m.nkey:
+        mujoco.mj_resetDataKeyframe(m, d, 0)
+    d.ctrl[:] = 0.0
+    for _ in range(steps):
+        mujoco.mj_step(m, d)
+    return float(np.abs(d.qvel).max())
+
+
+def test_torque_mode_replaces_the_servos_by_motors_within_the_vendors_limits(tmp_path):
+    import mujoco
+    import numpy as np
+
+    from adaptmpc.envs.robot import inspect_robot, robot_mjspec
+
+    robot = _torque_robot(tmp_path)
+    info = inspect_robot(robot)
+    assert info.actuation == "torque" and info.kp is None
+    assert info.u_upper == (150, 150, 150, 28, 28, 28) and info.u_lower == (-150, -150, -150, -28, -28, -28)
+    m = robot_mjspec(robot).compile()
+    d = mujoco.MjData(m)
+    d.ctrl[:] = [5.0, -3.0, 2.0, 1.0, -1.0, 0.5]
+    mujoco.mj_forward(m, d)
+    np.testing.assert_allclose(d.qfrc_actuator, d.ctrl, rtol=0, atol=1e-12)  # u is the torque, nothing added
+    servo = inspect_robot(load_robot_file(tmp_path, UR5E_TORQUE.replace('actuation = "torque"\n', "").replace(
+        "torque_limits = [150, 150, 150, 28, 28, 28]\n", "")))
+    assert servo.actuation == "position" and servo.digest != info.digest
+
+
+def load_robot_file(tmp_path, text):
+    from adaptmpc.envs.robot import load_robot
+
+    path = tmp_path / "other.toml"
+    path.write_text(text)
+    return load_robot(path)
+
+
+def test_gravity_compensation_holds_the_links_and_counts_against_the_limits(tmp_path):
+    import mujoco
+    import numpy as np
+
+    from adaptmpc.envs.robot import inspect_robot, render_report, robot_mjspec
+
+    plain = _torque_robot(tmp_path)
+    (tmp_path / "held").mkdir()
+    held = _torque_robot(tmp_path / "held", "gravity_compensation = true\n")
+    assert _held_still(robot_mjspec(plain)) > 0.1  # falls under its own weight
+    assert _held_still(robot_mjspec(held)) < 1e-6  # held up by its actuators
+    m = robot_mjspec(held).compile()
+    assert all(m.jnt_actgravcomp) and (m.body_gravcomp[1:] == 1).all()
+    np.testing.assert_array_equal(m.jnt_actfrcrange[:, 1], [150, 150, 150, 28, 28, 28])
+    # The compensation comes out of the joint's limit: at the limit, u adds nothing more.
+    d = mujoco.MjData(m)
+    d.qpos[1] = -1.2
+    d.ctrl[:] = [150, 150, 150, 28, 28, 28]
+    mujoco.mj_forward(m, d)
+    assert (np.abs(d.qfrc_actuator) <= np.array([150, 150, 150, 28, 28, 28]) + 1e-9).all()
+    info = inspect_robot(held)
+    assert info.digest != inspect_robot(plain).digest
+    assert "gravity compensation: the robot's own links" in render_report(info)
+
+
+def test_the_held_object_stays_uncompensated(tmp_path):
+    from adaptmpc.envs import make
+    from adaptmpc.envs.robot import inspect_robot
+
+    robot = inspect_robot(_torque_robot(tmp_path, "gravity_compensation = true\n"))
+    env = make("insert-cylinder", robot=robot)
+    m = env.model
+    robot_bodies = {m.body(b).name for b in range(1, m.nbody) if m.body_gravcomp[b] == 1}
+    other = {m.body(b).name for b in range(1, m.nbody) if m.body_gravcomp[b] == 0}
+    assert robot_bodies and other  # the object, the fixture and the table: their weight is the controller's
+    assert not any(name in other for name in ("shoulder_link", "wrist_3_link"))
+
+
+@pytest.mark.parametrize("text, field, message", [
+    ('name = "r"\nmjcf = "x.xml"\nsite = "s"\ncontrol_rate = 20\ngravity_compensation = true\n',
+     "gravity_compensation", "torque mode only"),
+    ('name = "r"\nmjcf = "x.xml"\nsite = "s"\ncontrol_rate = 20\ntorque_limits = [1]\n', "torque_limits",
+     "torque mode only"),
+    ('name = "r"\nmjcf = "x.xml"\nsite = "s"\ncontrol_rate = 20\nactuation = "torque"\ntorque_limits = [1, -2]\n',
+     "torque_limits", r"torques in \(0, 10000\]"),
+    ('name = "r"\nmjcf = "x.xml"\nsite = "s"\ncontrol_rate = 20\nactuation = "torque"\n'
+     'gravity_compensation = "yes"\n', "gravity_compensation", "true or false"),
+])
+def test_torque_mode_fields_are_checked(tmp_path, text, field, message):
+    from adaptmpc.envs.robot import RobotFileError
+
+    with pytest.raises(RobotFileError, match=message) as info:
+        load_robot_file(tmp_path, text)
+    assert field in str(info.value)
+
+
+def test_torque_limits_are_one_per_joint(tmp_path):
+    from adaptmpc.envs.robot import RobotFileError, inspect_robot
+
+    with pytest.raises(RobotFileError, match="5 limits for the 6 joints"):
+        inspect_robot(load_robot_file(tmp_path, UR5E_TORQUE.replace("150, 150, 150, 28, 28, 28", "150, 150, 28, 28, 28")))

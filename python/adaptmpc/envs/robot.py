@@ -12,7 +12,10 @@ chain, the actuators, their limits, the state layout), refusing with a
     site = "attachment_site"              # where the held object is mounted
     control_rate = 20.0                   # Hz; a whole number of physics steps
     # joints = [...]                      # default: the chain from the base to the site
-    # actuation = "position"              # default: as the model ships it
+    # actuation = "position"              # default: as the model ships it; "torque" on a
+    #                                     # servo model: its servos replaced by motors
+    # torque_limits = [150, 150, 150, 28, 28, 28]  # N m, base first (torque mode)
+    # gravity_compensation = true         # torque mode: the links' weight compensated
     # workspace = [0.45, 0.1, -0.1]       # the fixture's nominal x, y and the table's z (m)
     # action_weight = 1e-3                # the task cost's weight on the (equivalent) torques
 
@@ -36,12 +39,26 @@ actuation are driven, as the model ships them:
   force saturates, force limit / kp (the force range, within the joint's
   ``actuatorfrcrange``; 0.1 rad without a force limit).
 
+**Torque mode.** ``actuation = "torque"`` on a model that ships position
+servos drives it as the vendors' torque interfaces do (Franka's FCI, UR's
+direct torque): each servo is replaced by a motor on the same joint, gear
+1, bounded by ``torque_limits`` (N m, one per joint, base first) or else by
+the servo's force range. ``gravity_compensation = true`` (torque mode only)
+compensates the robot's own links through its actuators, as the vendors'
+controllers do: MuJoCo's body ``gravcomp`` on every body of the model and
+``actuatorgravcomp`` on the chain's joints, each joint's total actuator
+force (u plus the compensation) within its limit (``actuatorfrcrange``),
+so that the compensation counts against it. The held object and what a task
+adds stay uncompensated: a payload the controller does not know of. Both
+are part of the robot's fingerprint.
+
 An actuator whose u would mean something else is refused, naming it and
 the attribute: a motor whose gain (``gainprm``) is not 1 (it applies gain
 times gear times ctrl: put the factor in the gear), a position servo whose
 gear is not 1 (with gear g MuJoCo applies g kp (ctrl - g q)), a delayed one
 (``delay``), one whose joint adds gravity compensation to its force
-(``actuatorgravcomp``), and actuation the model's options disable.
+(``actuatorgravcomp``, unless the file asks for gravity compensation), and
+actuation the model's options disable.
 
 Every file the model reads (its MJCF, included files, sub-models named in
 ``<asset><model file=...>``, meshes, textures, height fields, skins) is
@@ -145,6 +162,8 @@ class RobotSpec:
     actuation: str | None = None
     workspace: tuple[float, float, float] | None = None
     action_weight: float = ARM_ACTION_WEIGHT
+    torque_limits: tuple[float, ...] | None = None
+    gravity_compensation: bool = False
     folder: Path = Path(".")
     source: str = "the robot"
 
@@ -166,7 +185,10 @@ def describe_robot(digest: str | None, name: str | None = None) -> str:
 
 _FIELDS = {"name": str, "site": str, "control_rate": float, "mjcf": str, "menagerie": str, "entry": str,
            "joints": list, "actuation": str, "workspace": list,
-           "action_weight": float}
+           "action_weight": float, "torque_limits": list, "gravity_compensation": bool}
+# Fields a fingerprint holds only where given (robots of files without them
+# keep the fingerprints they had).
+_OPTIONAL_DIGEST = {"torque_limits": None, "gravity_compensation": False}
 
 
 def robot_from_dict(values: dict[str, Any], *, source: str = "the robot", folder: Path = Path(".")) -> RobotSpec:
@@ -193,6 +215,9 @@ def robot_from_dict(values: dict[str, Any], *, source: str = "the robot", folder
             except OverflowError:
                 raise RobotFileError(source, key, "must be a number within the float range, got an integer of "
                                                   f"{len(str(abs(value)))} digits") from None
+        elif want is bool:
+            if not isinstance(value, bool):
+                raise RobotFileError(source, key, f"must be true or false, got {value!r}")
         elif not isinstance(value, want) or (want is str and not value):
             raise RobotFileError(source, key, f"must be a {'non-empty string' if want is str else 'list'}, "
                                               f"got {value!r}")
@@ -224,6 +249,16 @@ def robot_from_dict(values: dict[str, Any], *, source: str = "the robot", folder
     if fields.get("actuation") not in (None, *ACTUATIONS):
         raise RobotFileError(source, "actuation", f"must be one of {', '.join(ACTUATIONS)}, got "
                                                   f"{fields['actuation']!r}")
+    for key in ("torque_limits", "gravity_compensation"):
+        if key in fields and fields.get("actuation") != "torque":
+            raise RobotFileError(source, key, "applies in torque mode only: give actuation = \"torque\"")
+    if "torque_limits" in fields:
+        limits = fields["torque_limits"]
+        if not limits or not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                                 and 0 < v <= 1e4 for v in limits):
+            raise RobotFileError(source, "torque_limits", f"must be a list of torques in (0, 10000] N m, one per "
+                                                          f"joint, base first; got {limits!r}")
+        fields["torque_limits"] = tuple(float(v) for v in limits)
     return RobotSpec(**fields, folder=Path(folder), source=source)
 
 
@@ -319,7 +354,60 @@ def _read_model(robot: RobotSpec) -> tuple[Path, mujoco.MjSpec, list[tuple[tuple
     except ValueError as err:
         raise robot.error(robot.model_field, f"MuJoCo cannot read {path}: "
                           f"{_mujoco_message(err)}") from None
-    return path, spec, _spec_assets(robot, files, spec)
+    assets = _spec_assets(robot, files, spec)
+    if robot.actuation == "torque":
+        _torque_mode(robot, spec, path)
+    return path, spec, assets
+
+
+def _torque_mode(robot: RobotSpec, spec: mujoco.MjSpec, path: Path) -> None:
+    """The model driven in torque mode (the module docstring): its position
+    servos on the chain's joints replaced by motors of gear 1 within the
+    file's ``torque_limits`` (else the servo's force range), and, with
+    ``gravity_compensation``, every body's weight compensated through the
+    chain's actuators, each joint's actuator force within its limit."""
+    import mujoco
+
+    try:
+        m = spec.copy().compile() if hasattr(spec, "copy") else mujoco.MjSpec.from_string(spec.to_xml()).compile()
+    except ValueError as err:
+        raise robot.error(robot.model_field, f"MuJoCo cannot compile {path}: {_mujoco_message(err)}") from None
+    if robot.site not in [m.site(i).name for i in range(m.nsite)]:
+        return  # inspect_robot names the site
+    chain = [m.joint(j).name for j in _chain(m, m.site(robot.site).id)]
+    if robot.torque_limits is not None and len(robot.torque_limits) != len(chain):
+        raise robot.error("torque_limits", f"{len(robot.torque_limits)} limits for the {len(chain)} joints of the "
+                                           f"chain ({', '.join(chain)}); give one per joint, base first")
+    limits: dict[str, float] = {}
+    for a, actuator in enumerate(spec.actuators):
+        joint = str(actuator.target)
+        if int(actuator.trntype) != int(mujoco.mjtTrn.mjTRN_JOINT) or joint not in chain:
+            continue
+        if robot.torque_limits is not None:
+            limit = robot.torque_limits[chain.index(joint)]
+        elif m.actuator_forcelimited[a]:
+            limit = float(np.max(np.abs(m.actuator_forcerange[a]))) * abs(float(m.actuator_gear[a, 0]))
+        else:
+            raise robot.error("torque_limits", f"{actuator.name or joint}: no force range to bound its torque in "
+                                               "torque mode; give torque_limits (N m, one per joint, base first)")
+        if _actuation_of(m, a) == "position":
+            actuator.set_to_motor()
+            actuator.gear = [1.0, 0, 0, 0, 0, 0]
+            actuator.damping = [0.0, 0.0, 0.0]  # the servo's own damping goes with it
+        actuator.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        actuator.ctrlrange = [-limit, limit]
+        actuator.forcelimited = mujoco.mjtLimited.mjLIMITED_TRUE
+        actuator.forcerange = [-limit, limit]
+        limits[joint] = limit
+    if robot.gravity_compensation:
+        for body in spec.bodies:
+            if body.name != "world":
+                body.gravcomp = 1.0
+        for joint in spec.joints:
+            if joint.name in limits:
+                joint.actgravcomp = True
+                joint.actfrclimited = mujoco.mjtLimited.mjLIMITED_TRUE
+                joint.actfrcrange = [-limits[joint.name], limits[joint.name]]
 
 
 # ---------------------------------------------------------------- the files a model reads
@@ -839,7 +927,7 @@ def _check_actuators(robot: RobotSpec, m: mujoco.MjModel, chain: list[int], acts
         if float(m.actuator_delay[a]) > 0:
             raise robot.error("actuation", f"{name(a)}: delay {float(m.actuator_delay[a]):g} s: MuJoCo applies "
                                            "its control that much later, not at the step u is given")
-        if m.jnt_actgravcomp[j]:
+        if m.jnt_actgravcomp[j] and not robot.gravity_compensation:
             raise robot.error("actuation", f"{m.joint(j).name}: actuatorgravcomp adds gravity compensation to "
                                            f"{name(a)}'s force, so u would not be the torque applied")
         gain, gear = float(m.actuator_gainprm[a, 0]), float(m.actuator_gear[a, 0])
@@ -1073,7 +1161,8 @@ def robot_digest(robot: RobotSpec, path: Path | None = None, spec: mujoco.MjSpec
 
 def _digest(robot: RobotSpec, spec: mujoco.MjSpec, assets: list[tuple[tuple[str, ...], tuple[Path, ...]]]) -> str:
     h = hashlib.sha256()
-    fields = {k: v for k, v in dataclasses.asdict(robot).items() if k not in ("folder", "source", "mjcf")}
+    fields = {k: v for k, v in dataclasses.asdict(robot).items() if k not in ("folder", "source", "mjcf")
+              and not (k in _OPTIONAL_DIGEST and v == _OPTIONAL_DIGEST[k])}
     h.update(repr(sorted(fields.items())).encode() + b"\0")
     h.update(spec.to_xml().encode() + b"\0")
     for names, paths in assets:
@@ -1109,6 +1198,11 @@ def render_report(info: RobotInfo) -> str:
         f"  actuators: {', '.join(info.actuators)}: {'motors' if info.actuation == 'torque' else 'position servos'}",
         f"  u, {unit}: " + _limits(info.u_upper, info.u_lower),
     ]
+    if info.spec.actuation == "torque" and info.spec.torque_limits is not None:
+        lines.append("  torque mode: the model's servos driven as motors within torque_limits")
+    if info.spec.gravity_compensation:
+        lines.append("  gravity compensation: the robot's own links, through its actuators (within each joint's "
+                     "limit); the held object and what a task adds are not compensated")
     if info.kp is not None and info.kv is not None:
         lines.append("  servo gains kp, kv: " + ", ".join(f"{p:g}/{v:g}" for p, v in zip(info.kp, info.kv)))
     if any(f is not None for f in info.force_limits):
