@@ -484,3 +484,17 @@ def test_torque_limits_are_one_per_joint(tmp_path):
 
     with pytest.raises(RobotFileError, match="5 limits for the 6 joints"):
         inspect_robot(load_robot_file(tmp_path, UR5E_TORQUE.replace("150, 150, 150, 28, 28, 28", "150, 150, 28, 28, 28")))
+
+
+def test_the_check_reports_the_gravity_torque_over_the_workspace_and_refuses_one_it_leaves_no_torque(tmp_path):
+    from adaptmpc.envs.robot import RobotFileError, inspect_robot, render_report
+
+    info = inspect_robot(_torque_robot(tmp_path, "gravity_compensation = true\n"))
+    assert info.gravity_load is not None and len(info.gravity_load) == 6
+    assert 10 < info.gravity_load[1] < 150  # the shoulder carries the arm, within its limit
+    assert "gravity torque over the workspace, the most / the limit (N m):" in render_report(info)
+    assert inspect_robot(_torque_robot(tmp_path)).gravity_load is None  # nothing compensated, nothing to report
+    weak = UR5E_TORQUE.replace("150, 150, 150, 28, 28, 28", "150, 20, 150, 28, 28, 28")
+    far = load_robot_file(tmp_path, weak + "gravity_compensation = true\nworkspace = [0.85, 0.0, 0.0]\n")
+    with pytest.raises(RobotFileError, match=r"workspace: the gravity compensation alone exceeds shoulder_lift_joint"):
+        inspect_robot(far)

@@ -851,6 +851,9 @@ class RobotInfo:
     reach: float
     site: str
     digest: str
+    # With gravity compensation: the largest torque each joint's
+    # compensation takes over the workspace (of its limit: force_limits).
+    gravity_load: tuple[float, ...] | None = None
 
     @property
     def dof(self) -> int:
@@ -966,6 +969,45 @@ def _reach(m: mujoco.MjModel, qpos: list[int], ranges: list[tuple[float, float] 
         mujoco.mj_kinematics(m, d)
         far = max(far, float(np.linalg.norm(d.site_xpos[site] - d.xanchor[anchor_joint])))
     return far
+
+
+WORKSPACE_RADIUS = 0.3  # m: the poses of the site this near the fixture's place (0.15 m above the table)
+
+
+def _gravity_load(robot: RobotSpec, m: mujoco.MjModel, qpos: list[int], dofs: list[int],
+                  ranges: list[tuple[float, float] | None], site: int, workspace: tuple[float, float, float],
+                  limits: list[float | None], names: list[str]) -> tuple[float, ...]:
+    """The largest torque the gravity compensation takes at each joint over
+    the workspace: over 2048 configurations within the joints' ranges, those
+    that put the site within :data:`WORKSPACE_RADIUS` of the fixture's place
+    (else the 64 nearest). Refuses (naming the workspace) one where the
+    compensation alone exceeds a joint's limit at every such pose: no torque
+    is left there for the task."""
+    import mujoco
+
+    d = mujoco.MjData(m)
+    rng = np.random.default_rng(1)
+    lo = np.array([r[0] if r else -math.pi for r in ranges])
+    hi = np.array([r[1] if r else math.pi for r in ranges])
+    target = np.array([workspace[0], workspace[1], workspace[2] + 0.15])
+    loads, gaps = [], []
+    for q in rng.uniform(lo, hi, size=(2048, len(qpos))):
+        d.qpos[qpos] = q
+        d.qvel[:] = 0.0
+        mujoco.mj_forward(m, d)
+        loads.append(np.abs(d.qfrc_gravcomp[dofs]))
+        gaps.append(float(np.linalg.norm(d.site_xpos[site] - target)))
+    order = np.argsort(gaps)
+    near = [i for i in order if gaps[i] <= WORKSPACE_RADIUS] or list(order[:64])
+    load = np.max([loads[i] for i in near], axis=0)
+    bound = np.array([math.inf if f is None else f for f in limits])
+    if all((loads[i] > bound).any() for i in near):
+        worst = int(np.argmax(load / bound))
+        raise robot.error("workspace", f"the gravity compensation alone exceeds {names[worst]}'s limit "
+                                       f"({bound[worst]:g} N m) at every pose of the site near the fixture's place "
+                                       f"({load[worst]:.3g} N m at the most): no torque is left for the task; move the "
+                                       "workspace nearer the base, or give larger torque_limits")
+    return tuple(float(v) for v in load)
 
 
 def inspect_robot(robot: RobotSpec) -> RobotInfo:
@@ -1127,6 +1169,10 @@ def inspect_robot(robot: RobotSpec) -> RobotInfo:
             raise robot.error("workspace", f"the fixture's place (x, y) must be within the reach, {reach:.3f} m, of "
                                            f"the first joint at ({anchor[0]:.3f}, {anchor[1]:.3f}); got "
                                            f"({robot.workspace[0]:g}, {robot.workspace[1]:g}), {far:.3f} m from it")
+    load = None
+    if robot.gravity_compensation:
+        load = _gravity_load(robot, m, qpos, [int(m.jnt_dofadr[j]) for j in chain], ranges, site,
+                             robot.workspace or default, list(force), list(chain_names))
     return RobotInfo(
         name=robot.name, path=path, joints=tuple(chain_names), joint_qpos=tuple(qpos),
         joint_dof=tuple(int(m.jnt_dofadr[j]) for j in chain), joint_ranges=tuple(ranges),
@@ -1139,7 +1185,7 @@ def inspect_robot(robot: RobotSpec) -> RobotInfo:
         spec=robot,
         timestep=dt, substeps=int(round(steps)), control_rate=robot.control_rate,
         gravity=(float(m.opt.gravity[0]), float(m.opt.gravity[1]), float(m.opt.gravity[2])),
-        reach=reach, site=robot.site, digest=_digest(robot, spec, assets),
+        reach=reach, site=robot.site, digest=_digest(robot, spec, assets), gravity_load=load,
     )
 
 
@@ -1203,6 +1249,9 @@ def render_report(info: RobotInfo) -> str:
     if info.spec.gravity_compensation:
         lines.append("  gravity compensation: the robot's own links, through its actuators (within each joint's "
                      "limit); the held object and what a task adds are not compensated")
+    if info.gravity_load is not None:
+        lines.append("  gravity torque over the workspace, the most / the limit (N m): " + ", ".join(
+            f"{g:.3g}/{'none' if f is None else f'{f:g}'}" for g, f in zip(info.gravity_load, info.force_limits)))
     if info.kp is not None and info.kv is not None:
         lines.append("  servo gains kp, kv: " + ", ".join(f"{p:g}/{v:g}" for p, v in zip(info.kp, info.kv)))
     if any(f is not None for f in info.force_limits):
