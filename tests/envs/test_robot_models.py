@@ -31,7 +31,7 @@ EXAMPLES = Path(__file__).resolve().parents[2] / "examples" / "robots"
 
 # The shipped robots' fingerprints: the keys of their shipped priors
 # (adaptmpc/priors/shipped/robots/<fingerprint>), which must not move.
-SHIPPED_FINGERPRINTS = {"ur5e.toml": "8b42ec852b8fbcaa"}
+SHIPPED_FINGERPRINTS = {"ur5e.toml": "8b42ec852b8fbcaa", "ur5e-torque.toml": "8234f0ccb9941348"}
 
 # A two-joint planar arm (as test_robot.py builds them); joints and
 # actuators are filled in per test.
@@ -498,3 +498,14 @@ def test_the_check_reports_the_gravity_torque_over_the_workspace_and_refuses_one
     far = load_robot_file(tmp_path, weak + "gravity_compensation = true\nworkspace = [0.85, 0.0, 0.0]\n")
     with pytest.raises(RobotFileError, match=r"workspace: the gravity compensation alone exceeds shoulder_lift_joint"):
         inspect_robot(far)
+
+
+def test_the_ur5e_in_torque_mode_ships_as_an_example():
+    from adaptmpc.envs.robot import inspect_robot, load_robot
+
+    root = Path(__file__).resolve().parents[2]
+    info = inspect_robot(load_robot(root / "examples" / "robots" / "ur5e-torque.toml"))
+    plain = inspect_robot(load_robot(root / "examples" / "robots" / "ur5e.toml"))
+    assert info.actuation == "torque" and info.spec.gravity_compensation and plain.actuation == "position"
+    assert info.joints == plain.joints and info.u_upper == (150, 150, 150, 28, 28, 28)
+    assert info.digest != plain.digest == "8b42ec852b8fbcaa"
