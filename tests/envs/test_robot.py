@@ -25,33 +25,14 @@ from adaptmpc.envs import TASKS_SPECS
 from adaptmpc.envs.robot import RobotFileError, inspect_robot, load_robot, render_report, robot_digest
 from adaptmpc.envs.taskfile import dump_task, resolve_task
 from adaptmpc.experiments.cli import main
+from planar_arm import ARM
 
 
 EXAMPLES = os.path.join(os.path.dirname(__file__), "..", "..", "examples", "robots")
 
 
-# A two-joint planar arm: the bodies, joints and actuators are filled in per test.
-_ARM = """
-<mujoco>
-  <compiler angle="radian"/>
-  <option timestep="0.01"/>
-  <worldbody>
-    <body name="base">
-      <body name="link1" pos="0 0 0.1">
-        {joint1}
-        <geom type="capsule" fromto="0 0 0 0.3 0 0" size="0.02" mass="1"/>
-        <body name="link2" pos="0.3 0 0">
-          {joint2}
-          <geom type="capsule" fromto="0 0 0 0.25 0 0" size="0.02" mass="0.5"/>
-          <site name="tool" pos="0.25 0 0"/>
-        </body>
-      </body>
-      {branch}
-    </body>
-  </worldbody>
-  <actuator>{actuators}</actuator>
-</mujoco>
-"""
+# A two-joint planar arm, without options of its own: the joints and actuators are filled in per test.
+_ARM = ARM.replace("{option}", "")
 
 
 _HINGES = dict(joint1='<joint name="j1" axis="0 1 0" range="-2 2"/>', joint2='<joint name="j2" axis="0 1 0"/>')

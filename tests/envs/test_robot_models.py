@@ -26,6 +26,7 @@ import pytest
 
 from adaptmpc.envs.robot import (MAX_ASSET_BYTES, MAX_BODIES, RobotFileError, inspect_robot, load_robot,
                                  robot_digest, robot_mjspec)
+from planar_arm import ARM
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples" / "robots"
 
@@ -33,29 +34,8 @@ EXAMPLES = Path(__file__).resolve().parents[2] / "examples" / "robots"
 # (adaptmpc/priors/shipped/robots/<fingerprint>), which must not move.
 SHIPPED_FINGERPRINTS = {"ur5e.toml": "8b42ec852b8fbcaa", "ur5e-torque.toml": "8234f0ccb9941348"}
 
-# A two-joint planar arm (as test_robot.py builds them); joints and
-# actuators are filled in per test.
-_ARM = """
-<mujoco>
-  <compiler angle="radian"/>
-  <option timestep="0.01"{option}/>
-  <worldbody>
-    <body name="base">
-      <body name="link1" pos="0 0 0.1">
-        {joint1}
-        <geom type="capsule" fromto="0 0 0 0.3 0 0" size="0.02" mass="1"/>
-        <body name="link2" pos="0.3 0 0">
-          {joint2}
-          <geom type="capsule" fromto="0 0 0 0.25 0 0" size="0.02" mass="0.5"/>
-          <site name="tool" pos="0.25 0 0"/>
-        </body>
-      </body>
-      {branch}
-    </body>
-  </worldbody>
-  <actuator>{actuators}</actuator>
-</mujoco>
-"""
+# A two-joint planar arm; joints and actuators are filled in per test.
+_ARM = ARM
 _J1 = '<joint name="j1" axis="0 1 0" range="-2 2"/>'
 _J2 = '<joint name="j2" axis="0 1 0"/>'
 _MOTORS = '<motor name="m1" joint="j1" ctrlrange="-20 20" gear="2"/><motor name="m2" joint="j2" ctrlrange="-5 5"/>'
