@@ -1,14 +1,14 @@
 """The oracle's cost against its successes: episodes of the oracle's
 settings, interleaved episode by episode in one process so that all see the
 same machine: ``full`` (every simulation with collision detection: the
-oracle until 2026-12), ``rollout`` (the default: the plan's contact-free
-steps without it, the same episodes to the bit) and ``chain`` (MuJoCo's
-derivatives of each physics step, chained). Prints per setting the successes, the median over episodes of the
+oracle until 2026-12) and ``rollout`` (the default: the plan's
+contact-free steps without it, the same episodes to the bit unless a
+perturbed state touches what the nominal rollout misses). Prints per setting the successes, the median over episodes of the
 mean time of a control step and its ratio to the first setting's; each
 episode goes to OUT/episodes.jsonl as it finishes, and a rerun resumes.
 
     python bench/bench_oracle.py [--robot examples/robots/ur5e.toml] [--tasks insert-cross,...]
-        [--seeds 100-103] [--settings full,rollout,chain] [--out bench/results/oracle]
+        [--seeds 100-103] [--settings full,rollout] [--out bench/results/oracle]
 
 Development seeds (100 and up) by default: the settings are chosen here, and
 the trial seeds stay for the tables.
@@ -35,7 +35,7 @@ from adaptmpc.experiments.methods import Approach
 DEFAULT_TASKS = "insert-cross,insert-cylinder,stack-cylinder,stack-square"
 
 
-SETTINGS = {"full": {"skip_free_collisions": False}, "rollout": {}, "chain": {"jacobians": "chain"}}
+SETTINGS = {"full": {"skip_free_collisions": False}, "rollout": {}}
 
 
 def main() -> int:
@@ -43,7 +43,7 @@ def main() -> int:
     parser.add_argument("--robot", type=Path, default=None, help="a robot file (default: the package's arm)")
     parser.add_argument("--tasks", default=DEFAULT_TASKS)
     parser.add_argument("--seeds", default="100-103")
-    parser.add_argument("--settings", default="full,rollout,chain", help=f"the baseline first, of {', '.join(SETTINGS)}")
+    parser.add_argument("--settings", default="full,rollout", help=f"the baseline first, of {', '.join(SETTINGS)}")
     parser.add_argument("--out", type=Path, default=Path(__file__).parent / "results" / "oracle")
     args = parser.parse_args()
     settings = args.settings.split(",")

@@ -115,38 +115,7 @@ def test_skipping_collisions_where_the_plan_meets_none_changes_no_bit():
     assert any(free) and not all(free)
 
 
-def test_the_chained_derivatives_are_the_rollouts_away_from_contact():
-    """MuJoCo's derivatives of each physics step, chained over the control
-    step, give the model that finite differences of the whole step give, where
-    no contact intervenes (the plan in free motion from the start pose)."""
-    env = make("stack-square")
-    x, _ = env.reset(seed=0)
-    oracle = OracleMPC(env)
-    U = np.random.default_rng(0).normal(size=(15, 7)) * 0.05 * env.torque_limits
-    X = oracle.nominal(x, U)
-    assert oracle._free.all()  # the check below is of free motion
-    F, f = oracle.linearize_along(X, U)
-    X2, F2, f2 = oracle._linearize_chain(x, U)
-    np.testing.assert_array_equal(X, X2)
-    assert np.abs(F2 - F).max() <= 1e-4 * np.abs(F).max()
-    np.testing.assert_allclose(f2 + np.einsum("tij,tj->ti", F2, np.c_[X[:15], U]),
-                               X[1:], rtol=0, atol=1e-9)  # the model passes through the nominal rollout
-
-
-def test_the_chained_oracle_brings_the_peg_towards_the_hole():
-    env = make("insert-cylinder")
-    x, info = env.reset(seed=2)
-    start = info["distance"]
-    ctl = OracleMPC(env, jacobians="chain")
-    ctl.reset(x)
-    for _ in range(25):
-        x, _, _, _, info = env.step(ctl.act(x))
-    assert np.all(np.isfinite(x))
-    assert info["distance"] < 0.5 * start
-
-
 @pytest.mark.parametrize("kwargs, error, message", [
-    ({"jacobians": "analytic"}, ValueError, "jacobians must be 'rollout' or 'chain'"),
     ({"skip_free_collisions": 1}, TypeError, "skip_free_collisions must be True or False"),
     ({"linearize": "nowhere"}, ValueError, "linearize must be"),
 ])

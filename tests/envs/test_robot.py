@@ -568,11 +568,10 @@ def test_eval_on_the_ur5e_takes_its_shipped_priors_by_default(tmp_path):
     assert rec["prior"] == prior_digest("nn2", "stack-square", None, shipped_robot_priors(_ur5e_info().digest))
 
 
-def test_the_oracle_on_the_ur5e_servos_skips_collisions_to_the_bit_and_chains_its_derivatives():
+def test_the_oracle_on_the_ur5e_servos_skips_collisions_to_the_bit():
     """On position servos (the plan rolled out one control step at a time,
     the servos sent q + u): the plan's contact-free steps without collision
-    detection give the same actions to the bit, and the chained derivatives,
-    with the controls' dependence on q, the finite differences' model."""
+    detection give the same actions to the bit."""
     import numpy as np
 
     from adaptmpc.controllers.oracle import OracleMPC
@@ -592,11 +591,3 @@ def test_the_oracle_on_the_ur5e_servos_skips_collisions_to_the_bit_and_chains_it
         runs.append(np.array(actions))
     np.testing.assert_array_equal(runs[0], runs[1])
     assert 0 < sum(free_steps[:4]) < 4 * 15 and sum(free_steps[4:]) == 0  # some skipped, some not
-    U = oracle.planner.U  # the plan's warm start
-    oracle = OracleMPC(env)
-    X = oracle.nominal(x, U)
-    F, f = oracle.linearize_along(X, U)
-    _, F2, f2 = oracle._linearize_chain(x, U)
-    free = np.flatnonzero(oracle._free)
-    assert free.size > 0
-    assert np.abs(F2[free] - F[free]).max() <= 1e-4 * np.abs(F[free]).max()

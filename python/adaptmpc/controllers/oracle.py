@@ -10,10 +10,7 @@ velocities come from the model's frame sensors. Collision detection is most
 of a physics step's cost where the held object is near the fixture's geoms,
 and it is skipped where it cannot matter: the nominal rollout is run again
 without it, and the plan's steps before the first whose states differ are
-differenced without it, to the same bits (``skip_free_collisions``). With
-``jacobians="chain"`` the derivatives come from MuJoCo's own finite
-differences of each physics step, which skip the collision stage for the
-perturbed velocities and controls, chained over the control step.
+differenced without it (``skip_free_collisions``).
 """
 
 from __future__ import annotations
@@ -48,26 +45,19 @@ class OracleMPC:
         linearize: "along" the nominal plan (the oracle proper) or at the
             "current" state only, reused over the horizon (15 times cheaper;
             used to collect prior data).
-        jacobians: how each step's derivatives are taken: "rollout", finite
-            differences of the whole control step (its physics steps) by
-            batched rollouts of perturbed states and actions; or "chain",
-            MuJoCo's own finite differences of each physics step of the
-            nominal rollout (``mujoco.mjd_transitionFD``, which skips the
-            collision stage for perturbed velocities and controls), chained
-            over the control step.
         skip_free_collisions: simulate the perturbed states of the plan's
             steps along which the nominal rollout meets no contact without
-            collision detection (exact: see :meth:`nominal`); False: every
-            simulation with it (the oracle until 2026-12, as fast as that).
+            collision detection (see :meth:`nominal`): the same model to the
+            bit unless a perturbed state touches a contact that the nominal
+            misses (2 of 16 UR5e development episodes moved, by 1e-6 of
+            their final distance); False: every simulation with it (the
+            oracle until 2026-12).
     """
 
     def __init__(self, env: ArmTaskEnv, *, options: MPCOptions = ORACLE_OPTIONS, eps: float = 1e-5,
-                 seed: int | None = None, linearize: str = "along", jacobians: str = "rollout",
-                 skip_free_collisions: bool = True) -> None:
+                 seed: int | None = None, linearize: str = "along", skip_free_collisions: bool = True) -> None:
         if linearize not in ("along", "current"):
             raise ValueError(f"linearize must be 'along' or 'current', got {linearize!r}")
-        if jacobians not in ("rollout", "chain"):
-            raise ValueError(f"jacobians must be 'rollout' or 'chain', got {jacobians!r}")
         if not isinstance(skip_free_collisions, bool):
             raise TypeError(f"skip_free_collisions must be True or False, got {skip_free_collisions!r}")
         if not (np.isfinite(eps) and eps > 0):
@@ -84,7 +74,6 @@ class OracleMPC:
         # the states it passes, so its rollout goes one control step at a time.
         self._ctrl_depends_on_q = env.robot is not None and env.robot.actuation == "position"
         self.linearize_mode = linearize
-        self.jacobians = jacobians
         self.seed = checked_seed("seed", seed)
         self.env = env
         self.model = m
@@ -99,10 +88,6 @@ class OracleMPC:
         template = np.empty(mujoco.mj_stateSize(m, self._spec))
         mujoco.mj_getState(m, self.sim, template, self._spec)
         self._template = template  # [time, qpos (7), qvel (7), ...]
-        nx = 2 * m.nv + m.na
-        self._A, self._B = np.zeros((nx, nx)), np.zeros((nx, m.nu))
-        self._C = np.zeros((m.nsensordata, nx))
-        self._fd = mujoco.MjData(m)  # the chain's: set to each physics step's state in turn
         # The same model without collision detection, for the steps of a plan
         # along which the nominal rollout meets no contact: its states are
         # then the full model's bit for bit, and so are those of states
@@ -110,9 +95,7 @@ class OracleMPC:
         self._free_model = copy.copy(m)
         self._free_model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
         self._free_sim = mujoco.MjData(self._free_model)
-        self._free_fd = mujoco.MjData(self._free_model)
         self._free: np.ndarray | None = None  # per plan step, of the last nominal rollout
-        self._steps: tuple[np.ndarray, np.ndarray] | None = None  # its states before each physics step, controls
 
     def reset(self, x0: FloatArray, *, seed: int | None = None) -> None:
         """A new episode: the targets the environment gives for it, a zero
@@ -161,8 +144,6 @@ class OracleMPC:
         X = np.empty((T + 1, self.obs_dim))
         X[0] = x
         free = np.zeros(T, dtype=bool)
-        before = np.empty((T, k, self._template.shape[0]))  # the full state before each physics step
-        ctrls = np.empty((T, self.model.nu))
         steps = 1 if self._ctrl_depends_on_q else T  # servos: one control step at a time
         for t0 in range(0, T, steps):
             ctrl = self.env.ctrl_of(X[t0, :self.n], U[t0:t0 + steps])
@@ -171,72 +152,12 @@ class OracleMPC:
             state, sensordata = rollout.rollout(self.model, self.sim, init, control)
             idx = np.arange(1, steps + 1) * k
             X[t0 + 1:t0 + 1 + steps] = self._observations(state[0, idx - 1], sensordata[0, idx])
-            before[t0:t0 + steps] = np.concatenate([init, state[0, :steps * k - 1]]).reshape(steps, k, -1)
-            ctrls[t0:t0 + steps] = ctrl
             if self.skip_free_collisions and (t0 == 0 or free[t0 - 1]):  # after a contact, no step is free
                 free_state, _ = rollout.rollout(self._free_model, self._free_sim, init, control)
                 same = np.all(free_state[0, :steps * k] == state[0, :steps * k], axis=1).reshape(steps, k)
                 free[t0:t0 + steps] = np.logical_and.accumulate(same.all(axis=1))
-        self._free, self._steps = free, (before, ctrls)
+        self._free = free
         return X
-
-    def _step_jacobians(self, state: np.ndarray, ctrl: np.ndarray, free: bool = False) -> None:
-        """MuJoCo's derivatives of one physics step from ``state`` under
-        ``ctrl`` into self._A, _B (and the sensors' at that state, _C);
-        ``free``: without collision detection."""
-        m, d = (self._free_model, self._free_fd) if free else (self.model, self._fd)
-        mujoco.mj_setState(m, d, state, self._spec)
-        d.ctrl[:] = ctrl
-        mujoco.mjd_transitionFD(m, d, self.eps, False, self._A, self._B, self._C, None)
-
-    def _linearize_chain(self, x: np.ndarray, U: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(X, F, f): the nominal rollout and the model along it, from the
-        physics steps' derivatives chained over each control step; the
-        actions enter through the actuators' controls (:meth:`ArmTaskEnv.ctrl_of`,
-        differentiated by forward differences like the states)."""
-        X = self.nominal(x, U)
-        assert self._steps is not None and self._free is not None
-        (before, ctrls), free = self._steps, self._free
-        T, k = U.shape[0], self.substeps
-        n, ns, dx, du = self.n, self.ns, self.obs_dim, self.n
-        nx = self._A.shape[0]
-        Phi = np.empty((T, nx, nx))
-        Gam = np.empty((T, nx, self.model.nu))
-        C = np.empty((T + 1, 18, nx))  # the points' sensors against the state, at the start of each step
-        for t in range(T):
-            P, G = np.eye(nx), np.zeros((nx, self.model.nu))
-            for j in range(k):
-                self._step_jacobians(before[t, j], ctrls[t], bool(free[t]))
-                if j == 0:
-                    C[t] = self._C[:18]
-                P, G = self._A @ P, self._A @ G + self._B
-            Phi[t], Gam[t] = P, G
-        final = self._initial_states(X[T:T + 1, :ns])[0]
-        self._step_jacobians(final, ctrls[T - 1], bool(free[T - 1]))
-        C[T] = self._C[:18]
-        # The controls' derivatives against the joint angles and the actions.
-        q, u = X[:T, :n], U
-        c0 = self.env.ctrl_of(q, u)
-        dc_dq = np.empty((T, self.model.nu, n))
-        dc_du = np.empty((T, self.model.nu, du))
-        for i in range(n):
-            qe = q.copy()
-            qe[:, i] += self.eps
-            dc_dq[:, :, i] = (self.env.ctrl_of(qe, u) - c0) / self.eps
-            ue = u.copy()
-            ue[:, i] += self.eps
-            dc_du[:, :, i] = (self.env.ctrl_of(q, ue) - c0) / self.eps
-        D = Phi[:, :ns, :ns].copy()  # the joint state after the step against the one before
-        D[:, :, :n] += Gam[:, :ns] @ dc_dq
-        Du = Gam[:, :ns] @ dc_du
-        F = np.zeros((T, dx, dx + du))
-        F[:, :ns, :ns] = D
-        F[:, :ns, dx:] = Du
-        F[:, ns:ns + 18, :ns] = C[1:, :, :ns] @ D
-        F[:, ns:ns + 18, dx:] = C[1:, :, :ns] @ Du
-        z = np.concatenate([X[:T], U], axis=1)
-        f = X[1:] - np.einsum("tij,tj->ti", F, z)
-        return X, F, f
 
     def linearize_along(self, X: np.ndarray, U: np.ndarray,
                         free: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -297,9 +218,7 @@ class OracleMPC:
         simulator cannot integrate from is refused (see :meth:`_checked_state`)."""
         x = self._checked_state(x)
         U = self.planner.U
-        if self.linearize_mode == "along" and self.jacobians == "chain":
-            _, F, f = self._linearize_chain(x, U)
-        elif self.linearize_mode == "along":
+        if self.linearize_mode == "along":
             X = self.nominal(x, U)
             F, f = self.linearize_along(X, U, self._free)
         else:
