@@ -30,6 +30,7 @@ import statistics
 from pathlib import Path
 
 from adaptmpc.envs.robot import inspect_robot, load_robot
+from adaptmpc.envs.specs import TASKS_SPECS, TaskSpec
 from adaptmpc.envs.taskfile import load_task
 from adaptmpc.experiments.cli import _parse_seeds, _seed_text
 from adaptmpc.experiments.evaluate import evaluate
@@ -78,11 +79,12 @@ def cables_of(text: str) -> list[str]:
     return out
 
 
-def row_tasks(mass: str, approach: bool = False) -> list[str]:
-    """The task names (0 kg) or payload task files of one row (with the
+def row_tasks(mass: str, approach: bool = False) -> list[str | TaskSpec]:
+    """The tasks (0 kg: as the package defines them, whatever the robot
+    file's task options) or payload task files of one row (with the
     pre-insertion pose: the approach files)."""
     if float(mass) == 0 and not approach:
-        return list(TASKS)
+        return [TASKS_SPECS[t] for t in TASKS]
     if float(mass) == 0:
         files = [EXAMPLES / "approach" / f"{task}-approach.toml" for task in TASKS]
     else:
@@ -108,9 +110,11 @@ def cable_tasks(tension: str, approach: bool = False) -> list[str]:
     return [str(f) for f in files]
 
 
-def task_name(task: str) -> str:
+def task_name(task: str | TaskSpec) -> str:
     """The name the records give a task (a task file's own ``name``; its
     reach is checked where it runs, on the robot)."""
+    if isinstance(task, TaskSpec):
+        return task.name
     return load_task(task, check_reach=False).name if task.lower().endswith(".toml") else task
 
 

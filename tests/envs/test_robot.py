@@ -474,10 +474,17 @@ def test_the_learned_methods_run_end_to_end_on_a_robot(tmp_path, capsys):
     # The shipped variant's measured rate on the robot, from the published table of it.
     from adaptmpc.experiments.table import measured_rate, robot_rates
 
-    rate = measured_rate("ours-adapt-nn2", "stack-square", robot_rates(info.digest))
+    # The robot file's [tasks] give the UR5e's tasks the pre-insertion pose.
+    rate = measured_rate("ours-adapt-nn2", "stack-square-approach", robot_rates(info.digest))
     assert rate is not None, f"no rates shipped for the UR5e's fingerprint {info.digest} (the model changed?)"
     k, n, _ = rate
     assert n == 25 and f"in {k} of {n} first attempts" in out and "the published table for the robot ur5e" in out
+    assert "stack-square-approach-ours-adapt-nn2-seed0.png" in out
+    assert main(["demo", "--robot", robot, "--no-video", "--task", "stack-square", "--no-task-defaults", "--out",
+                 str(tmp_path / "demo")]) == 0  # the task as the package defines it: the plain row's rate
+    out = capsys.readouterr().out
+    k, n, _ = measured_rate("ours-adapt-nn2", "stack-square", robot_rates(info.digest))
+    assert f"in {k} of {n} first attempts" in out and "stack-square-ours-adapt-nn2-seed0.png" in out
     for bad, error in ((None, TypeError), ("../x", ValueError), ("8B42EC852B8FBCAA", ValueError)):
         with pytest.raises(error, match="digest"):
             robot_rates(bad)

@@ -540,3 +540,62 @@ def test_a_licence_file_is_named_by_its_text(text, kind):
     from adaptmpc.envs.robot import _licence_kind
 
     assert _licence_kind(text) == kind
+
+
+# ---------------------------------------------------------------- the options of the package's tasks on a robot
+
+def test_a_robot_files_task_options_give_its_tasks_and_leave_its_fingerprint():
+    """The UR5e's and the Panda's [tasks] give every registered task the
+    pre-insertion pose of the approach task files (the same tasks, to their
+    fingerprints); the robot's fingerprint leaves the task options out."""
+    import dataclasses
+
+    from adaptmpc.envs.specs import TASKS_SPECS
+    from adaptmpc.envs.taskfile import resolve_task, task_digest
+
+    for name in ("ur5e.toml", "panda.toml"):
+        spec = load_robot(EXAMPLES / name)
+        assert dict(spec.tasks) == {"approach_height": 0.12, "approach_tolerance": 0.002, "approach_speed": 0.04}
+        assert robot_digest(dataclasses.replace(spec, tasks=())) == robot_digest(spec) == SHIPPED_FINGERPRINTS[name]
+    info = inspect_robot(load_robot(EXAMPLES / "ur5e.toml"))
+    tasks = EXAMPLES.parent / "tasks"
+    for task in TASKS_SPECS:
+        given = resolve_task(task, robot=info)
+        folder = "approach" if (tasks / "approach" / f"{task}-approach.toml").exists() else "approach-new"
+        written = resolve_task(tasks / folder / f"{task}-approach.toml", robot=info)
+        assert given == written and task_digest(given) == task_digest(written)
+        assert resolve_task(task, robot=info, task_defaults=False) == TASKS_SPECS[task] == resolve_task(task)
+
+
+@pytest.mark.parametrize("table, field, message", [
+    ("[tasks]\napproach_height = 0.5\n", "tasks.approach_height", r"approach_height must be in \[0, 0.3\]"),
+    ("[tasks]\napproach_speed = 0.1\n", "tasks.approach_speed", "are for an approach"),
+    ("[tasks]\nobject_mass = 1.0\n", "tasks.object_mass", "unknown task option"),
+    ('[tasks]\napproach_height = "high"\n', "tasks.approach_height", "must be a number"),
+    ("tasks = 3\n", "tasks", "must be a table"),
+])
+def test_task_options_a_task_would_refuse_are_refused_naming_the_option(tmp_path, table, field, message):
+    path = tmp_path / "robot.toml"
+    path.write_text('name = "r"\nmjcf = "r.xml"\nsite = "s"\ncontrol_rate = 20.0\n' + table)
+    with pytest.raises(RobotFileError, match=message) as err:
+        load_robot(path)
+    assert err.value.field == field
+
+
+def test_a_table_of_renamed_tasks_shows_the_suites_names(tmp_path):
+    """write_table with the names the records hold (the approach tasks):
+    the table under the suite's names, the rates file under the records'."""
+    import json
+
+    from adaptmpc.experiments.table import write_table
+
+    lines = [json.dumps({"task": f"{t}-approach", "method": "oracle", "seed": s, "success": s == 0,
+                         "final_distance": 0.0, "first_success_step": 0 if s == 0 else None, "distances": [0.0]})
+             for t in ("insert-cylinder", "insert-cross", "stack-cylinder", "stack-square") for s in (0, 1)]
+    (tmp_path / "episodes.jsonl").write_text("\n".join(lines) + "\n")
+    held = {t: f"{t}-approach" for t in ("insert-cylinder", "insert-cross", "stack-cylinder", "stack-square")}
+    counts = write_table(tmp_path, ["oracle"], [0, 1], held=held)
+    assert counts["oracle"]["insert-cylinder"] == [1, 2]
+    assert "(`oracle`) | 1/2 | 1/2 | 1/2 | 1/2 | 4/8 |" in (tmp_path / "table.md").read_text()
+    rates = json.loads((tmp_path / "rates.json").read_text())
+    assert rates["successes"]["oracle"] == {f"{t}-approach": [1, 2] for t in held}

@@ -19,6 +19,8 @@ chain, the actuators, their limits, the state layout), refusing with a
     # gravity_compensation = true         # torque mode: the links' weight compensated
     # workspace = [0.45, 0.1, -0.1]       # the fixture's nominal x, y and the table's z (m)
     # action_weight = 1e-3                # the task cost's weight on the (equivalent) torques
+    # [tasks]                             # options of the package's tasks on this robot
+    # approach_height = 0.12              # (not its physics: not in the fingerprint)
 
 The joints are the hinge and slide joints between the world and the site's
 body, base first; each must have exactly one actuator of its own (a joint
@@ -170,6 +172,7 @@ class RobotSpec:
     action_weight: float = ARM_ACTION_WEIGHT
     torque_limits: tuple[float, ...] | None = None
     gravity_compensation: bool = False
+    tasks: tuple[tuple[str, float], ...] = ()
     folder: Path = Path(".")
     source: str = "the robot"
 
@@ -191,7 +194,7 @@ def describe_robot(digest: str | None, name: str | None = None) -> str:
 
 _FIELDS = {"name": str, "site": str, "control_rate": float, "mjcf": str, "menagerie": str, "entry": str,
            "package": str, "joints": list, "actuation": str, "workspace": list,
-           "action_weight": float, "torque_limits": list, "gravity_compensation": bool}
+           "action_weight": float, "torque_limits": list, "gravity_compensation": bool, "tasks": dict}
 # Fields a fingerprint holds only where given (robots of files without them
 # keep the fingerprints they had).
 _OPTIONAL_DIGEST = {"torque_limits": None, "gravity_compensation": False, "package": None}
@@ -224,6 +227,10 @@ def robot_from_dict(values: dict[str, Any], *, source: str = "the robot", folder
         elif want is bool:
             if not isinstance(value, bool):
                 raise RobotFileError(source, key, f"must be true or false, got {value!r}")
+        elif want is dict:
+            if not isinstance(value, dict):
+                raise RobotFileError(source, key, f"must be a table ([{key}]), got {value!r}")
+            value = _task_defaults(source, value)
         elif not isinstance(value, want) or (want is str and not value):
             raise RobotFileError(source, key, f"must be a {'non-empty string' if want is str else 'list'}, "
                                               f"got {value!r}")
@@ -274,6 +281,31 @@ def robot_from_dict(values: dict[str, Any], *, source: str = "the robot", folder
                                                           f"joint, base first; got {limits!r}")
         fields["torque_limits"] = tuple(float(v) for v in limits)
     return RobotSpec(**fields, folder=Path(folder), source=source)
+
+
+# The task options a robot file may set for the package's tasks on it.
+TASK_DEFAULTS = ("approach_height", "approach_tolerance", "approach_speed")
+
+
+def _task_defaults(source: str, table: dict[str, Any]) -> tuple[tuple[str, float], ...]:
+    """The ``[tasks]`` table: options of the package's registered tasks on
+    this robot, checked as a task checks them (on insert-cylinder)."""
+    from adaptmpc.envs.specs import TASKS_SPECS
+
+    for key, value in table.items():
+        if key not in TASK_DEFAULTS:
+            raise RobotFileError(source, f"tasks.{key}", f"unknown task option; a robot file's [tasks] may set "
+                                                         f"{', '.join(TASK_DEFAULTS)}")
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise RobotFileError(source, f"tasks.{key}", f"must be a number, got {value!r}")
+    values = tuple((key, float(table[key])) for key in TASK_DEFAULTS if key in table)
+    try:
+        options: dict[str, Any] = dict(values)
+        dataclasses.replace(TASKS_SPECS["insert-cylinder"], **options)
+    except ValueError as err:
+        field = next((k for k in table if k in str(err)), next(iter(table), ""))  # a given option it names
+        raise RobotFileError(source, f"tasks.{field}", str(err)) from None
+    return values
 
 
 def load_robot(path: str | Path) -> RobotSpec:
@@ -1283,7 +1315,10 @@ def robot_digest(robot: RobotSpec, path: Path | None = None, spec: mujoco.MjSpec
 
 def _digest(robot: RobotSpec, spec: mujoco.MjSpec, assets: list[tuple[tuple[str, ...], tuple[Path, ...]]]) -> str:
     h = hashlib.sha256()
-    fields = {k: v for k, v in dataclasses.asdict(robot).items() if k not in ("folder", "source", "mjcf")
+    # Not its physics: the folder, the file's name, where the model lies
+    # (its contents are hashed below), and the options of the tasks on it
+    # (records carry the task's own fingerprint).
+    fields = {k: v for k, v in dataclasses.asdict(robot).items() if k not in ("folder", "source", "mjcf", "tasks")
               and not (k in _OPTIONAL_DIGEST and v == _OPTIONAL_DIGEST[k])}
     h.update(repr(sorted(fields.items())).encode() + b"\0")
     h.update(spec.to_xml().encode() + b"\0")
@@ -1329,6 +1364,10 @@ def render_report(info: RobotInfo) -> str:
     if info.gravity_load is not None:
         lines.append("  gravity torque over the workspace, the most / the limit (N m): " + ", ".join(
             f"{g:.3g}/{'none' if f is None else f'{f:g}'}" for g, f in zip(info.gravity_load, info.force_limits)))
+    if info.spec.tasks:
+        lines.append("  the package's tasks on it: " + ", ".join(f"{k} {v:g}" for k, v in info.spec.tasks)
+                     + (" (named NAME-approach)" if dict(info.spec.tasks).get("approach_height", 0) > 0 else "")
+                     + "; --no-task-defaults for the tasks as the package defines them")
     if info.kp is not None and info.kv is not None:
         lines.append("  servo gains kp, kv: " + ", ".join(f"{p:g}/{v:g}" for p, v in zip(info.kp, info.kv)))
     if any(f is not None for f in info.force_limits):

@@ -148,11 +148,27 @@ def dump_task(spec: TaskSpec) -> str:
     return "".join(f"{name} = {_toml_value(getattr(spec, name))}\n" for name in _FIELDS)
 
 
-def resolve_task(text: str | Path | TaskSpec, *, robot: RobotInfo | None = None) -> TaskSpec:
+def robot_task_defaults(spec: TaskSpec, robot: RobotInfo | None) -> TaskSpec:
+    """A registered task with the options of the robot file's ``[tasks]``
+    table; named ``NAME-approach`` where they give it a pre-insertion pose
+    (the same task as the file ``examples/tasks/approach/NAME-approach.toml``
+    when the options are its own). Without a robot or options, ``spec``."""
+    if robot is None or not robot.spec.tasks:
+        return spec
+    options: dict[str, Any] = dict(robot.spec.tasks)
+    approach = options.get("approach_height", spec.approach_height) > 0 and spec.approach_height == 0
+    return dataclasses.replace(spec, name=f"{spec.name}-approach" if approach else spec.name, **options)
+
+
+def resolve_task(text: str | Path | TaskSpec, *, robot: RobotInfo | None = None,
+                 task_defaults: bool = True) -> TaskSpec:
     """What a ``--task`` option names: a registered task, or a TOML task file
     (a path ending in ``.toml``); a ValueError lists the registered tasks. A
-    :class:`TaskSpec` is returned as it is, unless it has a registered
-    task's name with other values (refused: records go by name)."""
+    registered task on ``robot`` takes the options of its robot file's
+    ``[tasks]`` table (:func:`robot_task_defaults`) unless ``task_defaults``
+    is False; a task file is as it is written. A :class:`TaskSpec` is
+    returned as it is, unless it has a registered task's name with other
+    values (refused: records go by name)."""
     if isinstance(text, TaskSpec):
         registered = TASKS_SPECS.get(text.name)
         if registered is not None and registered != text:
@@ -163,16 +179,20 @@ def resolve_task(text: str | Path | TaskSpec, *, robot: RobotInfo | None = None)
         return load_task(text, robot=robot)
     if text not in TASKS_SPECS:
         raise ValueError(f"unknown task {text!r}; known: {', '.join(TASKS_SPECS)}, or a task file ending in .toml")
-    return TASKS_SPECS[str(text)]
+    spec = TASKS_SPECS[str(text)]
+    return robot_task_defaults(spec, robot) if boolean("task_defaults", task_defaults) else spec
 
 
-def resolve_tasks(items: Iterable[str | Path | TaskSpec], *, robot: RobotInfo | None = None) -> list[TaskSpec]:
+def resolve_tasks(items: Iterable[str | Path | TaskSpec], *, robot: RobotInfo | None = None,
+                  task_defaults: bool = True) -> list[TaskSpec]:
     """:func:`resolve_task` of each item (a file's reach checked on
-    ``robot``, None: the package's arm), each task once (in the order
-    given); a ValueError when two different tasks have one name."""
+    ``robot``, None: the package's arm; a registered task with the robot
+    file's task options unless ``task_defaults`` is False), each task once
+    (in the order given); a ValueError when two different tasks have one
+    name."""
     tasks: dict[str, TaskSpec] = {}
     for item in items:
-        spec = resolve_task(item, robot=robot)
+        spec = resolve_task(item, robot=robot, task_defaults=task_defaults)
         if tasks.setdefault(spec.name, spec) != spec:
             raise ValueError(f"two different tasks are named {spec.name!r}")
     return list(tasks.values())
@@ -194,5 +214,5 @@ def task_digest(spec: TaskSpec) -> str:
     return hashlib.sha256("\n".join(lines).encode()).hexdigest()[:16]
 
 
-__all__ = ["check_reachable", "dump_task", "load_task", "resolve_task", "resolve_tasks", "task_digest",
-           "task_from_dict"]
+__all__ = ["check_reachable", "dump_task", "load_task", "resolve_task", "resolve_tasks", "robot_task_defaults",
+           "task_digest", "task_from_dict"]

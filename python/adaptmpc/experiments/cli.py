@@ -70,11 +70,14 @@ def _extras_of(methods: Sequence[str], backend: str = "local") -> list[str]:
     return extras
 
 
-def _tasks(text: str, parser: argparse.ArgumentParser, robot: RobotInfo | None = None) -> list[TaskSpec]:
+def _tasks(text: str, parser: argparse.ArgumentParser, robot: RobotInfo | None = None,
+           task_defaults: bool = True) -> list[TaskSpec]:
     """--task: a comma-separated list of task names, TOML task files, 'all'
     (the paper's four) and 'new' (the six modelled on its robot's); each task
     once, and two different tasks under one name refused; a file's poses
-    checked on ``robot`` (the --robot that will run it; None: the arm)."""
+    checked on ``robot`` (the --robot that will run it; None: the arm), a
+    task name with the robot file's task options unless ``task_defaults``
+    is False (--no-task-defaults)."""
     from adaptmpc.envs.taskfile import resolve_tasks
 
     names: list[str] = []
@@ -83,7 +86,7 @@ def _tasks(text: str, parser: argparse.ArgumentParser, robot: RobotInfo | None =
     if not names:
         parser.error("--task: give task names, task files (.toml), 'all' or 'new'")
     try:
-        return resolve_tasks(names, robot=robot)
+        return resolve_tasks(names, robot=robot, task_defaults=task_defaults)
     except (OSError, TypeError, ValueError) as err:
         unknown = str(err).startswith("unknown task")
         parser.error(f"--task: {err}{'; or all, new' if unknown else ''}")
@@ -201,7 +204,7 @@ def _eval(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     if args.video:
         choose_backend()  # MuJoCo's offscreen backend (MUJOCO_GL); must precede the first mujoco import
     robot = _robot_of(args)
-    tasks = _tasks(args.task, parser, robot)
+    tasks = _tasks(args.task, parser, robot, args.task_defaults)
     from adaptmpc.experiments.evaluate import evaluate
     from adaptmpc.experiments.methods import aliases_of, known_methods
     from adaptmpc.experiments.records import read_records, tally
@@ -275,11 +278,12 @@ def _table(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         choose_backend()  # MuJoCo's offscreen backend (MUJOCO_GL); must precede the first mujoco import
     workers = args.workers or os.cpu_count() or 1
     from adaptmpc.envs.specs import TASKS_SPECS
+    from adaptmpc.envs.taskfile import robot_task_defaults
     from adaptmpc.experiments.evaluate import evaluate
     from adaptmpc.experiments.table import write_table
 
-    tasks = [TASKS_SPECS[t] for t in SUITES[args.suite]]
     robot = _robot_of(args)
+    tasks = [robot_task_defaults(TASKS_SPECS[t], robot if args.task_defaults else None) for t in SUITES[args.suite]]
     if robot is None:
         _say_priors(methods, tasks, args.priors)
 
@@ -294,6 +298,9 @@ def _table(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     source = f"{len(seeds)} trials per task (seeds {seeds[0]}..{seeds[-1]}), from {args.out / 'episodes.jsonl'}; "
     if robot is not None:
         source += f"on the robot {robot.name} (fingerprint {robot.digest}, {robot.path.name}); "
+        if args.task_defaults and robot.spec.tasks:
+            source += ("the tasks with its robot file's task options (" + ", ".join(
+                f"{k} {v:g}" for k, v in robot.spec.tasks) + f": {', '.join(t.name for t in tasks)}); ")
     if args.suite == "paper":
         note = source + "paper: Fu, Levine & Abbeel 2016, Table I (simulated, of 25 per task)."
         written = [args.out / "table.md", args.out / "table.png"]
@@ -302,7 +309,8 @@ def _table(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
                          "the network priors on these tasks are the ones trained on every task of the prior data "
                          "(the paper's four and free motion), never on these.")
         written = [args.out / "table-new.md"]
-    write_table(args.out, methods, seeds, note, suite=args.suite)
+    write_table(args.out, methods, seeds, note, suite=args.suite,
+                held={base: spec.name for base, spec in zip(SUITES[args.suite], tasks)})
     print(written[0].read_text())
     print(f"wrote {' and '.join(map(str, written))}")
     if args.video:
@@ -450,7 +458,7 @@ def _demo(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     if args.video:
         choose_backend()  # MuJoCo's offscreen backend (MUJOCO_GL); must precede the first mujoco import
     robot = _robot_of(args)
-    tasks = _tasks(args.task, parser, robot)
+    tasks = _tasks(args.task, parser, robot, args.task_defaults)
     if len(tasks) != 1:
         parser.error(f"--task: the demo runs one task, got {len(tasks)}")
     from adaptmpc.experiments.demos import run_one_shot_demo
@@ -640,6 +648,12 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
+def _add_task_defaults(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--no-task-defaults", dest="task_defaults", action="store_false",
+                   help="with --robot: the package's tasks as it defines them, without the robot file's [tasks] "
+                        "options (the UR5e's and the Panda's pre-insertion pose)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="adaptmpc", description="One-shot manipulation with online dynamics adaptation.")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -655,6 +669,7 @@ def build_parser() -> argparse.ArgumentParser:
                       help="a robot file (examples/robots/): the demo on that robot (with --priors trained on it)")
     demo.add_argument("--priors", type=Path, default=None,
                       help="network priors (default: the shipped ones; with --robot, those shipped for it)")
+    _add_task_defaults(demo)
     ev = sub.add_parser("eval", help="evaluate a method on a task; one JSON line per episode in OUT/episodes.jsonl")
     ev.add_argument("--method", required=True,
                     help="a method's id (adaptmpc methods; an old id names the method it became) or a variant's "
@@ -673,6 +688,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="also write a video (MP4, or GIF without the video extra) of the first trial of each task")
     ev.add_argument("--robot", type=Path, default=None,
                     help="a robot file (examples/robots/): the tasks on that robot instead of the package's arm")
+    _add_task_defaults(ev)
     _add_executor(ev, 1, "parallel processes")
     co = sub.add_parser("collect", help="collect prior data: the oracle on every task plus free-space motion")
     co.add_argument("--out", type=Path, required=True)
@@ -726,6 +742,7 @@ def build_parser() -> argparse.ArgumentParser:
                          "and method")
     tb.add_argument("--robot", type=Path, default=None,
                     help="a robot file (examples/robots/): the table on that robot (its own --data and --priors)")
+    _add_task_defaults(tb)
     _add_executor(tb, 0, "processes (default: all cores)")
     rb = sub.add_parser("robustness", help="targets offset by a fixed error: the networks with and without adaptation")
     rb.add_argument("--offsets", default="0.005,0.01,0.015", help="target errors in metres, comma-separated")

@@ -319,7 +319,7 @@ TABLES: dict[str, PublishedTable] = {t.name: t for t in (
         "--out runs/payload-1.5kg --workers 2  # for each method M"),
     PublishedTable(
         "ur5e-table", "ur5e-table.csv", "tasks", UR5E_METHODS, TASKS,
-        "adaptmpc eval --robot examples/robots/ur5e.toml --method M --task all --seeds 0-24 "
+        "adaptmpc eval --robot examples/robots/ur5e.toml --no-task-defaults --method M --task all --seeds 0-24 "
         "--out runs/ur5e --workers 2  # for each method M",
         robot=UR5E, rates=f"measured_rates_robots/{UR5E}.json"),
     PublishedTable(

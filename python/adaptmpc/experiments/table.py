@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import json
 import re
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 
 from adaptmpc.envs.specs import NEW_TASKS, TASKS
@@ -102,15 +102,20 @@ def render_markdown(counts: Tally, methods: Iterable[str], note: str = "") -> st
     return text + (f"\n{note}\n" if note else "")
 
 
-def write_table(out: Path, methods: list[str], seeds: list[int], note: str = "", suite: str = "paper") -> Tally:
+def write_table(out: Path, methods: list[str], seeds: list[int], note: str = "", suite: str = "paper",
+                held: Mapping[str, str] | None = None) -> Tally:
     """Renders, from OUT/episodes.jsonl, the table of ``suite``: "paper"
     (the four tasks: OUT/table.md, OUT/table.png, OUT/rates.json) or "new"
-    (``NEW_TASKS``: OUT/table-new.md and OUT/rates-new.json)."""
+    (``NEW_TASKS``: OUT/table-new.md and OUT/rates-new.json). ``held`` maps a
+    suite's task to the name its records hold, where a robot file's task
+    options renamed it (insert-cylinder to insert-cylinder-approach); the
+    table shows the suite's names, the rates file the records'."""
     if suite not in SUITES:
         raise ValueError(f"suite must be one of {', '.join(SUITES)}, got {suite!r}")
+    held = {t: t for t in SUITES[suite]} | dict(held or {})
     tasks = SUITES[suite]
-    counts = tally(read_records(out / "episodes.jsonl"), seeds, renamed=aliases_of(known_methods()))
-    counts = {m: {t: c for t, c in row.items() if t in tasks} for m, row in counts.items()}
+    records = tally(read_records(out / "episodes.jsonl"), seeds, renamed=aliases_of(known_methods()))
+    counts = {m: {t: row[held[t]] for t in tasks if held[t] in row} for m, row in records.items()}
     suffix = "" if suite == "paper" else f"-{suite}"
     if suite == "paper":
         (out / "table.md").write_text(render_markdown(counts, methods, note))
@@ -121,7 +126,8 @@ def write_table(out: Path, methods: list[str], seeds: list[int], note: str = "",
     else:
         (out / f"table{suffix}.md").write_text(render_robot_markdown(counts, methods, note, tasks))
     rates = {"seeds": list(seeds),
-             "successes": {m: {t: list(counts[m][t]) for t in counts.get(m, {})} for m in methods if m in counts}}
+             "successes": {m: {held[t]: list(counts[m][t]) for t in counts.get(m, {})} for m in methods
+                           if m in counts}}
     (out / f"rates{suffix}.json").write_text(json.dumps(rates, indent=1) + "\n")
     return counts
 
