@@ -86,3 +86,46 @@ def test_a_folder_of_another_collection_policy_is_refused_before_any_work(tmp_pa
     with pytest.raises(ValueError, match="collection policy 1"):
         collect(other, 1, 1, max_steps=5, progress=False)
     assert sorted(p.name for p in other.iterdir()) == ["collection.json"]
+
+
+def test_a_ray_collection_writes_the_local_collections_shards_and_resumes(tmp_path, monkeypatch):
+    """On a local Ray instance of two CPUs: the shards of a local
+    collection with the same seeds (every array and the metadata), written
+    by the driver; a second run collects nothing, and a lost shard is
+    collected again, alone."""
+    requires("ray")
+    import json
+
+    from adaptmpc.experiments.collect import FREE, collect
+
+    monkeypatch.setenv("RAY_USAGE_STATS_ENABLED", "0")
+    kwargs = dict(episodes_per_task=2, free_motion=1, max_steps=6, tasks=("stack-square",), progress=False)
+    local = collect(tmp_path / "local", **kwargs)
+    ray = collect(tmp_path / "ray", workers=2, backend="ray", **kwargs)
+    assert ray == local == {"stack-square": 12, FREE: 6}
+    shards = sorted(p.relative_to(tmp_path / "local") for p in (tmp_path / "local").rglob("*.npz"))
+    assert shards == sorted(p.relative_to(tmp_path / "ray") for p in (tmp_path / "ray").rglob("*.npz"))
+    assert len(shards) == 3
+    for shard in shards:
+        with np.load(tmp_path / "local" / shard) as a, np.load(tmp_path / "ray" / shard) as b:
+            assert sorted(a.files) == sorted(b.files)
+            for key in a.files:
+                if key == "meta":
+                    assert json.loads(str(a[key])) == json.loads(str(b[key]))
+                else:
+                    np.testing.assert_array_equal(a[key], b[key])
+    assert sum(collect(tmp_path / "ray", workers=2, backend="ray", **kwargs).values()) == 0
+    (tmp_path / "ray" / shards[0]).unlink()
+    again = collect(tmp_path / "ray", workers=2, backend="ray", **kwargs)
+    assert sum(again.values()) == 6 and (tmp_path / "ray" / shards[0]).exists()
+
+
+@pytest.mark.parametrize("kwargs, message", [({"backend": "dask"}, "backend must be 'local' or 'ray'"),
+                                             ({"workers": 0}, "workers must be an integer >= 1")])
+def test_collection_checks_its_executor(tmp_path, kwargs, message):
+    from adaptmpc.experiments.collect import collect
+
+    with pytest.raises(ValueError, match=message):
+        collect(tmp_path, episodes_per_task=1, free_motion=0, max_steps=4, tasks=("stack-square",), progress=False,
+                **kwargs)
+    assert not any(tmp_path.iterdir())

@@ -57,6 +57,7 @@ def test_the_bare_package_gives_the_working_core_and_the_core_demo():
     (["demo"], ("mujoco",), "sim"),
     (["table", "--out", "x", "--methods", "zero"], ("matplotlib",), "learn"),
     (["eval", "--method", "zero", "--task", "insert-cross", "--out", "x", "--backend", "ray"], ("ray",), "ray"),
+    (["collect", "--out", "x", "--backend", "ray"], ("ray",), "ray"),
 ])
 def test_a_command_whose_extra_is_missing_says_which_to_install(argv, hidden, extra, tmp_path):
     result = run_python(f"from adaptmpc.experiments.cli import main\nsys.exit(main({argv!r}))", hide=hidden)

@@ -438,10 +438,11 @@ def _collect(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         parser.error("--episodes-per-task and --free-motion are both 0: nothing to collect")
     if args.seed < 0:
         parser.error(f"--seed must be >= 0, got {args.seed}")
-    require("collect", "sim")
+    require("collect", "sim", *(("ray",) if args.backend == "ray" else ()))
     from adaptmpc.experiments.collect import main_collect
 
-    return main_collect(args.out, args.episodes_per_task, args.free_motion, args.workers, args.seed, _robot_of(args))
+    return main_collect(args.out, args.episodes_per_task, args.free_motion, args.workers, args.seed, _robot_of(args),
+                        backend=args.backend, address=args.address)
 
 
 def _demo(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
@@ -694,7 +695,10 @@ def build_parser() -> argparse.ArgumentParser:
     co.add_argument("--out", type=Path, required=True)
     co.add_argument("--episodes-per-task", type=int, default=EPISODES_PER_TASK)
     co.add_argument("--free-motion", type=int, default=FREE_MOTION_EPISODES, help="free-space episodes")
-    co.add_argument("--workers", type=int, default=1)
+    co.add_argument("--workers", type=int, default=1, help="parallel processes (with --backend ray: local Ray CPUs)")
+    co.add_argument("--backend", choices=["local", "ray"], default="local",
+                    help="local process pool, or Ray tasks (pip install 'adaptmpc[ray]'); the shards are written here")
+    co.add_argument("--address", default=None, help="Ray cluster address (default: a local Ray instance)")
     co.add_argument("--seed", type=int, default=10_000)
     co.add_argument("--robot", type=Path, default=None,
                     help="a robot file (examples/robots/): collect on that robot instead of the package's arm")

@@ -44,7 +44,7 @@ import json
 import logging
 import multiprocessing
 import time
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -195,11 +195,29 @@ def _free_action(env: ArmTaskEnv, x: np.ndarray, target: np.ndarray, speed: floa
     return np.asarray(lim * np.clip(speed * (target - q) / 0.2 - 0.1 * dq, -1.0, 1.0) + u_noise)
 
 
-def _episode(job: tuple[str, int, str, int, RobotInfo | None]) -> tuple[str, int, int]:
-    kind, seed, out, max_steps, robot = job
-    path = Path(out) / kind / f"ep-{seed}.npz"
+_Job = tuple[str, int, str, int, RobotInfo | None]  # kind, seed, out, max_steps, robot
+
+
+def _shard_path(job: _Job) -> Path:
+    kind, seed, out = job[0], job[1], job[2]
+    return Path(out) / kind / f"ep-{seed}.npz"
+
+
+def _episode(job: _Job) -> tuple[str, int, int]:
+    """One episode, its shard written here (a process of the local pool)."""
+    path = _shard_path(job)
     if path.exists():
-        return kind, 0, 0
+        return job[0], 0, 0
+    kind, data, meta, warnings = _simulate(job)
+    data.save(path, meta=meta)
+    return kind, len(data), warnings
+
+
+def _simulate(job: _Job) -> tuple[str, TransitionDataset, dict[str, object], int]:
+    """One episode's transitions and the shard's metadata, the controllers'
+    warnings counted: all a shard holds, computed where it runs (a Ray
+    worker returns them, and the driver writes the shard)."""
+    kind, seed, out, max_steps, robot = job
     env = collection_env(kind, seed, max_steps, robot)
     x = env.state()
     n = env.n_joints
@@ -247,33 +265,76 @@ def _episode(job: tuple[str, int, str, int, RobotInfo | None]) -> tuple[str, int
         meta.update(speed=speed, spread=spread, contacts=False)
     else:
         meta.update(explore_scale=explore)
-    data.save(path, meta=meta)
-    return kind, n, warnings.count
+    return kind, data, meta, warnings.count
+
+
+def _ray_episodes(jobs: list[_Job]) -> Iterator[tuple[str, int, int]]:
+    """The jobs as Ray tasks (one CPU each); each shard written here, by the
+    driver, as its episode comes back, so that the cluster's nodes need no
+    shared folder."""
+    import ray
+
+    remote = ray.remote(num_cpus=1)(_simulate)
+    pending = {remote.remote(job): job for job in jobs}
+    try:
+        while pending:
+            done, _ = ray.wait(list(pending), num_returns=1)
+            job = pending.pop(done[0])
+            kind, data, meta, warnings = ray.get(done[0])
+            data.save(_shard_path(job), meta=meta)
+            yield kind, len(data), warnings
+    finally:
+        for ref in pending:
+            ray.cancel(ref, force=True)
 
 
 def collect(out: Path, episodes_per_task: int, free_motion: int, workers: int = 1, seed: int = 10_000,
             max_steps: int = 200, tasks: tuple[str, ...] = TASKS, progress: bool = True,
-            robot: RobotInfo | None = None) -> dict[str, int]:
+            robot: RobotInfo | None = None, backend: str = "local", address: str | None = None) -> dict[str, int]:
     """Collects what is missing under ``out`` (on ``robot``; None: the
     package's arm); returns new transitions per kind. A folder holds one
     collection policy and one robot: ``out/collection.json`` records them,
     and a folder of another policy's or robot's shards (or of shards from
-    before the record existed) is refused with a ValueError before any work."""
+    before the record existed) is refused with a ValueError before any work.
+
+    backend "local" runs ``workers`` forked processes; "ray" runs the same
+    episodes as Ray tasks, on a local Ray instance of ``workers`` CPUs or on
+    the cluster at ``address`` (every node needs adaptmpc installed, and the
+    robot's model files where the robot file finds them); the episodes
+    come back to this process, which writes their shards under ``out``:
+    the same shards as a local collection's, resumed the same way."""
     boolean("progress", progress)
+    if backend not in ("local", "ray"):
+        raise ValueError(f"backend must be 'local' or 'ray', got {backend!r}")
+    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
+        raise ValueError(f"workers must be an integer >= 1, got {workers!r}")
     check_policy(Path(out), robot)
-    jobs: list[tuple[str, int, str, int, RobotInfo | None]] = [
-        (t, seed + k, str(out), max_steps, robot) for t in tasks for k in range(episodes_per_task)]
+    jobs: list[_Job] = [(t, seed + k, str(out), max_steps, robot) for t in tasks for k in range(episodes_per_task)]
     jobs += [(FREE, seed + k, str(out), max_steps, robot) for k in range(free_motion)]
     counts = {kind: 0 for kind in (*tasks, FREE)}
+    kept = len(jobs)
+    jobs = [job for job in jobs if not _shard_path(job).exists()]  # what an earlier run left to do
     bar = None
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=len(jobs), unit="episode", dynamic_ncols=True)
-    pool = multiprocessing.get_context("fork").Pool(workers) if workers > 1 else None
+        bar = tqdm(total=kept, initial=kept - len(jobs), unit="episode", dynamic_ncols=True)
+    pool = None
+    started_ray = False
     fallbacks = 0
-    try:
+    results: Iterable[tuple[str, int, int]]
+    if backend == "ray" and jobs:
+        import ray
+
+        if not ray.is_initialized():
+            ray.init(address=address, num_cpus=None if address else workers, include_dashboard=False,
+                     log_to_driver=False, configure_logging=False)
+            started_ray = True
+        results = _ray_episodes(jobs)
+    else:
+        pool = multiprocessing.get_context("fork").Pool(workers) if workers > 1 and jobs else None
         results = pool.imap_unordered(_episode, jobs) if pool else map(_episode, jobs)
+    try:
         for kind, n, w in results:
             counts[kind] += n
             fallbacks += w
@@ -282,6 +343,10 @@ def collect(out: Path, episodes_per_task: int, free_motion: int, workers: int = 
     finally:
         if pool is not None:
             pool.terminate()
+        if started_ray:
+            import ray
+
+            ray.shutdown()
         if bar is not None:
             bar.close()
     if fallbacks:
@@ -292,9 +357,10 @@ def collect(out: Path, episodes_per_task: int, free_motion: int, workers: int = 
 
 
 def main_collect(out: Path, episodes_per_task: int, free_motion: int, workers: int, seed: int,
-                 robot: RobotInfo | None = None) -> int:
+                 robot: RobotInfo | None = None, backend: str = "local", address: str | None = None) -> int:
     start = time.perf_counter()
-    counts = collect(out, episodes_per_task, free_motion, workers=workers, seed=seed, robot=robot)
+    counts = collect(out, episodes_per_task, free_motion, workers=workers, seed=seed, robot=robot, backend=backend,
+                     address=address)
     data = TransitionDataset.load(out)
     per_kind = {k: int(np.sum(data.task == k)) for k in data.tasks}
     print(f"collected {sum(counts.values())} new transitions in {time.perf_counter() - start:.0f} s; "
