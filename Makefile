@@ -10,7 +10,7 @@ PIP := $(PY) -m pip
 STAMPS := $(VENV)/.stamps
 CPP_SOURCES := $(shell find cpp -name '*.cpp' -o -name '*.hpp') CMakeLists.txt $(wildcard cmake/*.cmake)
 
-.PHONY: demo test setup bench priors priors-ur5e clean typecheck docs
+.PHONY: demo test setup bench priors priors-ur5e priors-panda clean typecheck docs
 
 demo: setup
 	$(PY) -m adaptmpc demo
@@ -53,20 +53,23 @@ priors: setup
 	    --out python/adaptmpc/priors/shipped $(TRAIN) || exit 1; \
 	done
 
-# The UR5e's hold-one-out nn2 priors (priors-ur5e, from data-ur5e): the
-# prior data on Menagerie's UR5e (the 'robots' extra, which setup installs),
-# half the paper's scale, then one network per held-out task and one on every
-# task (nn2-all, for the new tasks), as docs/robot.md gives them (about an
-# hour on 2 cores, most of it the data). The shipped ones
-# (python/adaptmpc/priors/shipped/robots/<the robot's fingerprint>) were made
-# so; copy them there to make new ones the robot's default.
-UR5E := examples/robots/ur5e.toml
-priors-ur5e: setup
-	$(PY) -m adaptmpc collect --robot $(UR5E) --out data-ur5e --episodes-per-task 300 --free-motion 1200 --workers 2
-	for split in all none; do \
-	  $(PY) -m adaptmpc train-prior --arch nn2 --exclude $$split --data data-ur5e --out priors-ur5e \
+# A robot's hold-one-out nn2 priors (priors-ur5e from data-ur5e, priors-panda
+# from data-panda): the prior data on the robot (its model from the 'robots'
+# extra, which setup installs), half the paper's scale, then one network per
+# held-out task and one on every task (nn2-all, for the new tasks), as
+# docs/robot.md gives them (about an hour on 2 cores, most of it the data).
+# The shipped ones (python/adaptmpc/priors/shipped/robots/<the robot's
+# fingerprint>) were made so; copy them there to make new ones the robot's
+# default.
+robot-priors = $(PY) -m adaptmpc collect --robot $(1) --out data-$(2) --episodes-per-task 300 --free-motion 1200 \
+	  --workers 2 && for split in all none; do \
+	  $(PY) -m adaptmpc train-prior --arch nn2 --exclude $$split --data data-$(2) --out priors-$(2) \
 	    $(TRAIN) || exit 1; \
 	done
+priors-ur5e: setup
+	$(call robot-priors,examples/robots/ur5e.toml,ur5e)
+priors-panda: setup
+	$(call robot-priors,examples/robots/panda.toml,panda)
 
 # The core's variants in the editable build: native (what the package loads
 # by default) and, on x86-64, the portable wheel's baseline and those of its

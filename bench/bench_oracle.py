@@ -3,7 +3,9 @@ settings, interleaved episode by episode in one process so that all see the
 same machine: ``full`` (every simulation with collision detection: the
 oracle until 2026-12) and ``rollout`` (the default: the plan's
 contact-free steps without it, the same episodes to the bit unless a
-perturbed state touches what the nominal rollout misses). Prints per setting the successes, the median over episodes of the
+perturbed state touches what the nominal rollout misses) and ``2threads``
+(the default's rollouts split between two threads: the same episodes, faster
+where a second core is free). Prints per setting the successes, the median over episodes of the
 mean time of a control step and its ratio to the first setting's; each
 episode goes to OUT/episodes.jsonl as it finishes, and a rerun resumes.
 
@@ -35,7 +37,7 @@ from adaptmpc.experiments.methods import Approach
 DEFAULT_TASKS = "insert-cross,insert-cylinder,stack-cylinder,stack-square"
 
 
-SETTINGS = {"full": {"skip_free_collisions": False}, "rollout": {}}
+SETTINGS = {"full": {"skip_free_collisions": False}, "rollout": {}, "2threads": {"threads": 2}}
 
 
 def main() -> int:

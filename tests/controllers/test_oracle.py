@@ -115,8 +115,17 @@ def test_skipping_collisions_where_the_plan_meets_none_changes_no_bit():
     assert any(free) and not all(free)
 
 
+def test_threads_split_the_rollouts_and_change_no_bit():
+    env = make("insert-cylinder")
+    one, _ = _episode_start(OracleMPC(env), env, 3, 8)
+    two, _ = _episode_start(OracleMPC(env, threads=2), env, 3, 8)
+    np.testing.assert_array_equal(one, two)
+
+
 @pytest.mark.parametrize("kwargs, error, message", [
     ({"skip_free_collisions": 1}, TypeError, "skip_free_collisions must be True or False"),
+    ({"threads": 0}, ValueError, r"threads must be an integer in \[1, 256\]"),
+    ({"threads": 2.0}, ValueError, "threads must be an integer"),
     ({"linearize": "nowhere"}, ValueError, "linearize must be"),
 ])
 def test_the_oracle_checks_its_options(kwargs, error, message):

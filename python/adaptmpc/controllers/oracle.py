@@ -52,12 +52,20 @@ class OracleMPC:
             misses (2 of 16 UR5e development episodes moved, by 1e-6 of
             their final distance); False: every simulation with it (the
             oracle until 2026-12).
+        threads: threads among which the perturbed transitions of a
+            control step are split (``mujoco.rollout`` with one ``MjData``
+            each): the same model, faster by up to that many cores where
+            they are free (not when the evaluation's workers already take
+            every core).
     """
 
     def __init__(self, env: ArmTaskEnv, *, options: MPCOptions = ORACLE_OPTIONS, eps: float = 1e-5,
-                 seed: int | None = None, linearize: str = "along", skip_free_collisions: bool = True) -> None:
+                 seed: int | None = None, linearize: str = "along", skip_free_collisions: bool = True,
+                 threads: int = 1) -> None:
         if linearize not in ("along", "current"):
             raise ValueError(f"linearize must be 'along' or 'current', got {linearize!r}")
+        if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or not 1 <= threads <= 256:
+            raise ValueError(f"threads must be an integer in [1, 256], got {threads!r}")
         if not isinstance(skip_free_collisions, bool):
             raise TypeError(f"skip_free_collisions must be True or False, got {skip_free_collisions!r}")
         if not (np.isfinite(eps) and eps > 0):
@@ -95,6 +103,9 @@ class OracleMPC:
         self._free_model = copy.copy(m)
         self._free_model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
         self._free_sim = mujoco.MjData(self._free_model)
+        # The perturbed transitions' scratch data: one per thread.
+        self._sims = self.sim if threads == 1 else [mujoco.MjData(m) for _ in range(threads)]
+        self._free_sims = self._free_sim if threads == 1 else [mujoco.MjData(self._free_model) for _ in range(threads)]
         self._free: np.ndarray | None = None  # per plan step, of the last nominal rollout
 
     def reset(self, x0: FloatArray, *, seed: int | None = None) -> None:
@@ -124,11 +135,11 @@ class OracleMPC:
         control = np.repeat(ctrl[:, None], k + 1, axis=1)
         init = self._initial_states(S)
         if free is None or not free.any():
-            state, sensordata = rollout.rollout(self.model, self.sim, init, control)
+            state, sensordata = rollout.rollout(self.model, self._sims, init, control)
         else:
             state = np.empty((S.shape[0], k + 1, init.shape[1]))
             sensordata = np.empty((S.shape[0], k + 1, self.model.nsensordata))
-            for model, data, rows in ((self.model, self.sim, ~free), (self._free_model, self._free_sim, free)):
+            for model, data, rows in ((self.model, self._sims, ~free), (self._free_model, self._free_sims, free)):
                 if rows.any():
                     state[rows], sensordata[rows] = rollout.rollout(model, data, init[rows], control[rows])
         # Sensors are evaluated before each step's integration: those of the
