@@ -52,7 +52,9 @@ def main() -> int:
     if not settings or any(s not in SETTINGS for s in settings):
         parser.error(f"--settings: a comma-separated list of {', '.join(SETTINGS)}, got {args.settings!r}")
     robot = None if args.robot is None else inspect_robot(load_robot(args.robot))
-    tasks = [resolve_task(t, robot=robot) for t in args.tasks.split(",")]
+    # The tasks as the package defines them (a robot file's [tasks] aside):
+    # the figures of docs/performance.md are of these.
+    tasks = [resolve_task(t, robot=robot, task_defaults=False) for t in args.tasks.split(",")]
     seeds = parse_seeds(args.seeds)
     args.out.mkdir(parents=True, exist_ok=True)
     log = args.out / "episodes.jsonl"

@@ -88,21 +88,38 @@ def test_a_folder_of_another_collection_policy_is_refused_before_any_work(tmp_pa
     assert sorted(p.name for p in other.iterdir()) == ["collection.json"]
 
 
-def test_a_ray_collection_writes_the_local_collections_shards_and_resumes(tmp_path, monkeypatch):
-    """On a local Ray instance of two CPUs: the shards of a local
-    collection with the same seeds (every array and the metadata), written
-    by the driver; a second run collects nothing, and a lost shard is
-    collected again, alone."""
+_RAY_COLLECT = """
+import sys
+from pathlib import Path
+from adaptmpc.experiments.collect import collect
+out = Path(sys.argv[1])
+counts = collect(out, episodes_per_task=2, free_motion=1, max_steps=6, tasks=("stack-square",), progress=False,
+                 workers=2, backend=sys.argv[2])
+print(sum(counts.values()))
+"""
+
+
+def test_a_ray_collection_writes_the_local_collections_shards_and_resumes(tmp_path):
+    """On a local Ray instance of two CPUs (in a process of its own, as
+    Ray leaves threads behind): the shards of a local collection with the
+    same seeds (every array and the metadata), written by the driver; a
+    second run collects nothing, and a lost shard is collected again,
+    alone."""
     requires("ray")
     import json
+    import os
+    import subprocess
+    import sys
 
-    from adaptmpc.experiments.collect import FREE, collect
+    env = dict(os.environ, RAY_USAGE_STATS_ENABLED="0")
 
-    monkeypatch.setenv("RAY_USAGE_STATS_ENABLED", "0")
-    kwargs = dict(episodes_per_task=2, free_motion=1, max_steps=6, tasks=("stack-square",), progress=False)
-    local = collect(tmp_path / "local", **kwargs)
-    ray = collect(tmp_path / "ray", workers=2, backend="ray", **kwargs)
-    assert ray == local == {"stack-square": 12, FREE: 6}
+    def run(folder, backend):
+        result = subprocess.run([sys.executable, "-c", _RAY_COLLECT, str(tmp_path / folder), backend],
+                                capture_output=True, text=True, check=False, env=env, timeout=300)
+        assert result.returncode == 0, result.stderr
+        return int(result.stdout.split()[-1])
+
+    assert run("local", "local") == run("ray", "ray") == 18  # 3 episodes of 6 steps
     shards = sorted(p.relative_to(tmp_path / "local") for p in (tmp_path / "local").rglob("*.npz"))
     assert shards == sorted(p.relative_to(tmp_path / "ray") for p in (tmp_path / "ray").rglob("*.npz"))
     assert len(shards) == 3
@@ -114,10 +131,32 @@ def test_a_ray_collection_writes_the_local_collections_shards_and_resumes(tmp_pa
                     assert json.loads(str(a[key])) == json.loads(str(b[key]))
                 else:
                     np.testing.assert_array_equal(a[key], b[key])
-    assert sum(collect(tmp_path / "ray", workers=2, backend="ray", **kwargs).values()) == 0
+    assert run("ray", "ray") == 0
     (tmp_path / "ray" / shards[0]).unlink()
-    again = collect(tmp_path / "ray", workers=2, backend="ray", **kwargs)
-    assert sum(again.values()) == 6 and (tmp_path / "ray" / shards[0]).exists()
+    assert run("ray", "ray") == 6 and (tmp_path / "ray" / shards[0]).exists()
+
+
+def test_a_node_whose_robot_model_differs_is_refused(tmp_path, monkeypatch):
+    """A process (a Ray node) that finds the robot's model files with
+    another fingerprint than the driver's refuses to simulate, naming both."""
+    import dataclasses
+
+    from adaptmpc.envs.robot import inspect_robot, load_robot
+    from adaptmpc.experiments import collect as module
+    from planar_arm import ARM
+
+    (tmp_path / "arm.xml").write_text(ARM.format(
+        option="", joint1='<joint name="j1" axis="0 1 0" range="-2 2"/>', joint2='<joint name="j2" axis="0 1 0"/>',
+        branch="", actuators='<motor name="m1" joint="j1" ctrlrange="-20 20"/><motor name="m2" joint="j2" '
+                             'ctrlrange="-5 5"/>'))
+    (tmp_path / "arm.toml").write_text('name = "arm"\nmjcf = "arm.xml"\nsite = "tool"\ncontrol_rate = 20.0\n')
+    info = inspect_robot(load_robot(tmp_path / "arm.toml"))
+    monkeypatch.setattr(module, "_CHECKED_HERE", set())
+    module._check_robot_here(info)  # the same files: passes, and is not checked again
+    assert info.digest in module._CHECKED_HERE
+    other = dataclasses.replace(info, digest="0123456789abcdef")
+    with pytest.raises(ValueError, match=f"has the fingerprint {info.digest}, not 0123456789abcdef"):
+        module._check_robot_here(other)
 
 
 @pytest.mark.parametrize("kwargs, message", [({"backend": "dask"}, "backend must be 'local' or 'ray'"),

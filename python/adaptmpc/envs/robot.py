@@ -239,6 +239,10 @@ def robot_from_dict(values: dict[str, Any], *, source: str = "the robot", folder
         raise RobotFileError(source, "name", f"must be printable, without leading or trailing spaces, got "
                                              f"{fields['name']!r}")
     if "package" in fields:
+        import re
+
+        # One distribution, one fingerprint: its name as pip normalises it (PEP 503).
+        fields["package"] = re.sub(r"[-_.]+", "-", fields["package"]).lower()
         if "mjcf" not in fields:
             raise RobotFileError(source, "package", "names the installed package that holds the model: give the "
                                                     "model's file in it with mjcf")
@@ -303,7 +307,9 @@ def _task_defaults(source: str, table: dict[str, Any]) -> tuple[tuple[str, float
         options: dict[str, Any] = dict(values)
         dataclasses.replace(TASKS_SPECS["insert-cylinder"], **options)
     except ValueError as err:
-        field = next((k for k in table if k in str(err)), next(iter(table), ""))  # a given option it names
+        named = [k for k in table if k in str(err)]  # the given options the check names; height last, as the
+        named.sort(key=lambda k: k == "approach_height")  # others are refused for want of it
+        field = (named or list(table))[0]
         raise RobotFileError(source, f"tasks.{field}", str(err)) from None
     return values
 
@@ -381,7 +387,10 @@ def _package_file(robot: RobotSpec) -> Path:
     distribution's record lists, where it was installed."""
     dist = _distribution(robot)
     want = Path(str(robot.mjcf)).as_posix()
-    listed = {f.as_posix() for f in (dist.files or [])}
+    if dist.files is None:
+        raise robot.error("package", f"{robot.package} {dist.version} was installed without a record of its files "
+                                     "(not by pip): reinstall it with pip, or give mjcf as the file's path")
+    listed = {f.as_posix() for f in dist.files}
     if want not in listed:
         near = sorted(f for f in listed if f.endswith(".xml") and Path(f).name == Path(want).name)
         raise robot.error("mjcf", f"{want!r} is not a file of {robot.package} {dist.version}"
@@ -411,7 +420,8 @@ def model_source(robot: RobotSpec) -> str:
     check`` names them."""
     if robot.package is not None:
         dist = _distribution(robot)
-        licence = dist.metadata.get("License-Expression") or dist.metadata.get("License") or "not stated"
+        stated = dist.metadata.get("License-Expression") or dist.metadata.get("License") or "not stated"
+        licence = (stated.strip().splitlines() or ["not stated"])[0][:80]  # License may hold the whole text
         return f"the package {dist.metadata['Name']} {dist.version}, licence {licence} (as the package states it)"
     if robot.menagerie is not None:
         path = _menagerie_xml(robot)
@@ -1299,7 +1309,7 @@ def inspect_robot(robot: RobotSpec) -> RobotInfo:
 
 def robot_digest(robot: RobotSpec, path: Path | None = None, spec: mujoco.MjSpec | None = None) -> str:
     """A short fingerprint of the robot: the file's fields (not where it
-    lies), the model as MuJoCo reads it (its MJCF with any includes and
+    lies, nor the options of the tasks on it, ``[tasks]``), the model as MuJoCo reads it (its MJCF with any includes and
     attached sub-models) and the bytes of the mesh, texture (and cube
     texture), height-field and skin files MuJoCo reads for it (each found
     as MuJoCo finds it: a sub-model's under its own folder and meshdir),

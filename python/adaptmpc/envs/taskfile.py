@@ -153,7 +153,7 @@ def robot_task_defaults(spec: TaskSpec, robot: RobotInfo | None) -> TaskSpec:
     table; named ``NAME-approach`` where they give it a pre-insertion pose
     (the same task as the file ``examples/tasks/approach/NAME-approach.toml``
     when the options are its own). Without a robot or options, ``spec``."""
-    if robot is None or not robot.spec.tasks:
+    if robot is None or not robot.spec.tasks or spec.approach_height > 0:  # (one with an approach keeps its own)
         return spec
     options: dict[str, Any] = dict(robot.spec.tasks)
     approach = options.get("approach_height", spec.approach_height) > 0 and spec.approach_height == 0

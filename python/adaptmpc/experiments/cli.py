@@ -204,6 +204,7 @@ def _eval(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     if args.video:
         choose_backend()  # MuJoCo's offscreen backend (MUJOCO_GL); must precede the first mujoco import
     robot = _robot_of(args)
+    _check_task_defaults(args, parser, robot)
     tasks = _tasks(args.task, parser, robot, args.task_defaults)
     from adaptmpc.experiments.evaluate import evaluate
     from adaptmpc.experiments.methods import aliases_of, known_methods
@@ -283,6 +284,7 @@ def _table(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     from adaptmpc.experiments.table import write_table
 
     robot = _robot_of(args)
+    _check_task_defaults(args, parser, robot)
     tasks = [robot_task_defaults(TASKS_SPECS[t], robot if args.task_defaults else None) for t in SUITES[args.suite]]
     if robot is None:
         _say_priors(methods, tasks, args.priors)
@@ -291,7 +293,8 @@ def _table(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         from adaptmpc.experiments.collect import main_collect
 
         print(f"no prior data in {args.data}: collecting the standard set first")
-        main_collect(Path(args.data), EPISODES_PER_TASK, FREE_MOTION_EPISODES, workers, 10_000, robot)
+        main_collect(Path(args.data), EPISODES_PER_TASK, FREE_MOTION_EPISODES, workers, 10_000, robot,
+                     backend=args.backend, address=args.address)
     for _ in evaluate(tasks, methods, seeds, args.out, workers=workers, progress=not args.quiet, data=args.data,
                       priors=args.priors, backend=args.backend, address=args.address, robot=robot):
         pass
@@ -438,6 +441,8 @@ def _collect(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         parser.error("--episodes-per-task and --free-motion are both 0: nothing to collect")
     if args.seed < 0:
         parser.error(f"--seed must be >= 0, got {args.seed}")
+    if args.address is not None and args.backend != "ray":
+        parser.error("--address is a Ray cluster's: give --backend ray with it")
     require("collect", "sim", *(("ray",) if args.backend == "ray" else ()))
     from adaptmpc.experiments.collect import main_collect
 
@@ -459,12 +464,14 @@ def _demo(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     if args.video:
         choose_backend()  # MuJoCo's offscreen backend (MUJOCO_GL); must precede the first mujoco import
     robot = _robot_of(args)
+    _check_task_defaults(args, parser, robot)
     tasks = _tasks(args.task, parser, robot, args.task_defaults)
     if len(tasks) != 1:
         parser.error(f"--task: the demo runs one task, got {len(tasks)}")
     from adaptmpc.experiments.demos import run_one_shot_demo
 
-    run_one_shot_demo(tasks[0], args.seed, args.out, video=args.video, robot=robot, priors=args.priors)
+    run_one_shot_demo(tasks[0], args.seed, args.out, video=args.video, robot=robot, priors=args.priors,
+                      task_defaults=args.task_defaults)
     return 0
 
 
@@ -647,6 +654,12 @@ class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> NoReturn:
         message = message.replace("\n", "\\n")
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+def _check_task_defaults(args: argparse.Namespace, parser: argparse.ArgumentParser, robot: RobotInfo | None) -> None:
+    if not args.task_defaults and robot is None:
+        parser.error("--no-task-defaults applies to a robot file's [tasks] options: give --robot (the package's "
+                     "arm runs its tasks as the package defines them)")
 
 
 def _add_task_defaults(p: argparse.ArgumentParser) -> None:

@@ -213,11 +213,33 @@ def _episode(job: _Job) -> tuple[str, int, int]:
     return kind, len(data), warnings
 
 
+_CHECKED_HERE: set[str] = set()  # robot fingerprints this process has found its model files to have
+
+
+def _check_robot_here(robot: RobotInfo | None) -> None:
+    """The robot's model files, as this process finds them (a Ray node's
+    own), have the fingerprint the driver's had: else a ValueError naming
+    the node, before an episode is simulated on another model."""
+    if robot is None or robot.digest in _CHECKED_HERE:
+        return
+    import socket
+
+    from adaptmpc.envs.robot import robot_digest
+
+    here = robot_digest(robot.spec)
+    if here != robot.digest:
+        raise ValueError(f"the robot {robot.name}'s model on {socket.gethostname()} has the fingerprint {here}, not "
+                         f"{robot.digest} as where the collection started: install the same model files there "
+                         "(the same version of the package that ships them)")
+    _CHECKED_HERE.add(robot.digest)
+
+
 def _simulate(job: _Job) -> tuple[str, TransitionDataset, dict[str, object], int]:
     """One episode's transitions and the shard's metadata, the controllers'
     warnings counted: all a shard holds, computed where it runs (a Ray
     worker returns them, and the driver writes the shard)."""
     kind, seed, out, max_steps, robot = job
+    _check_robot_here(robot)
     env = collection_env(kind, seed, max_steps, robot)
     x = env.state()
     n = env.n_joints
@@ -323,18 +345,18 @@ def collect(out: Path, episodes_per_task: int, free_motion: int, workers: int = 
     started_ray = False
     fallbacks = 0
     results: Iterable[tuple[str, int, int]]
-    if backend == "ray" and jobs:
-        import ray
-
-        if not ray.is_initialized():
-            ray.init(address=address, num_cpus=None if address else workers, include_dashboard=False,
-                     log_to_driver=False, configure_logging=False)
-            started_ray = True
-        results = _ray_episodes(jobs)
-    else:
-        pool = multiprocessing.get_context("fork").Pool(workers) if workers > 1 and jobs else None
-        results = pool.imap_unordered(_episode, jobs) if pool else map(_episode, jobs)
     try:
+        if backend == "ray" and jobs:
+            import ray
+
+            if not ray.is_initialized():
+                ray.init(address=address, num_cpus=None if address else workers, include_dashboard=False,
+                         log_to_driver=False, configure_logging=False)
+                started_ray = True
+            results = _ray_episodes(jobs)
+        else:
+            pool = multiprocessing.get_context("fork").Pool(workers) if workers > 1 and jobs else None
+            results = pool.imap_unordered(_episode, jobs) if pool else map(_episode, jobs)
         for kind, n, w in results:
             counts[kind] += n
             fallbacks += w

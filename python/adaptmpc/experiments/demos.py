@@ -33,13 +33,14 @@ DEMO_METHOD = "ours-adapt-nn2"
 
 def run_one_shot_demo(task: str | TaskSpec = "insert-cylinder", seed: int = 0, out: Path = Path("runs/demo"),
                       method: str = DEMO_METHOD, video: bool = True, robot: RobotInfo | None = None,
-                      priors: Path | None = None) -> dict[str, Any]:
+                      priors: Path | None = None, task_defaults: bool = True) -> dict[str, Any]:
     """Runs one episode of ``method`` on ``task`` (a task's name, a
     :class:`~adaptmpc.envs.TaskSpec` or a task file) from scratch and
     returns its record; on ``robot`` (a robot file's
     :func:`~adaptmpc.envs.robot.inspect_robot`) with the network priors in
     ``priors`` (trained on that robot's data; default: those shipped for
-    it, if any)."""
+    it, if any); a task's name on ``robot`` with its robot file's task
+    options unless ``task_defaults`` is False."""
     boolean("video", video)
     if video:
         from adaptmpc.envs.rendering import choose_backend
@@ -69,7 +70,7 @@ def run_one_shot_demo(task: str | TaskSpec = "insert-cylinder", seed: int = 0, o
     )
 
     start = time.perf_counter()
-    spec = resolve_task(task, robot=robot)
+    spec = resolve_task(task, robot=robot, task_defaults=task_defaults)
     task = spec.name
     arch = method_spec(method).prior
     if robot is not None and arch in NETWORK_PRIORS and priors is None:

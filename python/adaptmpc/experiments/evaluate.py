@@ -106,12 +106,15 @@ def _ray_results(jobs: list[Job]) -> Iterator[records.Record]:
 def evaluate(tasks: Iterable[str | TaskSpec], methods: Iterable[str], seeds: Iterable[int], out: Path,
              workers: int = 1, progress: bool = True, data: Path | None = None,
              priors: Path | None = None, target_error: float = 0.0, backend: str = "local",
-             address: str | None = None, robot: RobotInfo | None = None) -> Iterator[records.Record]:
+             address: str | None = None, robot: RobotInfo | None = None,
+             task_defaults: bool = True) -> Iterator[records.Record]:
     """Runs every (task, method, seed) not yet in ``out/episodes.jsonl``,
     appending each record as it finishes; yields the new records. A task is
     a registered task's name, a :class:`~adaptmpc.envs.TaskSpec` or a TOML
     task file's path (:func:`~adaptmpc.envs.taskfile.resolve_task`); the
-    records name it by its ``name``. With
+    records name it by its ``name``. On ``robot`` a task's name gives the
+    task with the robot file's ``[tasks]`` options (the UR5e's approach
+    tasks) unless ``task_defaults`` is False. With
     ``target_error`` the controllers are given targets shifted by that much
     (the robustness protocol); keep one ``out`` per target error.
 
@@ -153,7 +156,7 @@ def evaluate(tasks: Iterable[str | TaskSpec], methods: Iterable[str], seeds: Ite
     from adaptmpc.envs.taskfile import resolve_tasks
 
     try:
-        resolved = resolve_tasks(tasks, robot=robot)
+        resolved = resolve_tasks(tasks, robot=robot, task_defaults=task_defaults)
     except ValueError as err:
         raise ValueError(f"tasks: {err}") from None
     specs = {name: method(name) for name in methods}
