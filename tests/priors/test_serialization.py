@@ -134,7 +134,7 @@ def test_shipped_priors_load_without_torchscript(monkeypatch):
 
     monkeypatch.setattr(torch.jit, "load", refuse)
     manifests = sorted(SHIPPED.rglob("*.json"))
-    assert len(manifests) == 19
+    assert len(manifests) == 24  # the arm's 14, the UR5e's 5, the Panda's 5
     for mp in manifests:
         net, meta = load_network(weights_path(mp))
         assert meta["format"] == FORMAT and "robot" in meta
@@ -144,7 +144,8 @@ def test_shipped_priors_load_without_torchscript(monkeypatch):
 
 
 @pytest.mark.parametrize("stem", ["nn2-without-insert-cylinder", "nn1-all", "nn2s-without-stack-square",
-                                  "robots/8b42ec852b8fbcaa/nn2-without-insert-cross"])
+                                  "robots/8b42ec852b8fbcaa/nn2-without-insert-cross",
+                                  "robots/4bac7953ce62d0ec/nn2-all"])
 def test_shipped_weights_are_the_torchscript_modules_bitwise(stem):
     # The agreement that keeps results/ where it is: the arrays the core
     # receives are the TorchScript modules' own, bit for bit.
@@ -179,7 +180,7 @@ def _legacy_copy(tmp_path: Path, stem: str = "nn2-without-insert-cylinder", **fi
 
 
 def test_a_shipped_torchscript_of_an_earlier_version_loads_without_trust(tmp_path):
-    assert len(shipped_torchscript()) == 19
+    assert len(shipped_torchscript()) == 24
     pt = _legacy_copy(tmp_path, robot=None)
     net, meta = load_network(pt)
     shipped, _ = load_network(SHIPPED / "nn2-without-insert-cylinder.safetensors")

@@ -277,6 +277,7 @@ ARM_TABLE_METHODS = ("adapt-linear", "adapt-gmm", "nn2-only", "adapt-nn1", "adap
                      "adapt-nn2-honest-along-plan", "ours-adapt-nn2", "ours-nn2-only", "nn2s-only",
                      "adapt-nn2s-honest-along-plan", "gp-only", "adapt-gp", "adapt-gp-honest", "oracle")
 UR5E = "8b42ec852b8fbcaa"  # examples/robots/ur5e.toml's fingerprint
+PANDA = "4bac7953ce62d0ec"  # examples/robots/panda.toml's
 UR5E_METHODS = ("ours-adapt-nn2", "ours-nn2-only", "offset-free", "adapt-nn2", "oracle")
 SHIFT_METHODS = ("ours-adapt-nn2", "ours-nn2-only", "offset-free", "oracle")
 ROBUSTNESS_METHODS = ("nn2-only", "adapt-nn2", "ours-nn2-only", "ours-adapt-nn2")
@@ -351,6 +352,11 @@ TABLES: dict[str, PublishedTable] = {t.name: t for t in (
         + " --robot examples/robots/ur5e.toml --out runs/ur5e-approach --seeds 0-24 "
         "--oracle-seeds 0-4 --workers 2",
         seeds_of={"oracle": tuple(range(5))}, robot=UR5E, rows=UR5E_CABLE_APPROACH, shift="cable"),
+    PublishedTable(
+        "panda-approach", "panda-approach.csv", "tasks", UR5E_METHODS, tuple(f"{t}-approach" for t in TASKS),
+        "adaptmpc eval --robot examples/robots/panda.toml --method M --task all --seeds 0-24 --out runs/panda "
+        "--workers 2  # for each method M (the robot file's [tasks]: the approach tasks)",
+        robot=PANDA, rates=f"measured_rates_robots/{PANDA}.json"),
 )}
 
 
