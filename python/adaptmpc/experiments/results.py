@@ -355,7 +355,7 @@ TABLES: dict[str, PublishedTable] = {t.name: t for t in (
     PublishedTable(
         "panda-approach", "panda-approach.csv", "tasks", UR5E_METHODS, tuple(f"{t}-approach" for t in TASKS),
         "adaptmpc eval --robot examples/robots/panda.toml --method M --task all --seeds 0-24 --out runs/panda "
-        "--workers 2  # for each method M (the robot file's [tasks]: the approach tasks)",
+        "--workers 2  # for each method M (the approach tasks: the robot file sets them)",
         robot=PANDA, rates=f"measured_rates_robots/{PANDA}.json"),
 )}
 
