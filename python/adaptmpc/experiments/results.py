@@ -357,6 +357,12 @@ TABLES: dict[str, PublishedTable] = {t.name: t for t in (
         "adaptmpc eval --robot examples/robots/panda.toml --method M --task all --seeds 0-24 --out runs/panda "
         "--workers 2  # for each method M (the approach tasks: the robot file sets them)",
         robot=PANDA, rates=f"measured_rates_robots/{PANDA}.json"),
+    PublishedTable(
+        "panda-payload-approach", "panda-payload-approach.csv", "shifts", SHIFT_METHODS,
+        _row_tasks(UR5E_PAYLOAD_APPROACH),
+        "python bench/bench_shifts.py --approach --robot examples/robots/panda.toml --out runs/panda --seeds 0-24 "
+        "--oracle-seeds 0-4 --workers 2",
+        seeds_of={"oracle": tuple(range(5))}, robot=PANDA, rows=UR5E_PAYLOAD_APPROACH, shift="payload"),
 )}
 
 
