@@ -54,9 +54,10 @@ class OracleMPC:
             oracle until 2026-12).
         threads: threads among which the perturbed transitions of a
             control step are split (``mujoco.rollout`` with one ``MjData``
-            each): the same model, faster by up to that many cores where
-            they are free (not when the evaluation's workers already take
-            every core).
+            each): the same model to the bit. It can only help where cores
+            are free (not when an evaluation's workers take every core);
+            its speed is not yet measured (bench/bench_oracle.py's
+            ``2threads`` setting measures it).
     """
 
     def __init__(self, env: ArmTaskEnv, *, options: MPCOptions = ORACLE_OPTIONS, eps: float = 1e-5,
