@@ -54,10 +54,10 @@ class OracleMPC:
             oracle until 2026-12).
         threads: threads among which the perturbed transitions of a
             control step are split (``mujoco.rollout`` with one ``MjData``
-            each): the same model to the bit. It can only help where cores
-            are free (not when an evaluation's workers take every core);
-            its speed is not yet measured (bench/bench_oracle.py's
-            ``2threads`` setting measures it).
+            each): the same model to the bit. It helps only where cores are
+            free (not when an evaluation's workers take every core): two
+            threads on an idle 2-core machine, 1.55x a control step on the
+            UR5e (bench/bench_oracle.py's ``2threads`` setting).
     """
 
     def __init__(self, env: ArmTaskEnv, *, options: MPCOptions = ORACLE_OPTIONS, eps: float = 1e-5,
