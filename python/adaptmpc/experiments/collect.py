@@ -51,6 +51,7 @@ from pathlib import Path
 import numpy as np
 
 from adaptmpc._checks import boolean
+from adaptmpc.experiments import _ray
 from adaptmpc.data import EPISODES_PER_TASK, FREE_MOTION_EPISODES, TransitionDataset
 from adaptmpc.envs import TASKS, TASKS_SPECS, make
 from adaptmpc.envs.env import ArmTaskEnv
@@ -294,20 +295,9 @@ def _ray_episodes(jobs: list[_Job]) -> Iterator[tuple[str, int, int]]:
     """The jobs as Ray tasks (one CPU each); each shard written here, by the
     driver, as its episode comes back, so that the cluster's nodes need no
     shared folder."""
-    import ray
-
-    remote = ray.remote(num_cpus=1)(_simulate)
-    pending = {remote.remote(job): job for job in jobs}
-    try:
-        while pending:
-            done, _ = ray.wait(list(pending), num_returns=1)
-            job = pending.pop(done[0])
-            kind, data, meta, warnings = ray.get(done[0])
-            data.save(_shard_path(job), meta=meta)
-            yield kind, len(data), warnings
-    finally:
-        for ref in pending:
-            ray.cancel(ref, force=True)
+    for job, (kind, data, meta, warnings) in _ray.as_completed(_simulate, jobs):
+        data.save(_shard_path(job), meta=meta)
+        yield kind, len(data), warnings
 
 
 def collect(out: Path, episodes_per_task: int, free_motion: int, workers: int = 1, seed: int = 10_000,
@@ -347,12 +337,7 @@ def collect(out: Path, episodes_per_task: int, free_motion: int, workers: int = 
     results: Iterable[tuple[str, int, int]]
     try:
         if backend == "ray" and jobs:
-            import ray
-
-            if not ray.is_initialized():
-                ray.init(address=address, num_cpus=None if address else workers, include_dashboard=False,
-                         log_to_driver=False, configure_logging=False)
-                started_ray = True
+            started_ray = _ray.start(address, workers)
             results = _ray_episodes(jobs)
         else:
             pool = multiprocessing.get_context("fork").Pool(workers) if workers > 1 and jobs else None
@@ -365,10 +350,7 @@ def collect(out: Path, episodes_per_task: int, free_motion: int, workers: int = 
     finally:
         if pool is not None:
             pool.terminate()
-        if started_ray:
-            import ray
-
-            ray.shutdown()
+        _ray.stop(started_ray)
         if bar is not None:
             bar.close()
     if fallbacks:

@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from adaptmpc._checks import boolean
+from adaptmpc.experiments import _ray
 from adaptmpc.experiments import records
 from adaptmpc.experiments.methods import Method, aliases_of, make_controller, method
 from adaptmpc.experiments.prior_cache import (
@@ -90,17 +91,8 @@ def _run_job(job: Job) -> records.Record:
 
 def _ray_results(jobs: list[Job]) -> Iterator[records.Record]:
     """The jobs as Ray tasks (one CPU each), yielded as each finishes."""
-    import ray
-
-    remote = ray.remote(num_cpus=1)(_run_job)
-    pending = [remote.remote(job) for job in jobs]
-    try:
-        while pending:
-            done, pending = ray.wait(pending, num_returns=1)
-            yield ray.get(done[0])
-    finally:
-        for ref in pending:
-            ray.cancel(ref, force=True)
+    for _, rec in _ray.as_completed(_run_job, jobs):
+        yield rec
 
 
 def evaluate(tasks: Iterable[str | TaskSpec], methods: Iterable[str], seeds: Iterable[int], out: Path,
@@ -272,12 +264,7 @@ def _run(record_log: records.RecordLog, tasks: list[TaskSpec], digests: dict[str
     started_ray = False
     results: Iterable[records.Record]
     if backend == "ray":
-        import ray
-
-        if not ray.is_initialized():
-            ray.init(address=address, num_cpus=None if address else workers, include_dashboard=False,
-                     log_to_driver=False, configure_logging=False)
-            started_ray = True
+        started_ray = _ray.start(address, workers)
         results = _ray_results(jobs)
     else:
         pool = multiprocessing.get_context("fork").Pool(workers, _worker_init) if workers > 1 else None
@@ -293,10 +280,7 @@ def _run(record_log: records.RecordLog, tasks: list[TaskSpec], digests: dict[str
     finally:
         if pool is not None:
             pool.terminate()
-        if started_ray:
-            import ray
-
-            ray.shutdown()
+        _ray.stop(started_ray)
         if bar is not None:
             bar.close()
 
